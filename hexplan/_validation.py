@@ -1,0 +1,72 @@
+"""Array checks shared by the dataclasses: shape, finiteness, read-only copies."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from hexplan.errors import NonFiniteError, ShapeError
+
+FloatArray = NDArray[np.float64]
+StatusArray = NDArray[np.int8]
+
+
+def _shape_text(shape: tuple[int | None, ...]) -> str:
+    parts = ["N" if s is None else str(s) for s in shape]
+    return "(" + ", ".join(parts) + ("," if len(parts) == 1 else "") + ")"
+
+
+def as_float_array(
+    name: str, value: Any, shape: tuple[int | None, ...], *, finite: bool = True
+) -> FloatArray:
+    """Return ``value`` as a new read-only float64 array of ``shape`` (``None`` = any length).
+
+    Raises ShapeError or NonFiniteError naming ``name`` and the expected form.
+    """
+    try:
+        arr = np.array(value, dtype=np.float64)
+    except (TypeError, ValueError) as e:
+        raise ShapeError(
+            f"{name} must be an array of numbers with shape {_shape_text(shape)}, got {value!r}"
+        ) from e
+    if arr.ndim != len(shape) or any(
+        s is not None and s != a for s, a in zip(shape, arr.shape, strict=True)
+    ):
+        raise ShapeError(
+            f"{name} must have shape {_shape_text(shape)}, got shape {_shape_text(arr.shape)}"
+        )
+    if finite and not np.all(np.isfinite(arr)):
+        bad = np.argwhere(~np.isfinite(arr))
+        where = tuple(int(i) for i in bad[0]) if arr.ndim else ()
+        raise NonFiniteError(
+            f"{name} must be finite, got {arr[where] if where else arr} at index {where}"
+        )
+    arr.setflags(write=False)
+    return arr
+
+
+def as_batch_array(name: str, value: Any, tail: tuple[int, ...]) -> tuple[FloatArray, bool]:
+    """Accept ``tail`` or ``(N, *tail)``; return the ``(N, *tail)`` array and whether it was batched."""
+    arr = np.asarray(value, dtype=np.float64)
+    if arr.shape == tail:
+        return as_float_array(name, arr, tail)[None], False
+    return as_float_array(name, arr, (None, *tail)), True
+
+
+def finite_scalar(name: str, value: Any, *, positive: bool = False, nonneg: bool = False) -> float:
+    """Return ``value`` as a finite float, optionally > 0 or >= 0, else raise with ``name``."""
+    from hexplan.errors import InvalidInputError
+
+    try:
+        x = float(value)
+    except (TypeError, ValueError) as e:
+        raise InvalidInputError(f"{name} must be a number, got {value!r}") from e
+    if not np.isfinite(x):
+        raise NonFiniteError(f"{name} must be finite, got {x}")
+    if positive and x <= 0.0:
+        raise InvalidInputError(f"{name} must be > 0, got {x}")
+    if nonneg and x < 0.0:
+        raise InvalidInputError(f"{name} must be >= 0, got {x}")
+    return x

@@ -1,0 +1,31 @@
+"""The robot model: geometry, URDF, Pinocchio model, forward and inverse kinematics, limits."""
+
+from hexplan.model.geometry import (
+    JOINT_NAMES,
+    LEG_NAMES,
+    BodyPose,
+    HexapodGeometry,
+    LegGeometry,
+    rotation_from_rpy,
+    rpy_from_rotation,
+)
+from hexplan.model.hexapod import NOMINAL_BODY_HEIGHT, Hexapod, IKSolution
+from hexplan.model.kinematics import ReachStatus
+from hexplan.model.urdf import LegChain, discover_legs, write_urdf
+
+__all__ = [
+    "JOINT_NAMES",
+    "LEG_NAMES",
+    "NOMINAL_BODY_HEIGHT",
+    "BodyPose",
+    "Hexapod",
+    "HexapodGeometry",
+    "IKSolution",
+    "LegChain",
+    "LegGeometry",
+    "ReachStatus",
+    "discover_legs",
+    "rotation_from_rpy",
+    "rpy_from_rotation",
+    "write_urdf",
+]

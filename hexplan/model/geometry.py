@@ -1,0 +1,300 @@
+"""Robot geometry and body pose: frozen, validated dataclasses in SI units."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from hexplan._validation import FloatArray, as_float_array, finite_scalar
+from hexplan.errors import GeometryError, InvalidInputError
+
+__all__ = [
+    "JOINT_NAMES",
+    "LEG_NAMES",
+    "BodyPose",
+    "HexapodGeometry",
+    "LegGeometry",
+    "rotation_from_rpy",
+    "rpy_from_rotation",
+]
+
+#: Leg order used everywhere (axis 0 of per-leg arrays); legs 0, 2, 4 and 1, 3, 5 are the tripods.
+LEG_NAMES: tuple[str, ...] = (
+    "front_right",
+    "middle_right",
+    "rear_right",
+    "rear_left",
+    "middle_left",
+    "front_left",
+)
+
+JOINT_NAMES: tuple[str, ...] = ("coxa", "femur", "tibia")
+
+
+def _vec3(name: str, value: Any) -> tuple[float, float, float]:
+    a = as_float_array(name, value, (3,))
+    return (float(a[0]), float(a[1]), float(a[2]))
+
+
+@dataclass(frozen=True, slots=True)
+class LegGeometry:
+    """One coxa-femur-tibia leg, mounted on the body.
+
+    Attributes:
+        mount_position: Coxa joint position in the body frame [m].
+        mount_yaw: Direction the leg points at q = 0, about body z [rad].
+        coxa: Coxa joint to femur joint [m].
+        femur: Femur joint to tibia joint [m].
+        tibia: Tibia joint to foot centre [m].
+        lower: Lower joint limits (coxa, femur, tibia) [rad].
+        upper: Upper joint limits (coxa, femur, tibia) [rad].
+        coxa_radius, femur_radius, tibia_radius: Collision capsule radii [m].
+        foot_radius: Foot sphere radius [m]; the foot position is the sphere centre.
+        coxa_mass, femur_mass, tibia_mass: Link masses, servo included [kg].
+        effort: Servo torque limit per joint [N·m].
+        velocity: Servo speed limit per joint [rad/s].
+    """
+
+    mount_position: tuple[float, float, float]
+    mount_yaw: float
+    coxa: float
+    femur: float
+    tibia: float
+    lower: tuple[float, float, float] = (-1.0, -1.5, -0.5)
+    upper: tuple[float, float, float] = (1.0, 1.5, 2.6)
+    coxa_radius: float = 0.02
+    femur_radius: float = 0.016
+    tibia_radius: float = 0.012
+    foot_radius: float = 0.012
+    coxa_mass: float = 0.07
+    femur_mass: float = 0.07
+    tibia_mass: float = 0.04
+    effort: float = 2.9
+    velocity: float = 4.7
+
+    def __post_init__(self) -> None:
+        s = object.__setattr__
+        s(self, "mount_position", _vec3("LegGeometry.mount_position", self.mount_position))
+        s(self, "mount_yaw", finite_scalar("LegGeometry.mount_yaw", self.mount_yaw))
+        for name in (
+            "coxa",
+            "femur",
+            "tibia",
+            "coxa_radius",
+            "femur_radius",
+            "tibia_radius",
+            "foot_radius",
+            "coxa_mass",
+            "femur_mass",
+            "tibia_mass",
+            "effort",
+            "velocity",
+        ):
+            value = getattr(self, name)
+            try:
+                s(self, name, finite_scalar(f"LegGeometry.{name}", value, positive=True))
+            except InvalidInputError as e:
+                raise GeometryError(f"{e} (a length [m], mass [kg] or servo limit)") from None
+        lower = _vec3("LegGeometry.lower", self.lower)
+        upper = _vec3("LegGeometry.upper", self.upper)
+        for j, (lo, hi) in enumerate(zip(lower, upper, strict=True)):
+            if lo >= hi:
+                raise GeometryError(
+                    f"LegGeometry.lower[{j}] ({JOINT_NAMES[j]}) = {lo} rad must be below "
+                    f"LegGeometry.upper[{j}] = {hi} rad"
+                )
+        s(self, "lower", lower)
+        s(self, "upper", upper)
+
+    @property
+    def lengths(self) -> tuple[float, float, float]:
+        """(coxa, femur, tibia) [m]."""
+        return (self.coxa, self.femur, self.tibia)
+
+    @property
+    def reach(self) -> float:
+        """Horizontal distance from the coxa axis to the foot, leg stretched [m]."""
+        return self.coxa + self.femur + self.tibia
+
+
+@dataclass(frozen=True, slots=True)
+class HexapodGeometry:
+    """Six legs on a box body.
+
+    Attributes:
+        legs: Six legs in hexplan's order (:data:`LEG_NAMES`).
+        body_length, body_width, body_height: Body box along x, y, z [m].
+        body_mass: Body mass, electronics and battery included [kg].
+    """
+
+    legs: tuple[LegGeometry, ...]
+    body_length: float = 0.30
+    body_width: float = 0.16
+    body_height: float = 0.05
+    body_mass: float = 1.5
+
+    def __post_init__(self) -> None:
+        legs = tuple(self.legs)
+        if len(legs) != 6 or not all(isinstance(leg, LegGeometry) for leg in legs):
+            raise GeometryError(
+                f"HexapodGeometry.legs must be six LegGeometry, got {len(legs)} item(s) of types "
+                f"{sorted({type(leg).__name__ for leg in legs})}"
+            )
+        object.__setattr__(self, "legs", legs)
+        for name in ("body_length", "body_width", "body_height", "body_mass"):
+            try:
+                v = finite_scalar(f"HexapodGeometry.{name}", getattr(self, name), positive=True)
+            except InvalidInputError as e:
+                raise GeometryError(str(e)) from None
+            object.__setattr__(self, name, v)
+
+    @classmethod
+    def default(cls) -> HexapodGeometry:
+        """A servo hexapod (18 STS3215-class servos) sized for the paper's terrains.
+
+        Why these numbers: with coxa 50 mm, femur 100 mm and tibia 150 mm the foot reaches
+        from about 0.25 m below to 0.1 m above the coxa joint, so at the nominal 0.12 m body
+        height one foot can stand on an 80 mm step while the others stay on the ground, and a
+        33° slope (0.13 m rise over the 0.2 m between front and rear feet) stays inside every
+        leg's vertical range. The front and rear mounts are 0.24 m apart and each foot can move
+        about ±0.08 m along x, so front and middle feet can straddle a 100 mm trench. The
+        masses (2.1 kg in all) and ±1 rad coxa, ±1.5 rad femur limits are those of a typical
+        300 mm servo hexapod; STS3215 servos give 2.9 N·m and 4.7 rad/s.
+        """
+        half_pi = math.pi / 2.0
+        mounts = (
+            ((0.12, -0.07, 0.0), -half_pi / 2.0),  # front right
+            ((0.0, -0.09, 0.0), -half_pi),  # middle right
+            ((-0.12, -0.07, 0.0), -3.0 * half_pi / 2.0),  # rear right
+            ((-0.12, 0.07, 0.0), 3.0 * half_pi / 2.0),  # rear left
+            ((0.0, 0.09, 0.0), half_pi),  # middle left
+            ((0.12, 0.07, 0.0), half_pi / 2.0),  # front left
+        )
+        legs = tuple(
+            LegGeometry(mount_position=m, mount_yaw=yaw, coxa=0.05, femur=0.10, tibia=0.15)
+            for m, yaw in mounts
+        )
+        return cls(legs=legs)
+
+    # Per-leg arrays (leg on axis 0), fresh read-only copies.
+    @property
+    def mount_positions(self) -> FloatArray:
+        """(6, 3) coxa joint positions in the body frame [m]."""
+        return _ro(np.array([leg.mount_position for leg in self.legs]))
+
+    @property
+    def mount_yaws(self) -> FloatArray:
+        """(6,) mount yaws [rad]."""
+        return _ro(np.array([leg.mount_yaw for leg in self.legs]))
+
+    @property
+    def lengths(self) -> FloatArray:
+        """(6, 3) coxa, femur, tibia lengths [m]."""
+        return _ro(np.array([leg.lengths for leg in self.legs]))
+
+    @property
+    def lower(self) -> FloatArray:
+        """(6, 3) lower joint limits [rad]."""
+        return _ro(np.array([leg.lower for leg in self.legs]))
+
+    @property
+    def upper(self) -> FloatArray:
+        """(6, 3) upper joint limits [rad]."""
+        return _ro(np.array([leg.upper for leg in self.legs]))
+
+    @property
+    def total_mass(self) -> float:
+        """Body plus all links [kg]."""
+        return self.body_mass + sum(
+            leg.coxa_mass + leg.femur_mass + leg.tibia_mass for leg in self.legs
+        )
+
+
+def _ro(a: FloatArray) -> FloatArray:
+    a.setflags(write=False)
+    return a
+
+
+def rotation_from_rpy(rpy: Any) -> FloatArray:
+    """R = Rz(yaw)·Ry(pitch)·Rx(roll), as ``pinocchio.rpy.rpyToMatrix`` [rad]."""
+    r, p, y = (float(v) for v in rpy)
+    cr, sr = math.cos(r), math.sin(r)
+    cp, sp = math.cos(p), math.sin(p)
+    cy, sy = math.cos(y), math.sin(y)
+    return np.array(
+        [
+            [cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
+            [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
+            [-sp, cp * sr, cp * cr],
+        ]
+    )
+
+
+def rpy_from_rotation(R: FloatArray) -> FloatArray:
+    """Inverse of :func:`rotation_from_rpy` (pitch in [-π/2, π/2]) [rad]."""
+    pitch = math.atan2(-R[2, 0], math.hypot(R[0, 0], R[1, 0]))
+    if abs(math.cos(pitch)) < 1e-12:  # gimbal lock: put everything in yaw
+        return np.array([0.0, pitch, math.atan2(-R[0, 1], R[1, 1])])
+    return np.array([math.atan2(R[2, 1], R[2, 2]), pitch, math.atan2(R[1, 0], R[0, 0])])
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class BodyPose:
+    """Body position [m] in the world and roll-pitch-yaw [rad]; R = Rz(yaw)·Ry(pitch)·Rx(roll)."""
+
+    position: FloatArray = field(default_factory=lambda: np.zeros(3))
+    rpy: FloatArray = field(default_factory=lambda: np.zeros(3))
+    rotation: FloatArray = field(init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        s = object.__setattr__
+        s(self, "position", as_float_array("BodyPose.position", self.position, (3,)))
+        s(self, "rpy", as_float_array("BodyPose.rpy", self.rpy, (3,)))
+        s(self, "rotation", _ro(rotation_from_rpy(self.rpy)))
+
+    @classmethod
+    def identity(cls) -> BodyPose:
+        """The body at the world origin, level."""
+        return cls(np.zeros(3), np.zeros(3))
+
+    @classmethod
+    def from_transform(cls, T: Any) -> BodyPose:
+        """From a 4×4 homogeneous transform body → world."""
+        m = as_float_array("transform", T, (4, 4))
+        return cls(m[:3, 3], rpy_from_rotation(m[:3, :3]))
+
+    @property
+    def transform(self) -> FloatArray:
+        """4×4 homogeneous transform body → world."""
+        T = np.eye(4)
+        T[:3, :3] = self.rotation
+        T[:3, 3] = self.position
+        return _ro(T)
+
+    def se3(self) -> Any:
+        """The pose as a ``pinocchio.SE3``."""
+        import pinocchio as pin
+
+        return pin.SE3(np.array(self.rotation), np.array(self.position))
+
+    def points_to_world(self, points_in_body: Any) -> FloatArray:
+        """(..., 3) points in the body frame → world frame [m]."""
+        p = np.asarray(points_in_body, dtype=np.float64)
+        return p @ self.rotation.T + self.position
+
+    def points_to_body(self, points_in_world: Any) -> FloatArray:
+        """(..., 3) points in the world frame → body frame [m]."""
+        p = np.asarray(points_in_world, dtype=np.float64)
+        return (p - self.position) @ self.rotation
+
+    def __eq__(self, other: object) -> bool:
+        if not isinstance(other, BodyPose):
+            return NotImplemented
+        return bool(
+            np.array_equal(self.position, other.position) and np.array_equal(self.rpy, other.rpy)
+        )
+
+    __hash__ = None  # type: ignore[assignment]

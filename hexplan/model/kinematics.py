@@ -1,0 +1,289 @@
+"""Analytic coxa-femur-tibia kinematics: FK, IK and Jacobians, per configuration and batched.
+
+For a leg mounted at m with yaw ψ (DESIGN.md, Conventions):
+``foot = m + Rz(ψ+q0)·[c + f·cos q1 + t·cos(q1+q2), 0, −(f·sin q1 + t·sin(q1+q2))]``.
+
+Two code paths compute the same functions. The scalar path (plain ``math`` over six legs)
+serves one configuration: on small arrays every numpy call costs about a microsecond, so a
+six-leg loop of float arithmetic is several times faster. The vectorized path serves batches
+of N configurations. Tests check both against each other and against Pinocchio.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from enum import IntEnum
+
+import numpy as np
+
+from hexplan._validation import FloatArray, StatusArray
+from hexplan.model.geometry import HexapodGeometry
+
+__all__ = ["LegKinematics", "ReachStatus"]
+
+
+class ReachStatus(IntEnum):
+    """Why a leg's IK target is (not) reachable. Codes are stable; 0 means reachable."""
+
+    REACHABLE = 0
+    TOO_FAR = 1  # beyond femur + tibia from the femur joint
+    TOO_CLOSE = 2  # inside |femur - tibia| of the femur joint
+    COXA_LIMIT = 3
+    FEMUR_LIMIT = 4
+    TIBIA_LIMIT = 5
+    NOT_CONVERGED = 6  # numerical IK only
+
+
+_LIMIT_STATUS = (ReachStatus.COXA_LIMIT, ReachStatus.FEMUR_LIMIT, ReachStatus.TIBIA_LIMIT)
+_TOL = 1e-9  # [rad] slack on limit checks so a target at a limit counts as reachable
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class LegKinematics:
+    """Per-leg constants of the analytic model, as arrays and as Python floats."""
+
+    mounts: FloatArray  # (6, 3) [m]
+    yaws: FloatArray  # (6,) [rad]
+    lengths: FloatArray  # (6, 3) [m]
+    lower: FloatArray  # (6, 3) [rad]
+    upper: FloatArray  # (6, 3) [rad]
+    _legs: tuple[tuple[float, ...], ...]
+    _fk: tuple[tuple[float, float, float, float, float, float, float], ...]
+
+    @classmethod
+    def from_geometry(cls, geometry: HexapodGeometry) -> LegKinematics:
+        mounts, yaws = geometry.mount_positions, geometry.mount_yaws
+        lengths, lower, upper = geometry.lengths, geometry.lower, geometry.upper
+        legs = tuple(
+            (
+                float(yaws[i]),
+                math.cos(float(yaws[i])),
+                math.sin(float(yaws[i])),
+                *(float(v) for v in lengths[i]),
+                *(float(v) for v in mounts[i]),
+                *(float(v) for v in lower[i]),
+                *(float(v) for v in upper[i]),
+            )
+            for i in range(6)
+        )
+        fk = tuple((leg[0], leg[3], leg[4], leg[5], leg[6], leg[7], leg[8]) for leg in legs)
+        return cls(mounts, yaws, lengths, lower, upper, legs, fk)
+
+    # ---------------------------------------------------------------- one configuration
+    def foot_positions(self, q: FloatArray) -> FloatArray:
+        """(6, 3) joint angles [rad] → (6, 3) feet in the body frame [m]."""
+        return self.foot_positions_flat(q.ravel().tolist())
+
+    def foot_positions_flat(self, ql: list[float]) -> FloatArray:
+        """As :meth:`foot_positions`, from the 18 angles as a flat list (leg-major)."""
+        out: list[float] = []
+        ap = out.append
+        cos, sin = math.cos, math.sin
+        k = 0
+        for psi, c, f, t, mx, my, mz in self._fk:
+            q1 = ql[k + 1]
+            q12 = q1 + ql[k + 2]
+            a = psi + ql[k]
+            k += 3
+            r = c + f * cos(q1) + t * cos(q12)
+            ap(mx + cos(a) * r)
+            ap(my + sin(a) * r)
+            ap(mz - f * sin(q1) - t * sin(q12))
+        return np.array(out).reshape(6, 3)
+
+    def inverse(self, feet: FloatArray) -> tuple[FloatArray, StatusArray]:
+        """(6, 3) feet in the body frame [m] → (q (6, 3) within limits [rad], status (6,) int).
+
+        Up to four closed-form solutions are tried in order: coxa toward the foot or turned
+        by π (foot behind the coxa axis), each with the tibia bent down (knee up) or up. The
+        first within the joint limits wins; if none is, the first is returned clamped, with the
+        reason it failed.
+        """
+        return self.inverse_flat(feet.ravel().tolist())
+
+    def inverse_flat(self, fl: list[float]) -> tuple[FloatArray, StatusArray]:
+        """As :meth:`inverse`, from the 18 target coordinates as a flat list (leg-major)."""
+        q_out: list[float] = []
+        status: list[int] = []
+        atan2, acos, hypot, sqrt, pi = math.atan2, math.acos, math.hypot, math.sqrt, math.pi
+        two_pi = 2.0 * pi
+        k = 0
+        for leg in self._legs:
+            _, cpsi, spsi, c, f, t, mx, my, mz, l0, l1, l2, u0, u1, u2 = leg
+            dx = fl[k] - mx
+            dy = fl[k + 1] - my
+            y = mz - fl[k + 2]  # depth below the mount [m], downward positive
+            k += 3
+            lx = cpsi * dx + spsi * dy
+            ly = cpsi * dy - spsi * dx
+            q0 = atan2(ly, lx)
+            rho = hypot(lx, ly)
+            # fast path: the first candidate (coxa toward the foot, knee up)
+            x = rho - c
+            D = (x * x + y * y - f * f - t * t) / (2.0 * f * t)
+            if -1.0 <= D <= 1.0:
+                q2 = acos(D)
+                q1 = atan2(y, x) - atan2(t * sqrt(1.0 - D * D), f + t * D)
+                if q1 < -pi:
+                    q1 += two_pi
+                if (
+                    l0 - _TOL <= q0 <= u0 + _TOL
+                    and l1 - _TOL <= q1 <= u1 + _TOL
+                    and l2 - _TOL <= q2 <= u2 + _TOL
+                ):
+                    # within the limits up to _TOL: clamp that slack away, inline (hot path)
+                    q0 = l0 if q0 < l0 else u0 if q0 > u0 else q0
+                    q1 = l1 if q1 < l1 else u1 if q1 > u1 else q1
+                    q2 = l2 if q2 < l2 else u2 if q2 > u2 else q2
+                    q_out += (q0, q1, q2)
+                    status.append(0)
+                    continue
+            st, qs = _inverse_leg_all_branches(q0, rho, y, leg)
+            q_out += qs
+            status.append(st)
+        return np.array(q_out).reshape(6, 3), np.array(status, dtype=np.int8)
+
+    # ---------------------------------------------------------------- batches
+    def foot_positions_batch(self, q: FloatArray) -> FloatArray:
+        """(N, 6, 3) joint angles [rad] → (N, 6, 3) feet in the body frame [m]."""
+        c, f, t = self.lengths[:, 0], self.lengths[:, 1], self.lengths[:, 2]
+        q1 = q[..., 1]
+        q12 = q1 + q[..., 2]
+        a = self.yaws + q[..., 0]
+        r = c + f * np.cos(q1) + t * np.cos(q12)
+        out = np.empty(q.shape)
+        out[..., 0] = self.mounts[:, 0] + np.cos(a) * r
+        out[..., 1] = self.mounts[:, 1] + np.sin(a) * r
+        out[..., 2] = self.mounts[:, 2] - f * np.sin(q1) - t * np.sin(q12)
+        return out
+
+    def inverse_batch(self, feet: FloatArray) -> tuple[FloatArray, StatusArray]:
+        """(N, 6, 3) feet in the body frame [m] → (q (N, 6, 3) within limits, status (N, 6)).
+
+        The same four candidates as :meth:`inverse`, in the same order; later candidates are
+        computed only when some leg still lacks a solution.
+        """
+        c, f, t = self.lengths[:, 0], self.lengths[:, 1], self.lengths[:, 2]
+        d = feet - self.mounts
+        cpsi, spsi = np.cos(self.yaws), np.sin(self.yaws)
+        lx = cpsi * d[..., 0] + spsi * d[..., 1]
+        ly = cpsi * d[..., 1] - spsi * d[..., 0]
+        y = -d[..., 2]
+        q0 = np.arctan2(ly, lx)
+        rho = np.hypot(lx, ly)
+        q_best = np.empty(feet.shape)
+        status = np.zeros(feet.shape[:-1], dtype=np.int8)
+        pending = np.ones(status.shape, dtype=bool)
+        first = True
+        for flip in (False, True):
+            qc = np.where(q0 > 0.0, q0 - np.pi, q0 + np.pi) if flip else q0
+            x = -rho - c if flip else rho - c
+            D = (x * x + y * y - f * f - t * t) / (2.0 * f * t)
+            reach = np.where(D > 1.0, ReachStatus.TOO_FAR, 0)
+            reach = np.where(D < -1.0, ReachStatus.TOO_CLOSE, reach).astype(np.int8)
+            q2 = np.arccos(np.clip(D, -1.0, 1.0))
+            base = np.arctan2(y, x)
+            off = np.arctan2(t * np.sin(q2), f + t * np.cos(q2))
+            for sign in (1.0, -1.0):
+                q1 = np.mod(base - sign * off + np.pi, 2.0 * np.pi) - np.pi
+                q = np.stack((qc, q1, sign * q2), axis=-1)
+                v = np.where(reach > 0, reach, self._first_violation(q))
+                if first:
+                    q_best[...] = q
+                    status[...] = v
+                    first = False
+                take = pending & (v == 0)
+                q_best[take] = q[take]
+                status[take] = 0
+                pending &= ~take
+                if not pending.any():
+                    return np.clip(q_best, self.lower, self.upper), status
+        return np.clip(q_best, self.lower, self.upper), status
+
+    def _first_violation(self, q: FloatArray) -> StatusArray:
+        out = np.zeros(q.shape[:-1], dtype=np.int8)
+        for j in (2, 1, 0):  # lowest joint index wins, as in the scalar path
+            bad = (q[..., j] < self.lower[:, j] - _TOL) | (q[..., j] > self.upper[:, j] + _TOL)
+            out[bad] = _LIMIT_STATUS[j]
+        return out
+
+    def jacobians(self, q: FloatArray) -> FloatArray:
+        """(..., 6, 3) joint angles → (..., 6, 3, 3) d foot (body frame) / d q, per leg."""
+        c, f, t = self.lengths[:, 0], self.lengths[:, 1], self.lengths[:, 2]
+        q1 = q[..., 1]
+        q12 = q1 + q[..., 2]
+        a = self.yaws + q[..., 0]
+        ca, sa = np.cos(a), np.sin(a)
+        c1, s1, c12, s12 = np.cos(q1), np.sin(q1), np.cos(q12), np.sin(q12)
+        r = c + f * c1 + t * c12
+        dr1 = -f * s1 - t * s12
+        dr2 = -t * s12
+        J = np.zeros((*q.shape, 3))
+        J[..., 0, 0] = -sa * r
+        J[..., 1, 0] = ca * r
+        J[..., 0, 1] = ca * dr1
+        J[..., 1, 1] = sa * dr1
+        J[..., 2, 1] = -(f * c1 + t * c12)
+        J[..., 0, 2] = ca * dr2
+        J[..., 1, 2] = sa * dr2
+        J[..., 2, 2] = -t * c12
+        return J
+
+
+def _inverse_leg_all_branches(
+    q0: float, rho: float, y: float, leg: tuple[float, ...]
+) -> tuple[int, tuple[float, float, float]]:
+    """Every closed-form candidate of one leg, in order; (status, clamped angles)."""
+    _, _, _, c, f, t, _, _, _, l0, l1, l2, u0, u1, u2 = leg
+    first: tuple[int, float, float, float] | None = None
+    pi = math.pi
+    for qc, x in ((q0, rho - c), (q0 - pi if q0 > 0.0 else q0 + pi, -rho - c)):
+        D = (x * x + y * y - f * f - t * t) / (2.0 * f * t)
+        st = 0
+        if D > 1.0:
+            st, D = int(ReachStatus.TOO_FAR), 1.0
+        elif D < -1.0:
+            st, D = int(ReachStatus.TOO_CLOSE), -1.0
+        q2 = math.acos(D)
+        base = math.atan2(y, x)
+        off = math.atan2(t * math.sqrt(1.0 - D * D), f + t * D)
+        for q1, q2s in ((_wrap(base - off), q2), (_wrap(base + off), -q2)):
+            v = st or _limit_violation(qc, q1, q2s, l0, l1, l2, u0, u1, u2)
+            if v == 0:
+                return 0, (_clip(qc, l0, u0), _clip(q1, l1, u1), _clip(q2s, l2, u2))
+            if first is None:
+                first = (v, qc, q1, q2s)
+    if first is None:  # pragma: no cover - the loops above always run
+        raise RuntimeError("unreachable")
+    v, qc, q1, q2s = first
+    return v, (_clip(qc, l0, u0), _clip(q1, l1, u1), _clip(q2s, l2, u2))
+
+
+def _wrap(a: float) -> float:
+    """An angle in [-π, π) [rad]."""
+    return (a + math.pi) % (2.0 * math.pi) - math.pi
+
+
+def _clip(v: float, lo: float, hi: float) -> float:
+    return lo if v < lo else hi if v > hi else v
+
+
+def _limit_violation(
+    q0: float,
+    q1: float,
+    q2: float,
+    l0: float,
+    l1: float,
+    l2: float,
+    u0: float,
+    u1: float,
+    u2: float,
+) -> int:
+    if q0 < l0 - _TOL or q0 > u0 + _TOL:
+        return int(ReachStatus.COXA_LIMIT)
+    if q1 < l1 - _TOL or q1 > u1 + _TOL:
+        return int(ReachStatus.FEMUR_LIMIT)
+    if q2 < l2 - _TOL or q2 > u2 + _TOL:
+        return int(ReachStatus.TIBIA_LIMIT)
+    return 0

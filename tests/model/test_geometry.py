@@ -1,0 +1,108 @@
+"""Geometry and BodyPose dataclasses: defaults, validation messages, frames."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pinocchio as pin
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from hexplan.errors import GeometryError, NonFiniteError, ShapeError
+from hexplan.model import LEG_NAMES, BodyPose, HexapodGeometry, LegGeometry
+
+angles = st.floats(-3.0, 3.0, allow_nan=False)
+
+
+def leg(**kw: object) -> LegGeometry:
+    base: dict[str, object] = dict(
+        mount_position=(0.1, -0.05, 0.0), mount_yaw=-0.7, coxa=0.05, femur=0.1, tibia=0.15
+    )
+    base.update(kw)
+    return LegGeometry(**base)  # type: ignore[arg-type]
+
+
+def test_default_geometry_is_six_legs_in_design_order() -> None:
+    g = HexapodGeometry.default()
+    assert len(g.legs) == 6 == len(LEG_NAMES)
+    m = g.mount_positions
+    assert m[0, 0] > 0 > m[0, 1]  # front right
+    assert m[1, 1] < 0 and abs(m[1, 0]) < 1e-12  # middle right
+    assert m[2, 0] < 0 > m[2, 1]  # rear right
+    assert m[3, 0] < 0 < m[3, 1]  # rear left
+    assert m[4, 1] > 0  # middle left
+    assert m[5, 0] > 0 < m[5, 1]  # front left
+    assert 1.5 < g.total_mass < 3.0
+    with pytest.raises(ValueError, match="read-only"):
+        g.mount_positions[0, 0] = 1.0
+
+
+def test_dataclasses_are_frozen() -> None:
+    g = HexapodGeometry.default()
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        g.body_mass = 3.0  # type: ignore[misc]
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        g.legs[0].femur = 0.2  # type: ignore[misc]
+
+
+@pytest.mark.parametrize("name", ["coxa", "femur", "tibia", "tibia_radius", "femur_mass"])
+def test_nonpositive_lengths_and_masses_are_rejected_by_name(name: str) -> None:
+    with pytest.raises(GeometryError, match=rf"LegGeometry\.{name} must be > 0, got -0\.1"):
+        leg(**{name: -0.1})
+
+
+def test_lower_above_upper_is_rejected() -> None:
+    with pytest.raises(
+        GeometryError, match=r"LegGeometry\.lower\[1\] \(femur\) = 1\.0 rad must be below"
+    ):
+        leg(lower=(-1.0, 1.0, 0.0), upper=(1.0, 0.5, 2.0))
+
+
+def test_wrong_shape_and_nan_are_rejected() -> None:
+    with pytest.raises(
+        ShapeError, match=r"LegGeometry\.mount_position must have shape \(3,\), got shape \(2,\)"
+    ):
+        leg(mount_position=(0.1, 0.2))
+    with pytest.raises(NonFiniteError, match=r"LegGeometry\.mount_yaw must be finite"):
+        leg(mount_yaw=float("nan"))
+    with pytest.raises(NonFiniteError, match=r"LegGeometry\.upper must be finite"):
+        leg(upper=(1.0, float("inf"), 2.0))
+
+
+def test_hexapod_geometry_needs_six_legs() -> None:
+    legs = HexapodGeometry.default().legs
+    with pytest.raises(GeometryError, match=r"six LegGeometry, got 5 item"):
+        HexapodGeometry(legs=legs[:5])
+    with pytest.raises(GeometryError, match=r"body_mass must be > 0"):
+        HexapodGeometry(legs=legs, body_mass=0.0)
+
+
+@settings(max_examples=200, deadline=None)
+@given(angles, st.floats(-1.5, 1.5), angles)
+def test_rotation_matches_pinocchio_rpy(r: float, p: float, y: float) -> None:
+    pose = BodyPose(position=(0.1, 0.2, 0.3), rpy=(r, p, y))
+    np.testing.assert_allclose(pose.rotation, pin.rpy.rpyToMatrix(r, p, y), atol=1e-12)
+    back = BodyPose.from_transform(pose.transform)
+    np.testing.assert_allclose(back.rotation, pose.rotation, atol=1e-9)
+    np.testing.assert_allclose(np.asarray(pose.se3().homogeneous), pose.transform, atol=1e-12)
+
+
+def test_body_pose_point_transforms_invert() -> None:
+    pose = BodyPose(position=(1.0, -2.0, 0.5), rpy=(0.1, -0.2, 0.3))
+    pts = np.random.default_rng(0).normal(size=(10, 3))
+    np.testing.assert_allclose(pose.points_to_body(pose.points_to_world(pts)), pts, atol=1e-12)
+    assert pose == BodyPose(position=(1.0, -2.0, 0.5), rpy=(0.1, -0.2, 0.3))
+    assert BodyPose.identity() == BodyPose()
+    with pytest.raises(ValueError, match="read-only"):
+        pose.position[0] = 0.0
+
+
+def test_body_pose_rejects_bad_input() -> None:
+    with pytest.raises(
+        ShapeError, match=r"BodyPose\.position must have shape \(3,\), got shape \(4,\)"
+    ):
+        BodyPose(position=np.zeros(4))
+    with pytest.raises(NonFiniteError, match=r"BodyPose\.rpy must be finite"):
+        BodyPose(rpy=(0.0, float("nan"), 0.0))

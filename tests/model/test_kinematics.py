@@ -1,0 +1,185 @@
+"""Kinematics against Pinocchio and by property: FK, IK, Jacobians, batches, limits."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+from hypothesis.extra.numpy import arrays
+
+from hexplan.errors import InvalidInputError, NonFiniteError, ShapeError
+from hexplan.model import BodyPose, Hexapod, ReachStatus
+
+unit = arrays(np.float64, (6, 3), elements=st.floats(0.0, 1.0))
+
+
+def q_in_limits(robot: Hexapod, u: np.ndarray) -> np.ndarray:
+    return robot.lower + u * (robot.upper - robot.lower)
+
+
+def test_analytic_fk_equals_pinocchio(robot: Hexapod) -> None:
+    rng = np.random.default_rng(0)
+    for q in rng.uniform(robot.lower, robot.upper, size=(1000, 6, 3)):
+        err = np.abs(robot.foot_positions_in_body(q) - robot.reference_foot_positions_in_body(q))
+        assert err.max() <= 1e-9
+
+
+def test_world_fk_applies_body_pose(robot: Hexapod) -> None:
+    q = robot.neutral_configuration()
+    body = BodyPose(position=(0.3, -0.1, 0.15), rpy=(0.05, -0.1, 0.7))
+    expected = robot.foot_positions_in_body(q) @ body.rotation.T + body.position
+    np.testing.assert_allclose(robot.foot_positions(q, body), expected, atol=1e-12)
+    np.testing.assert_allclose(robot.foot_positions(q), robot.foot_positions_in_body(q))
+
+
+@settings(max_examples=1000, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(unit)
+def test_fk_of_ik_returns_reachable_targets(robot: Hexapod, u: np.ndarray) -> None:
+    q = q_in_limits(robot, u)
+    target = robot.foot_positions_in_body(q)
+    sol = robot.inverse_kinematics_in_body(target)
+    assert sol.solver == "analytic"
+    assert sol.all_reachable, sol.reasons
+    assert robot.within_limits(sol.q).all()
+    np.testing.assert_allclose(robot.foot_positions_in_body(sol.q), target, atol=1e-9)
+
+
+@settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(arrays(np.float64, (6, 3), elements=st.floats(-1.0, 1.0)))
+def test_any_target_gives_angles_within_limits(robot: Hexapod, feet: np.ndarray) -> None:
+    sol = robot.inverse_kinematics_in_body(feet)
+    assert robot.within_limits(sol.q).all()
+    # a leg flagged reachable really reaches; one flagged unreachable does not
+    err = np.linalg.norm(robot.foot_positions_in_body(sol.q) - feet, axis=1)
+    assert np.all(err[sol.reachable] < 1e-9)
+    batch = robot.inverse_kinematics_batch(feet[None])
+    np.testing.assert_array_equal(batch.status[0], sol.status)
+    np.testing.assert_allclose(batch.q[0], sol.q, atol=1e-9)
+
+
+def test_unreachable_targets_say_why(robot: Hexapod) -> None:
+    feet = np.array(robot.neutral_feet_in_body())
+    m = robot.geometry.mount_positions
+    feet[0] = m[0] + [1.0, -1.0, -0.5]  # far away
+    feet[1] = m[1] + [0.0, -0.05, -0.01]  # inside the femur-tibia annulus
+    feet[2] = m[2] + [0.25, 0.0, -0.1]  # toward the body: beyond the coxa's ±1 rad
+    sol = robot.inverse_kinematics_in_body(feet)
+    assert sol.reasons[:3] == ("too_far", "too_close", "coxa_limit")
+    assert sol.reachable.tolist() == [False, False, False, True, True, True]
+    assert robot.within_limits(sol.q).all()
+    assert not robot.is_reachable(feet).all()
+    assert ReachStatus(sol.status[0]) is ReachStatus.TOO_FAR
+
+
+def test_femur_and_tibia_limits_are_reported() -> None:
+    from hexplan.model import HexapodGeometry, LegGeometry
+
+    g = HexapodGeometry.default()
+    tight = tuple(
+        LegGeometry(
+            mount_position=leg.mount_position,
+            mount_yaw=leg.mount_yaw,
+            coxa=leg.coxa,
+            femur=leg.femur,
+            tibia=leg.tibia,
+            lower=(-1.0, -0.1, 0.5),
+            upper=(1.0, 0.1, 1.0),
+        )
+        for leg in g.legs
+    )
+    robot = Hexapod(HexapodGeometry(legs=tight))
+    q = np.tile([0.0, 0.0, 0.75], (6, 1))  # within the tight limits
+    q[0] = (0.0, 1.0, 0.75)  # femur 1.0 rad > 0.1 rad
+    q[1] = (0.0, 0.0, 0.2)  # tibia 0.2 rad < 0.5 rad
+    feet = robot.foot_positions_in_body(q)  # FK does not check limits
+    sol = robot.inverse_kinematics_in_body(feet)
+    assert sol.reasons[0] == "femur_limit"
+    assert sol.reasons[1] == "tibia_limit"
+    assert sol.reasons[2:] == ("reachable",) * 4
+
+
+def test_jacobians_match_pinocchio_and_finite_differences(robot: Hexapod) -> None:
+    rng = np.random.default_rng(1)
+    eps = 1e-7
+    for q in rng.uniform(robot.lower, robot.upper, size=(50, 6, 3)):
+        J = robot.foot_jacobians(q)
+        np.testing.assert_allclose(J, robot.reference_foot_jacobians(q), atol=1e-9)
+        for j in range(3):
+            dq = np.zeros((6, 3))
+            dq[:, j] = eps
+            fd = (robot.foot_positions_in_body(q + dq) - robot.foot_positions_in_body(q - dq)) / (
+                2 * eps
+            )
+            np.testing.assert_allclose(J[:, :, j], fd, atol=1e-7)
+
+
+def test_batched_fk_and_ik_match_the_single_path(robot: Hexapod) -> None:
+    rng = np.random.default_rng(2)
+    q = rng.uniform(robot.lower, robot.upper, size=(200, 6, 3))
+    feet = robot.foot_positions_batch(q)
+    for i in range(0, 200, 17):
+        np.testing.assert_allclose(feet[i], robot.foot_positions_in_body(q[i]), atol=1e-14)
+    sol = robot.inverse_kinematics_batch(feet)
+    assert sol.reachable.shape == (200, 6) and sol.all_reachable
+    np.testing.assert_allclose(robot.foot_positions_batch(sol.q), feet, atol=1e-9)
+    with pytest.raises(InvalidInputError, match=r"one configuration"):
+        _ = sol.reasons
+
+
+def test_ik_with_body_pose(robot: Hexapod) -> None:
+    body = BodyPose(position=(0.5, 0.2, 0.12), rpy=(0.1, -0.15, 0.4))
+    q = robot.neutral_configuration()
+    feet_world = robot.foot_positions(q, body)
+    sol = robot.inverse_kinematics(feet_world, body)
+    np.testing.assert_allclose(robot.foot_positions(sol.q, body), feet_world, atol=1e-9)
+
+
+def test_neutral_stance(robot: Hexapod) -> None:
+    feet = robot.neutral_feet_in_body(0.1)
+    np.testing.assert_allclose(feet[:, 2], -0.1)
+    q = robot.neutral_configuration(0.1)
+    np.testing.assert_allclose(robot.foot_positions_in_body(q), feet, atol=1e-12)
+    with pytest.raises(InvalidInputError, match=r"no neutral stance at height 0\.4 m"):
+        robot.neutral_configuration(0.4)
+    with pytest.raises(InvalidInputError, match=r"height must be > 0"):
+        robot.neutral_feet_in_body(-0.1)
+
+
+def test_workspace_samples_are_reachable(robot: Hexapod) -> None:
+    pts = robot.sample_workspace(3, 500, rng=np.random.default_rng(3))
+    assert pts.shape == (500, 3)
+    feet = np.broadcast_to(robot.neutral_feet_in_body(), (500, 6, 3)).copy()
+    feet[:, 3] = pts
+    assert robot.inverse_kinematics_batch(feet).all_reachable
+    with pytest.raises(InvalidInputError, match=r"leg must be an index 0\.\.5, got 6"):
+        robot.sample_workspace(6, 10)
+
+
+def test_limits_helpers(robot: Hexapod) -> None:
+    q = np.full((6, 3), 5.0)
+    assert not robot.within_limits(q).any()
+    np.testing.assert_array_equal(robot.clamp_to_limits(q), robot.upper)
+    assert robot.within_limits(np.zeros((4, 6, 3))).shape == (4, 6, 3)
+    with pytest.raises(ValueError, match="read-only"):
+        robot.lower[0, 0] = 0.0
+
+
+def test_bad_input_messages(robot: Hexapod) -> None:
+    with pytest.raises(ShapeError, match=r"q must have shape \(6, 3\), got shape \(5, 3\)"):
+        robot.foot_positions_in_body(np.zeros((5, 3)))
+    nan = np.zeros((6, 3))
+    nan[2, 1] = np.nan
+    with pytest.raises(NonFiniteError, match=r"feet must be finite, got nan at index \(2, 1\)"):
+        robot.inverse_kinematics_in_body(nan)
+    with pytest.raises(NonFiniteError, match=r"q must be finite"):
+        robot.foot_positions_in_body(nan)
+    with pytest.raises(ShapeError, match=r"feet must have shape \(N, 6, 3\)"):
+        robot.inverse_kinematics_batch(np.zeros((6, 3)))
+    with pytest.raises(ShapeError, match=r"q must be an array of numbers"):
+        robot.foot_positions_in_body("not an array")
+    # python lists and int arrays are accepted on the fast path too
+    np.testing.assert_allclose(
+        robot.foot_positions_in_body(np.zeros((6, 3), dtype=int).tolist()),
+        robot.foot_positions_in_body(np.zeros((6, 3))),
+    )
