@@ -3,10 +3,11 @@
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from hexplan._validation import FloatArray, as_float_array, finite_scalar
 from hexplan.errors import GeometryError, InvalidInputError
@@ -241,18 +242,26 @@ def rpy_from_rotation(R: FloatArray) -> FloatArray:
     return np.array([math.atan2(R[2, 1], R[2, 2]), pitch, math.atan2(R[1, 0], R[0, 0])])
 
 
-@dataclass(frozen=True, slots=True, eq=False)
+@dataclass(frozen=True, slots=True, eq=False, init=False)
 class BodyPose:
-    """Body position [m] in the world and roll-pitch-yaw [rad]; R = Rz(yaw)·Ry(pitch)·Rx(roll)."""
+    """Body position [m] in the world and roll-pitch-yaw [rad]; R = Rz(yaw)·Ry(pitch)·Rx(roll).
 
-    position: FloatArray = field(default_factory=lambda: np.zeros(3))
-    rpy: FloatArray = field(default_factory=lambda: np.zeros(3))
-    rotation: FloatArray = field(init=False, repr=False)
+    Attributes:
+        position: (3,) read-only [m].
+        rpy: (3,) read-only roll, pitch, yaw [rad].
+        rotation: (3, 3) read-only body → world rotation.
+    """
 
-    def __post_init__(self) -> None:
+    position: FloatArray
+    rpy: FloatArray
+    rotation: FloatArray
+
+    def __init__(
+        self, position: ArrayLike = (0.0, 0.0, 0.0), rpy: ArrayLike = (0.0, 0.0, 0.0)
+    ) -> None:
         s = object.__setattr__
-        s(self, "position", as_float_array("BodyPose.position", self.position, (3,)))
-        s(self, "rpy", as_float_array("BodyPose.rpy", self.rpy, (3,)))
+        s(self, "position", as_float_array("BodyPose.position", position, (3,)))
+        s(self, "rpy", as_float_array("BodyPose.rpy", rpy, (3,)))
         s(self, "rotation", _ro(rotation_from_rpy(self.rpy)))
 
     @classmethod

@@ -179,6 +179,12 @@ class Hexapod:
             return feet
         return body.points_to_world(feet)
 
+    def joint_positions_in_body(self, q: Any) -> FloatArray:
+        """(6, 3) joint angles → (6, 4, 3): coxa, femur, tibia joint origins and foot [m]."""
+        if self.analytic:
+            return self._kin.joint_positions_flat(_flat18("q", q))
+        return self._pin.joint_origins(as_float_array("q", q, (6, 3)))
+
     def foot_positions_batch(self, q: Any) -> FloatArray:
         """(N, 6, 3) joint angles [rad] → (N, 6, 3) feet in the body frame [m], vectorized."""
         qa = as_float_array("q", q, (None, 6, 3))

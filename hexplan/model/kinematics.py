@@ -92,6 +92,28 @@ class LegKinematics:
             ap(mz - f * sin(q1) - t * sin(q12))
         return np.array(out).reshape(6, 3)
 
+    def joint_positions(self, q: FloatArray) -> FloatArray:
+        """(6, 3) joint angles → (6, 4, 3): coxa, femur, tibia joints and foot, body frame [m]."""
+        return self.joint_positions_flat(q.ravel().tolist())
+
+    def joint_positions_flat(self, ql: list[float]) -> FloatArray:
+        """As :meth:`joint_positions`, from the 18 angles as a flat list (leg-major)."""
+        out: list[float] = []
+        cos, sin = math.cos, math.sin
+        k = 0
+        for psi, c, f, t, mx, my, mz in self._fk:
+            q1 = ql[k + 1]
+            q12 = q1 + ql[k + 2]
+            a = psi + ql[k]
+            k += 3
+            ca, sa = cos(a), sin(a)
+            r1 = c + f * cos(q1)
+            z1 = mz - f * sin(q1)
+            r2 = r1 + t * cos(q12)
+            out += (mx, my, mz, mx + ca * c, my + sa * c, mz, mx + ca * r1, my + sa * r1, z1)
+            out += (mx + ca * r2, my + sa * r2, z1 - t * sin(q12))
+        return np.array(out).reshape(6, 4, 3)
+
     def inverse(self, feet: FloatArray) -> tuple[FloatArray, StatusArray]:
         """(6, 3) feet in the body frame [m] → (q (6, 3) within limits [rad], status (6,) int).
 

@@ -1,0 +1,262 @@
+"""Leg and body collision with the terrain: FCL capsules against the terrain BVH, and eq. 18.
+
+Each leg is three capsules (coxa, femur, tibia; radii from the geometry). A stance foot
+touches the ground on purpose, so the tibia capsule stops ``foot_exclusion`` short of the
+foot centre: what is checked is the lower leg above its tip, as the paper's §2.3.3 does.
+The FCL objects are built once per checker and moved on every call.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from hexplan._validation import FloatArray, as_float_array
+from hexplan.errors import InvalidInputError
+from hexplan.model.geometry import BodyPose
+from hexplan.model.hexapod import Hexapod
+from hexplan.terrain._fcl import FclShape, FclTerrain, quaternion_z_to
+from hexplan.terrain.surface import Terrain
+
+__all__ = ["CollisionReport", "LegTerrainCollision", "segment_collision"]
+
+LINKS = ("coxa", "femur", "tibia")
+
+
+@dataclass(slots=True)
+class CollisionReport:
+    """Per-leg result of a collision check.
+
+    Attributes:
+        colliding: (6,) whether any checked link of the leg touches the terrain.
+        distance: (6,) smallest clearance of the leg's links to the terrain [m]; ≤ 0 when
+            colliding; NaN when distances were not asked for.
+        links: (6, 3) which of coxa, femur, tibia collide.
+    """
+
+    colliding: NDArray[np.bool_]
+    distance: FloatArray
+    links: NDArray[np.bool_]
+
+    @property
+    def any(self) -> bool:
+        return bool(self.colliding.any())
+
+
+def _tibia_end(p_knee: FloatArray, p_foot: FloatArray, exclusion: float) -> FloatArray:
+    d = p_foot - p_knee
+    L = float(np.linalg.norm(d))
+    return p_knee + d * max(L - exclusion, 1e-4) / max(L, 1e-12)
+
+
+class LegTerrainCollision:
+    """Collision of the robot's legs and body with one terrain.
+
+    Args:
+        robot: The robot; link radii come from its geometry.
+        terrain: The terrain; its BVH is built here, once.
+        foot_exclusion: Length of the tibia's tip left out [m] (default: the foot sphere's
+            diameter plus the tibia radius, so a foot standing on the ground does not count).
+        links: Which links to check.
+    """
+
+    def __init__(
+        self,
+        robot: Hexapod,
+        terrain: Terrain,
+        *,
+        foot_exclusion: float | None = None,
+        links: Sequence[str] = LINKS,
+    ) -> None:
+        bad = [name for name in links if name not in LINKS]
+        if bad:
+            raise InvalidInputError(f"links must be among {LINKS}, got {bad}")
+        self.robot = robot
+        self.terrain = terrain
+        self.links = tuple(LINKS.index(name) for name in links)
+        g = robot.geometry
+        self.foot_exclusion = (
+            2 * max(leg.foot_radius for leg in g.legs) + max(leg.tibia_radius for leg in g.legs)
+            if foot_exclusion is None
+            else float(foot_exclusion)
+        )
+        cache = terrain._cache
+        if "fcl" not in cache:
+            cache["fcl"] = FclTerrain(*terrain.triangles())
+        self._terrain: FclTerrain = cache["fcl"]
+        self._radius = np.array(
+            [[leg.coxa_radius, leg.femur_radius, leg.tibia_radius] for leg in g.legs]
+        )
+        # one capsule object per (leg, link); the length is fixed by the geometry
+        self._shapes: list[list[FclShape]] = []
+        for i, leg in enumerate(g.legs):
+            lengths = (leg.coxa, leg.femur, max(leg.tibia - self.foot_exclusion, 1e-4))
+            self._shapes.append(
+                [FclShape.capsule(float(self._radius[i, j]), lengths[j]) for j in range(3)]
+            )
+        self._body = FclShape.box(g.body_length, g.body_width, g.body_height)
+        self._rmax = [float(max(self._radius[i])) for i in range(6)]
+        self._box_max = terrain.box_max_function()
+
+    def link_segments(self, q: FloatArray, body: BodyPose) -> FloatArray:
+        """(6, 3, 2, 3): each checked link's axis (start, end) in the world frame [m]."""
+        jp = body.points_to_world(self.robot.joint_positions_in_body(q))  # (6, 4, 3)
+        seg = np.stack((jp[:, :3], jp[:, 1:]), axis=2)  # (6, 3, 2, 3)
+        for i in range(6):
+            seg[i, 2, 1] = _tibia_end(jp[i, 2], jp[i, 3], self.foot_exclusion)
+        return seg
+
+    def check(
+        self, q: object, body: BodyPose | None = None, *, distance: bool = True
+    ) -> CollisionReport:
+        """Collision of each leg at joint angles ``q`` (6, 3) [rad] and body pose ``body``.
+
+        ``distance=False`` skips the clearance query (an FCL distance costs far more than a
+        collision test) and leaves ``distance`` NaN.
+        """
+        body = body or BodyPose.identity()
+        jp = body.points_to_world(self.robot.joint_positions_in_body(q)).tolist()  # (6, 4, 3)
+        links = np.zeros((6, 3), dtype=bool)
+        dist = np.full(6, np.inf if distance else np.nan)
+        excl = self.foot_exclusion
+        height = self._box_max
+        for i in range(6):
+            pts = jp[i]
+            # the tibia stops `excl` short of the foot
+            (kx, ky, kz), (fx, fy, fz) = pts[2], pts[3]
+            dx, dy, dz = fx - kx, fy - ky, fz - kz
+            L = math.sqrt(dx * dx + dy * dy + dz * dz)
+            sc = max(L - excl, 1e-4) / max(L, 1e-12)
+            pts = [pts[0], pts[1], pts[2], [kx + dx * sc, ky + dy * sc, kz + dz * sc]]
+            r = self._rmax[i]
+            if not distance:
+                # broad phase, the whole leg: lowest capsule point above the highest terrain
+                # under the leg's footprint means no link can touch
+                xs = [p[0] for p in pts]
+                ys = [p[1] for p in pts]
+                bottom = min(p[2] for p in pts) - r
+                if bottom > height(min(xs) - r, min(ys) - r, max(xs) + r, max(ys) + r):
+                    continue
+            for j in self.links:
+                p0, p1 = pts[j], pts[j + 1]
+                rj = self._radius[i, j]
+                if not distance:
+                    lo_z = min(p0[2], p1[2]) - rj
+                    top = height(
+                        min(p0[0], p1[0]) - rj,
+                        min(p0[1], p1[1]) - rj,
+                        max(p0[0], p1[0]) + rj,
+                        max(p0[1], p1[1]) + rj,
+                    )
+                    if lo_z > top:
+                        continue
+                a0, a1 = np.array(p0), np.array(p1)
+                d = a1 - a0
+                shape = self._shapes[i][j]
+                shape.set_pose(
+                    0.5 * (a0 + a1), quaternion_z_to(d / max(float(np.linalg.norm(d)), 1e-12))
+                )
+                hit = shape.collides(self._terrain)
+                links[i, j] = hit
+                if distance:
+                    dist[i] = min(dist[i], 0.0 if hit else shape.distance(self._terrain))
+        return CollisionReport(np.asarray(links.any(axis=1)), dist, links)
+
+    def check_body(self, body: BodyPose) -> tuple[bool, float]:
+        """(colliding, clearance [m]) of the body box."""
+        w, x, y, z = _quat_from_rpy(body.rpy)
+        self._body.set_pose(np.array(body.position), (w, x, y, z))
+        hit = self._body.collides(self._terrain)
+        return hit, 0.0 if hit else self._body.distance(self._terrain)
+
+    def check_path(
+        self, q_path: object, bodies: BodyPose | Sequence[BodyPose]
+    ) -> NDArray[np.bool_]:
+        """Swept check of a sampled motion: (T, 6, 3) joint angles and one body pose or T.
+
+        Returns (6,): whether each leg collides at any sample.
+        """
+        qp = as_float_array("q_path", q_path, (None, 6, 3))
+        poses = [bodies] * len(qp) if isinstance(bodies, BodyPose) else list(bodies)
+        if len(poses) != len(qp):
+            raise InvalidInputError(f"check_path: {len(qp)} samples but {len(poses)} body poses")
+        hit = np.zeros(6, dtype=bool)
+        for q, b in zip(qp, poses, strict=True):
+            hit |= self.check(q, b, distance=False).colliding
+        return hit
+
+
+def _quat_from_rpy(rpy: FloatArray) -> tuple[float, float, float, float]:
+    r, p, y = (0.5 * float(v) for v in rpy)
+    cr, sr, cp, sp, cy, sy = np.cos(r), np.sin(r), np.cos(p), np.sin(p), np.cos(y), np.sin(y)
+    return (
+        float(cr * cp * cy + sr * sp * sy),
+        float(sr * cp * cy - cr * sp * sy),
+        float(cr * sp * cy + sr * cp * sy),
+        float(cr * cp * sy - sr * sp * cy),
+    )
+
+
+def segment_collision(
+    robot: Hexapod,
+    terrain: Terrain,
+    q: object,
+    body: BodyPose | None = None,
+    *,
+    foot_exclusion: float | None = None,
+) -> NDArray[np.bool_]:
+    """The paper's test (eq. 18): (6,) whether terrain rises above each lower leg.
+
+    The lower leg is the segment from the thigh end (tibia joint) to the foot, less
+    ``foot_exclusion`` at the tip (as :class:`LegTerrainCollision`). Every heightfield sample
+    in the square around the segment's ground projection (grown by the tibia radius) is
+    compared with the segment's height at the nearest point of the projection: a sample higher
+    than that, less the tibia radius, is a collision.
+    """
+    qa = as_float_array("q", q, (6, 3))
+    body = body or BodyPose.identity()
+    g = robot.geometry
+    excl = (
+        2 * max(leg.foot_radius for leg in g.legs) + max(leg.tibia_radius for leg in g.legs)
+        if foot_exclusion is None
+        else float(foot_exclusion)
+    )
+    jp = body.points_to_world(robot.joint_positions_in_body(qa))
+    res = terrain.resolution
+    out = np.zeros(6, dtype=bool)
+    for i in range(6):
+        a = jp[i, 2]
+        b = _tibia_end(a, jp[i, 3], excl)
+        r = g.legs[i].tibia_radius
+        lo = np.minimum(a[:2], b[:2]) - r
+        hi = np.maximum(a[:2], b[:2]) + r
+        xs = np.arange(
+            np.ceil((lo[0] - terrain.origin[0]) / res),
+            np.floor((hi[0] - terrain.origin[0]) / res) + 1,
+        )
+        ys = np.arange(
+            np.ceil((lo[1] - terrain.origin[1]) / res),
+            np.floor((hi[1] - terrain.origin[1]) / res) + 1,
+        )
+        xs = xs[(xs >= 0) & (xs < terrain.shape[0])].astype(np.intp)
+        ys = ys[(ys >= 0) & (ys < terrain.shape[1])].astype(np.intp)
+        if len(xs) == 0 or len(ys) == 0:
+            continue
+        X, Y = np.meshgrid(
+            terrain.origin[0] + xs * res, terrain.origin[1] + ys * res, indexing="ij"
+        )
+        H = terrain.heights[np.ix_(xs, ys)]
+        d = b[:2] - a[:2]
+        dd = float(d @ d)
+        s = (
+            np.clip(((X - a[0]) * d[0] + (Y - a[1]) * d[1]) / dd, 0.0, 1.0)
+            if dd > 1e-12
+            else np.zeros_like(X)
+        )
+        z_seg = a[2] + s * (b[2] - a[2])
+        out[i] = bool(np.any(H > z_seg - r))
+    return out

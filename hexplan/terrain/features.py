@@ -1,0 +1,550 @@
+"""Terrain recognition from consecutive lidar scans (paper §2.1, eq. 1–5): slope, step, trench.
+
+The scans' points near the body's centre line are put in the world frame and read as a
+profile z(u) along the heading, u measured from the body. The ground right ahead gives the
+reference line; the first lasting departure from it is the feature:
+
+* a hole in the data (the lidar's shadow behind an edge) that ends back at the reference
+  level is a **trench**: A is the near rim (last ground point before the shadow, eq. 3),
+  B the far rim (first point after it), width B − A;
+* a shadow that ends lower is a **step down**, height from the level beyond A;
+* a rise within ``riser_length`` is a **step up**: its height is the mean height of the points
+  on the upper level above the ground (eq. 1 ``H = Z + h_lidar``, averaged over scans, eq. 2);
+* a gradual rise or fall is a **slope**: adjacent sample triples j, k, l that pass the
+  planarity test ``|ΔZ1 − ΔZ2| < planarity`` (eq. 4) give the angle as the mean of the two
+  segment slopes (eq. 5, with the printed denominators read as ``x_k − x_l`` and ``x_j − x_k``).
+
+Whether the robot can traverse it is judged from the robot model: the highest step its legs
+reach, the widest gap one swing can cross, and the configured maximum slope.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from dataclasses import dataclass
+from enum import Enum
+
+import numpy as np
+from numpy.typing import NDArray
+
+from hexplan._validation import FloatArray
+from hexplan.errors import InvalidInputError
+from hexplan.model.geometry import BodyPose
+from hexplan.model.hexapod import NOMINAL_BODY_HEIGHT, Hexapod
+from hexplan.terrain.lidar import Lidar, PointCloud
+from hexplan.terrain.surface import Terrain
+
+__all__ = [
+    "FeatureConfig",
+    "RobotTerrainLimits",
+    "TerrainFeature",
+    "TerrainFeatureExtractor",
+    "TerrainKind",
+    "walk_and_recognize",
+]
+
+
+class TerrainKind(Enum):
+    """What lies ahead."""
+
+    FLAT = "flat"
+    SLOPE = "slope"
+    STEP_UP = "step_up"
+    STEP_DOWN = "step_down"
+    TRENCH = "trench"
+
+
+@dataclass(frozen=True, slots=True)
+class TerrainFeature:
+    """A recognized terrain feature; parameters that do not apply to its kind are 0.
+
+    Attributes:
+        kind: The kind recognized.
+        traversable: Whether the robot's limits allow crossing it.
+        angle: Slope angle [rad], positive uphill.
+        height: Step height [m], negative for a step down.
+        width: Trench width at ground level, B − A [m].
+        depth: Deepest point seen below the rim [m] (a lower bound where the floor is hidden).
+        distance: Where the feature starts, ahead of the body along its heading [m].
+        scans: How many scans the estimate rests on.
+    """
+
+    kind: TerrainKind
+    traversable: bool
+    angle: float = 0.0
+    height: float = 0.0
+    width: float = 0.0
+    depth: float = 0.0
+    distance: float = 0.0
+    scans: int = 0
+
+
+@dataclass(frozen=True, slots=True)
+class FeatureConfig:
+    """Thresholds of the recognizer (lengths [m], angles [rad]).
+
+    Attributes:
+        scans: K, the consecutive scans pooled for one estimate (paper: K scans, eq. 2–3).
+        min_scans: Scans needed before any estimate is returned.
+        band: Half-width of the strip around the body's centre line that is read [m].
+        window: (near, far) part of the strip ahead of the body that is read [m].
+        bin_size: Profile bin length [m].
+        near_length: Length of ground right ahead that gives the reference level [m].
+        jump_threshold: Departure from the reference that starts a feature [m].
+        persistence: Consecutive bins the departure must last [bins].
+        gap_threshold: A data hole at least this long is a lidar shadow [m].
+        riser_length: A rise completed within this length is a step, not a slope [m].
+        slope_threshold: Gradients steeper than this are a slope [rad].
+        slope_spacing: Spacing of the j, k, l samples of eq. 4–5 [m].
+        planarity: The eq. 4 bound on |ΔZ1 − ΔZ2| [m].
+        max_slope: Steepest slope the robot may walk [rad] (friction: atan 0.7 ≈ 35°).
+    """
+
+    scans: int = 8
+    min_scans: int = 3
+    band: float = 0.05
+    window: tuple[float, float] = (0.12, 0.9)
+    bin_size: float = 0.005
+    near_length: float = 0.15
+    jump_threshold: float = 0.015
+    persistence: int = 4
+    gap_threshold: float = 0.025
+    riser_length: float = 0.03
+    slope_threshold: float = math.radians(2.5)
+    slope_spacing: float = 0.03
+    planarity: float = 0.006
+    max_slope: float = math.radians(35.0)
+
+
+@dataclass(frozen=True, slots=True)
+class RobotTerrainLimits:
+    """What the robot can cross, derived from its kinematics (lengths [m], angles [rad])."""
+
+    max_step_height: float
+    max_trench_width: float
+    max_slope: float
+
+    @classmethod
+    def from_robot(
+        cls, robot: Hexapod, max_slope: float = math.radians(35.0)
+    ) -> RobotTerrainLimits:
+        """Highest step: front feet raised by H and rear feet at 0 with the body at the nominal
+        height plus H/2, every foot reachable, and H below the body's underside at the nominal
+        height (the paper: "below the body's z range"). Widest trench: the shortest
+        ground-level stride of any leg (the x range its foot reaches at nominal height), less
+        a foot diameter."""
+        h0 = NOMINAL_BODY_HEIGHT
+        base = robot.neutral_feet_in_body(h0)
+        best = 0.0
+        for H in np.arange(0.0, 0.25, 0.002):
+            feet = np.array(base)
+            front = feet[:, 0] > 0.05
+            feet[:, 2] = np.where(front, -(h0 - H / 2), -(h0 + H / 2))
+            if not robot.inverse_kinematics_in_body(feet).all_reachable:
+                break
+            best = float(H)
+        strides = []
+        offsets = np.arange(-0.3, 0.3001, 0.002)
+        for leg in range(6):
+            feet = np.broadcast_to(base, (len(offsets), 6, 3)).copy()
+            feet[:, leg, 0] += offsets
+            ok = robot.inverse_kinematics_batch(feet).reachable[:, leg]
+            mid = len(offsets) // 2
+            lo, hi = mid, mid
+            while lo > 0 and ok[lo - 1]:
+                lo -= 1
+            while hi < len(offsets) - 1 and ok[hi + 1]:
+                hi += 1
+            strides.append(offsets[hi] - offsets[lo])
+        foot = 2 * max(leg.foot_radius for leg in robot.geometry.legs)
+        best = min(best, h0 - robot.geometry.body_height / 2 - 0.005)  # 5 mm under the body
+        return cls(
+            max_step_height=best, max_trench_width=float(min(strides)) - foot, max_slope=max_slope
+        )
+
+
+@dataclass
+class _Scan:
+    u: FloatArray  # along-heading distance from the body [m]
+    z: FloatArray  # world height [m]
+    origin_u: float  # the sensor, in the same coordinates [m]
+    origin_z: float
+    ranges: FloatArray  # (N,) measured range of each point [m]
+    ray_u: FloatArray  # (N,) along-heading component of each ray's unit direction
+    ray_z: FloatArray  # (N,) vertical component
+    channels: NDArray[np.intp]  # (N,) lidar channel of each point
+
+
+class TerrainFeatureExtractor:
+    """Recognizes the terrain ahead from the last K scans; call :meth:`update` once per scan."""
+
+    def __init__(
+        self,
+        robot: Hexapod,
+        config: FeatureConfig | None = None,
+        limits: RobotTerrainLimits | None = None,
+    ) -> None:
+        self.config = config or FeatureConfig()
+        self.limits = limits or RobotTerrainLimits.from_robot(robot, self.config.max_slope)
+        self._points: deque[FloatArray] = deque(maxlen=self.config.scans)
+        self._channels: deque[NDArray[np.intp]] = deque(maxlen=self.config.scans)
+        self._origins: deque[FloatArray] = deque(maxlen=self.config.scans)
+        self._poses: deque[BodyPose] = deque(maxlen=self.config.scans)
+
+    def reset(self) -> None:
+        """Forget every scan (after a jump in odometry, or on new terrain)."""
+        self._points.clear()
+        self._channels.clear()
+        self._origins.clear()
+        self._poses.clear()
+
+    def update(self, cloud: PointCloud, body: BodyPose) -> TerrainFeature | None:
+        """Add one scan taken at ``body`` (world pose) and return the current estimate.
+
+        Returns None until ``min_scans`` scans are in, or when the ground ahead is not seen
+        well enough to say. An empty or malformed cloud raises and leaves the history as it was.
+        """
+        if not isinstance(cloud, PointCloud):
+            raise InvalidInputError(f"update() takes a PointCloud, got {type(cloud).__name__}")
+        if not isinstance(body, BodyPose):
+            raise InvalidInputError(f"update() takes a BodyPose, got {type(body).__name__}")
+        cloud.require_points("TerrainFeatureExtractor.update")
+        band = np.abs(cloud.points[:, 1]) <= self.config.band
+        self._points.append(cloud.to_world(body)[band])
+        self._channels.append(cloud.channels[band])
+        self._origins.append(body.points_to_world(cloud.origin))
+        self._poses.append(body)
+        if len(self._points) < self.config.min_scans:
+            return None
+        return self.estimate()
+
+    def estimate(self, body: BodyPose | None = None) -> TerrainFeature | None:
+        """The estimate from the stored scans, relative to ``body`` (default: the latest pose)."""
+        if not self._poses:
+            return None
+        ref = body or self._poses[-1]
+        yaw = float(ref.rpy[2])
+        head = np.array([math.cos(yaw), math.sin(yaw)])
+        scans = []
+        lo, hi = self.config.window
+        for pts, chan, org in zip(self._points, self._channels, self._origins, strict=True):
+            u = (pts[:, :2] - ref.position[:2]) @ head
+            keep = (u >= lo) & (u <= hi)
+            order = np.argsort(u[keep])
+            p = pts[keep][order]
+            ray = p - org
+            rng = np.linalg.norm(ray, axis=1)
+            d = ray / np.maximum(rng, 1e-12)[:, None]
+            scans.append(
+                _Scan(
+                    u=(p[:, :2] - ref.position[:2]) @ head,
+                    z=p[:, 2],
+                    origin_u=float((org[:2] - ref.position[:2]) @ head),
+                    origin_z=float(org[2]),
+                    ranges=rng,
+                    ray_u=d[:, :2] @ head,
+                    ray_z=d[:, 2],
+                    channels=chan[keep][order],
+                )
+            )
+        return self._classify(scans)
+
+    # ------------------------------------------------------------------ the recognizer
+    def _classify(self, scans: list[_Scan]) -> TerrainFeature | None:
+        c = self.config
+        n_scans = len(scans)
+        u = np.concatenate([s.u for s in scans])
+        z = np.concatenate([s.z for s in scans])
+        if len(u) < 10:
+            return None
+        lo = float(u.min())
+        idx = np.floor((u - lo) / c.bin_size).astype(np.intp)
+        cnt = np.bincount(idx)
+        okb = cnt > 0
+        bu = (np.bincount(idx, u) / np.maximum(cnt, 1))[okb]
+        bz = (np.bincount(idx, z) / np.maximum(cnt, 1))[okb]
+        near = bu <= bu[0] + c.near_length
+        if near.sum() < 4:
+            return None
+        g, a = np.polyfit(bu[near], bz[near], 1)
+        if abs(math.atan(g)) < 2.0 * c.slope_threshold:  # level: no extrapolated gradient error
+            g, a = 0.0, float(np.median(bz[near]))
+        res = bz - (a + g * bu)
+        # departures in order: a shadow (gap) or a deviation lasting `persistence` bins; the
+        # first that reads as a feature wins
+        p = c.persistence
+        big = np.abs(res) > c.jump_threshold
+        k = 0
+        while k < len(bu) - 1:
+            if bu[k + 1] - bu[k] > c.gap_threshold and abs(res[k]) <= c.jump_threshold:
+                if self._is_shadow(scans, bu[k], bu[k + 1]):
+                    found = self._drop(scans, bu, res, k, a, g, n_scans)
+                    if found is not None:
+                        return found
+            elif (
+                k + p <= len(bu)
+                and big[k : k + p].all()
+                and abs(np.sign(res[k : k + p]).sum()) == p
+            ):
+                found = self._rise(scans, u, z, bu, bz, res, k, a, g, n_scans)
+                if found is not None:
+                    return found
+                k += p
+                continue
+            k += 1
+        if bu[-1] < c.window[1] - 0.15 and np.all(np.abs(res[-3:]) <= c.jump_threshold):
+            return None  # level ground ends well inside the window: a drop too deep to see
+        if g != 0.0:
+            ang = self._slope_angle(bu, bz, scans)
+            if abs(ang) > c.slope_threshold:
+                return self._feature(TerrainKind.SLOPE, angle=ang, distance=0.0, scans=n_scans)
+        return self._feature(TerrainKind.FLAT, scans=n_scans)
+
+    def _is_shadow(self, scans: list[_Scan], u_a: float, u_b: float) -> bool:
+        """Whether the hole (u_a, u_b) in the pooled data is a shadow, not sparse rays.
+
+        In each scan that sees past it, the hole must be wider than twice that scan's own ray
+        spacing just before it; a majority of such scans must agree.
+        """
+        votes = []
+        for s in scans:
+            before = s.u[s.u <= u_a + 1e-9]
+            after = s.u[s.u >= u_b - 1e-9]
+            if len(before) < 4 or len(after) == 0:
+                continue
+            spacing = float(np.median(np.diff(before[-5:])))
+            votes.append(after[0] - before[-1] > max(self.config.gap_threshold, 2.0 * spacing))
+        return len(votes) > 0 and 2 * sum(votes) > len(votes)
+
+    def _drop(
+        self,
+        scans: list[_Scan],
+        bu: FloatArray,
+        res: FloatArray,
+        k: int,
+        a: float,
+        g: float,
+        n_scans: int,
+    ) -> TerrainFeature | None:
+        """A shadow after bin k: trench if the ground comes back to the reference level."""
+        c = self.config
+        gap_start, gap_end = bu[k], bu[k + 1]
+        after = bu > gap_start
+        ra, ua = res[after], bu[after]
+        level = np.abs(ra) <= c.jump_threshold
+        # the far rim: first bin back at level that is followed by more level ground
+        back = None
+        for i in range(len(ra) - 2):
+            if level[i] and level[i + 1] and level[i + 2]:
+                back = i
+                break
+        A_k, B_k = [], []
+        depth = float(
+            -min(0.0, float(ra[: back if back is not None else len(ra)].min(initial=0.0)))
+        )
+        for s in scans:
+            r = s.z - (a + g * s.u)
+            beyond = s.u >= gap_end - c.bin_size
+            if not beyond.any():
+                continue
+            # every ray that lands past the shadow passed over the rim: where it crosses the
+            # ground level is an upper bound on A, exact whatever the range noise (the ray's
+            # direction is known exactly)
+            du, dz = s.ray_u[beyond], s.ray_z[beyond]
+            down = dz < -1e-6
+            if down.any():
+                # crossing of the reference line z = a + g·u
+                t = (a + g * s.origin_u - s.origin_z) / (dz[down] - g * du[down])
+                A_k.append(float(np.min(s.origin_u + t * du[down])))
+            if back is not None:
+                far = s.u[beyond & (np.abs(r) <= c.jump_threshold)]
+                if len(far):
+                    B_k.append(float(far.min()))
+        if not A_k:
+            return None
+        A = float(np.min(A_k))  # the tightest bound over the K scans
+        if back is not None and B_k:
+            B = float(np.median(B_k))
+            return self._feature(
+                TerrainKind.TRENCH, width=B - A, depth=depth, distance=A, scans=n_scans
+            )
+        sel = (ua > gap_end) & (ua < gap_end + 0.25)
+        low = ra[sel]
+        if len(low) < 3:
+            return None
+        if len(low) >= 6:
+            grad = float(np.polyfit(ua[sel], ra[sel], 1)[0])
+            if abs(math.atan(grad + g)) > max(2.0 * c.slope_threshold, math.radians(5.0)):
+                # ground keeps falling past the shadow: a downhill slope seen over its top edge
+                angle = self._refine_along_rays(math.atan(grad + g), gap_end, gap_end + 0.25, scans)
+                return self._feature(TerrainKind.SLOPE, angle=angle, distance=A, scans=n_scans)
+        H = float(np.median(low))
+        if H > -c.jump_threshold:
+            return None
+        return self._feature(TerrainKind.STEP_DOWN, height=H, distance=A, scans=n_scans)
+
+    def _rise(
+        self,
+        scans: list[_Scan],
+        u: FloatArray,
+        z: FloatArray,
+        bu: FloatArray,
+        bz: FloatArray,
+        res: FloatArray,
+        k: int,
+        a: float,
+        g: float,
+        n_scans: int,
+    ) -> TerrainFeature | None:
+        """A lasting departure at bin k without a shadow: a step up (abrupt) or a slope."""
+        c = self.config
+        u0 = bu[k]
+        rr = z - (a + g * u)  # raw points' height above the reference line
+        near_top = (u >= u0 + c.riser_length) & (u <= u0 + 0.25)
+        if near_top.sum() < 5 and ((bu >= u0) & (bu <= u0 + 0.12)).sum() < 5:
+            return None
+        far = rr[(u >= u0 + c.riser_length) & (u <= u0 + 0.12)]
+        r_far = float(np.median(far)) if len(far) else float(res[-1])
+        r_riser = rr[(u >= u0) & (u <= u0 + c.riser_length)]
+        abrupt = len(r_riser) > 0 and np.max(np.abs(r_riser)) >= 0.75 * abs(r_far)
+        # a level top: the points past the riser are flat relative to the reference
+        flat_top = near_top.sum() >= 5 and abs(
+            np.polyfit(u[near_top], rr[near_top], 1)[0]
+        ) < math.tan(2.0 * c.slope_threshold)
+        if abrupt and flat_top and r_far > 0:
+            top_pts = rr[near_top]
+            H = float(np.mean(top_pts))  # eq. 1–2: heights above the ground, averaged
+            riser = (rr > 0.25 * H) & (rr < 0.75 * H) & (u < u0 + c.riser_length + 0.02)
+            edge = float(np.median(u[riser])) if riser.sum() >= 3 else float(u0)
+            if H < c.jump_threshold:
+                return None
+            return self._feature(TerrainKind.STEP_UP, height=H, distance=edge, scans=n_scans)
+        # slope: the run from u0 to the next break
+        seg = bu >= u0
+        angle = self._slope_angle(bu[seg], bz[seg], scans)
+        if abrupt and r_far > 0 and angle > math.radians(60.0):
+            # a wall whose top the lidar cannot see: a step at least as high as seen
+            H = float(np.max(rr[u >= u0]))
+            return self._feature(TerrainKind.STEP_UP, height=H, distance=float(u0), scans=n_scans)
+        gs, as_ = np.polyfit(
+            bu[seg][: max(8, seg.sum() // 2)], bz[seg][: max(8, seg.sum() // 2)], 1
+        )
+        start = (as_ - a) / (g - gs) if abs(g - gs) > 1e-6 else float(u0)
+        if abs(angle - math.atan(g)) < c.slope_threshold or abs(angle) < c.slope_threshold:
+            return None
+        return self._feature(TerrainKind.SLOPE, angle=angle, distance=float(start), scans=n_scans)
+
+    def _slope_angle(self, bu: FloatArray, bz: FloatArray, scans: list[_Scan]) -> float:
+        """Eq. 4–5 on the profile resampled every ``slope_spacing`` metres, then refined.
+
+        Eq. 4 keeps the triples j, k, l that lie on one plane and eq. 5 averages their
+        segment slopes. Range noise moves lidar points along their rays, which biases any fit
+        of z against the (noisy) u low by up to a degree at 30°; so the plane through the
+        triples' span is refitted to the measured ranges along the rays (Gauss–Newton, the
+        maximum-likelihood fit for Gaussian range noise), starting from the eq. 5 angle.
+        """
+        c = self.config
+        if len(bu) < 3:
+            return math.atan(float(np.polyfit(bu, bz, 1)[0])) if len(bu) >= 2 else 0.0
+        step = c.slope_spacing
+        edges = np.arange(bu[0], bu[-1] + step, step)
+        idx = np.digitize(bu, edges) - 1
+        cnt = np.bincount(idx)
+        ok = cnt > 0
+        xs = (np.bincount(idx, bu) / np.maximum(cnt, 1))[ok]
+        zs = (np.bincount(idx, bz) / np.maximum(cnt, 1))[ok]
+        angles = []
+        span = [math.inf, -math.inf]
+        for j in range(len(xs) - 2):
+            xj, xk, xl = xs[j], xs[j + 1], xs[j + 2]
+            dz1, dz2 = zs[j + 1] - zs[j], zs[j + 2] - zs[j + 1]
+            if abs(dz1 - dz2) < c.planarity:  # eq. 4: j, k, l lie on one plane
+                # eq. 5: mean of the two segment slopes
+                angles.append(0.5 * (math.atan(dz1 / (xk - xj)) + math.atan(dz2 / (xl - xk))))
+                span = [min(span[0], xj), max(span[1], xl)]
+        if not angles:
+            return math.atan(float(np.polyfit(bu, bz, 1)[0]))
+        eq5 = float(np.mean(angles))
+        return self._refine_along_rays(eq5, span[0], span[1], scans)
+
+    @staticmethod
+    def _refine_along_rays(angle: float, u_lo: float, u_hi: float, scans: list[_Scan]) -> float:
+        """Fit z = a + m·u to ranges along rays over [u_lo, u_hi]; return atan(m)."""
+        U, Z, R, DU, DZ = [], [], [], [], []
+        for s in scans:
+            sel = (s.u >= u_lo - 0.03) & (s.u <= u_hi + 0.03)
+            U.append(np.full(sel.sum(), s.origin_u))
+            Z.append(np.full(sel.sum(), s.origin_z))
+            R.append(s.ranges[sel])
+            DU.append(s.ray_u[sel])
+            DZ.append(s.ray_z[sel])
+        Uo, Zo, r, du, dz = (np.concatenate(v) for v in (U, Z, R, DU, DZ))
+        if len(r) < 6:
+            return angle
+        m = math.tan(angle)
+        pu, pz = Uo + r * du, Zo + r * dz
+        a = float(np.median(pz - m * pu))
+        # keep the rays whose predicted hit on the first-guess plane lies in the span: choosing
+        # by the measured (noisy) u would keep the points pushed toward a steeper line
+        t0 = (a + m * Uo - Zo) / (dz - m * du)
+        inner = (Uo + t0 * du >= u_lo + 0.01) & (Uo + t0 * du <= u_hi - 0.01)
+        if inner.sum() < 6:
+            return angle
+        Uo, Zo, r, du, dz = Uo[inner], Zo[inner], r[inner], du[inner], dz[inner]
+        for _ in range(10):
+            den = dz - m * du
+            t = (a + m * Uo - Zo) / den
+            e = r - t
+            Ja = -1.0 / den  # d(r - t)/da
+            Jm = -(Uo * den + (a + m * Uo - Zo) * du) / den**2
+            J = np.stack((Ja, Jm), axis=1)
+            step, *_ = np.linalg.lstsq(J, -e, rcond=None)
+            a += float(step[0])
+            m += float(step[1])
+            if abs(step[1]) < 1e-9:
+                break
+        return math.atan(m)
+
+    def _feature(self, kind: TerrainKind, **kw: float) -> TerrainFeature:
+        lim = self.limits
+        if kind is TerrainKind.SLOPE:
+            ok = abs(kw.get("angle", 0.0)) <= lim.max_slope
+        elif kind in (TerrainKind.STEP_UP, TerrainKind.STEP_DOWN):
+            ok = abs(kw.get("height", 0.0)) <= lim.max_step_height
+        elif kind is TerrainKind.TRENCH:
+            ok = kw.get("width", 0.0) <= lim.max_trench_width
+        else:
+            ok = True
+        scans = int(kw.pop("scans", 0))
+        return TerrainFeature(kind=kind, traversable=bool(ok), scans=scans, **kw)
+
+
+def walk_and_recognize(
+    extractor: TerrainFeatureExtractor,
+    lidar: Lidar,
+    terrain: Terrain,
+    stop_distance: float,
+    *,
+    start_x: float = 0.0,
+    step: float = 0.02,
+    height: float = NOMINAL_BODY_HEIGHT,
+) -> TerrainFeature | None:
+    """Walk the body along +x from ``start_x`` until the terrain's first feature is
+    ``stop_distance`` [m] ahead, scanning every ``step`` [m]; return the last estimate.
+
+    The body keeps ``height`` [m] above the ground under it, level. Used by the tests and
+    the recognition benchmark.
+    """
+    feats = terrain.features
+    walk = max(extractor.config.scans, extractor.config.min_scans) * step
+    first = feats[0].get("start") if feats else None
+    target = float(first) if first is not None else start_x + stop_distance + walk
+    # start far enough back for K scans before stopping
+    x = min(start_x, target - stop_distance - (extractor.config.scans - 1) * step)
+    last = None
+    while x <= target - stop_distance + 1e-9:
+        body = BodyPose(position=(x, 0.0, terrain.height_at(x, 0.0) + height))
+        last = extractor.update(lidar.scan(terrain, body), body)
+        x += step
+    return last

@@ -1,0 +1,300 @@
+"""Foothold grids (paper §2.1–2.2.1, eq. 10–11): per leg a 10×10 grid of candidate footholds.
+
+Around each foot's nominal foothold lies a square of side L_sg (the leg's reach), aligned with
+the body's heading and split into n×n cells. Per cell one candidate point is chosen from the
+points that fall inside it: the lowest elevation spread (distance from the cell's median
+height, so edge and outlier points lose), then the closest to the cell centre, ties broken by
+the seeded generator. Points on cell borders are dropped; cells without a point are invalid.
+When a step or a trench is recognized, points near its edges (and inside a trench) are not
+candidates: footholds go on the treads and rims, "within the feature point range and the
+movable threshold range" as the paper puts it.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from hexplan._validation import FloatArray, as_float_array
+from hexplan.errors import InvalidInputError
+from hexplan.model.geometry import BodyPose
+from hexplan.model.hexapod import NOMINAL_BODY_HEIGHT, Hexapod
+from hexplan.terrain.elevation import ElevationMap
+from hexplan.terrain.features import TerrainFeature, TerrainKind
+from hexplan.terrain.lidar import EmptyPointCloudError, PointCloud
+from hexplan.terrain.surface import Terrain
+
+__all__ = ["FootholdGridBuilder", "FootholdGridConfig", "FootholdGrids", "leg_reach_square"]
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class FootholdGrids:
+    """The candidate footholds of all six legs.
+
+    Attributes:
+        M: (6, 3, n, n) X, Y, Z of each cell's candidate in the world frame [m] (eq. 11);
+            zero where the cell is invalid.
+        valid: (6, n, n) whether the cell has a candidate.
+        centers: (6, 3) grid centres (nominal footholds) in the world frame [m].
+        yaw: Heading the grids are aligned with [rad].
+        side: L_sg, the side of each square [m].
+    """
+
+    M: FloatArray
+    valid: NDArray[np.bool_]
+    centers: FloatArray
+    yaw: float
+    side: float
+
+    @property
+    def cells(self) -> int:
+        return int(self.M.shape[-1])
+
+    def E(self, leg: int) -> FloatArray:
+        """(3, n, n) the X, Y, Z matrices of one leg (eq. 10)."""
+        E: FloatArray = self.M[leg]
+        return E
+
+    def cell_center(self, leg: int, i: int, j: int) -> FloatArray:
+        """(2,) world x, y of a cell's centre [m]; i runs along the heading, j to the left."""
+        n = self.cells
+        c = self.side / n
+        a, b = (i + 0.5) * c - self.side / 2, (j + 0.5) * c - self.side / 2
+        cy, sy = math.cos(self.yaw), math.sin(self.yaw)
+        xy: FloatArray = self.centers[leg, :2] + np.array([cy * a - sy * b, sy * a + cy * b])
+        return xy
+
+    def candidate(self, leg: int, i: int, j: int) -> FloatArray:
+        """(3,) the candidate foothold of a cell [m]; raises if the cell is invalid."""
+        if not self.valid[leg, i, j]:
+            raise InvalidInputError(f"foothold cell ({leg}, {i}, {j}) has no candidate point")
+        return self.M[leg, :, i, j].copy()
+
+    def relative_to(self, body: BodyPose) -> FloatArray:
+        """(6, 3, n, n) candidates in the body frame, zero where invalid: the network input."""
+        p = np.moveaxis(self.M, 1, -1)  # (6, n, n, 3)
+        rel = body.points_to_body(p)
+        rel[~self.valid] = 0.0
+        out: FloatArray = np.moveaxis(rel, -1, 1)
+        return out
+
+
+def leg_reach_square(
+    robot: Hexapod, height: float = NOMINAL_BODY_HEIGHT, lattice: int = 11
+) -> float:
+    """L_sg: the side of the largest square, centred on every leg's nominal foothold on flat
+    ground ``height`` below the body, whose lattice points all lie within reach [m]."""
+    feet = robot.neutral_feet_in_body(height)
+    lo, hi = 0.0, 0.6
+    g = np.linspace(-0.5, 0.5, lattice)
+    A, B = np.meshgrid(g, g, indexing="ij")
+    for _ in range(30):
+        side = 0.5 * (lo + hi)
+        pts = np.broadcast_to(feet, (lattice * lattice, 6, 3)).copy()
+        # square axes: the body's x and y (the grids are aligned with the heading)
+        pts[:, :, 0] += (A.ravel() * side)[:, None]
+        pts[:, :, 1] += (B.ravel() * side)[:, None]
+        ok = robot.inverse_kinematics_batch(pts).all_reachable
+        lo, hi = (side, hi) if ok else (lo, side)
+    return lo
+
+
+@dataclass(frozen=True, slots=True)
+class FootholdGridConfig:
+    """Grid parameters (lengths [m]).
+
+    Attributes:
+        cells: n, cells per side (the paper: 10).
+        side: L_sg; None means :func:`leg_reach_square` of the robot.
+        border: Points closer than this fraction of a cell to a cell border are dropped.
+        spread_quantum: Elevation spreads closer than this count as equal [m].
+        distance_quantum: Distances to the centre closer than this count as equal [m].
+        edge_margin: With a step or trench recognized, no candidate this close to an edge [m].
+        samples_per_cell: Points drawn per cell by :meth:`FootholdGridBuilder.from_terrain`.
+    """
+
+    cells: int = 10
+    side: float | None = None
+    border: float = 0.05
+    spread_quantum: float = 0.002
+    distance_quantum: float = 0.001
+    edge_margin: float = 0.03
+    samples_per_cell: int = 4
+
+
+class FootholdGridBuilder:
+    """Builds :class:`FootholdGrids` for a robot from points, clouds or a terrain."""
+
+    def __init__(
+        self,
+        robot: Hexapod,
+        config: FootholdGridConfig | None = None,
+        *,
+        height: float = NOMINAL_BODY_HEIGHT,
+    ) -> None:
+        self.config = config or FootholdGridConfig()
+        if self.config.cells < 1:
+            raise InvalidInputError(
+                f"FootholdGridConfig.cells must be >= 1, got {self.config.cells}"
+            )
+        self.side = float(self.config.side) if self.config.side else leg_reach_square(robot, height)
+        self.nominal_in_body = robot.neutral_feet_in_body(height)
+
+    def centers(self, body: BodyPose) -> FloatArray:
+        """(6, 3) nominal footholds in the world for a body pose (heading-aligned, level)."""
+        yaw = float(body.rpy[2])
+        level = BodyPose(position=body.position, rpy=(0.0, 0.0, yaw))
+        return level.points_to_world(self.nominal_in_body)
+
+    def build(
+        self,
+        points: PointCloud | Any,
+        body: BodyPose,
+        rng: np.random.Generator,
+        *,
+        feature: TerrainFeature | None = None,
+        feature_body: BodyPose | None = None,
+    ) -> FootholdGrids:
+        """Grids around ``body`` from a PointCloud (body frame) or (N, 3) world points [m].
+
+        ``feature`` (recognized at ``feature_body``, default ``body``) turns on the
+        terrain-aware priority for steps and trenches.
+        """
+        if isinstance(points, PointCloud):
+            points.require_points("FootholdGridBuilder.build")
+            world = points.to_world(body)
+        else:
+            world = as_float_array("points", points, (None, 3))
+            if len(world) == 0:
+                raise EmptyPointCloudError("FootholdGridBuilder.build needs at least one point")
+        if not isinstance(rng, np.random.Generator):
+            raise InvalidInputError("rng must be a numpy.random.Generator")
+        return self._select(world, body, rng, feature, feature_body or body)
+
+    def from_terrain(
+        self,
+        terrain: Terrain,
+        body: BodyPose,
+        rng: np.random.Generator,
+        *,
+        feature: TerrainFeature | None = None,
+        feature_body: BodyPose | None = None,
+    ) -> FootholdGrids:
+        """Grids from the true terrain: ``samples_per_cell`` random points per cell (the
+        quasi-static simulator's perfect perception); points off the map are unknown."""
+        n, k = self.config.cells, self.config.samples_per_cell
+        c = self.side / n
+        b = self.config.border
+        centers = self.centers(body)
+        yaw = float(body.rpy[2])
+        i, j = np.meshgrid(np.arange(n), np.arange(n), indexing="ij")
+        frac = rng.uniform(b, 1 - b, size=(6, n, n, k, 2))
+        a = (i[None, :, :, None] + frac[..., 0]) * c - self.side / 2
+        bb = (j[None, :, :, None] + frac[..., 1]) * c - self.side / 2
+        cy, sy = math.cos(yaw), math.sin(yaw)
+        x = centers[:, 0, None, None, None] + cy * a - sy * bb
+        y = centers[:, 1, None, None, None] + sy * a + cy * bb
+        z = terrain.height_at(x, y, outside="nan")
+        pts = np.stack((x, y, z), -1).reshape(-1, 3)
+        pts = pts[np.isfinite(pts[:, 2])]
+        if len(pts) == 0:
+            raise EmptyPointCloudError("the foothold squares lie entirely off the terrain map")
+        return self._select(pts, body, rng, feature, feature_body or body)
+
+    def from_elevation_map(
+        self,
+        emap: ElevationMap,
+        body: BodyPose,
+        rng: np.random.Generator,
+        *,
+        feature: TerrainFeature | None = None,
+        feature_body: BodyPose | None = None,
+    ) -> FootholdGrids:
+        """Grids from accumulated scans: every known map cell is one point (its centre and
+        mean height). A single scan looks ahead, not under the feet; the map remembers. Use a
+        map resolution of at most half a grid cell, and a lidar whose horizontal field of view
+        reaches the outer legs' squares (about ±0.26 m to the sides for the default robot)."""
+        xs, ys = emap.cell_centers()
+        X, Y = np.meshgrid(xs, ys, indexing="ij")
+        known = emap.known
+        if not known.any():
+            raise EmptyPointCloudError("the elevation map has no measured cell yet")
+        pts = np.stack((X[known], Y[known], emap.heights[known]), axis=1)
+        return self._select(pts, body, rng, feature, feature_body or body)
+
+    # ------------------------------------------------------------------ selection
+    def _select(
+        self,
+        P: FloatArray,
+        body: BodyPose,
+        rng: np.random.Generator,
+        feature: TerrainFeature | None,
+        feature_body: BodyPose,
+    ) -> FootholdGrids:
+        cfg = self.config
+        n = cfg.cells
+        cell = self.side / n
+        centers = self.centers(body)
+        yaw = float(body.rpy[2])
+        cy, sy = math.cos(yaw), math.sin(yaw)
+        # only points near some square matter (its circumscribed circle)
+        reach = self.side * 0.7072
+        box_lo = centers[:, :2].min(axis=0) - reach
+        box_hi = centers[:, :2].max(axis=0) + reach
+        near = np.all((P[:, :2] >= box_lo) & (P[:, :2] <= box_hi), axis=1)
+        P = P[near]
+        if feature is not None:
+            P = P[self._allowed(P, feature, feature_body)]
+        d = P[None, :, :2] - centers[:, None, :2]  # (6, N, 2)
+        a = (cy * d[..., 0] + sy * d[..., 1]) / cell + n / 2
+        b = (-sy * d[..., 0] + cy * d[..., 1]) / cell + n / 2
+        ia, ib = np.floor(a), np.floor(b)
+        fa, fb = a - ia, b - ib
+        ok = (ia >= 0) & (ia < n) & (ib >= 0) & (ib < n)
+        ok &= (fa > cfg.border) & (fa < 1 - cfg.border) & (fb > cfg.border) & (fb < 1 - cfg.border)
+        leg, pt = np.nonzero(ok)
+        M = np.zeros((6, 3, n, n))
+        valid = np.zeros((6, n, n), dtype=bool)
+        if len(pt) == 0:
+            return FootholdGrids(M, valid, centers, yaw, self.side)
+        cid = (leg * n + ia[leg, pt].astype(np.intp)) * n + ib[leg, pt].astype(np.intp)
+        z = P[pt, 2]
+        # median height per cell
+        order = np.lexsort((z, cid))
+        counts = np.bincount(cid, minlength=6 * n * n)
+        starts = np.cumsum(counts) - counts
+        med = np.zeros(6 * n * n)
+        has = counts > 0
+        med[has] = z[order][starts[has] + counts[has] // 2]
+        spread_q = np.floor(np.abs(z - med[cid]) / cfg.spread_quantum)
+        dist = np.hypot(fa[leg, pt] - 0.5, fb[leg, pt] - 0.5) * cell
+        dist_q = np.floor(dist / cfg.distance_quantum)
+        tie = rng.random(len(pt))
+        best = np.lexsort((tie, dist_q, spread_q, cid))
+        cid_sorted = cid[best]
+        first = np.flatnonzero(np.r_[True, cid_sorted[1:] != cid_sorted[:-1]])
+        chosen_cell = cid_sorted[first]
+        chosen_pt = pt[best[first]]
+        legs, rest = np.divmod(chosen_cell, n * n)
+        ci, cj = np.divmod(rest, n)
+        M[legs, :, ci, cj] = P[chosen_pt]
+        valid[legs, ci, cj] = True
+        return FootholdGrids(M, valid, centers, yaw, self.side)
+
+    def _allowed(self, P: FloatArray, feature: TerrainFeature, at: BodyPose) -> NDArray[np.bool_]:
+        """Points allowed as candidates under the terrain-aware priority."""
+        yaw = float(at.rpy[2])
+        head = np.array([math.cos(yaw), math.sin(yaw)])
+        u = (P[:, :2] - at.position[:2]) @ head
+        m = self.config.edge_margin
+        if feature.kind in (TerrainKind.STEP_UP, TerrainKind.STEP_DOWN):
+            e = feature.distance
+            return np.asarray(np.abs(u - e) > m)
+        if feature.kind is TerrainKind.TRENCH:
+            A, B = feature.distance, feature.distance + feature.width
+            return np.asarray((u < A - m) | (u > B + m))
+        return np.ones(len(P), dtype=bool)

@@ -1,0 +1,198 @@
+"""A simulated body-mounted lidar: vectorized ray–heightfield intersection, Gaussian range noise."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import NDArray
+
+from hexplan._validation import FloatArray, as_float_array, finite_scalar
+from hexplan.errors import InvalidInputError, NonFiniteError, ShapeError
+from hexplan.model.geometry import BodyPose, rotation_from_rpy
+from hexplan.terrain.surface import Terrain
+
+__all__ = ["EmptyPointCloudError", "Lidar", "LidarConfig", "PointCloud"]
+
+
+class EmptyPointCloudError(InvalidInputError):
+    """A point cloud with no points was given where points are needed."""
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class PointCloud:
+    """Lidar returns in the body frame.
+
+    Attributes:
+        points: (N, 3) hit points in the body frame [m]; N may be 0 (nothing hit).
+        channels: (N,) index of the vertical channel that produced each point.
+        origin: The sensor's position in the body frame [m]; every point lies on a ray from
+            it, which lets consumers model range noise along the rays.
+    """
+
+    points: FloatArray
+    channels: NDArray[np.intp] = field(default_factory=lambda: np.zeros(0, dtype=np.intp))
+    origin: FloatArray = field(default_factory=lambda: np.zeros(3))
+
+    def __post_init__(self) -> None:
+        arr = np.asarray(self.points, dtype=float)
+        if arr.ndim != 2 or arr.shape[1] != 3:
+            raise ShapeError(
+                f"PointCloud.points must have shape (N, 3) in the body frame, got shape {arr.shape}"
+            )
+        if not np.all(np.isfinite(arr)):
+            bad = int(np.flatnonzero(~np.all(np.isfinite(arr), axis=1))[0])
+            raise NonFiniteError(f"PointCloud.points must be finite, got {arr[bad]} at row {bad}")
+        pts = arr.copy()
+        pts.setflags(write=False)
+        object.__setattr__(self, "points", pts)
+        ch = np.asarray(self.channels, dtype=np.intp)
+        if ch.size == 0:
+            ch = np.zeros(len(pts), dtype=np.intp)
+        if ch.shape != (len(pts),):
+            raise ShapeError(f"PointCloud.channels must have shape ({len(pts)},), got {ch.shape}")
+        ch = ch.copy()
+        ch.setflags(write=False)
+        object.__setattr__(self, "channels", ch)
+        object.__setattr__(self, "origin", as_float_array("PointCloud.origin", self.origin, (3,)))
+
+    def __len__(self) -> int:
+        return len(self.points)
+
+    def require_points(self, what: str) -> None:
+        """Raise EmptyPointCloudError if the cloud is empty; ``what`` names the consumer."""
+        if len(self.points) == 0:
+            raise EmptyPointCloudError(
+                f"{what} needs a point cloud with at least one point, got an empty one "
+                "(did the lidar see no ground within its range?)"
+            )
+
+    def to_world(self, body: BodyPose) -> FloatArray:
+        """(N, 3) the points in the world frame [m]."""
+        return body.points_to_world(self.points)
+
+
+@dataclass(frozen=True, slots=True)
+class LidarConfig:
+    """A multi-channel range sensor on the front of the body.
+
+    Rays: for each of ``channels`` elevations evenly spread over ``vertical_fov`` and each of
+    ``azimuths`` directions over ``horizontal_fov`` (both in the sensor frame, x forward, z up).
+
+    Attributes:
+        mount_position: Sensor origin in the body frame [m].
+        mount_rpy: Sensor orientation in the body frame [rad] (positive pitch looks down).
+        channels: Number of elevation angles.
+        vertical_fov: (lowest, highest) elevation [rad]; negative is below the horizon.
+        azimuths: Number of azimuth angles per channel.
+        horizontal_fov: Total azimuth span [rad], centred on the sensor's x axis.
+        min_range, max_range: Valid range [m]; nothing is returned outside it.
+        noise_std: Standard deviation of the Gaussian range noise [m].
+        march_step: Ray-marching step before bisection [m]. A ray grazing a sharp edge can
+            pass through the edge's corner between two steps, so keep it well under half the
+            terrain's resolution.
+    """
+
+    mount_position: tuple[float, float, float] = (0.16, 0.0, 0.03)
+    mount_rpy: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    channels: int = 96
+    vertical_fov: tuple[float, float] = (math.radians(-50.0), math.radians(-8.0))
+    azimuths: int = 9
+    horizontal_fov: float = math.radians(30.0)
+    min_range: float = 0.05
+    max_range: float = 2.5
+    noise_std: float = 0.005
+    march_step: float = 0.004
+
+    def __post_init__(self) -> None:
+        as_float_array("LidarConfig.mount_position", self.mount_position, (3,))
+        as_float_array("LidarConfig.mount_rpy", self.mount_rpy, (3,))
+        fov = as_float_array("LidarConfig.vertical_fov", self.vertical_fov, (2,))
+        if not fov[0] <= fov[1]:
+            raise InvalidInputError(
+                f"LidarConfig.vertical_fov must be (low, high), got {tuple(fov)}"
+            )
+        for name in ("channels", "azimuths"):
+            if int(getattr(self, name)) < 1:
+                raise InvalidInputError(
+                    f"LidarConfig.{name} must be >= 1, got {getattr(self, name)}"
+                )
+        finite_scalar("LidarConfig.horizontal_fov", self.horizontal_fov, nonneg=True)
+        finite_scalar("LidarConfig.noise_std", self.noise_std, nonneg=True)
+        finite_scalar("LidarConfig.march_step", self.march_step, positive=True)
+        lo = finite_scalar("LidarConfig.min_range", self.min_range, nonneg=True)
+        hi = finite_scalar("LidarConfig.max_range", self.max_range, positive=True)
+        if not lo < hi:
+            raise InvalidInputError(f"LidarConfig.min_range {lo} must be below max_range {hi}")
+
+
+class Lidar:
+    """Casts the configured rays against a :class:`Terrain`; seeded noise."""
+
+    def __init__(
+        self, config: LidarConfig | None = None, *, seed: int | np.random.Generator | None = 0
+    ):
+        self.config = config or LidarConfig()
+        c = self.config
+        el = np.linspace(c.vertical_fov[0], c.vertical_fov[1], c.channels)
+        az = (
+            np.linspace(-c.horizontal_fov / 2, c.horizontal_fov / 2, c.azimuths)
+            if c.azimuths > 1
+            else np.zeros(1)
+        )
+        E, A = np.meshgrid(el, az, indexing="ij")
+        d_sensor = np.stack((np.cos(E) * np.cos(A), np.cos(E) * np.sin(A), np.sin(E)), -1).reshape(
+            -1, 3
+        )
+        R = rotation_from_rpy(c.mount_rpy)
+        self._dirs_body = d_sensor @ R.T  # (R, 3)
+        self._channel = np.repeat(np.arange(c.channels), len(az))
+        self._origin_body = np.array(c.mount_position, dtype=float)
+        self._steps = np.arange(c.min_range, c.max_range + c.march_step, c.march_step)
+        self.rng = seed if isinstance(seed, np.random.Generator) else np.random.default_rng(seed)
+
+    @property
+    def ray_count(self) -> int:
+        return len(self._dirs_body)
+
+    def scan(self, terrain: Terrain, body: BodyPose) -> PointCloud:
+        """One scan from ``body`` (world pose): the first ground hit of every ray, body frame."""
+        origin = body.points_to_world(self._origin_body)
+        dirs = self._dirs_body @ body.rotation.T  # world
+        s = self._steps
+        # march in blocks of steps, dropping each ray once it hits ground or leaves the map
+        first_hit = np.full(len(dirs), -1)
+        active = np.arange(len(dirs))
+        block = 48
+        for k0 in range(0, len(s), block):
+            sk = s[k0 : k0 + block]
+            P = origin + sk[None, :, None] * dirs[active, None, :]  # (A, B, 3)
+            inside = terrain.contains(P[..., 0], P[..., 1])
+            below = inside & (P[..., 2] <= terrain._bilinear(P[..., 0], P[..., 1]))
+            out_at = np.where((~inside).any(axis=1), np.argmax(~inside, axis=1), block + 1)
+            hit_at = np.where(below.any(axis=1), np.argmax(below, axis=1), block + 1)
+            got = hit_at < out_at
+            first_hit[active[got]] = k0 + hit_at[got]
+            active = active[~got & (out_at > block)]
+            if len(active) == 0:
+                break
+        hit = first_hit > 0  # a ray already under ground at min_range returns nothing
+        rays = np.flatnonzero(hit)
+        k = first_hit[rays]
+        lo, hi = s[k - 1].copy(), s[k].copy()
+        o, d = origin, dirs[rays]
+        for _ in range(12):  # bisection: 10 mm / 4096 ≈ 2.4 µm
+            mid = 0.5 * (lo + hi)
+            p = o + mid[:, None] * d
+            under = p[:, 2] <= terrain._bilinear(p[:, 0], p[:, 1])
+            hi = np.where(under, mid, hi)
+            lo = np.where(under, lo, mid)
+        rng_m = 0.5 * (lo + hi)
+        if self.config.noise_std > 0:
+            rng_m = rng_m + self.rng.normal(0.0, self.config.noise_std, size=rng_m.shape)
+        keep = (rng_m >= self.config.min_range) & (rng_m <= self.config.max_range)
+        pts_world = o + rng_m[keep, None] * d[keep]
+        return PointCloud(
+            body.points_to_body(pts_world), self._channel[rays[keep]], self._origin_body
+        )

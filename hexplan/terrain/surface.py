@@ -1,0 +1,425 @@
+"""Terrain surfaces: a heightfield (grid, resolution, origin) with factories for the paper's terrains."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Literal
+
+import numpy as np
+
+from hexplan._validation import FloatArray, as_float_array, finite_scalar
+from hexplan.errors import InvalidInputError
+
+__all__ = ["OutsideMapError", "Segment", "Terrain"]
+
+DEFAULT_RESOLUTION = 0.01  # [m] grid spacing
+DEFAULT_X_RANGE = (-1.0, 3.0)  # [m] extent along x (the walking direction)
+DEFAULT_Y_RANGE = (-0.6, 0.6)  # [m] extent along y
+
+
+class OutsideMapError(InvalidInputError):
+    """A terrain query fell outside the heightfield."""
+
+
+@dataclass(frozen=True, slots=True)
+class Segment:
+    """One feature of a :meth:`Terrain.course`: ``kind`` and its parameters [m, rad].
+
+    kinds: ``"flat"`` (length), ``"slope"`` (angle, length), ``"step"`` (height),
+    ``"trench"`` (width, depth); ``length`` is the flat run that follows the feature.
+    """
+
+    kind: Literal["flat", "slope", "step", "trench"]
+    length: float = 0.6
+    angle: float = 0.0
+    height: float = 0.0
+    width: float = 0.0
+    depth: float = 0.15
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class Terrain:
+    """A heightfield: ``heights[i, j]`` is the ground height at ``origin + (i, j)·resolution``.
+
+    Heights are interpolated bilinearly between samples, so a vertical wall is a ramp one cell
+    wide; the factories put every edge exactly on a sample, and a trench is a hole whose
+    opening at ground level has exactly the asked width (its floor is one cell narrower on each
+    side). Nothing is smoothed.
+
+    Attributes:
+        heights: (nx, ny) ground heights [m].
+        resolution: Grid spacing [m].
+        origin: (x, y) of sample (0, 0) [m].
+        name: What the terrain is, for logs and file names.
+        features: The factory's description (kind and parameters), for tests and demos.
+    """
+
+    heights: FloatArray
+    resolution: float = DEFAULT_RESOLUTION
+    origin: tuple[float, float] = (DEFAULT_X_RANGE[0], DEFAULT_Y_RANGE[0])
+    name: str = "terrain"
+    features: tuple[dict[str, Any], ...] = ()
+    _cache: dict[str, Any] = field(default_factory=dict, repr=False)
+
+    def __post_init__(self) -> None:
+        h = as_float_array("Terrain.heights", self.heights, (None, None))
+        if h.shape[0] < 2 or h.shape[1] < 2:
+            raise InvalidInputError(f"Terrain.heights needs at least 2×2 samples, got {h.shape}")
+        object.__setattr__(self, "heights", h)
+        object.__setattr__(
+            self, "resolution", finite_scalar("Terrain.resolution", self.resolution, positive=True)
+        )
+        o = as_float_array("Terrain.origin", self.origin, (2,))
+        object.__setattr__(self, "origin", (float(o[0]), float(o[1])))
+
+    # ------------------------------------------------------------------ extents
+    @property
+    def shape(self) -> tuple[int, int]:
+        return (int(self.heights.shape[0]), int(self.heights.shape[1]))
+
+    @property
+    def x_range(self) -> tuple[float, float]:
+        """(min, max) x covered [m]."""
+        return (self.origin[0], self.origin[0] + (self.shape[0] - 1) * self.resolution)
+
+    @property
+    def y_range(self) -> tuple[float, float]:
+        """(min, max) y covered [m]."""
+        return (self.origin[1], self.origin[1] + (self.shape[1] - 1) * self.resolution)
+
+    def contains(self, x: Any, y: Any) -> Any:
+        """Whether (x, y) [m] lies on the map; vectorized."""
+        (x0, x1), (y0, y1) = self.x_range, self.y_range
+        xa, ya = np.asarray(x, dtype=float), np.asarray(y, dtype=float)
+        return (xa >= x0) & (xa <= x1) & (ya >= y0) & (ya <= y1)
+
+    # ------------------------------------------------------------------ queries
+    def height_at(self, x: Any, y: Any, *, outside: Literal["raise", "nan"] = "raise") -> Any:
+        """Ground height [m] at (x, y) [m], bilinear; float for scalars, array otherwise.
+
+        Outside the map: OutsideMapError (``outside="raise"``) or NaN, an explicit unknown
+        (``outside="nan"``); never a made-up zero.
+        """
+        xa, ya = np.asarray(x, dtype=float), np.asarray(y, dtype=float)
+        if not (np.all(np.isfinite(xa)) and np.all(np.isfinite(ya))):
+            raise InvalidInputError("height_at: x and y must be finite")
+        inside = self.contains(xa, ya)
+        if outside == "raise" and not np.all(inside):
+            bx, by = np.broadcast_arrays(xa, ya)
+            k = np.flatnonzero(~np.broadcast_to(inside, bx.shape))[0]
+            raise OutsideMapError(
+                f"point ({bx.ravel()[k]:.3f}, {by.ravel()[k]:.3f}) m is outside the terrain "
+                f"x {self.x_range}, y {self.y_range} m; pass outside='nan' for an unknown"
+            )
+        z = self._bilinear(xa, ya)
+        if outside == "nan":
+            z = np.where(inside, z, np.nan)
+        return float(z) if z.ndim == 0 else z
+
+    def _bilinear(self, x: FloatArray, y: FloatArray) -> FloatArray:
+        """Bilinear interpolation, clamped to the map (callers handle outside points)."""
+        nx, ny = self.shape
+        u = np.clip((x - self.origin[0]) / self.resolution, 0.0, nx - 1.000001)
+        v = np.clip((y - self.origin[1]) / self.resolution, 0.0, ny - 1.000001)
+        i, j = u.astype(np.intp), v.astype(np.intp)
+        fu, fv = u - i, v - j
+        h = self.heights
+        return (
+            h[i, j] * (1 - fu) * (1 - fv)
+            + h[i + 1, j] * fu * (1 - fv)
+            + h[i, j + 1] * (1 - fu) * fv
+            + h[i + 1, j + 1] * fu * fv
+        )
+
+    def normal_at(self, x: Any, y: Any) -> FloatArray:
+        """Unit surface normal(s) (..., 3) at (x, y) [m], from central differences."""
+        xa, ya = np.broadcast_arrays(np.asarray(x, dtype=float), np.asarray(y, dtype=float))
+        self.height_at(xa, ya)  # raises outside the map
+        d = self.resolution
+        dzdx = (self._bilinear(xa + d, ya) - self._bilinear(xa - d, ya)) / (2 * d)
+        dzdy = (self._bilinear(xa, ya + d) - self._bilinear(xa, ya - d)) / (2 * d)
+        n = np.stack((-dzdx, -dzdy, np.ones_like(dzdx)), axis=-1)
+        out: FloatArray = n / np.linalg.norm(n, axis=-1, keepdims=True)
+        return out
+
+    def max_height_in(self, lo: FloatArray, hi: FloatArray) -> FloatArray:
+        """Upper bound of the height over axis-aligned boxes [lo, hi] (..., 2) [m], vectorized.
+
+        Read from a pyramid of 2×2 max-pooled grids (built once): each box is answered at the
+        level where it spans at most 2×2 blocks, so the bound is tight to within a block.
+        Boxes reaching off the map use the whole map's maximum there.
+        """
+        if "pyramid" not in self._cache:
+            levels = [self.heights]
+            while min(levels[-1].shape) > 1:
+                h = levels[-1]
+                nx, ny = (h.shape[0] + 1) // 2, (h.shape[1] + 1) // 2
+                pad = np.full((2 * nx, 2 * ny), -np.inf)
+                pad[: h.shape[0], : h.shape[1]] = h
+                levels.append(pad.reshape(nx, 2, ny, 2).max(axis=(1, 3)))
+            self._cache["pyramid"] = levels
+        levels = self._cache["pyramid"]
+        res = self.resolution
+        i0 = np.floor((lo[..., 0] - self.origin[0]) / res).astype(np.intp)
+        j0 = np.floor((lo[..., 1] - self.origin[1]) / res).astype(np.intp)
+        i1 = np.ceil((hi[..., 0] - self.origin[0]) / res).astype(np.intp)
+        j1 = np.ceil((hi[..., 1] - self.origin[1]) / res).astype(np.intp)
+        nx, ny = self.shape
+        i0, i1 = np.clip(i0, 0, nx - 1), np.clip(i1, 0, nx - 1)
+        j0, j1 = np.clip(j0, 0, ny - 1), np.clip(j1, 0, ny - 1)
+        span = np.maximum(i1 - i0, j1 - j0) + 1
+        k = np.clip(np.ceil(np.log2(np.maximum(span, 1))).astype(np.intp), 0, len(levels) - 1)
+        out = np.full(i0.shape, -np.inf)
+        for lv in np.unique(k):
+            m = k == lv
+            L = levels[lv]
+            a0, a1, b0, b1 = i0[m] >> lv, i1[m] >> lv, j0[m] >> lv, j1[m] >> lv
+            out[m] = np.maximum.reduce([L[a0, b0], L[a1, b0], L[a0, b1], L[a1, b1]])
+        return out
+
+    def max_height_in_box(self, x0: float, y0: float, x1: float, y1: float) -> float:
+        """Scalar :meth:`max_height_in` for one box [m], without numpy overhead."""
+        return self.box_max_function()(x0, y0, x1, y1)
+
+    def box_max_function(self) -> Callable[[float, float, float, float], float]:
+        """A fast ``(x0, y0, x1, y1) -> upper bound of the height`` for hot loops (built once)."""
+        if "box_max" not in self._cache:
+            self.max_height_in(np.zeros((1, 2)), np.zeros((1, 2)))  # builds the pyramid
+            levels = [lv.tolist() for lv in self._cache["pyramid"]]
+            inv, (ox, oy) = 1.0 / self.resolution, self.origin
+            nx1, ny1 = self.shape[0] - 1, self.shape[1] - 1
+            top = len(levels) - 1
+            floor, ceil = math.floor, math.ceil
+
+            def box_max(x0: float, y0: float, x1: float, y1: float) -> float:
+                i0 = min(max(floor((x0 - ox) * inv), 0), nx1)
+                i1 = min(max(ceil((x1 - ox) * inv), 0), nx1)
+                j0 = min(max(floor((y0 - oy) * inv), 0), ny1)
+                j1 = min(max(ceil((y1 - oy) * inv), 0), ny1)
+                di, dj = i1 - i0, j1 - j0
+                k = min((di if di > dj else dj).bit_length(), top)
+                L = levels[k]
+                r0, r1 = L[i0 >> k], L[i1 >> k]
+                b0, b1 = j0 >> k, j1 >> k
+                top_height: float = max(r0[b0], r0[b1], r1[b0], r1[b1])
+                return top_height
+
+            self._cache["box_max"] = box_max
+        fn: Callable[[float, float, float, float], float] = self._cache["box_max"]
+        return fn
+
+    def grid_points(self) -> FloatArray:
+        """(nx·ny, 3) every sample as a world point [m]."""
+        nx, ny = self.shape
+        xs = self.origin[0] + np.arange(nx) * self.resolution
+        ys = self.origin[1] + np.arange(ny) * self.resolution
+        X, Y = np.meshgrid(xs, ys, indexing="ij")
+        return np.stack((X.ravel(), Y.ravel(), self.heights.ravel()), axis=1)
+
+    @property
+    def mesh(self) -> Any:
+        """The surface as a ``trimesh.Trimesh`` (two triangles per cell), built once."""
+        if "mesh" not in self._cache:
+            import trimesh
+
+            v, f = self.triangles()
+            self._cache["mesh"] = trimesh.Trimesh(vertices=v, faces=f, process=False)
+        return self._cache["mesh"]
+
+    def triangles(self) -> tuple[FloatArray, Any]:
+        """(vertices (nx·ny, 3), faces (2·(nx−1)·(ny−1), 3)), counter-clockwise seen from above."""
+        nx, ny = self.shape
+        idx = np.arange(nx * ny).reshape(nx, ny)
+        a, b = idx[:-1, :-1].ravel(), idx[1:, :-1].ravel()
+        c, d = idx[1:, 1:].ravel(), idx[:-1, 1:].ravel()
+        faces = np.concatenate((np.stack((a, b, c), 1), np.stack((a, c, d), 1)))
+        return self.grid_points(), faces
+
+    # ------------------------------------------------------------------ files
+    def save(self, path: str | Path) -> None:
+        """Write the terrain to a ``.npz`` file."""
+        import json
+
+        np.savez_compressed(
+            Path(path),
+            heights=self.heights,
+            resolution=self.resolution,
+            origin=np.array(self.origin),
+            name=self.name,
+            features=json.dumps(list(self.features)),
+        )
+
+    @classmethod
+    def load(cls, path: str | Path) -> Terrain:
+        """Read a terrain written by :meth:`save`."""
+        import json
+
+        p = Path(path)
+        if not p.is_file():
+            raise InvalidInputError(f"terrain file {str(p)!r} does not exist")
+        try:
+            with np.load(p, allow_pickle=False) as z:
+                return cls(
+                    heights=z["heights"],
+                    resolution=float(z["resolution"]),
+                    origin=tuple(z["origin"]),
+                    name=str(z["name"]),
+                    features=tuple(json.loads(str(z["features"]))),
+                )
+        except (KeyError, ValueError, OSError) as e:
+            raise InvalidInputError(f"{str(p)!r} is not a hexplan terrain file: {e}") from e
+
+    # ------------------------------------------------------------------ factories
+    @classmethod
+    def from_profile(
+        cls,
+        profile: Any,
+        *,
+        name: str,
+        features: Sequence[dict[str, Any]] = (),
+        resolution: float = DEFAULT_RESOLUTION,
+        x_range: tuple[float, float] = DEFAULT_X_RANGE,
+        y_range: tuple[float, float] = DEFAULT_Y_RANGE,
+    ) -> Terrain:
+        """A terrain whose height depends on x only: ``profile(xs) -> heights`` [m]."""
+        res = finite_scalar("resolution", resolution, positive=True)
+        nx = round((x_range[1] - x_range[0]) / res) + 1
+        ny = round((y_range[1] - y_range[0]) / res) + 1
+        xs = x_range[0] + np.arange(nx) * res
+        z = np.asarray(profile(xs), dtype=float)
+        return cls(
+            heights=np.repeat(z[:, None], ny, axis=1),
+            resolution=res,
+            origin=(x_range[0], y_range[0]),
+            name=name,
+            features=tuple(features),
+        )
+
+    @classmethod
+    def flat(cls, **kw: Any) -> Terrain:
+        """Level ground at z = 0."""
+        return cls.from_profile(np.zeros_like, name="flat", features=({"kind": "flat"},), **kw)
+
+    @classmethod
+    def slope(cls, angle: float, start: float = 0.6, length: float = 1.2, **kw: Any) -> Terrain:
+        """Flat, then a ramp of ``angle`` [rad] (negative: downhill) from ``start`` for
+        ``length`` [m] of ground distance along x, then flat again."""
+        a = finite_scalar("angle", angle)
+        if not abs(a) < math.radians(80):
+            raise InvalidInputError(f"slope angle must be within ±80°, got {math.degrees(a):.1f}°")
+        s = finite_scalar("start", start)
+        run = finite_scalar("length", length, positive=True)
+        rise = math.tan(a)
+        feat = {"kind": "slope", "angle": a, "start": s, "length": run}
+        return cls.from_profile(
+            lambda x: np.clip(x - s, 0.0, run) * rise, name="slope", features=(feat,), **kw
+        )
+
+    @classmethod
+    def step(cls, height: float, start: float = 0.6, **kw: Any) -> Terrain:
+        """A step of ``height`` [m] (negative: a step down) whose edge is at x = ``start``."""
+        h = finite_scalar("height", height)
+        s = finite_scalar("start", start)
+        feat = {"kind": "step_up" if h > 0 else "step_down", "height": h, "start": s}
+        if h > 0:  # riser between the last low sample and the edge, top exactly from `start`
+            prof = lambda x: np.where(x >= s - 1e-9, h, 0.0)  # noqa: E731
+        else:  # the upper level ends exactly at `start`, then drops within one cell
+            prof = lambda x: np.where(x > s + 1e-9, h, 0.0)  # noqa: E731
+        return cls.from_profile(
+            prof, name="step_up" if h > 0 else "step_down", features=(feat,), **kw
+        )
+
+    @classmethod
+    def trench(cls, width: float, depth: float = 0.15, start: float = 0.6, **kw: Any) -> Terrain:
+        """A trench (ravine) ``width`` [m] wide at ground level, ``depth`` [m] deep, from x = ``start``."""
+        w = finite_scalar("width", width, positive=True)
+        d = finite_scalar("depth", depth, positive=True)
+        s = finite_scalar("start", start)
+        feat = {"kind": "trench", "width": w, "depth": d, "start": s}
+        return cls.from_profile(
+            lambda x: np.where((x > s + 1e-9) & (x < s + w - 1e-9), -d, 0.0),
+            name="trench",
+            features=(feat,),
+            **kw,
+        )
+
+    @classmethod
+    def rough(
+        cls,
+        amplitude: float,
+        seed: int | np.random.Generator = 0,
+        wavelength: float = 0.15,
+        **kw: Any,
+    ) -> Terrain:
+        """Smooth random bumps of peak ``amplitude`` [m] and typical ``wavelength`` [m]."""
+        amp = finite_scalar("amplitude", amplitude, nonneg=True)
+        rng = seed if isinstance(seed, np.random.Generator) else np.random.default_rng(seed)
+        flat = cls.flat(**kw)
+        nx, ny = flat.shape
+        res = flat.resolution
+        noise = rng.normal(size=(nx, ny))
+        # low-pass in Fourier space: a Gaussian kernel of the wavelength
+        kx = np.fft.fftfreq(nx, d=res)[:, None]
+        ky = np.fft.fftfreq(ny, d=res)[None, :]
+        sigma = wavelength / (2 * math.pi)
+        z = np.real(
+            np.fft.ifft2(np.fft.fft2(noise) * np.exp(-2 * (math.pi * sigma) ** 2 * (kx**2 + ky**2)))
+        )
+        z *= amp / max(float(np.max(np.abs(z))), 1e-12)
+        feat = {"kind": "rough", "amplitude": amp, "wavelength": wavelength}
+        return cls(z, res, flat.origin, name="rough", features=(feat,))
+
+    @classmethod
+    def course(cls, segments: Sequence[Segment], start: float = 0.6, **kw: Any) -> Terrain:
+        """Features one after another along x, each followed by its flat ``length``.
+
+        The ground level carries over: after a step up the course continues at the new level.
+        """
+        pieces: list[tuple[float, float, Segment, float]] = []  # (x0, x1, seg, base height)
+        x, base = start, 0.0
+        feats = []
+        for seg in segments:
+            if seg.kind == "slope":
+                run = seg.length
+                pieces.append((x, x + run, seg, base))
+                feats.append({"kind": "slope", "angle": seg.angle, "start": x, "length": run})
+                base += math.tan(seg.angle) * run
+                x += run
+            elif seg.kind == "step":
+                pieces.append((x, x, seg, base))
+                feats.append(
+                    {
+                        "kind": "step_up" if seg.height > 0 else "step_down",
+                        "height": seg.height,
+                        "start": x,
+                    }
+                )
+                base += seg.height
+                x += seg.length
+            elif seg.kind == "trench":
+                pieces.append((x, x + seg.width, seg, base))
+                feats.append({"kind": "trench", "width": seg.width, "depth": seg.depth, "start": x})
+                x += seg.width + seg.length
+            elif seg.kind == "flat":
+                x += seg.length
+            else:
+                raise InvalidInputError(f"unknown course segment kind {seg.kind!r}")
+
+        def profile(xs: FloatArray) -> FloatArray:
+            z = np.zeros_like(xs)
+            for x0, x1, seg, b in pieces:
+                if seg.kind == "slope":
+                    z = np.where(
+                        xs >= x0, b + np.clip(xs - x0, 0, x1 - x0) * math.tan(seg.angle), z
+                    )
+                elif seg.kind == "step":
+                    edge = (xs >= x0 - 1e-9) if seg.height > 0 else (xs > x0 + 1e-9)
+                    z = np.where(edge, b + seg.height, z)
+                elif seg.kind == "trench":
+                    z = np.where((xs > x0 + 1e-9) & (xs < x1 - 1e-9), b - seg.depth, z)
+            return z
+
+        return cls.from_profile(profile, name="course", features=feats, **kw)

@@ -1,0 +1,98 @@
+"""Leg–terrain collision: FCL capsules, the broad phase, the body box, eq. 18, swept paths."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from hexplan.errors import InvalidInputError, NonFiniteError
+from hexplan.model import BodyPose, Hexapod
+from hexplan.terrain import LegTerrainCollision, Terrain, segment_collision
+
+BODY = BodyPose(position=(0.0, 0.0, 0.12))
+
+
+def test_leg_above_flat_ground_does_not_collide(robot: Hexapod) -> None:
+    c = LegTerrainCollision(robot, Terrain.flat())
+    rep = c.check(robot.neutral_configuration(), BODY)
+    assert not rep.any
+    assert np.all(rep.distance > 0.01)
+    assert not segment_collision(robot, Terrain.flat(), robot.neutral_configuration(), BODY).any()
+
+
+def test_tibia_pushed_into_a_step_riser_collides(robot: Hexapod) -> None:
+    t = Terrain.step(0.08, start=0.2)  # the front feet stand at x ≈ 0.23: inside the riser
+    c = LegTerrainCollision(robot, t)
+    q = robot.neutral_configuration()
+    rep = c.check(q, BODY)
+    assert rep.colliding.tolist() == [True, False, False, False, False, True]
+    assert rep.links[0, 2] and rep.distance[0] <= 0.0
+    assert segment_collision(robot, t, q, BODY).tolist() == rep.colliding.tolist()
+    # raised above the step, the same legs are free
+    high = BodyPose(position=(0.0, 0.0, 0.25))
+    assert not c.check(q, high).any
+
+
+def test_body_box_against_the_terrain(robot: Hexapod) -> None:
+    c = LegTerrainCollision(robot, Terrain.flat())
+    assert c.check_body(BodyPose(position=(0, 0, 0.12))) == (
+        False,
+        pytest.approx(0.12 - 0.025, abs=1e-6),
+    )
+    hit, dist = c.check_body(BodyPose(position=(0, 0, 0.01)))
+    assert hit and dist == 0.0
+
+
+def test_swept_path_through_a_riser(robot: Hexapod) -> None:
+    t = Terrain.step(0.08, start=0.30)
+    c = LegTerrainCollision(robot, t)
+    q0 = robot.neutral_configuration()
+    # swing the front-right foot forward along the ground, into the riser
+    feet = robot.foot_positions_in_body(q0)
+    path = []
+    for dx in np.linspace(0.0, 0.1, 11):
+        f = feet.copy()
+        f[0, 0] += dx
+        path.append(robot.inverse_kinematics_in_body(f).q)
+    hit = c.check_path(np.array(path), BODY)
+    assert hit[0] and not hit[1:].any()
+    with pytest.raises(InvalidInputError, match="11 samples but 2 body poses"):
+        c.check_path(np.array(path), [BODY, BODY])
+
+
+def test_broad_phase_never_changes_the_answer(robot: Hexapod) -> None:
+    t = Terrain.rough(0.05, seed=2)
+    c = LegTerrainCollision(robot, t)
+    rng = np.random.default_rng(0)
+    for _ in range(150):
+        q = rng.uniform(robot.lower, robot.upper)
+        body = BodyPose(
+            position=(rng.uniform(-0.5, 2.0), rng.uniform(-0.2, 0.2), rng.uniform(0.05, 0.2))
+        )
+        fast = c.check(q, body, distance=False)
+        full = c.check(q, body, distance=True)
+        np.testing.assert_array_equal(fast.links, full.links)
+        assert np.all((full.distance <= 0) == full.colliding)
+
+
+def test_fcl_and_eq18_mostly_agree(robot: Hexapod) -> None:
+    sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "benchmarks"))
+    from collision_agreement import agreement
+
+    stats = agreement(robot, n=150, seed=1)
+    assert stats["agreement"] >= 0.9
+    # eq. 18 tests a square around the segment, wider than the capsule: the more cautious
+    assert stats["eq18_only"] >= stats["fcl_only"]
+
+
+def test_bad_input(robot: Hexapod) -> None:
+    c = LegTerrainCollision(robot, Terrain.flat())
+    q = robot.neutral_configuration().copy()
+    q[3, 1] = np.nan
+    with pytest.raises(NonFiniteError, match="q must be finite"):
+        c.check(q, BODY)
+    with pytest.raises(InvalidInputError, match="links must be among"):
+        LegTerrainCollision(robot, Terrain.flat(), links=["toe"])

@@ -1,0 +1,136 @@
+"""Foothold grids (eq. 10–11): the paper's selection rule, borders, priority, shapes, errors."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from hexplan.errors import NonFiniteError
+from hexplan.model import BodyPose, Hexapod
+from hexplan.terrain import (
+    ElevationMap,
+    EmptyPointCloudError,
+    FootholdGridBuilder,
+    FootholdGridConfig,
+    Lidar,
+    LidarConfig,
+    Terrain,
+    TerrainFeature,
+    TerrainKind,
+    leg_reach_square,
+)
+
+BODY = BodyPose(position=(0.0, 0.0, 0.12))
+
+
+@pytest.fixture(scope="module")
+def builder(robot: Hexapod) -> FootholdGridBuilder:
+    return FootholdGridBuilder(robot)
+
+
+def test_shapes_and_flat_ground(builder: FootholdGridBuilder) -> None:
+    g = builder.from_terrain(Terrain.flat(), BODY, np.random.default_rng(0))
+    assert g.M.shape == (6, 3, 10, 10) and g.valid.shape == (6, 10, 10)
+    assert g.valid.all()
+    np.testing.assert_allclose(g.M[:, 2], 0.0)
+    assert g.E(2).shape == (3, 10, 10)
+    rel = g.relative_to(BODY)
+    np.testing.assert_allclose(rel[:, 2], -0.12)
+    # every candidate lies in its own cell
+    half = g.side / g.cells / 2
+    for leg in range(6):
+        for i in range(10):
+            for j in range(10):
+                assert np.all(np.abs(g.candidate(leg, i, j)[:2] - g.cell_center(leg, i, j)) <= half)
+
+
+def test_side_is_the_reach_square(robot: Hexapod, builder: FootholdGridBuilder) -> None:
+    side = leg_reach_square(robot)
+    assert builder.side == side and 0.1 < side < 0.3
+    g = builder.from_terrain(Terrain.flat(), BODY, np.random.default_rng(0))
+    feet = np.broadcast_to(robot.neutral_feet_in_body(), (100, 6, 3)).copy()
+    feet[:, :, :] = np.moveaxis(g.relative_to(BODY).reshape(6, 3, 100), -1, 0)
+    assert robot.inverse_kinematics_batch(feet).all_reachable
+
+
+def test_selection_prefers_low_spread_then_centre_then_random(builder: FootholdGridBuilder) -> None:
+    g0 = builder.from_terrain(Terrain.flat(), BODY, np.random.default_rng(0))
+    c = g0.cell_center(0, 4, 4)
+    cell = g0.side / 10
+    # three points at the cell's median height and an outlier right at the centre
+    pts = np.array(
+        [
+            [c[0], c[1], 0.05],  # at the centre but 5 cm above the others: high spread
+            [c[0] + 0.3 * cell, c[1], 0.0],
+            [c[0] - 0.2 * cell, c[1], 0.0],  # the closest of the low-spread points
+            [c[0], c[1] + 0.35 * cell, 0.0],
+        ]
+    )
+    g = builder.build(pts, BODY, np.random.default_rng(0))
+    np.testing.assert_allclose(g.candidate(0, 4, 4), pts[2])
+    assert g.valid.sum() == 1
+    # two points equally good: the seeded generator decides, reproducibly
+    tie = np.array([[c[0] + 0.2 * cell, c[1], 0.0], [c[0] - 0.2 * cell, c[1], 0.0]])
+    picks = {
+        tuple(builder.build(tie, BODY, np.random.default_rng(s)).candidate(0, 4, 4))
+        for s in range(20)
+    }
+    assert len(picks) == 2
+    a = builder.build(tie, BODY, np.random.default_rng(5)).candidate(0, 4, 4)
+    b = builder.build(tie, BODY, np.random.default_rng(5)).candidate(0, 4, 4)
+    np.testing.assert_array_equal(a, b)
+
+
+def test_points_on_cell_borders_are_dropped(builder: FootholdGridBuilder) -> None:
+    g0 = builder.from_terrain(Terrain.flat(), BODY, np.random.default_rng(0))
+    c = g0.cell_center(1, 2, 7)
+    cell = g0.side / 10
+    on_border = np.array(
+        [[c[0] + 0.5 * cell * np.cos(g0.yaw), c[1] + 0.5 * cell * np.sin(g0.yaw), 0.0]]
+    )
+    assert not builder.build(on_border, BODY, np.random.default_rng(0)).valid.any()
+
+
+def test_trench_priority_keeps_footholds_off_the_trench(
+    robot: Hexapod, builder: FootholdGridBuilder
+) -> None:
+    t = Terrain.trench(0.1, start=0.2)
+    feature = TerrainFeature(TerrainKind.TRENCH, True, width=0.1, distance=0.2)
+    g = builder.from_terrain(t, BODY, np.random.default_rng(0), feature=feature)
+    x = g.M[:, 0][g.valid]
+    margin = builder.config.edge_margin
+    assert not np.any((x > 0.2 - margin) & (x < 0.3 + margin))
+    assert np.all(g.M[:, 2][g.valid] == 0.0)  # no foothold in the trench
+    plain = builder.from_terrain(t, BODY, np.random.default_rng(0))
+    assert np.any(plain.M[:, 2][plain.valid] < -0.1)  # without the priority, some fall in
+
+
+def test_from_accumulated_scans(robot: Hexapod, builder: FootholdGridBuilder) -> None:
+    t = Terrain.flat()
+    emap = ElevationMap(resolution=0.008)  # at most half a grid cell
+    # the outer legs' squares lie ±0.26 m to the sides: mapping them takes a wide field of view
+    lidar = Lidar(LidarConfig(horizontal_fov=np.radians(110), azimuths=23), seed=0)
+    for x in np.arange(-0.6, 0.01, 0.04):
+        body = BodyPose(position=(x, 0.0, 0.12))
+        emap.update(lidar.scan(t, body), body)
+    g = builder.from_elevation_map(emap, BODY, np.random.default_rng(0))
+    assert g.valid[[0, 5]].mean() > 0.9  # the front legs' squares were scanned
+    assert np.abs(g.M[:, 2][g.valid]).max() < 0.01
+
+
+def test_bad_input(builder: FootholdGridBuilder) -> None:
+    with pytest.raises(EmptyPointCloudError, match="at least one point"):
+        builder.build(np.zeros((0, 3)), BODY, np.random.default_rng(0))
+    with pytest.raises(NonFiniteError, match="points must be finite"):
+        builder.build(np.array([[0.0, 0.0, np.nan]]), BODY, np.random.default_rng(0))
+    with pytest.raises(EmptyPointCloudError, match="no measured cell"):
+        builder.from_elevation_map(ElevationMap(), BODY, np.random.default_rng(0))
+    far = BodyPose(position=(50.0, 0.0, 0.12))
+    with pytest.raises(EmptyPointCloudError, match="off the terrain map"):
+        builder.from_terrain(Terrain.flat(), far, np.random.default_rng(0))
+    with pytest.raises(ValueError, match="cells must be >= 1"):
+        FootholdGridBuilder(builder_robot(), FootholdGridConfig(cells=0))
+
+
+def builder_robot() -> Hexapod:
+    return Hexapod()

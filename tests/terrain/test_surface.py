@@ -1,0 +1,141 @@
+"""Terrain surfaces: factories, sharp edges, queries, mesh, files, bad input."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from hexplan.errors import InvalidInputError, NonFiniteError
+from hexplan.terrain import OutsideMapError, Segment, Terrain
+
+
+def test_flat_and_extents() -> None:
+    t = Terrain.flat()
+    assert t.height_at(0.3, 0.1) == 0.0
+    assert t.x_range == pytest.approx((-1.0, 3.0)) and t.y_range == pytest.approx((-0.6, 0.6))
+
+
+def test_trench_is_a_hole_with_sharp_edges() -> None:
+    t = Terrain.trench(0.10, depth=0.15, start=0.6)
+    # the opening at ground level is exactly [0.6, 0.7]; one cell in, the full depth
+    assert t.height_at(0.6, 0.0) == 0.0 and t.height_at(0.7, 0.0) == 0.0
+    assert t.height_at(0.61, 0.0) == pytest.approx(-0.15)
+    assert t.height_at(0.69, 0.0) == pytest.approx(-0.15)
+    assert t.height_at(0.65, 0.3) == pytest.approx(-0.15)
+    assert t.height_at(0.59, 0.0) == 0.0 and t.height_at(0.71, 0.0) == 0.0
+
+
+def test_steps_up_and_down_have_their_edge_at_start() -> None:
+    up = Terrain.step(0.08, start=0.5)
+    assert up.height_at(0.5, 0.0) == pytest.approx(0.08)
+    assert up.height_at(0.49, 0.0) == 0.0
+    down = Terrain.step(-0.08, start=0.5)
+    assert down.height_at(0.5, 0.0) == 0.0
+    assert down.height_at(0.51, 0.0) == pytest.approx(-0.08)
+    assert up.features[0]["kind"] == "step_up" and down.features[0]["kind"] == "step_down"
+
+
+def test_slope_height_and_normal() -> None:
+    a = math.radians(33)
+    t = Terrain.slope(a, start=0.5, length=1.0)
+    assert t.height_at(1.0, 0.0) == pytest.approx(0.5 * math.tan(a))
+    assert t.height_at(2.0, 0.0) == pytest.approx(1.0 * math.tan(a))  # flat top
+    n = t.normal_at(1.0, 0.0)
+    np.testing.assert_allclose(n, [-math.sin(a), 0.0, math.cos(a)], atol=1e-9)
+    with pytest.raises(InvalidInputError, match="within ±80°"):
+        Terrain.slope(math.radians(85))
+
+
+@settings(max_examples=100, deadline=None)
+@given(st.floats(-0.99, 2.99), st.floats(-0.59, 0.59))
+def test_height_matches_the_mesh(x: float, y: float) -> None:
+    t = Terrain.rough(0.04, seed=3)
+    m = t.mesh
+    # the mesh's vertex under the nearest sample has the sample's height
+    i = round((x - t.origin[0]) / t.resolution)
+    j = round((y - t.origin[1]) / t.resolution)
+    v = m.vertices[i * t.shape[1] + j]
+    assert v[2] == pytest.approx(t.height_at(v[0], v[1]), abs=1e-12)
+
+
+def test_vectorized_queries_and_outside_the_map() -> None:
+    t = Terrain.step(0.05, start=0.0)
+    z = t.height_at(np.array([-0.5, 0.5]), np.array([0.0, 0.0]))
+    np.testing.assert_allclose(z, [0.0, 0.05])
+    with pytest.raises(OutsideMapError, match=r"point \(5\.000, 0\.000\) m is outside the terrain"):
+        t.height_at(5.0, 0.0)
+    z = t.height_at(np.array([0.5, 5.0]), np.array([0.0, 0.0]), outside="nan")
+    assert z[0] == pytest.approx(0.05) and np.isnan(z[1])
+    with pytest.raises(InvalidInputError, match="must be finite"):
+        t.height_at(float("nan"), 0.0)
+
+
+def test_rough_is_seeded() -> None:
+    a, b, c = Terrain.rough(0.03, seed=1), Terrain.rough(0.03, seed=1), Terrain.rough(0.03, seed=2)
+    np.testing.assert_array_equal(a.heights, b.heights)
+    assert not np.array_equal(a.heights, c.heights)
+    assert np.abs(a.heights).max() == pytest.approx(0.03)
+
+
+def test_course_chains_features_and_carries_the_level() -> None:
+    t = Terrain.course(
+        [
+            Segment("step", height=0.05, length=0.4),
+            Segment("trench", width=0.1, length=0.4),
+            Segment("slope", angle=math.radians(10), length=0.5),
+        ],
+        start=0.2,
+    )
+    assert t.height_at(0.1, 0) == 0.0
+    assert t.height_at(0.3, 0) == pytest.approx(0.05)  # on the step
+    assert t.height_at(0.65, 0) == pytest.approx(0.05 - 0.15)  # in the trench, below the tread
+    assert t.height_at(0.9, 0) == pytest.approx(0.05)  # past it
+    assert t.height_at(1.5, 0) == pytest.approx(0.05 + 0.4 * math.tan(math.radians(10)))
+    assert t.height_at(1.8, 0) == pytest.approx(0.05 + 0.5 * math.tan(math.radians(10)))
+    assert [f["kind"] for f in t.features] == ["step_up", "trench", "slope"]
+
+
+def test_save_and_load_round_trip(tmp_path: Path) -> None:
+    t = Terrain.trench(0.1, start=0.4)
+    t.save(tmp_path / "t.npz")
+    u = Terrain.load(tmp_path / "t.npz")
+    np.testing.assert_array_equal(u.heights, t.heights)
+    assert (u.resolution, u.origin, u.name, u.features) == (
+        t.resolution,
+        t.origin,
+        t.name,
+        t.features,
+    )
+    with pytest.raises(InvalidInputError, match="does not exist"):
+        Terrain.load(tmp_path / "missing.npz")
+    (tmp_path / "bad.npz").write_bytes(b"not a zip")
+    with pytest.raises(InvalidInputError, match="is not a hexplan terrain file"):
+        Terrain.load(tmp_path / "bad.npz")
+
+
+def test_bad_heightfields() -> None:
+    with pytest.raises(NonFiniteError, match=r"Terrain\.heights must be finite"):
+        Terrain(np.array([[0.0, np.nan], [0.0, 0.0]]))
+    with pytest.raises(InvalidInputError, match="at least 2×2"):
+        Terrain(np.zeros((1, 5)))
+    with pytest.raises(InvalidInputError, match=r"Terrain\.resolution must be > 0"):
+        Terrain(np.zeros((3, 3)), resolution=0.0)
+
+
+def test_max_height_bound_is_an_upper_bound() -> None:
+    t = Terrain.rough(0.05, seed=4)
+    rng = np.random.default_rng(0)
+    lo = rng.uniform([-0.9, -0.5], [2.5, 0.4], size=(300, 2))
+    hi = lo + rng.uniform(0.0, 0.3, size=(300, 2))
+    bound = t.max_height_in(lo, hi)
+    for k in range(300):
+        xs = np.linspace(lo[k, 0], min(hi[k, 0], 2.99), 15)
+        ys = np.linspace(lo[k, 1], min(hi[k, 1], 0.59), 15)
+        X, Y = np.meshgrid(xs, ys)
+        assert t.height_at(X, Y).max() <= bound[k] + 1e-12
+        assert t.max_height_in_box(*lo[k], *hi[k]) == bound[k]
