@@ -63,17 +63,22 @@ class Trial:
 
 
 def random_terrain(kind: str, rng: np.random.Generator) -> tuple[Terrain, float]:
+    """A random terrain of ``kind`` and the true parameter, read back from the terrain
+    (factories round positions and widths to the grid)."""
     start = float(rng.uniform(0.5, 0.9))
     if kind == "flat":
         return Terrain.flat(), 0.0
     if kind in ("slope_up", "slope_down"):
         a = math.radians(rng.uniform(5.0, 35.0)) * (1 if kind == "slope_up" else -1)
-        return Terrain.slope(a, start=start), a
+        t = Terrain.slope(a, start=start)
+        return t, t.features[0]["angle"]
     if kind in ("step_up", "step_down"):
         h = float(rng.uniform(0.03, 0.10)) * (1 if kind == "step_up" else -1)
-        return Terrain.step(h, start=start), h
+        t = Terrain.step(h, start=start)
+        return t, t.features[0]["height"]
     w = float(rng.uniform(0.05, 0.15))
-    return Terrain.trench(w, depth=float(rng.uniform(0.08, 0.3)), start=start), w
+    t = Terrain.trench(w, depth=float(rng.uniform(0.08, 0.3)), start=start)
+    return t, t.features[0]["width"]
 
 
 def run(n: int, seed: int = 0, noise: float = 0.005, kinds: tuple[str, ...] = KINDS) -> list[Trial]:

@@ -279,9 +279,8 @@ class TerrainFeatureExtractor:
         while k < len(bu) - 1:
             if bu[k + 1] - bu[k] > c.gap_threshold and abs(res[k]) <= c.jump_threshold:
                 if self._is_shadow(scans, bu[k], bu[k + 1]):
-                    found = self._drop(scans, bu, res, k, a, g, n_scans)
-                    if found is not None:
-                        return found
+                    # a shadow means a drop: what lies past it, or unknown — never flat
+                    return self._drop(scans, bu, res, k, a, g, n_scans)
             elif (
                 k + p <= len(bu)
                 and big[k : k + p].all()
@@ -360,7 +359,9 @@ class TerrainFeatureExtractor:
             if back is not None:
                 far = s.u[beyond & (np.abs(r) <= c.jump_threshold)]
                 if len(far):
-                    B_k.append(float(far.min()))
+                    # the far rim: the nearest level returns past the shadow; their median
+                    # resists the range noise that drags a plain minimum toward the sensor
+                    B_k.append(float(np.median(np.sort(far)[:5])))
         if not A_k:
             return None
         A = float(np.min(A_k))  # the tightest bound over the K scans

@@ -199,11 +199,33 @@ class FootholdGridBuilder:
         x = centers[:, 0, None, None, None] + cy * a - sy * bb
         y = centers[:, 1, None, None, None] + sy * a + cy * bb
         z = terrain.height_at(x, y, outside="nan")
-        pts = np.stack((x, y, z), -1).reshape(-1, 3)
-        pts = pts[np.isfinite(pts[:, 2])]
-        if len(pts) == 0:
+        if feature is not None:
+            pts = np.stack((x, y, z), -1).reshape(-1, 3)
+            pts = pts[np.isfinite(pts[:, 2])]
+            if len(pts) == 0:
+                raise EmptyPointCloudError("the foothold squares lie entirely off the terrain map")
+            return self._select(pts, body, rng, feature, feature_body or body)
+        # each sample's leg and cell are known: the paper's rule directly on (6, n, n, k)
+        known = np.isfinite(z)
+        if not known.any():
             raise EmptyPointCloudError("the foothold squares lie entirely off the terrain map")
-        return self._select(pts, body, rng, feature, feature_body or body)
+        zk = np.where(known, z, np.inf)
+        srt = np.sort(zk, axis=-1)
+        cnt = known.sum(axis=-1)
+        med = np.take_along_axis(srt, (cnt // 2)[..., None], axis=-1)  # upper median
+        cfg = self.config
+        spread_q = np.floor(np.abs(zk - med) / cfg.spread_quantum)
+        dist = np.hypot(frac[..., 0] - 0.5, frac[..., 1] - 0.5) * c
+        dist_q = np.floor(dist / cfg.distance_quantum)
+        span = float(np.floor(0.71 * c / cfg.distance_quantum) + 1)
+        key = np.where(known, spread_q * span + dist_q + rng.random(z.shape), np.inf)
+        pick = np.argmin(key, axis=-1)[..., None]
+        M = np.stack(
+            [np.take_along_axis(v, pick, axis=-1)[..., 0] for v in (x, y, z)], axis=1
+        )  # (6, 3, n, n)
+        valid = cnt > 0
+        M = np.where(valid[:, None], M, 0.0)
+        return FootholdGrids(M, valid, centers, yaw, self.side)
 
     def from_elevation_map(
         self,

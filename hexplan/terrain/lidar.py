@@ -161,28 +161,58 @@ class Lidar:
         origin = body.points_to_world(self._origin_body)
         dirs = self._dirs_body @ body.rotation.T  # world
         s = self._steps
-        # march in blocks of steps, dropping each ray once it hits ground or leaves the map
-        first_hit = np.full(len(dirs), -1)
-        active = np.arange(len(dirs))
+        step = self.config.march_step
+        n_rays = len(dirs)
+        # bracket (lo, hi) of each ray's first ground crossing; hi = inf while none is found
+        lo = np.zeros(n_rays)
+        hi = np.full(n_rays, np.inf)
+        active = np.arange(n_rays)
         block = 48
+        sub = np.linspace(-1.0, 1.0, 17)[None, :] * step  # fine samples around a suspect one
         for k0 in range(0, len(s), block):
             sk = s[k0 : k0 + block]
             P = origin + sk[None, :, None] * dirs[active, None, :]  # (A, B, 3)
             inside = terrain.contains(P[..., 0], P[..., 1])
             below = inside & (P[..., 2] <= terrain._bilinear(P[..., 0], P[..., 1]))
+            # a sample above the surface but under its cell's highest corner may sit beside an
+            # edge the ray clips between two samples: look there finely
+            suspect = inside & ~below & (P[..., 2] <= terrain.cell_max_at(P[..., 0], P[..., 1]))
             out_at = np.where((~inside).any(axis=1), np.argmax(~inside, axis=1), block + 1)
             hit_at = np.where(below.any(axis=1), np.argmax(below, axis=1), block + 1)
             got = hit_at < out_at
-            first_hit[active[got]] = k0 + hit_at[got]
-            active = active[~got & (out_at > block)]
+            rows = np.flatnonzero(got)
+            k = k0 + hit_at[rows]
+            ok = k > 0  # a ray already under ground at min_range returns nothing
+            hi[active[rows[ok]]] = s[k[ok]]
+            lo[active[rows[ok]]] = s[k[ok] - 1]
+            if suspect.any():
+                ri, ci = np.nonzero(
+                    suspect & (np.arange(sk.size)[None, :] < np.minimum(hit_at, out_at)[:, None])
+                )
+                if len(ri):
+                    t = sk[ci][:, None] + sub  # (S, 17)
+                    Q = origin + t[..., None] * dirs[active[ri], None, :]
+                    q_in = terrain.contains(Q[..., 0], Q[..., 1])
+                    q_below = q_in & (Q[..., 2] <= terrain._bilinear(Q[..., 0], Q[..., 1]))
+                    q_below[:, 0] = False  # need a sample above before the first one below
+                    has = q_below.any(axis=1)
+                    first = np.argmax(q_below, axis=1)
+                    ray = active[ri[has]]
+                    t_hi = t[has, first[has]]
+                    t_lo = t[has, first[has] - 1]
+                    better = t_hi < hi[ray]
+                    # several suspects of one ray: keep the nearest crossing
+                    order = np.argsort(-t_hi[better])
+                    hi[ray[better][order]] = t_hi[better][order]
+                    lo[ray[better][order]] = t_lo[better][order]
+            done = got | (out_at <= block) | np.isfinite(hi[active])
+            active = active[~done]
             if len(active) == 0:
                 break
-        hit = first_hit > 0  # a ray already under ground at min_range returns nothing
-        rays = np.flatnonzero(hit)
-        k = first_hit[rays]
-        lo, hi = s[k - 1].copy(), s[k].copy()
+        rays = np.flatnonzero(np.isfinite(hi) & (lo >= self.config.min_range - step))
+        lo, hi = lo[rays], hi[rays]
         o, d = origin, dirs[rays]
-        for _ in range(12):  # bisection: 10 mm / 4096 ≈ 2.4 µm
+        for _ in range(12):  # bisection: 4 mm / 4096 ≈ 1 µm
             mid = 0.5 * (lo + hi)
             p = o + mid[:, None] * d
             under = p[:, 2] <= terrain._bilinear(p[:, 0], p[:, 1])

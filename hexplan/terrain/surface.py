@@ -20,6 +20,11 @@ DEFAULT_X_RANGE = (-1.0, 3.0)  # [m] extent along x (the walking direction)
 DEFAULT_Y_RANGE = (-0.6, 0.6)  # [m] extent along y
 
 
+def _snap(value: float, resolution: float, origin: float = 0.0) -> float:
+    """``value`` rounded to the nearest grid line [m]."""
+    return origin + round((value - origin) / resolution) * resolution
+
+
 class OutsideMapError(InvalidInputError):
     """A terrain query fell outside the heightfield."""
 
@@ -45,9 +50,10 @@ class Terrain:
     """A heightfield: ``heights[i, j]`` is the ground height at ``origin + (i, j)·resolution``.
 
     Heights are interpolated bilinearly between samples, so a vertical wall is a ramp one cell
-    wide; the factories put every edge exactly on a sample, and a trench is a hole whose
-    opening at ground level has exactly the asked width (its floor is one cell narrower on each
-    side). Nothing is smoothed.
+    wide. The factories round feature positions and widths to the grid (``features`` records
+    the rounded values) so every edge lies exactly on a sample, and a trench is a hole whose
+    opening at ground level has exactly its recorded width (its floor is one cell narrower on
+    each side). Nothing is smoothed.
 
     Attributes:
         heights: (nx, ny) ground heights [m].
@@ -211,6 +217,23 @@ class Terrain:
         fn: Callable[[float, float, float, float], float] = self._cache["box_max"]
         return fn
 
+    def cell_max_at(self, x: FloatArray, y: FloatArray) -> FloatArray:
+        """Highest of the four samples around each (x, y): an upper bound of the surface in that
+        cell [m]. Points off the map get +inf (callers mask them)."""
+        if "cellmax" not in self._cache:
+            h = self.heights
+            self._cache["cellmax"] = np.maximum.reduce(
+                [h[:-1, :-1], h[1:, :-1], h[:-1, 1:], h[1:, 1:]]
+            )
+        cm = self._cache["cellmax"]
+        i = np.floor((x - self.origin[0]) / self.resolution).astype(np.intp)
+        j = np.floor((y - self.origin[1]) / self.resolution).astype(np.intp)
+        ok = (i >= 0) & (i < cm.shape[0]) & (j >= 0) & (j < cm.shape[1])
+        out: FloatArray = np.where(
+            ok, cm[np.clip(i, 0, cm.shape[0] - 1), np.clip(j, 0, cm.shape[1] - 1)], np.inf
+        )
+        return out
+
     def grid_points(self) -> FloatArray:
         """(nx·ny, 3) every sample as a world point [m]."""
         nx, ny = self.shape
@@ -310,8 +333,10 @@ class Terrain:
         a = finite_scalar("angle", angle)
         if not abs(a) < math.radians(80):
             raise InvalidInputError(f"slope angle must be within ±80°, got {math.degrees(a):.1f}°")
-        s = finite_scalar("start", start)
-        run = finite_scalar("length", length, positive=True)
+        res = kw.get("resolution", DEFAULT_RESOLUTION)
+        x0 = kw.get("x_range", DEFAULT_X_RANGE)[0]
+        s = _snap(finite_scalar("start", start), res, x0)
+        run = _snap(finite_scalar("length", length, positive=True), res)
         rise = math.tan(a)
         feat = {"kind": "slope", "angle": a, "start": s, "length": run}
         return cls.from_profile(
@@ -322,7 +347,8 @@ class Terrain:
     def step(cls, height: float, start: float = 0.6, **kw: Any) -> Terrain:
         """A step of ``height`` [m] (negative: a step down) whose edge is at x = ``start``."""
         h = finite_scalar("height", height)
-        s = finite_scalar("start", start)
+        res = kw.get("resolution", DEFAULT_RESOLUTION)
+        s = _snap(finite_scalar("start", start), res, kw.get("x_range", DEFAULT_X_RANGE)[0])
         feat = {"kind": "step_up" if h > 0 else "step_down", "height": h, "start": s}
         if h > 0:  # riser between the last low sample and the edge, top exactly from `start`
             prof = lambda x: np.where(x >= s - 1e-9, h, 0.0)  # noqa: E731
@@ -335,9 +361,14 @@ class Terrain:
     @classmethod
     def trench(cls, width: float, depth: float = 0.15, start: float = 0.6, **kw: Any) -> Terrain:
         """A trench (ravine) ``width`` [m] wide at ground level, ``depth`` [m] deep, from x = ``start``."""
-        w = finite_scalar("width", width, positive=True)
+        res = kw.get("resolution", DEFAULT_RESOLUTION)
+        w = _snap(finite_scalar("width", width, positive=True), res)
+        if w < 2 * res:
+            raise InvalidInputError(
+                f"trench width must be at least two cells ({2 * res} m), got {width}"
+            )
         d = finite_scalar("depth", depth, positive=True)
-        s = finite_scalar("start", start)
+        s = _snap(finite_scalar("start", start), res, kw.get("x_range", DEFAULT_X_RANGE)[0])
         feat = {"kind": "trench", "width": w, "depth": d, "start": s}
         return cls.from_profile(
             lambda x: np.where((x > s + 1e-9) & (x < s + w - 1e-9), -d, 0.0),

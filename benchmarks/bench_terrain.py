@@ -1,0 +1,100 @@
+"""Terrain benchmarks: collision of all six legs, foothold grids from one cloud, a scan, a feature update."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).parent))
+from _harness import per_call_us, report  # noqa: E402
+
+from hexplan.model import BodyPose, Hexapod  # noqa: E402
+from hexplan.terrain import (  # noqa: E402
+    FootholdGridBuilder,
+    LegTerrainCollision,
+    Lidar,
+    LidarConfig,
+    Terrain,
+    TerrainFeatureExtractor,
+    segment_collision,
+)
+
+
+def main() -> None:
+    robot = Hexapod()
+    q = robot.neutral_configuration()
+    body = BodyPose(position=(0.0, 0.0, 0.12))
+    flat = LegTerrainCollision(robot, Terrain.flat())
+    near = LegTerrainCollision(robot, Terrain.step(0.08, start=0.26))  # front tibiae at the riser
+    report(
+        "leg–terrain collision, six legs, flat ground",
+        per_call_us(lambda: flat.check(q, body, distance=False)),
+        25,
+        "µs",
+    )
+    report(
+        "leg–terrain collision, six legs, at a step riser",
+        per_call_us(lambda: near.check(q, body, distance=False)),
+        25,
+        "µs",
+    )
+    report(
+        "  … with FCL clearance distances (not budgeted)",
+        per_call_us(lambda: flat.check(q, body), repeat=3),
+        25,
+        "µs",
+    )
+    rough = Terrain.rough(0.04, seed=1)
+    report(
+        "eq. 18 segment test, six legs (reference)",
+        per_call_us(lambda: segment_collision(robot, rough, q, body)),
+        25,
+        "µs",
+    )
+
+    builder = FootholdGridBuilder(robot)
+    rng = np.random.default_rng(0)
+    wide = Lidar(LidarConfig(horizontal_fov=np.radians(110), azimuths=23), seed=0)
+    terrain = Terrain.step(0.08, start=0.6)
+    scan_body = BodyPose(position=(-0.3, 0.0, 0.12))
+    cloud_world = wide.scan(terrain, scan_body).to_world(scan_body)
+    report(
+        f"foothold grids, six legs, one cloud ({len(cloud_world)} points)",
+        per_call_us(lambda: builder.build(cloud_world, body, rng)),
+        500,
+        "µs",
+    )
+    report(
+        "foothold grids from the terrain (simulator path)",
+        per_call_us(lambda: builder.from_terrain(terrain, body, rng)),
+        500,
+        "µs",
+    )
+
+    lidar = Lidar(seed=0)
+    report(
+        f"one lidar scan ({lidar.ray_count} rays; no budget in DESIGN.md)",
+        per_call_us(lambda: lidar.scan(terrain, body), repeat=3) / 1e3,
+        10,
+        "ms",
+    )
+    ex = TerrainFeatureExtractor(robot)
+    clouds = []
+    for x in np.arange(-0.2, 0.0, 0.02):
+        b = BodyPose(position=(x, 0.0, 0.12))
+        clouds.append((lidar.scan(terrain, b), b))
+    for c, b in clouds:
+        ex.update(c, b)
+    last, lb = clouds[-1]
+    report(
+        "one feature update (8 scans pooled; no budget in DESIGN.md)",
+        per_call_us(lambda: ex.update(last, lb), repeat=3),
+        1000,
+        "µs",
+    )
+
+
+if __name__ == "__main__":
+    main()
