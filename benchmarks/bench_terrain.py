@@ -8,10 +8,10 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).parent))
-from _harness import per_call_us, report  # noqa: E402
+from _harness import per_call_us, report
 
-from hexplan.model import BodyPose, Hexapod  # noqa: E402
-from hexplan.terrain import (  # noqa: E402
+from hexplan.model import BodyPose, Hexapod
+from hexplan.terrain import (
     FootholdGridBuilder,
     LegTerrainCollision,
     Lidar,

@@ -22,7 +22,7 @@ from hexplan.model.hexapod import Hexapod
 from hexplan.terrain._fcl import FclShape, FclTerrain, quaternion_z_to
 from hexplan.terrain.surface import Terrain
 
-__all__ = ["CollisionReport", "LegTerrainCollision", "segment_collision"]
+__all__ = ["CollisionReport", "LegTerrainCollision", "default_foot_exclusion", "segment_collision"]
 
 LINKS = ("coxa", "femur", "tibia")
 
@@ -45,6 +45,13 @@ class CollisionReport:
     @property
     def any(self) -> bool:
         return bool(self.colliding.any())
+
+
+def default_foot_exclusion(robot: Hexapod) -> float:
+    """Length of the tibia's tip left out of collision checks [m]: the foot sphere's diameter
+    plus the tibia radius, so that a foot standing on the ground does not count."""
+    g = robot.geometry
+    return 2 * max(leg.foot_radius for leg in g.legs) + max(leg.tibia_radius for leg in g.legs)
 
 
 def _tibia_end(p_knee: FloatArray, p_foot: FloatArray, exclusion: float) -> FloatArray:
@@ -80,9 +87,7 @@ class LegTerrainCollision:
         self.links = tuple(LINKS.index(name) for name in links)
         g = robot.geometry
         self.foot_exclusion = (
-            2 * max(leg.foot_radius for leg in g.legs) + max(leg.tibia_radius for leg in g.legs)
-            if foot_exclusion is None
-            else float(foot_exclusion)
+            default_foot_exclusion(robot) if foot_exclusion is None else float(foot_exclusion)
         )
         cache = terrain._cache
         if "fcl" not in cache:
@@ -220,11 +225,7 @@ def segment_collision(
     qa = as_float_array("q", q, (6, 3))
     body = body or BodyPose.identity()
     g = robot.geometry
-    excl = (
-        2 * max(leg.foot_radius for leg in g.legs) + max(leg.tibia_radius for leg in g.legs)
-        if foot_exclusion is None
-        else float(foot_exclusion)
-    )
+    excl = default_foot_exclusion(robot) if foot_exclusion is None else float(foot_exclusion)
     jp = body.points_to_world(robot.joint_positions_in_body(qa))
     res = terrain.resolution
     out = np.zeros(6, dtype=bool)
