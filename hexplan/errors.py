@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 __all__ = [
+    "CalibrationError",
     "GeometryError",
     "HexplanError",
     "InvalidInputError",
@@ -11,6 +12,7 @@ __all__ = [
     "NonFiniteError",
     "ServoError",
     "ServoFaultError",
+    "ServoPortError",
     "ServoProtocolError",
     "ServoTimeoutError",
     "ShapeError",
@@ -41,6 +43,10 @@ class GeometryError(InvalidInputError):
 
 class URDFError(InvalidInputError):
     """A URDF cannot be read, or does not describe a hexapod with six 3-joint legs."""
+
+
+class CalibrationError(InvalidInputError):
+    """A servo calibration is missing joints, reuses ids, or maps limits outside the servo."""
 
 
 class JointLimitError(InvalidInputError):
@@ -82,6 +88,10 @@ class ServoTimeoutError(ServoError, TimeoutError):
         self.servo_id = servo_id
         self.timeout_s = timeout_s
         super().__init__(f"servo {servo_id} did not answer within {timeout_s * 1e3:.1f} ms")
+
+
+class ServoPortError(ServoError):
+    """The serial port cannot be opened, read or written."""
 
 
 class ServoProtocolError(ServoError):

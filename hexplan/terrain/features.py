@@ -192,6 +192,11 @@ class TerrainFeatureExtractor:
         self._origins: deque[FloatArray] = deque(maxlen=self.config.scans)
         self._poses: deque[BodyPose] = deque(maxlen=self.config.scans)
 
+    @property
+    def last_pose(self) -> BodyPose | None:
+        """The body pose of the latest scan (estimates are relative to it), or None."""
+        return self._poses[-1] if self._poses else None
+
     def reset(self) -> None:
         """Forget every scan (after a jump in odometry, or on new terrain)."""
         self._points.clear()

@@ -1,0 +1,53 @@
+"""Drive the servo prototype: Feetech protocol, bus, calibration, safety, emulator."""
+
+from hexplan.errors import (
+    ServoError,
+    ServoFaultError,
+    ServoPortError,
+    ServoProtocolError,
+    ServoTimeoutError,
+)
+from hexplan.hw.bus import BAUD_RATE, ServoBus
+from hexplan.hw.calibration import JOINT_KEYS, Calibration, JointCalibration, calibrate
+from hexplan.hw.control_table import SERIES, Register, ServoSeries, series
+from hexplan.hw.driver import DriverConfig, HexapodDriver
+from hexplan.hw.emulator import EmulatedServo, Faults, ServoBusEmulator
+from hexplan.hw.protocol import (
+    BROADCAST_ID,
+    BoardAngleCodec,
+    ByteOrder,
+    Instruction,
+    Packet,
+    PacketParser,
+    StatusError,
+)
+
+__all__ = [
+    "BAUD_RATE",
+    "BROADCAST_ID",
+    "JOINT_KEYS",
+    "SERIES",
+    "BoardAngleCodec",
+    "ByteOrder",
+    "Calibration",
+    "DriverConfig",
+    "EmulatedServo",
+    "Faults",
+    "HexapodDriver",
+    "Instruction",
+    "JointCalibration",
+    "Packet",
+    "PacketParser",
+    "Register",
+    "ServoBus",
+    "ServoBusEmulator",
+    "ServoError",
+    "ServoFaultError",
+    "ServoPortError",
+    "ServoProtocolError",
+    "ServoSeries",
+    "ServoTimeoutError",
+    "StatusError",
+    "calibrate",
+    "series",
+]
