@@ -18,6 +18,7 @@ class Result:
     budget: float
     unit: str
     higher_is_better: bool = False
+    reference: str = ""  # set where DESIGN.md has no budget: what the figure is compared with
 
     @property
     def ok(self) -> bool:
@@ -27,6 +28,11 @@ class Result:
 
     def line(self) -> str:
         op = "≥" if self.higher_is_better else "≤"
+        if self.reference:
+            return (
+                f"{self.name:<52} {self.measured:>12,.2f} {self.unit:<10} "
+                f"no DESIGN.md budget; vs {self.reference} {op} {self.budget:,.0f} {self.unit}"
+            )
         verdict = "ok" if self.ok else "OVER BUDGET"
         return (
             f"{self.name:<52} {self.measured:>12,.2f} {self.unit:<10} "
@@ -43,9 +49,15 @@ def per_call_us(fn: Callable[[], object], repeat: int = 7, min_time: float = 0.2
 
 
 def report(
-    name: str, measured: float, budget: float, unit: str, *, higher_is_better: bool = False
+    name: str,
+    measured: float,
+    budget: float,
+    unit: str,
+    *,
+    higher_is_better: bool = False,
+    reference: str = "",
 ) -> Result:
-    r = Result(name, measured, budget, unit, higher_is_better)
+    r = Result(name, measured, budget, unit, higher_is_better, reference)
     RESULTS.append(r)
     print(r.line(), flush=True)
     return r

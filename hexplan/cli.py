@@ -1,0 +1,122 @@
+"""The hexplan command line: ``hexplan hw scan|ping|read|stand|sit|torque-off|calibrate``."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from collections.abc import Sequence
+
+import numpy as np
+
+__all__ = ["main"]
+
+
+def _bus(args: argparse.Namespace):  # type: ignore[no-untyped-def]
+    from hexplan.hw import ServoBus
+
+    return ServoBus(args.port, baudrate=args.baudrate, series=args.series, timeout=args.timeout)
+
+
+def _calibration(args: argparse.Namespace):  # type: ignore[no-untyped-def]
+    from hexplan.hw import Calibration
+    from hexplan.model import Hexapod
+
+    if args.calibration:
+        return Calibration.load(args.calibration)
+    robot = Hexapod()
+    return Calibration.default(robot.lower, robot.upper, series=args.series)
+
+
+def _ramp(driver, goal: np.ndarray, seconds: float) -> None:  # type: ignore[no-untyped-def]
+    """Command ``goal`` at 50 Hz for ``seconds``; the driver's rate limit makes it a ramp."""
+    end = time.monotonic() + seconds
+    while time.monotonic() < end:
+        driver.send(goal)
+        time.sleep(0.02)
+
+
+def _hw(args: argparse.Namespace) -> int:
+    from hexplan.hw import DriverConfig, HexapodDriver, calibrate
+    from hexplan.model import Hexapod
+
+    with _bus(args) as bus:
+        if args.command == "scan":
+            ids = bus.scan(range(args.first, args.last + 1))
+            print(json.dumps({"found": ids}))
+            return 0 if ids else 1
+        if args.command == "ping":
+            ok = {sid: bus.ping(sid) for sid in args.ids}
+            print(json.dumps(ok))
+            return 0 if all(ok.values()) else 1
+        if args.command == "torque-off":
+            bus.torque(0xFE, False)
+            print("torque off (broadcast)")
+            return 0
+        cal = _calibration(args)
+        if args.command == "read":
+            ticks = bus.sync_read_positions(cal.ids)
+            q = cal.radians_from_ticks(ticks)
+            print(json.dumps({"ticks": ticks, "degrees": np.round(np.degrees(q), 1).tolist()}))
+            return 0
+        if args.command == "calibrate":
+            new = calibrate(bus, cal)
+            out = args.output or "calibration.json"
+            new.save(out)
+            print(f"written {out}")
+            return 0
+        robot = Hexapod()
+        height = 0.12 if args.command == "stand" else 0.05  # [m]
+        goal = robot.neutral_configuration(height)
+        driver = HexapodDriver(
+            bus, cal, DriverConfig(watchdog_timeout=0.5), sit_pose=robot.neutral_configuration(0.05)
+        )
+        driver.start()
+        try:
+            _ramp(driver, goal, args.seconds)
+        finally:
+            driver.close(release=args.command == "sit")
+        print(json.dumps({"done": args.command, "height_m": height}))
+        return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(
+        prog="hexplan", description="Hexapod gait planning and hardware tools."
+    )
+    sub = ap.add_subparsers(dest="group", required=True)
+    hw = sub.add_parser("hw", help="talk to the Feetech servos")
+    hw.add_argument(
+        "command", choices=["scan", "ping", "read", "stand", "sit", "torque-off", "calibrate"]
+    )
+    hw.add_argument(
+        "--port", required=True, help="serial device or pyserial URL, e.g. /dev/ttyUSB0"
+    )
+    hw.add_argument("--baudrate", type=int, default=1_000_000, help="[bit/s]")
+    hw.add_argument("--series", choices=["sts", "scs"], default="sts")
+    hw.add_argument("--timeout", type=float, default=0.02, help="reply timeout [s]")
+    hw.add_argument("--calibration", help="calibration JSON (default: ids 1-18, zero at mid-range)")
+    hw.add_argument("--ids", type=int, nargs="*", default=list(range(1, 19)), help="for ping")
+    hw.add_argument("--first", type=int, default=0, help="scan from this id")
+    hw.add_argument("--last", type=int, default=253, help="scan to this id")
+    hw.add_argument("--seconds", type=float, default=3.0, help="stand/sit ramp duration [s]")
+    hw.add_argument("--output", help="calibrate: where to write the calibration")
+    return ap
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    from hexplan.errors import HexplanError
+
+    try:
+        if args.group == "hw":
+            return _hw(args)
+    except HexplanError as e:
+        print(f"hexplan: {e}", file=sys.stderr)
+        return 2
+    return 1  # pragma: no cover
+
+
+if __name__ == "__main__":
+    sys.exit(main())
