@@ -37,6 +37,7 @@ from hexplan.hw.protocol import (
 __all__ = ["BAUD_RATE", "ServoBus"]
 
 BAUD_RATE = 1_000_000  # [bit/s] the STS factory default
+REPLY_SPACING = 0.002  # [s] allowance per further reply of a SYNC_READ
 
 
 class ServoBus:
@@ -175,7 +176,8 @@ class ServoBus:
                 self._send(packet)
                 if not reply_ids:
                     return {}
-                deadline = time.monotonic() + wait * max(1, len(reply_ids))
+                # replies to a SYNC_READ come back to back (≈ 0.1 ms each at 1 Mbps)
+                deadline = time.monotonic() + wait + REPLY_SPACING * (len(reply_ids) - 1)
                 try:
                     got = self._receive(reply_ids, deadline)
                 except ServoProtocolError as e:

@@ -37,6 +37,7 @@ class DriverConfig:
         hold_time: How long ``"hold"`` holds before releasing [s].
         ramp_period: Command period of the sit ramp [s].
         max_consecutive_failures: Bus failures in a row tolerated before the driver faults.
+        failure_time_budget: Or: how long a run of failures may last before it faults [s].
         min_voltage: Lowest supply voltage accepted by :meth:`monitor` [V].
         max_temperature: Hottest servo accepted by :meth:`monitor` [°C].
     """
@@ -47,6 +48,7 @@ class DriverConfig:
     hold_time: float = 0.5
     ramp_period: float = 0.02
     max_consecutive_failures: int = 3
+    failure_time_budget: float = 0.5
     min_voltage: float = 6.5
     max_temperature: float = 65.0
 
@@ -60,6 +62,7 @@ class DriverStatus:
     fault: str = ""
     watchdog_fired_at: float | None = None
     consecutive_failures: int = 0
+    first_failure_at: float | None = None
     nan_commands: int = 0
     clamped_commands: int = 0
     rate_limited_commands: int = 0
@@ -256,12 +259,21 @@ class HexapodDriver:
         try:
             out = fn()
         except ServoError as e:
-            self.status.consecutive_failures += 1
-            self._event(f"bus failure {self.status.consecutive_failures}: {e}")
-            if self.status.consecutive_failures >= self.config.max_consecutive_failures:
-                self.estop(f"{self.status.consecutive_failures} bus failures in a row, last: {e}")
+            st = self.status
+            now = time.monotonic()
+            st.consecutive_failures += 1
+            st.first_failure_at = st.first_failure_at or now
+            self._event(f"bus failure {st.consecutive_failures}: {e}")
+            if st.consecutive_failures >= self.config.max_consecutive_failures:
+                self.estop(f"{st.consecutive_failures} bus failures in a row, last: {e}")
+            elif now - st.first_failure_at > self.config.failure_time_budget:
+                self.estop(
+                    f"bus failing for {(now - st.first_failure_at) * 1e3:.0f} ms "
+                    f"(budget {self.config.failure_time_budget * 1e3:.0f} ms), last: {e}"
+                )
             raise
         self.status.consecutive_failures = 0
+        self.status.first_failure_at = None
         return out
 
     def _torque_off_all(self) -> None:

@@ -150,3 +150,19 @@ def test_scs_series_is_big_endian_and_reads_one_by_one() -> None:
         assert bus.sync_read_positions([1, 2]) == {1: 0x0203, 2: 512}
         with pytest.raises(InvalidInputError, match="SYNC_READ is an STS instruction"):
             bus.sync_read(56, 2, [1])
+
+
+def test_the_vendors_own_sdk_talks_to_the_emulator(emu: ServoBusEmulator) -> None:
+    sdk = pytest.importorskip("scservo_sdk")
+    port = sdk.PortHandler(emu.port)
+    assert port.openPort() and port.setBaudRate(1_000_000)
+    try:
+        packets = sdk.PacketHandler(0)  # STS: little-endian
+        assert packets.ping(port, 1) == (777, sdk.COMM_SUCCESS, 0)
+        assert packets.read2ByteTxRx(port, 2, 56) == (2048, sdk.COMM_SUCCESS, 0)
+        assert packets.write1ByteTxRx(port, 2, 40, 1) == (sdk.COMM_SUCCESS, 0)
+        assert packets.write2ByteTxRx(port, 2, 42, 2200) == (sdk.COMM_SUCCESS, 0)
+        time.sleep(0.1)
+        assert packets.read2ByteTxRx(port, 2, 56) == (2200, sdk.COMM_SUCCESS, 0)
+    finally:
+        port.closePort()

@@ -161,6 +161,24 @@ def test_transient_errors_are_tolerated_repeated_ones_fault(rig) -> None:  # typ
     driver.close()
 
 
+def test_a_run_of_failures_past_the_time_budget_faults(rig) -> None:  # type: ignore[no-untyped-def]
+    emu, bus, cal = rig
+    cfg = DriverConfig(
+        max_consecutive_failures=100, failure_time_budget=0.05, watchdog_timeout=10.0
+    )
+    driver = HexapodDriver(bus, cal, cfg)
+    driver.start()
+    emu.inject(4, no_reply=True)
+    for _ in range(20):
+        with pytest.raises(ServoTimeoutError):
+            driver.read()
+        if driver.status.estopped:
+            break
+    assert driver.status.estopped and "budget 50 ms" in driver.status.fault
+    assert driver.status.consecutive_failures < 100
+    driver.close()
+
+
 def test_estop_latches_and_broadcasts_torque_off(rig) -> None:  # type: ignore[no-untyped-def]
     emu, bus, cal = rig
     driver = HexapodDriver(bus, cal, DriverConfig(watchdog_timeout=10.0))
