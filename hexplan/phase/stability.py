@@ -1,0 +1,147 @@
+"""Support polygon and stability margins for any gravity direction and 3–6 supports.
+
+* Static stability margin (SSM): the signed distance from the centre of mass, projected along
+  gravity, to the edges of the support polygon (the convex hull of the stance feet projected
+  the same way); positive inside, negative outside.
+* Normalized energy stability margin (NESM, Hirose et al.): over the polygon's edges, the least
+  rise of the centre of mass when the robot tips about that edge [m] (the energy margin divided
+  by m·g). On a slope it falls on the downhill side, where the SSM alone does not tell.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from hexplan._validation import FloatArray, as_float_array
+from hexplan.errors import InvalidInputError
+
+__all__ = [
+    "energy_stability_margin",
+    "plane_basis",
+    "static_stability_margin",
+    "support_polygon",
+]
+
+GRAVITY = (0.0, 0.0, -9.81)  # [m/s²]
+
+
+def plane_basis(gravity: Any = GRAVITY) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """(e1, e2, up): an orthonormal basis with ``up`` against gravity; e1, e2 span the plane."""
+    g = as_float_array("gravity", gravity, (3,))
+    n = float(np.linalg.norm(g))
+    if n < 1e-9:
+        raise InvalidInputError("gravity must be a nonzero vector [m/s²]")
+    up = -g / n
+    seed = np.array([1.0, 0.0, 0.0]) if abs(up[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
+    e1 = seed - (seed @ up) * up
+    e1 /= np.linalg.norm(e1)
+    e2 = np.cross(up, e1)
+    return e1, e2, up
+
+
+def _inputs(com: Any, feet: Any, support: Any) -> tuple[FloatArray, FloatArray, NDArray[np.bool_]]:
+    c = as_float_array("com", com, (3,))
+    f = as_float_array("feet", feet, (6, 3))
+    s = np.asarray(support, dtype=bool)
+    if s.shape != (6,):
+        raise InvalidInputError(f"support must be six booleans (one per leg), got shape {s.shape}")
+    if int(s.sum()) < 3:
+        raise InvalidInputError(
+            f"a support polygon needs at least three stance feet, got {int(s.sum())}"
+        )
+    return c, f, s
+
+
+def _hull(points: FloatArray) -> list[int]:
+    """Indices of the convex hull of 2-D points, counter-clockwise (monotone chain)."""
+    order = sorted(range(len(points)), key=lambda i: (points[i][0], points[i][1]))
+
+    def cross(o: int, a: int, b: int) -> float:
+        return float(
+            (points[a][0] - points[o][0]) * (points[b][1] - points[o][1])
+            - (points[a][1] - points[o][1]) * (points[b][0] - points[o][0])
+        )
+
+    lower: list[int] = []
+    for i in order:
+        while len(lower) >= 2 and cross(lower[-2], lower[-1], i) <= 1e-15:
+            lower.pop()
+        lower.append(i)
+    upper: list[int] = []
+    for i in reversed(order):
+        while len(upper) >= 2 and cross(upper[-2], upper[-1], i) <= 1e-15:
+            upper.pop()
+        upper.append(i)
+    return lower[:-1] + upper[:-1]
+
+
+def support_polygon(
+    feet: Any, support: Any, gravity: Any = GRAVITY
+) -> tuple[FloatArray, list[int]]:
+    """The support polygon: (vertices (K, 2) in the plane ⟂ gravity, counter-clockwise, and
+    the legs they belong to). K is 2 when the supports are collinear (a degenerate polygon)."""
+    _, f, s = _inputs(np.zeros(3), feet, support)
+    e1, e2, _ = plane_basis(gravity)
+    legs = np.flatnonzero(s)
+    p2 = np.stack((f[legs] @ e1, f[legs] @ e2), axis=1)
+    idx = _hull(p2)
+    return p2[idx], [int(legs[i]) for i in idx]
+
+
+def _segment_distance(p: FloatArray, a: FloatArray, b: FloatArray) -> float:
+    d = b - a
+    t = 0.0 if float(d @ d) < 1e-24 else min(max(float((p - a) @ d / (d @ d)), 0.0), 1.0)
+    return float(np.linalg.norm(p - (a + t * d)))
+
+
+def static_stability_margin(com: Any, feet: Any, support: Any, gravity: Any = GRAVITY) -> float:
+    """Signed distance [m] from the projected centre of mass to the support polygon's edges:
+    the smallest edge distance inside, minus the distance to the polygon outside. A degenerate
+    (collinear) polygon gives minus the distance to it, never a positive margin."""
+    c, _, _ = _inputs(com, feet, support)
+    poly, _ = support_polygon(feet, support, gravity)
+    e1, e2, _ = plane_basis(gravity)
+    p = np.array([c @ e1, c @ e2])
+    k = len(poly)
+    if k < 3:
+        return -_segment_distance(p, poly[0], poly[-1])
+    inside = True
+    best = math.inf
+    for i in range(k):
+        a, b = poly[i], poly[(i + 1) % k]
+        edge = b - a
+        L = float(np.linalg.norm(edge))
+        signed = float(edge[0] * (p[1] - a[1]) - edge[1] * (p[0] - a[0])) / L  # > 0: left = inside
+        inside &= signed >= 0.0
+        best = min(best, signed)
+    if inside:
+        return best
+    return -min(_segment_distance(p, poly[i], poly[(i + 1) % k]) for i in range(k))
+
+
+def energy_stability_margin(com: Any, feet: Any, support: Any, gravity: Any = GRAVITY) -> float:
+    """Normalized energy stability margin [m]: over the support polygon's edges, the least rise
+    of the centre of mass, against gravity, when the robot tips about that edge (the line
+    through the two stance feet in 3-D). When the projected centre of mass is outside the
+    polygon the robot is already tipping: the static margin (negative) is returned."""
+    ssm = static_stability_margin(com, feet, support, gravity)
+    if ssm <= 0.0:
+        return ssm
+    c, f, _ = _inputs(com, feet, support)
+    _, legs = support_polygon(feet, support, gravity)
+    _, _, up = plane_basis(gravity)
+    best = math.inf
+    for i in range(len(legs)):
+        a, b = f[legs[i]], f[legs[(i + 1) % len(legs)]]
+        u = (b - a) / np.linalg.norm(b - a)
+        o = a + ((c - a) @ u) * u  # the centre of mass's circle about the edge
+        r = c - o
+        R = float(np.linalg.norm(r))
+        up_perp = up - (up @ u) * u  # the highest point of the circle lies along this
+        h = R * float(np.linalg.norm(up_perp)) - float(r @ up)
+        best = min(best, h)
+    return best

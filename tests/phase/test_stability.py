@@ -1,0 +1,120 @@
+"""Stability margins against an independent geometric computation (shapely), 10,000 stances."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from hexplan.errors import InvalidInputError
+from hexplan.model import Hexapod
+from hexplan.phase import GAITS, energy_stability_margin, static_stability_margin, support_polygon
+
+shapely = pytest.importorskip("shapely")
+from shapely.geometry import MultiPoint, Point  # noqa: E402
+
+
+def rotation_taking(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Rodrigues: the rotation taking unit vector a onto unit vector b."""
+    v = np.cross(a, b)
+    c = float(a @ b)
+    if np.linalg.norm(v) < 1e-12:
+        return np.eye(3) if c > 0 else np.diag([1.0, -1.0, -1.0])
+    K = np.array([[0, -v[2], v[1]], [v[2], 0, -v[0]], [-v[1], v[0], 0]])
+    return np.eye(3) + K + K @ K / (1 + c)
+
+
+def reference_ssm(
+    com: np.ndarray, feet: np.ndarray, support: np.ndarray, gravity: np.ndarray
+) -> float:
+    R = rotation_taking(gravity / np.linalg.norm(gravity), np.array([0.0, 0.0, -1.0]))
+    pts = (feet[support] @ R.T)[:, :2]
+    p = Point(*(R @ com)[:2])
+    hull = MultiPoint([tuple(x) for x in pts]).convex_hull
+    if hull.geom_type != "Polygon":
+        return -hull.distance(p)
+    return hull.exterior.distance(p) if hull.contains(p) else -hull.distance(p)
+
+
+def test_static_margin_agrees_with_shapely_on_10000_random_stances() -> None:
+    rng = np.random.default_rng(0)
+    worst = 0.0
+    for k in range(10_000):
+        feet = rng.uniform([-0.3, -0.3, -0.2], [0.3, 0.3, 0.0], size=(6, 3))
+        n = int(rng.integers(3, 7))
+        support = np.zeros(6, dtype=bool)
+        support[rng.choice(6, size=n, replace=False)] = True
+        com = rng.uniform([-0.2, -0.2, 0.0], [0.2, 0.2, 0.15])
+        if k % 2:  # tilted gravity, as on a slope up to 35°
+            tilt = rng.uniform(0, math.radians(35))
+            az = rng.uniform(0, 2 * math.pi)
+            gravity = 9.81 * np.array(
+                [math.sin(tilt) * math.cos(az), math.sin(tilt) * math.sin(az), -math.cos(tilt)]
+            )
+        else:
+            gravity = np.array([0.0, 0.0, -9.81])
+        ours = static_stability_margin(com, feet, support, gravity)
+        ref = reference_ssm(com, feet, support, gravity)
+        worst = max(worst, abs(ours - ref))
+    assert worst < 1e-9
+
+
+def test_energy_margin_on_level_feet_is_the_tipping_rise() -> None:
+    rng = np.random.default_rng(1)
+    for _ in range(500):
+        feet = rng.uniform([-0.3, -0.3, 0.0], [0.3, 0.3, 0.0], size=(6, 3))
+        support = np.ones(6, dtype=bool)
+        h = float(rng.uniform(0.05, 0.2))
+        com = np.array([*rng.uniform(-0.05, 0.05, 2), h])
+        ssm = static_stability_margin(com, feet, support)
+        if ssm <= 0:
+            continue
+        poly, _ = support_polygon(feet, support)
+        p = com[:2]
+        d = []
+        for i in range(len(poly)):
+            a, b = poly[i], poly[(i + 1) % len(poly)]
+            e = b - a
+            d.append(abs(e[0] * (p[1] - a[1]) - e[1] * (p[0] - a[0])) / np.linalg.norm(e))
+        expected = min(math.sqrt(di**2 + h**2) - h for di in d)  # rise of a pendulum of arm (d, h)
+        assert energy_stability_margin(com, feet, support) == pytest.approx(expected, abs=1e-12)
+        assert expected <= ssm
+
+
+def test_energy_margin_sees_the_downhill_side(robot: Hexapod) -> None:
+    feet = np.array(robot.neutral_feet_in_body())
+    support = np.ones(6, dtype=bool)
+    com = np.array([0.0, 0.0, 0.12])
+    level = energy_stability_margin(com, feet, support)
+    # on a 25° slope (gravity tilted along -x: downhill is -x), the rear edge is the weak one
+    a = math.radians(25)
+    g = 9.81 * np.array([-math.sin(a), 0.0, -math.cos(a)])
+    tilted = energy_stability_margin(com, feet, support, g)
+    assert 0 < tilted < level
+    assert static_stability_margin(com, feet, support, g) > 0
+
+
+def test_tripod_margins_and_outside(robot: Hexapod) -> None:
+    feet = robot.neutral_feet_in_body()
+    sup = GAITS["tripod"][0].support
+    assert static_stability_margin(np.zeros(3), feet, sup) > 0.05
+    far = np.array([0.5, 0.0, 0.0])
+    assert static_stability_margin(far, feet, sup) < 0
+    assert energy_stability_margin(far, feet, sup) == static_stability_margin(far, feet, sup)
+    one_side = [True, True, True, False, False, False]  # collinear-ish: right side only
+    assert static_stability_margin(np.zeros(3), feet, one_side) < 0
+
+
+def test_bad_input(robot: Hexapod) -> None:
+    feet = robot.neutral_feet_in_body()
+    with pytest.raises(InvalidInputError, match="at least three stance feet, got 2"):
+        static_stability_margin(np.zeros(3), feet, [True, True] + [False] * 4)
+    with pytest.raises(InvalidInputError, match="six booleans"):
+        static_stability_margin(np.zeros(3), feet, [True] * 5)
+    with pytest.raises(InvalidInputError, match="gravity must be a nonzero"):
+        static_stability_margin(np.zeros(3), feet, [True] * 6, gravity=(0, 0, 0))
+    bad = np.array(feet)
+    bad[0, 0] = np.nan
+    with pytest.raises(ValueError, match="feet must be finite"):
+        static_stability_margin(np.zeros(3), bad, [True] * 6)
