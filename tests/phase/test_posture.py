@@ -1,0 +1,103 @@
+"""Posture optimization: the QP as a plain problem, back-ends by name, the warm path, failures."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import qpsolvers
+
+from hexplan.errors import InvalidInputError, SolverNotFoundError
+from hexplan.model import BodyPose, Hexapod
+from hexplan.phase import (
+    GAITS,
+    PostureConfig,
+    PostureOptimizer,
+    available_posture_solvers,
+    build_posture_qp,
+    solve_posture,
+)
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "benchmarks"))
+from posture import random_stances
+
+BODY = BodyPose(position=(0.03, 0.02, 0.12), rpy=(0.02, -0.03, 0.05))
+
+
+@pytest.fixture(scope="module")
+def stance(robot: Hexapod) -> tuple[np.ndarray, tuple[bool, ...]]:
+    feet = BodyPose(position=(0, 0, 0.12)).points_to_world(robot.neutral_feet_in_body())
+    return feet, GAITS["tripod"][0].support
+
+
+def test_build_is_a_plain_qpsolvers_problem(robot: Hexapod, stance) -> None:  # type: ignore[no-untyped-def]
+    feet, sup = stance
+    qp = build_posture_qp(robot, feet, sup, BODY)
+    assert isinstance(qp.problem, qpsolvers.Problem)
+    assert qp.problem.P.shape == (7, 7) and qp.problem.G.shape[1] == 7
+    sol = qpsolvers.solve_problem(qp.problem, solver="daqp")
+    assert sol.found and sol.x[6] >= PostureConfig().required_margin - 1e-9
+
+
+@pytest.mark.parametrize("solver", ["osqp", "daqp", "ipopt"])
+def test_every_backend_raises_the_margin_within_reach(robot: Hexapod, stance, solver: str) -> None:  # type: ignore[no-untyped-def]
+    feet, sup = stance
+    res = solve_posture(robot, feet, sup, BODY, solver=solver)
+    assert res.found, res.reason
+    assert res.margin > res.margin_before + 0.02
+    ik = robot.inverse_kinematics(feet, res.pose)
+    assert ik.reachable[np.array(sup)].all()
+    assert robot.within_limits(res.q).all()
+    assert res.solve_time > 0
+
+
+def test_qp_and_ipopt_agree_and_the_margin_never_drops(robot: Hexapod) -> None:
+    gaps, raised = [], 0
+    for feet, sup, body in random_stances(robot, 40, seed=3):
+        q = solve_posture(robot, feet, sup, body, solver="osqp")
+        assert q.margin >= q.margin_before - 1e-12
+        raised += q.margin > q.margin_before + 1e-6
+        if q.found:
+            i = solve_posture(robot, feet, sup, body, solver="ipopt")
+            if i.found:
+                gaps.append(abs(i.margin - q.margin))
+    assert raised >= 30
+    assert len(gaps) >= 20 and max(gaps) < 0.005
+
+
+def test_warm_optimizer_matches_the_qp(robot: Hexapod) -> None:
+    opt = PostureOptimizer(robot)
+    for feet, sup, body in random_stances(robot, 10, seed=4):
+        warm = opt.solve(feet, sup, body)
+        cold = solve_posture(robot, feet, sup, body, solver="osqp")
+        assert warm.found == cold.found
+        assert warm.margin == pytest.approx(cold.margin, abs=2e-3)
+    assert opt.solves == 10
+
+
+def test_infeasible_and_bad_requests(robot: Hexapod, stance) -> None:  # type: ignore[no-untyped-def]
+    feet, sup = stance
+    res = solve_posture(robot, feet, sup, BODY, config=PostureConfig(required_margin=0.25))
+    assert not res.found and "cannot be reached" in res.reason
+    assert res.pose == BODY and res.margin == res.margin_before
+    with pytest.raises(
+        SolverNotFoundError,
+        match="posture solver 'gurobi' is not available; available posture solvers: 'daqp', 'ipopt', 'osqp'",
+    ):
+        solve_posture(robot, feet, sup, BODY, solver="gurobi")
+    with pytest.raises(InvalidInputError, match="at least three stance feet, got 2"):
+        solve_posture(robot, feet, [True, True, False, False, False, False], BODY)
+    assert {"osqp", "ipopt"} <= set(available_posture_solvers())
+    with pytest.raises(
+        InvalidInputError, match=r"required_margin must be in \[0, margin_cap = 0\.3\) m, got 0\.5"
+    ):
+        PostureConfig(required_margin=0.5)
+
+
+def test_ground_clearance_lifts_the_body(robot: Hexapod, stance) -> None:  # type: ignore[no-untyped-def]
+    feet, sup = stance
+    low = BodyPose(position=(0.0, 0.0, 0.12))
+    res = solve_posture(robot, feet, sup, low, ground_height=0.09)
+    assert res.pose.position[2] >= 0.09 + 0.02 + robot.geometry.body_height / 2 - 1e-4
