@@ -214,7 +214,8 @@ class FootholdGridBuilder:
         cnt = known.sum(axis=-1)
         med = np.take_along_axis(srt, (cnt // 2)[..., None], axis=-1)  # upper median
         cfg = self.config
-        spread_q = np.floor(np.abs(zk - med) / cfg.spread_quantum)
+        with np.errstate(invalid="ignore"):  # inf − inf where a whole cell is off the map
+            spread_q = np.floor(np.abs(zk - med) / cfg.spread_quantum)
         dist = np.hypot(frac[..., 0] - 0.5, frac[..., 1] - 0.5) * c
         dist_q = np.floor(dist / cfg.distance_quantum)
         span = float(np.floor(0.71 * c / cfg.distance_quantum) + 1)

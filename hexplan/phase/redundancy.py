@@ -1,0 +1,84 @@
+"""Redundancy (paper eq. 17) and the phase choice that falls back to the tripod gait.
+
+After the swing legs land, each support leg must still have room in its workspace, along the
+body's direction of motion, to carry the body through the next swing. The redundancy of a
+support leg is that room: how far the body can still move along the direction (the foot moving
+the other way in the body frame) before the foot leaves reach. Below a threshold for any
+support leg, the phase is refused and the tripod gait is chosen (§2.3.1).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+
+from hexplan._validation import FloatArray, as_float_array
+from hexplan.errors import InvalidInputError
+from hexplan.model.geometry import BodyPose
+from hexplan.model.hexapod import Hexapod
+from hexplan.phase.phases import GAITS, Phase
+
+__all__ = ["choose_phase", "redundancy"]
+
+
+def redundancy(
+    robot: Hexapod,
+    feet: Any,
+    body: BodyPose,
+    direction: Any = (1.0, 0.0, 0.0),
+    *,
+    max_travel: float = 0.3,  # [m]
+    resolution: float = 0.002,  # [m]
+) -> FloatArray:
+    """(6,) travel left to each foot [m]: how far the body can move along ``direction``
+    (world frame) with the foot fixed before the leg's IK fails. 0 if already out of reach."""
+    f = as_float_array("feet", feet, (6, 3))
+    d = as_float_array("direction", direction, (3,))
+    n = float(np.linalg.norm(d))
+    if n < 1e-9:
+        raise InvalidInputError("direction must be a nonzero vector")
+    d = d / n
+    steps = np.arange(0.0, max_travel + resolution, resolution)
+    # the body moves along d: each foot moves by −d in the body (rotation unchanged)
+    feet_body = body.points_to_body(f)
+    shift = (body.rotation.T @ d)[None, :] * steps[:, None]  # (S, 3)
+    batch = feet_body[None, :, :] - shift[:, None, :]  # (S, 6, 3)
+    ok = robot.inverse_kinematics_batch(batch).reachable  # (S, 6)
+    out = np.zeros(6)
+    for leg in range(6):
+        if not ok[0, leg]:
+            continue
+        bad = np.flatnonzero(~ok[:, leg])
+        out[leg] = steps[bad[0] - 1] if len(bad) else max_travel
+    return out
+
+
+def choose_phase(
+    robot: Hexapod,
+    candidates: Sequence[Phase],
+    feet_after: Sequence[Any],
+    body: BodyPose,
+    direction: Any = (1.0, 0.0, 0.0),
+    *,
+    threshold: float = 0.03,  # [m] the room a support leg needs for the next swing
+    fallback: Phase | None = None,
+) -> tuple[Phase, FloatArray]:
+    """The first candidate whose support legs all keep at least ``threshold`` of redundancy
+    once its swing legs land at ``feet_after[k]`` (6, 3); else the tripod phase (eq. 17).
+
+    Returns the phase and the redundancy of its legs.
+    """
+    if len(candidates) != len(feet_after):
+        raise InvalidInputError(
+            f"{len(candidates)} candidate phases but {len(feet_after)} foot sets"
+        )
+    for phase, feet in zip(candidates, feet_after, strict=True):
+        red = redundancy(robot, feet, body, direction)
+        if all(red[i] >= threshold for i in phase.support_legs):
+            return phase, red
+    tripod = fallback or GAITS["tripod"][0]
+    return tripod, redundancy(
+        robot, feet_after[0] if feet_after else np.zeros((6, 3)), body, direction
+    )

@@ -1,0 +1,63 @@
+"""Swing trajectories: lift-off to touchdown over the terrain with a set clearance."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from hexplan._validation import FloatArray, as_float_array, finite_scalar
+from hexplan.terrain.surface import Terrain
+
+__all__ = ["SwingConfig", "swing_path"]
+
+
+@dataclass(frozen=True, slots=True)
+class SwingConfig:
+    """Swing shape and timing.
+
+    Attributes:
+        clearance: Least height of the foot above the terrain along the path [m].
+        samples: Points per path (including both ends).
+        duration: Phase duration [s]; the path's times run from 0 to it.
+    """
+
+    clearance: float = 0.03
+    samples: int = 9
+    duration: float = 0.5
+
+
+def swing_path(
+    start: Any, end: Any, terrain: Terrain, config: SwingConfig | None = None
+) -> tuple[FloatArray, FloatArray]:
+    """(times (S,) [s], positions (S, 3) [m]) of a foot from ``start`` to ``end`` (world).
+
+    Horizontal motion follows a smooth (cosine) profile; the height rises vertically first,
+    then follows the highest terrain under the path plus the clearance (the terrain is
+    sampled densely between the path points, so a step edge between two points still counts),
+    and comes down vertically onto the foothold.
+    """
+    cfg = config or SwingConfig()
+    a = as_float_array("start", start, (3,))
+    b = as_float_array("end", end, (3,))
+    finite_scalar("clearance", cfg.clearance, nonneg=True)
+    n = max(int(cfg.samples), 5)
+    s = np.linspace(0.0, 1.0, n)
+    h = 0.5 - 0.5 * np.cos(np.pi * s)  # horizontal progress, slow at both ends
+    xy = a[:2] + h[:, None] * (b[:2] - a[:2])
+    # the highest terrain along the whole segment, densely (an edge between samples counts)
+    fine = np.linspace(0.0, 1.0, max(8 * n, 32))
+    pts = a[:2] + fine[:, None] * (b[:2] - a[:2])
+    ground = terrain.height_at(pts[:, 0], pts[:, 1], outside="nan")
+    top = max(float(np.nanmax(ground)), a[2], b[2]) + cfg.clearance
+    # rise over the first quarter, fall over the last: each sample also clears the terrain
+    # between its neighbours
+    rise = np.clip(np.minimum(s, 1.0 - s) / 0.25, 0.0, 1.0)
+    base = a[2] + (b[2] - a[2]) * s
+    z = base + rise * (top - base)
+    for k in range(1, n - 1):
+        near = (fine >= h[k - 1] - 1e-9) & (fine <= h[k + 1] + 1e-9)
+        local = float(np.nanmax(ground[near])) if near.any() else -np.inf
+        z[k] = max(z[k], local + cfg.clearance)
+    return s * cfg.duration, np.column_stack((xy, z))

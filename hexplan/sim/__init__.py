@@ -1,0 +1,11 @@
+"""Simulation: the quasi-static gait simulator (pybullet validation comes next)."""
+
+from hexplan.sim.quasistatic import (
+    Outcome,
+    QuasiStaticConfig,
+    QuasiStaticSimulator,
+    RobotState,
+    StepResult,
+)
+
+__all__ = ["Outcome", "QuasiStaticConfig", "QuasiStaticSimulator", "RobotState", "StepResult"]
