@@ -43,7 +43,7 @@ class FreeGaitConfig:
     """
 
     advance: float = 0.05
-    stride: float = 0.09
+    stride: float = 0.15
     weight_progress: float = 1.0
     weight_roughness: float = 4.0
     weight_height: float = 0.3

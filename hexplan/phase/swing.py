@@ -33,10 +33,10 @@ def swing_path(
 ) -> tuple[FloatArray, FloatArray]:
     """(times (S,) [s], positions (S, 3) [m]) of a foot from ``start`` to ``end`` (world).
 
-    Horizontal motion follows a smooth (cosine) profile; the height rises vertically first,
-    then follows the highest terrain under the path plus the clearance (the terrain is
-    sampled densely between the path points, so a step edge between two points still counts),
-    and comes down vertically onto the foothold.
+    Horizontal motion follows a smooth (cosine) profile, slow at both ends; the foot lifts by
+    the clearance over the first quarter and sets down over the last, and every sample stays
+    the clearance above the highest terrain between its neighbours (sampled densely, so a step
+    edge between two samples still counts).
     """
     cfg = config or SwingConfig()
     a = as_float_array("start", start, (3,))
@@ -50,12 +50,11 @@ def swing_path(
     fine = np.linspace(0.0, 1.0, max(8 * n, 32))
     pts = a[:2] + fine[:, None] * (b[:2] - a[:2])
     ground = terrain.height_at(pts[:, 0], pts[:, 1], outside="nan")
-    top = max(float(np.nanmax(ground)), a[2], b[2]) + cfg.clearance
-    # rise over the first quarter, fall over the last: each sample also clears the terrain
-    # between its neighbours
+    # lift by the clearance over the first quarter, set down over the last; each sample also
+    # clears the terrain between its neighbours (so an edge between two samples counts)
     rise = np.clip(np.minimum(s, 1.0 - s) / 0.25, 0.0, 1.0)
     base = a[2] + (b[2] - a[2]) * s
-    z = base + rise * (top - base)
+    z = base + rise * cfg.clearance
     for k in range(1, n - 1):
         near = (fine >= h[k - 1] - 1e-9) & (fine <= h[k + 1] + 1e-9)
         local = float(np.nanmax(ground[near])) if near.any() else -np.inf

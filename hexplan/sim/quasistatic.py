@@ -125,6 +125,11 @@ class QuasiStaticSimulator:
         self._fcl = LegTerrainCollision(robot, terrain) if self.config.collision == "fcl" else None
         self._posture: PostureOptimizer | None = None
         self._nominal = robot.neutral_feet_in_body(self.config.body_height)
+        g = robot.geometry
+        gx, gy = np.meshgrid([-0.5, 0.0, 0.5], [-0.5, 0.0, 0.5], indexing="ij")
+        self._underside = np.column_stack(
+            (gx.ravel() * g.body_length, gy.ravel() * g.body_width, np.full(9, -g.body_height / 2))
+        )  # a 3×3 grid of points on the body's bottom face, body frame
 
     # ------------------------------------------------------------------ states
     def reset(self, x: float = 0.0, y: float = 0.0, yaw: float = 0.0) -> RobotState:
@@ -265,16 +270,15 @@ class QuasiStaticSimulator:
                     body_path=path,
                 )
         # the body's underside against the terrain below it
-        g = self.robot.geometry
-        half = np.array([g.body_length / 2, g.body_width / 2])
-        lo, hi = B.position[:2] - half, B.position[:2] + half
-        top = float(self.terrain.max_height_in(lo[None], hi[None])[0])
-        if B.position[2] - g.body_height / 2 < top:
+        under = B.points_to_world(self._underside)
+        ground = self.terrain.height_at(under[:, 0], under[:, 1], outside="nan")
+        gap = under[:, 2] - ground
+        if np.nanmin(gap) < 0.0:
             return StepResult(
                 state,
                 Outcome.COLLIDED,
                 margin,
-                reason=f"the body's underside is below the terrain top {top:.3f} m",
+                reason=f"the body's underside is {-float(np.nanmin(gap)):.3f} m into the terrain",
                 body_path=path,
             )
         q_new = self.robot.inverse_kinematics(new_feet, B).q

@@ -1,0 +1,86 @@
+"""Redundancy (eq. 17), swing paths, GaitAction, and the FreeGaitPlanner across terrains."""
+
+from __future__ import annotations
+
+import itertools
+import math
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from hexplan.errors import InvalidInputError
+from hexplan.model import BodyPose, Hexapod
+from hexplan.phase import GAITS, Phase
+from hexplan.phase.action import GaitAction
+from hexplan.phase.redundancy import choose_phase, redundancy
+from hexplan.phase.swing import SwingConfig, swing_path
+from hexplan.terrain import Terrain
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "benchmarks"))
+from free_gait import run_one
+
+BODY = BodyPose(position=(0.0, 0.0, 0.12))
+
+
+def test_redundancy_is_the_room_left_along_the_motion(robot: Hexapod) -> None:
+    feet = BODY.points_to_world(robot.neutral_feet_in_body())
+    red = redundancy(robot, feet, BODY)
+    assert np.all(red > 0.03)
+    ahead = feet.copy()
+    ahead[:, 0] -= red  # each foot moved back by its room: the body can go no further
+    assert np.all(redundancy(robot, ahead, BODY) < 0.005)
+    moved = BodyPose(position=(red[0] + 0.01, 0.0, 0.12))
+    assert not robot.inverse_kinematics(feet, moved).reachable[0]
+
+
+def test_choose_phase_falls_back_to_the_tripod(robot: Hexapod) -> None:
+    feet = BODY.points_to_world(robot.neutral_feet_in_body())
+    wave = GAITS["wave"][0]
+    phase, _ = choose_phase(robot, [wave], [feet], BODY, threshold=0.01)
+    assert phase == wave
+    behind = feet.copy()
+    behind[:, 0] -= 0.2  # supports at the back of their workspace: no room for the next swing
+    phase, _ = choose_phase(robot, [wave], [behind], BODY, threshold=0.01)
+    assert phase == GAITS["tripod"][0]
+    with pytest.raises(InvalidInputError, match="1 candidate phases but 2 foot sets"):
+        choose_phase(robot, [wave], [feet, feet], BODY)
+
+
+def test_swing_path_clears_a_step_edge() -> None:
+    t = Terrain.step(0.08, start=0.5)
+    cfg = SwingConfig(clearance=0.03, samples=9)
+    times, path = swing_path((0.45, 0.1, 0.012), (0.56, 0.1, 0.092), t, cfg)
+    assert times[0] == 0.0 and times[-1] == pytest.approx(cfg.duration)
+    np.testing.assert_allclose(path[0], (0.45, 0.1, 0.012))
+    np.testing.assert_allclose(path[-1], (0.56, 0.1, 0.092))
+    # densely along the polyline, the foot stays above the terrain
+    for a, b in itertools.pairwise(path):
+        for s in np.linspace(0, 1, 20):
+            p = a + s * (b - a)
+            assert p[2] >= t.height_at(p[0], p[1]) - 1e-9
+
+
+def test_gait_action_validation() -> None:
+    with pytest.raises(InvalidInputError, match=r"swing legs \[0, 2, 4\] have no foothold cell"):
+        GaitAction(GAITS["tripod"][0])
+    with pytest.raises(InvalidInputError, match="one entry per leg"):
+        GaitAction(GAITS["tripod"][0], ((1, 1),))
+    with pytest.raises(InvalidInputError, match=r"shape \(6, 3\)"):
+        GaitAction.to(Phase.swinging(0), np.zeros((5, 3)))
+
+
+@pytest.mark.parametrize("kind", ["flat", "slope", "trench", "step_up", "step_down"])
+def test_free_gait_planner_crosses_each_terrain(robot: Hexapod, kind: str) -> None:
+    run = run_one(
+        robot,
+        kind,
+        np.random.default_rng(
+            {"flat": 1, "slope": 2, "trench": 3, "step_up": 4, "step_down": 5}[kind]
+        ),
+    )
+    assert run.success, run.reason
+    assert run.min_margin > 0
+    if kind == "slope":
+        assert 0 < run.parameter <= math.radians(33)

@@ -1,0 +1,94 @@
+"""The quasi-static simulator: each outcome on purpose, purity, standing on every terrain."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from hexplan.errors import InvalidInputError
+from hexplan.model import Hexapod
+from hexplan.phase import GAITS, Phase
+from hexplan.phase.action import GaitAction
+from hexplan.sim import Outcome, QuasiStaticConfig, QuasiStaticSimulator
+from hexplan.terrain import Segment, Terrain
+
+
+@pytest.fixture(scope="module")
+def flat_sim(robot: Hexapod) -> QuasiStaticSimulator:
+    return QuasiStaticSimulator(robot, Terrain.flat())
+
+
+def forward(state, phase: Phase, dx: float) -> GaitAction:  # type: ignore[no-untyped-def]
+    feet = state.feet.copy()
+    feet[list(phase.swing_legs), 0] += dx
+    return GaitAction.to(phase, feet)
+
+
+def test_reset_stands_on_the_ground(robot: Hexapod) -> None:
+    for terrain in (
+        Terrain.flat(),
+        Terrain.slope(math.radians(20), start=-1.0, length=3.0),
+        Terrain.rough(0.02, seed=1),
+    ):
+        sim = QuasiStaticSimulator(robot, terrain)
+        s = sim.reset(0.2)
+        ground = terrain.height_at(s.feet[:, 0], s.feet[:, 1])
+        np.testing.assert_allclose(s.feet[:, 2], ground + sim.foot_radius)
+        np.testing.assert_allclose(robot.foot_positions(s.q, s.body), s.feet, atol=1e-9)
+    slope = QuasiStaticSimulator(
+        robot, Terrain.slope(math.radians(20), start=-1.0, length=3.0)
+    ).reset(0.2)
+    assert slope.body.rpy[1] == pytest.approx(-math.radians(20), abs=1e-6)  # nose up, along it
+
+
+def test_a_tripod_step_moves_forward_and_is_pure(flat_sim: QuasiStaticSimulator) -> None:
+    s = flat_sim.reset(0.0)
+    feet_before = s.feet.copy()
+    res = flat_sim.step(s, forward(s, GAITS["tripod"][0], 0.06))
+    assert res.outcome is Outcome.OK and res.margin > 0.05
+    assert res.progress == pytest.approx(0.03, abs=1e-9)  # three feet by 6 cm: the centroid by 3
+    np.testing.assert_array_equal(s.feet, feet_before)  # the input state is untouched
+    assert res.state.steps == 1
+
+
+def test_cell_actions_use_the_grids(flat_sim: QuasiStaticSimulator) -> None:
+    s = flat_sim.reset(0.0)
+    grids = flat_sim.grids(s, np.random.default_rng(0))
+    ph = GAITS["tripod"][1]
+    res = flat_sim.step(s, GaitAction(ph, tuple((7, 5) if sw else None for sw in ph.swing)), grids)
+    assert res.outcome is Outcome.OK
+    for leg in ph.swing_legs:
+        np.testing.assert_allclose(res.state.feet[leg, :2], grids.M[leg, :2, 7, 5])
+
+
+def test_each_failure_is_reported(robot: Hexapod, flat_sim: QuasiStaticSimulator) -> None:
+    s = flat_sim.reset(0.0)
+    grids = flat_sim.grids(s, np.random.default_rng(0))
+    ph = GAITS["tripod"][0]
+    bad_cell = GaitAction(ph, tuple((12, 0) if sw else None for sw in ph.swing))
+    r = flat_sim.step(s, bad_cell, grids)
+    assert r.outcome is Outcome.MOTION_ERROR and "outside the 10×10 grid" in r.reason
+    one_side = Phase.from_bits("000111")  # supports on the right only
+    r = flat_sim.step(s, forward(s, one_side, 0.02))
+    assert r.outcome is Outcome.FELL and r.margin < 0
+    r = flat_sim.step(s, forward(s, GAITS["wave"][2], 0.25))  # one foot 25 cm ahead
+    assert r.outcome is Outcome.OUT_OF_REACH and "legs [0]" in r.reason
+    ridge = Terrain.course(
+        [Segment("step", height=0.2, length=0.04), Segment("step", height=-0.2, length=0.5)],
+        start=0.10,
+    )
+    sim = QuasiStaticSimulator(robot, ridge)
+    s2 = sim.reset(-0.05)
+    r = sim.step(s2, forward(s2, GAITS["tripod"][1], 0.04))
+    assert r.outcome is Outcome.COLLIDED
+    assert r.state is s2
+
+
+def test_target_and_bad_reset(robot: Hexapod) -> None:
+    sim = QuasiStaticSimulator(robot, Terrain.flat(), QuasiStaticConfig(target_x=0.02))
+    s = sim.reset(0.0)
+    assert sim.step(s, forward(s, GAITS["tripod"][0], 0.06)).outcome is Outcome.REACHED
+    with pytest.raises(InvalidInputError, match="cannot stand at x"):
+        QuasiStaticSimulator(robot, Terrain.step(0.5, start=0.1)).reset(0.0)
