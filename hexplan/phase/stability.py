@@ -10,6 +10,7 @@
 
 from __future__ import annotations
 
+import functools
 import math
 from typing import Any
 
@@ -32,6 +33,12 @@ GRAVITY = (0.0, 0.0, -9.81)  # [m/s²]
 def plane_basis(gravity: Any = GRAVITY) -> tuple[FloatArray, FloatArray, FloatArray]:
     """(e1, e2, up): an orthonormal basis with ``up`` against gravity; e1, e2 span the plane."""
     g = as_float_array("gravity", gravity, (3,))
+    return _basis(float(g[0]), float(g[1]), float(g[2]))
+
+
+@functools.lru_cache(maxsize=64)
+def _basis(gx: float, gy: float, gz: float) -> tuple[FloatArray, FloatArray, FloatArray]:
+    g = np.array([gx, gy, gz])
     n = float(np.linalg.norm(g))
     if n < 1e-9:
         raise InvalidInputError("gravity must be a nonzero vector [m/s²]")
@@ -40,6 +47,8 @@ def plane_basis(gravity: Any = GRAVITY) -> tuple[FloatArray, FloatArray, FloatAr
     e1 = seed - (seed @ up) * up
     e1 /= np.linalg.norm(e1)
     e2 = np.cross(up, e1)
+    for v in (e1, e2, up):
+        v.setflags(write=False)  # shared through the cache
     return e1, e2, up
 
 

@@ -46,17 +46,15 @@ def swing_path(
     s = np.linspace(0.0, 1.0, n)
     h = 0.5 - 0.5 * np.cos(np.pi * s)  # horizontal progress, slow at both ends
     xy = a[:2] + h[:, None] * (b[:2] - a[:2])
-    # the highest terrain along the whole segment, densely (an edge between samples counts)
-    fine = np.linspace(0.0, 1.0, max(8 * n, 32))
-    pts = a[:2] + fine[:, None] * (b[:2] - a[:2])
-    ground = terrain.height_at(pts[:, 0], pts[:, 1], outside="nan")
     # lift by the clearance over the first quarter, set down over the last; each sample also
-    # clears the terrain between its neighbours (so an edge between two samples counts)
+    # clears the highest terrain between its neighbours (an upper bound read from the
+    # terrain's max pyramid, so an edge between two samples counts)
     rise = np.clip(np.minimum(s, 1.0 - s) / 0.25, 0.0, 1.0)
     base = a[2] + (b[2] - a[2]) * s
     z = base + rise * cfg.clearance
-    for k in range(1, n - 1):
-        near = (fine >= h[k - 1] - 1e-9) & (fine <= h[k + 1] + 1e-9)
-        local = float(np.nanmax(ground[near])) if near.any() else -np.inf
-        z[k] = max(z[k], local + cfg.clearance)
+    prev, nxt = xy[np.maximum(np.arange(n) - 1, 0)], xy[np.minimum(np.arange(n) + 1, n - 1)]
+    lo = np.minimum(prev, nxt)
+    hi = np.maximum(prev, nxt)
+    local = terrain.max_height_in(lo[1:-1], hi[1:-1])
+    z[1:-1] = np.maximum(z[1:-1], local + cfg.clearance)
     return s * cfg.duration, np.column_stack((xy, z))

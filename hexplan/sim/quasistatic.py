@@ -244,31 +244,38 @@ class QuasiStaticSimulator:
             leg: swing_path(state.feet[leg], new_feet[leg], self.terrain, cfg.swing)[1]
             for leg in swing
         }
-        n = cfg.swing.samples
-        for k in range(n):
-            pose = self._between(A, B, k / (n - 1))
-            feet_k = state.feet.copy()
-            for leg in swing:
-                feet_k[leg] = paths[leg][k]
-            sol = self.robot.inverse_kinematics(feet_k, pose)
-            if not sol.all_reachable:
-                bad = [int(i) for i in np.flatnonzero(~sol.reachable)]
-                return StepResult(
-                    state,
-                    Outcome.OUT_OF_REACH,
-                    margin,
-                    reason=f"legs {bad} at swing sample {k}: {[sol.reasons[i] for i in bad]}",
-                    body_path=path,
-                )
-            hit = self._collides(sol.q, pose)
-            if hit.any():
-                return StepResult(
-                    state,
-                    Outcome.COLLIDED,
-                    margin,
-                    reason=f"legs {[int(i) for i in np.flatnonzero(hit)]} touch the terrain at swing sample {k}",
-                    body_path=path,
-                )
+        n = max(cfg.swing.samples, 5)
+        # every sample at once: feet in the interpolated body frames, one batched IK
+        ts = np.linspace(0.0, 1.0, n)
+        P = A.position + ts[:, None] * (B.position - A.position)  # (n, 3)
+        rpys = A.rpy + ts[:, None] * (B.rpy - A.rpy)
+        feet_k = np.broadcast_to(state.feet, (n, 6, 3)).copy()
+        for leg in swing:
+            feet_k[:, leg] = paths[leg]
+        poses = [BodyPose(position=P[k], rpy=rpys[k]) for k in range(n)]
+        in_body = np.stack([poses[k].points_to_body(feet_k[k]) for k in range(n)])
+        sol = self.robot.inverse_kinematics_batch(in_body)
+        if not sol.all_reachable:
+            k = int(np.flatnonzero(~sol.reachable.all(axis=1))[0])
+            bad = [int(i) for i in np.flatnonzero(~sol.reachable[k])]
+            return StepResult(
+                state,
+                Outcome.OUT_OF_REACH,
+                margin,
+                reason=f"legs {bad} at swing sample {k}: unreachable",
+                body_path=path,
+            )
+        if cfg.collision != "none":
+            for k in range(n):
+                hit = self._collides(sol.q[k], poses[k])
+                if hit.any():
+                    return StepResult(
+                        state,
+                        Outcome.COLLIDED,
+                        margin,
+                        reason=f"legs {[int(i) for i in np.flatnonzero(hit)]} touch the terrain at swing sample {k}",
+                        body_path=path,
+                    )
         # the body's underside against the terrain below it
         under = B.points_to_world(self._underside)
         ground = self.terrain.height_at(under[:, 0], under[:, 1], outside="nan")

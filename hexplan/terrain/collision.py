@@ -229,12 +229,16 @@ def segment_collision(
     jp = body.points_to_world(robot.joint_positions_in_body(qa))
     res = terrain.resolution
     out = np.zeros(6, dtype=bool)
+    box_max = terrain.box_max_function()
     for i in range(6):
         a = jp[i, 2]
         b = _tibia_end(a, jp[i, 3], excl)
         r = g.legs[i].tibia_radius
         lo = np.minimum(a[:2], b[:2]) - r
         hi = np.maximum(a[:2], b[:2]) + r
+        # broad phase: the segment is nowhere lower than its lower end
+        if box_max(float(lo[0]), float(lo[1]), float(hi[0]), float(hi[1])) <= min(a[2], b[2]) - r:
+            continue
         xs = np.arange(
             np.ceil((lo[0] - terrain.origin[0]) / res),
             np.floor((hi[0] - terrain.origin[0]) / res) + 1,
