@@ -47,14 +47,20 @@ def swing_path(
     h = 0.5 - 0.5 * np.cos(np.pi * s)  # horizontal progress, slow at both ends
     xy = a[:2] + h[:, None] * (b[:2] - a[:2])
     # lift by the clearance over the first quarter, set down over the last; each sample also
-    # clears the highest terrain between its neighbours (an upper bound read from the
-    # terrain's max pyramid, so an edge between two samples counts)
+    # clears the highest terrain between its neighbours (sampled densely along the path, so an
+    # edge between two samples counts)
     rise = np.clip(np.minimum(s, 1.0 - s) / 0.25, 0.0, 1.0)
     base = a[2] + (b[2] - a[2]) * s
     z = base + rise * cfg.clearance
-    prev, nxt = xy[np.maximum(np.arange(n) - 1, 0)], xy[np.minimum(np.arange(n) + 1, n - 1)]
-    lo = np.minimum(prev, nxt)
-    hi = np.maximum(prev, nxt)
-    local = terrain.max_height_in(lo[1:-1], hi[1:-1])
+    # the terrain along the path, densely: per interval between samples, its highest point
+    per = 8
+    fine = np.concatenate(
+        [np.linspace(h[j], h[j + 1], per, endpoint=False) for j in range(n - 1)] + [h[-1:]]
+    )
+    pts = a[:2] + fine[:, None] * (b[:2] - a[:2])
+    ground = np.nan_to_num(terrain.height_at(pts[:, 0], pts[:, 1], outside="nan"), nan=-np.inf)
+    seg = np.maximum.reduceat(ground[:-1], np.arange(0, per * (n - 1), per))  # (n − 1,)
+    seg = np.maximum(seg, ground[per::per][: n - 1])  # each interval's far end too
+    local = np.maximum(seg[:-1], seg[1:])  # interior sample k: intervals k − 1 and k
     z[1:-1] = np.maximum(z[1:-1], local + cfg.clearance)
     return s * cfg.duration, np.column_stack((xy, z))

@@ -150,8 +150,8 @@ class QuasiStaticSimulator:
         return self.grid_builder.from_terrain(self.terrain, state.body, rng)
 
     def body_over(self, feet: FloatArray, yaw: float) -> BodyPose:
-        """The body pose centred over ``feet``: at the nominal height above their mean, pitched
-        and rolled to the plane through them (clipped to ``max_pitch``)."""
+        """The body pose centred over ``feet``: ``body_height`` straight above their centroid,
+        pitched and rolled to the plane through them (clipped to ``max_pitch``)."""
         c = feet.mean(axis=0)
         X = np.column_stack((np.ones(6), feet[:, 0] - c[0], feet[:, 1] - c[1]))
         coef, *_ = np.linalg.lstsq(X, feet[:, 2], rcond=None)
@@ -161,11 +161,11 @@ class QuasiStaticSimulator:
         along, across = cy * gx + sy * gy, -sy * gx + cy * gy
         pitch = float(np.clip(-math.atan(along), -lim, lim))
         roll = float(np.clip(math.atan(across), -lim, lim))
-        pose = BodyPose(position=(c[0], c[1], 0.0), rpy=(roll, pitch, yaw))
-        # the nominal stance's centroid sits ``body_height`` under the body along its own z
-        offset = pose.rotation @ np.array([0.0, 0.0, self.config.body_height])
+        # straight above the feet's centroid (the foothold grids are centred the same way)
         ground = c - np.array([0.0, 0.0, self.foot_radius])
-        return BodyPose(position=ground + offset, rpy=(roll, pitch, yaw))
+        return BodyPose(
+            position=ground + np.array([0.0, 0.0, self.config.body_height]), rpy=(roll, pitch, yaw)
+        )
 
     # ------------------------------------------------------------------ a step
     def resolve(
