@@ -4,7 +4,7 @@ VENV   ?= .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 
-.PHONY: test lint pytest test-slow bench clean
+.PHONY: demo test lint pytest test-slow bench clean
 
 $(STAMP): pyproject.toml constraints.txt
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -13,6 +13,10 @@ $(STAMP): pyproject.toml constraints.txt
 	$(BIN)/python -m pip install --quiet -c constraints.txt torch
 	$(BIN)/python -m pip install --quiet -c constraints.txt -e '.[test]'
 	touch $(STAMP)
+
+## set up .venv if needed and run the slope demo (writes out/slope_demo.png)
+demo: $(STAMP)
+	$(BIN)/python examples/slope_demo.py --out out
 
 ## set up .venv if needed, lint, type-check and run the default test suite
 test: $(STAMP) lint pytest

@@ -49,3 +49,24 @@ def test_hw_stand_example_runs_on_the_emulator() -> None:
     )
     summary = json.loads(out.stdout.strip().splitlines()[-1])
     assert summary["success"] and summary["emulated"]
+
+
+@pytest.mark.parametrize("terrain", ["slope", "trench"])
+def test_slope_demo_crosses_and_writes_its_figure(tmp_path: Path, terrain: str) -> None:
+    out = subprocess.run(
+        [
+            sys.executable,
+            str(ROOT / "examples" / "slope_demo.py"),
+            "--terrain",
+            terrain,
+            "--out",
+            str(tmp_path),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        check=True,
+    )
+    summary = json.loads(out.stdout.strip().splitlines()[-1])
+    assert summary["success"] and summary["min_margin"] > 0
+    assert (tmp_path / f"{terrain}_demo.png").stat().st_size > 10_000
