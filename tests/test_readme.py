@@ -1,15 +1,19 @@
-"""The README's Python examples run as written."""
+"""The Python examples of the README and the docs run as written."""
 
 from __future__ import annotations
 
 import re
 from pathlib import Path
 
-README = Path(__file__).resolve().parents[1] / "README.md"
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
 
 
-def test_readme_python_blocks_run() -> None:
-    blocks = re.findall(r"```python\n(.*?)```", README.read_text(), flags=re.S)
-    assert blocks, "README has no python example"
+@pytest.mark.parametrize("doc", ["README.md", "docs/tour.md"])
+def test_documented_python_blocks_run(doc: str) -> None:
+    path = ROOT / doc
+    blocks = re.findall(r"```python\n(.*?)```", path.read_text(), flags=re.S)
+    assert blocks, f"{doc} has no python example"
     for block in blocks:
-        exec(compile(block, str(README), "exec"), {"__name__": "readme"})
+        exec(compile(block, str(path), "exec"), {"__name__": "readme"})
