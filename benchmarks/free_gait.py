@@ -53,43 +53,11 @@ def terrain_for(kind: str, rng: np.random.Generator) -> tuple[Terrain, float, fl
 def run_one(robot: Hexapod, kind: str, rng: np.random.Generator, max_steps: int = 200) -> Run:
     terrain, param, start = terrain_for(kind, rng)
     sim = QuasiStaticSimulator(robot, terrain, QuasiStaticConfig(target_x=start + 0.5))
-    state = sim.reset(0.0)
-    planner = FreeGaitPlanner(robot)
-    margins = []
-    for k in range(max_steps):
-        grids = sim.grids(state, rng)
-        action = planner.plan(
-            grids,
-            state.feet,
-            state.body,
-            check=lambda a, s=state, g=grids: not sim.step(s, a, g).outcome.failed,
-        )
-        if action is None:
-            return Run(
-                kind,
-                param,
-                False,
-                min(margins, default=math.nan),
-                k,
-                f"no feasible action at x = {state.body.position[0]:.2f} m",
-            )
-        res = sim.step(state, action, grids)
-        margins.append(res.margin)
-        if res.outcome.failed:
-            return Run(
-                kind, param, False, min(margins), k + 1, f"{res.outcome.value}: {res.reason}"
-            )
-        state = res.state
-        if res.outcome is Outcome.REACHED:
-            return Run(kind, param, True, min(margins), k + 1, "")
-    return Run(
-        kind,
-        param,
-        False,
-        min(margins),
-        max_steps,
-        f"step limit at x = {state.body.position[0]:.2f} m",
-    )
+    walk = sim.walk(FreeGaitPlanner(robot), sim.reset(0.0), rng, max_steps=max_steps)
+    reason = walk.reason if walk.outcome.failed or not walk.success else ""
+    if walk.outcome.failed and walk.outcome is not Outcome.MOTION_ERROR:
+        reason = f"{walk.outcome.value}: {walk.reason}"
+    return Run(kind, param, walk.success, walk.min_margin, len(walk.results), reason)
 
 
 def main() -> None:

@@ -57,44 +57,35 @@ def main() -> int:
     rng = np.random.default_rng(args.seed)
     state = sim.reset(0.0)
 
-    # 2. Walk: plan a step from the foothold grids, check it on the simulator, take it.
+    # 2. Walk: each step is planned on the foothold grids, checked on the simulator, taken.
     t0 = time.time()
-    log = {"x": [], "z": [], "pitch": [], "margin": [], "phase": []}
+    log: dict[str, list] = {"x": [], "z": [], "pitch": [], "margin": [], "phase": []}  # type: ignore[type-arg]
     footholds = [state.feet.copy()]
-    outcome, reason = Outcome.OK, ""
-    for step in range(300):
-        grids = sim.grids(state, rng)
-        action = planner.plan(
-            grids,
-            state.feet,
-            state.body,
-            check=lambda a, s=state, g=grids: not sim.step(s, a, g).outcome.failed,
-        )
-        if action is None:
-            outcome, reason = (
-                Outcome.MOTION_ERROR,
-                f"no feasible step at x = {state.body.position[0]:.2f} m",
-            )
-            break
-        result = sim.step(state, action, grids)
-        outcome, reason = result.outcome, result.reason
-        if outcome.failed:
-            break
-        state = result.state
-        log["x"].append(float(state.body.position[0]))
-        log["z"].append(float(state.body.position[2]))
-        log["pitch"].append(math.degrees(float(state.body.rpy[1])))
+
+    def record(step: int, result) -> None:  # type: ignore[no-untyped-def]
+        if result.outcome.failed:
+            return
+        s = result.state
+        log["x"].append(float(s.body.position[0]))
+        log["z"].append(float(s.body.position[2]))
+        log["pitch"].append(math.degrees(float(s.body.rpy[1])))
         log["margin"].append(result.margin * 1e3)
-        log["phase"].append(action.phase.bits)
-        footholds.append(state.feet.copy())
+        log["phase"].append(
+            "".join(
+                "1" if not np.allclose(a, b) else "0"
+                for a, b in zip(s.feet, footholds[-1], strict=True)
+            )
+        )
+        footholds.append(s.feet.copy())
         if step % 10 == 0:
             print(
-                f"step {step:3d}  x = {state.body.position[0]:.2f} m  margin {result.margin * 1e3:5.1f} mm",
+                f"step {step:3d}  x = {s.body.position[0]:.2f} m  margin {result.margin * 1e3:5.1f} mm",
                 file=sys.stderr,
                 flush=True,
             )
-        if outcome is Outcome.REACHED:
-            break
+
+    walk = sim.walk(planner, state, rng, max_steps=300, on_step=record)
+    state, outcome, reason = walk.state, walk.outcome, walk.reason
     elapsed = time.time() - t0
 
     # 3. The figure: body height, pitch and margin against distance; footholds over the profile.

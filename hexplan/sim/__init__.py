@@ -5,7 +5,17 @@ from hexplan.sim.quasistatic import (
     QuasiStaticConfig,
     QuasiStaticSimulator,
     RobotState,
+    StepPlanner,
     StepResult,
+    Walk,
 )
 
-__all__ = ["Outcome", "QuasiStaticConfig", "QuasiStaticSimulator", "RobotState", "StepResult"]
+__all__ = [
+    "Outcome",
+    "QuasiStaticConfig",
+    "QuasiStaticSimulator",
+    "RobotState",
+    "StepPlanner",
+    "StepResult",
+    "Walk",
+]

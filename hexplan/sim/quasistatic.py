@@ -15,9 +15,10 @@ posture optimizer, margins and GaitAction); ``phase`` never imports ``sim``.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from enum import Enum
-from typing import Literal
+from typing import Literal, Protocol
 
 import numpy as np
 
@@ -33,7 +34,15 @@ from hexplan.terrain.collision import LegTerrainCollision, segment_collision
 from hexplan.terrain.foothold import FootholdGridBuilder, FootholdGrids
 from hexplan.terrain.surface import Terrain
 
-__all__ = ["Outcome", "QuasiStaticConfig", "QuasiStaticSimulator", "RobotState", "StepResult"]
+__all__ = [
+    "Outcome",
+    "QuasiStaticConfig",
+    "QuasiStaticSimulator",
+    "RobotState",
+    "StepPlanner",
+    "StepResult",
+    "Walk",
+]
 
 
 class Outcome(Enum):
@@ -77,6 +86,38 @@ class StepResult:
     progress: float = 0.0
     reason: str = ""
     body_path: tuple[BodyPose, ...] = field(default_factory=tuple)
+    action: GaitAction | None = None
+
+
+class StepPlanner(Protocol):
+    """What :meth:`QuasiStaticSimulator.walk` drives: one action per call, or None."""
+
+    def plan(
+        self,
+        grids: FootholdGrids,
+        feet: FloatArray,
+        body: BodyPose,
+        *,
+        check: Callable[[GaitAction], bool] | None = None,
+    ) -> GaitAction | None: ...
+
+
+@dataclass(slots=True)
+class Walk:
+    """A walk: every step's result in order, how it ended and why."""
+
+    results: list[StepResult]
+    outcome: Outcome
+    state: RobotState
+    reason: str = ""
+
+    @property
+    def success(self) -> bool:
+        return self.outcome is Outcome.REACHED
+
+    @property
+    def min_margin(self) -> float:
+        return min((r.margin for r in self.results), default=math.nan)
 
 
 @dataclass(frozen=True, slots=True)
@@ -295,6 +336,49 @@ class QuasiStaticSimulator:
         outcome = Outcome.REACHED if B.position[0] >= cfg.target_x else Outcome.OK
         return StepResult(
             new, outcome, margin, float(B.position[0] - A.position[0]), body_path=path
+        )
+
+    def walk(
+        self,
+        planner: StepPlanner,
+        state: RobotState,
+        rng: np.random.Generator,
+        *,
+        max_steps: int = 200,
+        on_step: Callable[[int, StepResult], None] | None = None,
+    ) -> Walk:
+        """Let ``planner`` walk from ``state``: each step it plans on the foothold grids, with
+        this simulator's pure :meth:`step` as its feasibility check, and the step is taken.
+        Ends when the target is reached, a step fails, no action passes, or ``max_steps``."""
+        results: list[StepResult] = []
+        for k in range(max_steps):
+            grids = self.grids(state, rng)
+
+            def check(a: GaitAction, s: RobotState = state, g: FootholdGrids = grids) -> bool:
+                return not self.step(s, a, g).outcome.failed
+
+            action = planner.plan(grids, state.feet, state.body, check=check)
+            if action is None:
+                return Walk(
+                    results,
+                    Outcome.MOTION_ERROR,
+                    state,
+                    f"no feasible action at x = {state.body.position[0]:.2f} m",
+                )
+            res = self.step(state, action, grids)
+            results.append(res)
+            if on_step is not None:
+                on_step(k, res)
+            if res.outcome.failed:
+                return Walk(results, res.outcome, state, res.reason)
+            state = res.state
+            if res.outcome is Outcome.REACHED:
+                return Walk(results, res.outcome, state)
+        return Walk(
+            results,
+            Outcome.OK,
+            state,
+            f"step limit ({max_steps}) at x = {state.body.position[0]:.2f} m",
         )
 
     # ------------------------------------------------------------------ helpers
