@@ -322,6 +322,16 @@ class ServoBus:
         address, data = self._encode("torque_enable", 1 if on else 0)
         self.write(servo_id, address, data)
 
+    def reg_write(self, servo_id: int, address: int, data: bytes) -> None:
+        """REG_WRITE: stage ``data`` at ``address``; it takes effect on :meth:`action`."""
+        packet = encode_packet(
+            servo_id, Instruction.REG_WRITE, bytes((address & 0xFF,)) + bytes(data)
+        )
+        if servo_id == BROADCAST_ID:
+            self.transaction(packet, [])
+        else:
+            self._check(self.transaction(packet, [servo_id])[servo_id])
+
     def action(self) -> None:
         """Broadcast ACTION: run every servo's REG_WRITE."""
         self.transaction(encode_packet(BROADCAST_ID, Instruction.ACTION), [])

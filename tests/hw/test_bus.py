@@ -166,3 +166,14 @@ def test_the_vendors_own_sdk_talks_to_the_emulator(emu: ServoBusEmulator) -> Non
         assert packets.read2ByteTxRx(port, 2, 56) == (2200, sdk.COMM_SUCCESS, 0)
     finally:
         port.closePort()
+
+
+def test_reg_write_waits_for_action(emu: ServoBusEmulator, bus: ServoBus) -> None:
+    goal = bus.series.register("goal_position")
+    bus.torque(13, True)
+    bus.reg_write(13, goal.address, (2300).to_bytes(2, "little"))
+    time.sleep(0.05)
+    assert bus.read_position(13) == 2048  # staged, not moving yet
+    bus.action()
+    time.sleep(0.15)
+    assert bus.read_position(13) == 2300

@@ -222,3 +222,26 @@ def test_bad_commands(rig) -> None:  # type: ignore[no-untyped-def]
     with pytest.raises(ShapeError, match=r"q must have shape \(6, 3\)"):
         driver.send(np.zeros(18))
     driver.close()
+
+
+def test_sit_ramps_down_within_the_rate_limit_then_releases(rig, robot: Hexapod) -> None:  # type: ignore[no-untyped-def]
+    emu, bus, cal = rig
+    sit = robot.neutral_configuration(0.06)
+    driver = HexapodDriver(
+        bus,
+        cal,
+        DriverConfig(max_step=0.05, watchdog_timeout=10.0, ramp_period=0.001),
+        sit_pose=sit,
+    )
+    driver.start()
+    before = len(emu.wait_for(1, Instruction.SYNC_WRITE))
+    driver.sit()
+    sent = goals_sent(emu)
+    assert len(sent) > before + 1  # several rate-limited commands, not one jump
+    final = cal.ticks_from_radians(sit)
+    emu.wait_for(len(sent), Instruction.SYNC_WRITE)
+    assert goals_sent(emu)[-1] == final
+    time.sleep(0.02)
+    assert all(s._get("torque_enable") == 0 for s in emu.servos.values())
+    with pytest.raises(ServoError, match="not started"):
+        driver.send(sit)
