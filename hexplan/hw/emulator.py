@@ -324,3 +324,28 @@ class ServoBusEmulator:
             servo.faults.drop_next -= 1
             return True
         return False
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m hexplan.hw.emulator [--ids 1-18] [--series sts]``: serve fake servos on a pty
+    in this process, print the port path, and run until standard input closes or Ctrl-C — for
+    clients in other processes (the vendor's SDK, another program)."""
+    import argparse
+    import sys
+
+    ap = argparse.ArgumentParser(prog="python -m hexplan.hw.emulator", description=main.__doc__)
+    ap.add_argument("--first", type=int, default=1, help="first servo id")
+    ap.add_argument("--last", type=int, default=18, help="last servo id")
+    ap.add_argument("--series", choices=["sts", "scs"], default="sts")
+    args = ap.parse_args(argv)
+    with ServoBusEmulator(ids=range(args.first, args.last + 1), series=args.series) as emu:
+        print(emu.port, flush=True)
+        try:
+            sys.stdin.read()  # until the parent closes our stdin
+        except KeyboardInterrupt:
+            pass
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

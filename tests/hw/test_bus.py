@@ -152,20 +152,38 @@ def test_scs_series_is_big_endian_and_reads_one_by_one() -> None:
             bus.sync_read(56, 2, [1])
 
 
-def test_the_vendors_own_sdk_talks_to_the_emulator(emu: ServoBusEmulator) -> None:
+def test_the_vendors_own_sdk_talks_to_the_emulator() -> None:
+    """The vendor's SDK busy-polls the port in Python, so it runs against an emulator in its own
+    process (as a real client would), not one sharing its interpreter lock."""
+    import subprocess
+    import sys
+
     sdk = pytest.importorskip("scservo_sdk")
-    port = sdk.PortHandler(emu.port)
-    assert port.openPort() and port.setBaudRate(1_000_000)
+    server = subprocess.Popen(
+        [sys.executable, "-m", "hexplan.hw.emulator", "--last", "4"],
+        stdin=subprocess.PIPE,
+        stdout=subprocess.PIPE,
+        text=True,
+    )
     try:
-        packets = sdk.PacketHandler(0)  # STS: little-endian
-        assert packets.ping(port, 1) == (777, sdk.COMM_SUCCESS, 0)
-        assert packets.read2ByteTxRx(port, 2, 56) == (2048, sdk.COMM_SUCCESS, 0)
-        assert packets.write1ByteTxRx(port, 2, 40, 1) == (sdk.COMM_SUCCESS, 0)
-        assert packets.write2ByteTxRx(port, 2, 42, 2200) == (sdk.COMM_SUCCESS, 0)
-        time.sleep(0.1)
-        assert packets.read2ByteTxRx(port, 2, 56) == (2200, sdk.COMM_SUCCESS, 0)
+        assert server.stdout is not None
+        path = server.stdout.readline().strip()
+        port = sdk.PortHandler(path)
+        assert port.openPort() and port.setBaudRate(1_000_000)
+        try:
+            packets = sdk.PacketHandler(0)  # STS: little-endian
+            assert packets.ping(port, 1) == (777, sdk.COMM_SUCCESS, 0)
+            assert packets.read2ByteTxRx(port, 2, 56) == (2048, sdk.COMM_SUCCESS, 0)
+            assert packets.write1ByteTxRx(port, 2, 40, 1) == (sdk.COMM_SUCCESS, 0)
+            assert packets.write2ByteTxRx(port, 2, 42, 2200) == (sdk.COMM_SUCCESS, 0)
+            time.sleep(0.1)
+            assert packets.read2ByteTxRx(port, 2, 56) == (2200, sdk.COMM_SUCCESS, 0)
+        finally:
+            port.closePort()
     finally:
-        port.closePort()
+        assert server.stdin is not None
+        server.stdin.close()
+        server.wait(timeout=5)
 
 
 def test_reg_write_waits_for_action(emu: ServoBusEmulator, bus: ServoBus) -> None:
