@@ -7,7 +7,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from hexplan.errors import NonFiniteError, ShapeError
+from hexplan.errors import InvalidInputError, NonFiniteError, ShapeError
 
 FloatArray = NDArray[np.float64]
 StatusArray = NDArray[np.int8]
@@ -57,8 +57,6 @@ def as_batch_array(name: str, value: Any, tail: tuple[int, ...]) -> tuple[FloatA
 
 def finite_scalar(name: str, value: Any, *, positive: bool = False, nonneg: bool = False) -> float:
     """Return ``value`` as a finite float, optionally > 0 or >= 0, else raise with ``name``."""
-    from hexplan.errors import InvalidInputError
-
     try:
         x = float(value)
     except (TypeError, ValueError) as e:

@@ -94,6 +94,7 @@ class Hexapod:
         lower.setflags(write=False)
         upper.setflags(write=False)
         self._lower, self._upper = lower, upper
+        self._neutral: dict[float, FloatArray] = {}  # neutral configurations by height [m]
 
     @classmethod
     def from_urdf(
@@ -287,8 +288,14 @@ class Hexapod:
         return out
 
     def neutral_configuration(self, height: float = NOMINAL_BODY_HEIGHT) -> FloatArray:
-        """(6, 3) joint angles of the neutral stance at ``height`` [m]; raises if unreachable."""
+        """(6, 3) joint angles of the neutral stance at ``height`` [m]; raises if unreachable.
+
+        Computed once per height (a numerical IK for non-analytic legs); a fresh copy each call.
+        """
         feet = self.neutral_feet_in_body(height)
+        key = float(height)
+        if key in self._neutral:
+            return self._neutral[key].copy()
         if not self.analytic:
             q0 = np.clip(np.zeros((6, 3)), self._lower, self._upper)
             q, status = self._pin.inverse(feet, q0)
@@ -300,6 +307,7 @@ class Hexapod:
                 f"no neutral stance at height {height} m: legs {np.flatnonzero(~sol.reachable)} "
                 f"are {[sol.reasons[i] for i in np.flatnonzero(~sol.reachable)]}"
             )
+        self._neutral[key] = sol.q.copy()
         return sol.q
 
     def sample_workspace(

@@ -65,15 +65,17 @@ class FreeGaitPlanner:
         self.config = config or FreeGaitConfig()
         self.cycle = GAITS[gait]
         self.fallbacks: tuple[Phase, ...] = GAITS["tetrapod"] + GAITS["wave"]
+        self.foot_radius = max(leg.foot_radius for leg in robot.geometry.legs)  # [m]
         self._k = 0
 
     def reset(self) -> None:
         self._k = 0
 
     def _scores(
-        self, grids: FootholdGrids, feet: FloatArray, leg: int, heading: float
+        self, grids: FootholdGrids, feet: FloatArray, leg: int, heading: float, max_progress: float
     ) -> FloatArray:
-        """(n, n) score of every cell for one leg (−inf where unusable)."""
+        """(n, n) score of every cell for one leg (−inf where unusable or beyond
+        ``max_progress`` [m] of forward progress)."""
         cfg = self.config
         M, valid = grids.M[leg], grids.valid[leg]
         head = np.array([math.cos(heading), math.sin(heading)])
@@ -87,13 +89,16 @@ class FreeGaitPlanner:
         d2i = np.abs(pz[2:, 1:-1] + pz[:-2, 1:-1] - 2 * zi)
         d2j = np.abs(pz[1:-1, 2:] + pz[1:-1, :-2] - 2 * zi)
         rough = np.where(valid, np.nan_to_num(np.maximum(d2i, d2j), nan=1.0), 1.0)
-        dz = np.where(valid, np.abs(np.where(valid, M[2], 0.0) - (feet[leg, 2] - 0.012)), 1.0)
+        dz = np.where(
+            valid, np.abs(np.where(valid, M[2], 0.0) - (feet[leg, 2] - self.foot_radius)), 1.0
+        )
         score = (
             cfg.weight_progress * (np.minimum(progress, cfg.advance + 0.02) - 0.5 * miss)
             - cfg.weight_roughness * rough
             - cfg.weight_height * dz
         )
-        usable = valid & (dz <= cfg.max_step_up) & (rough < 0.02) & (progress <= cfg.stride)
+        usable = valid & (dz <= cfg.max_step_up) & (rough < 0.02)
+        usable &= progress <= min(cfg.stride, max_progress) + 1e-9
         return np.where(usable, score, -np.inf)
 
     def candidates(
@@ -103,11 +108,9 @@ class FreeGaitPlanner:
         cells: list[tuple[int, int] | None] = [None] * 6
         cfg = self.config
         for leg in phase.swing_legs:
-            s = self._scores(grids, feet, leg, heading)
-            if fraction < 1.0:
-                head = np.array([math.cos(heading), math.sin(heading)])
-                progress = np.tensordot(head, grids.M[leg, :2] - feet[leg, :2, None, None], axes=1)
-                s = np.where(progress <= fraction * cfg.stride + 1e-9, s, -np.inf)
+            s = self._scores(
+                grids, feet, leg, heading, fraction * cfg.stride if fraction < 1.0 else np.inf
+            )
             if not np.isfinite(s).any():
                 return None
             i, j = np.unravel_index(int(np.argmax(s)), s.shape)
@@ -138,7 +141,7 @@ class FreeGaitPlanner:
                 after = f.copy()
                 for leg in phase.swing_legs:
                     i, j = action.cells[leg]  # type: ignore[misc]
-                    after[leg] = grids.M[leg, :, i, j]
+                    after[leg] = grids.M[leg, :, i, j] + (0.0, 0.0, self.foot_radius)  # as landed
                 red = redundancy(self.robot, after, body, direction)
                 if phase in self.cycle and any(
                     red[i] < self.config.redundancy_threshold for i in phase.support_legs

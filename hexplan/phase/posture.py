@@ -160,8 +160,10 @@ def _linearization(
     gravity: Any,
     com_offset: FloatArray,
     ground_height: float | None,
+    nominal: FloatArray | None = None,
 ) -> dict[str, Any]:
-    """Every matrix of the QP, dense, at the current pose."""
+    """Every matrix of the QP, dense, at the current pose (``nominal``: the nominal stance in
+    the body frame, computed here when not given)."""
     e1, e2, up = plane_basis(gravity)
     E = np.stack((e1, e2), axis=1)  # (3, 2)
     R0, p0 = body.rotation, body.position
@@ -185,7 +187,8 @@ def _linearization(
     q0 = robot.inverse_kinematics(feet, body).q
     Jleg = robot.foot_jacobians(q0)  # (6, 3, 3) d f_body / d q
     feet_body = body.points_to_body(feet)
-    nominal = robot.neutral_feet_in_body(config.nominal_height)
+    if nominal is None:
+        nominal = robot.neutral_feet_in_body(config.nominal_height)
     Pf = np.zeros((6, 6))
     qf = np.zeros(6)
     for leg_i in np.flatnonzero(support):
@@ -605,6 +608,7 @@ class PostureOptimizer:
         self.config = config or PostureConfig()
         self.gravity = as_float_array("gravity", gravity, (3,))
         self.com_offset = as_float_array("com_offset", com_offset, (3,))
+        self._nominal = robot.neutral_feet_in_body(self.config.nominal_height)
         self._rows = MAX_EDGES + 36 + N_VARS  # edges, joint limits (2 per joint), bounds
         dense_A = np.ones((self._rows, N_VARS))
         self._A_pattern = sp.csc_matrix(dense_A)
@@ -631,7 +635,15 @@ class PostureOptimizer:
         f, s = _check(feet, support)
         t0 = time.perf_counter()
         lin = _linearization(
-            self.robot, f, s, body, self.config, self.gravity, self.com_offset, ground_height
+            self.robot,
+            f,
+            s,
+            body,
+            self.config,
+            self.gravity,
+            self.com_offset,
+            ground_height,
+            self._nominal,
         )
         A = np.zeros((self._rows, N_VARS))
         l = np.full(self._rows, -np.inf)  # noqa: E741

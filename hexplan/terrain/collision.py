@@ -107,14 +107,6 @@ class LegTerrainCollision:
         self._rmax = [float(max(self._radius[i])) for i in range(6)]
         self._box_max = terrain.box_max_function()
 
-    def link_segments(self, q: FloatArray, body: BodyPose) -> FloatArray:
-        """(6, 3, 2, 3): each checked link's axis (start, end) in the world frame [m]."""
-        jp = body.points_to_world(self.robot.joint_positions_in_body(q))  # (6, 4, 3)
-        seg = np.stack((jp[:, :3], jp[:, 1:]), axis=2)  # (6, 3, 2, 3)
-        for i in range(6):
-            seg[i, 2, 1] = _tibia_end(jp[i, 2], jp[i, 3], self.foot_exclusion)
-        return seg
-
     def check(
         self, q: object, body: BodyPose | None = None, *, distance: bool = True
     ) -> CollisionReport:
