@@ -24,6 +24,7 @@ __all__ = [
     "energy_stability_margin",
     "plane_basis",
     "static_stability_margin",
+    "support_margins",
     "support_polygon",
 ]
 
@@ -96,7 +97,9 @@ def support_polygon(
     _, f, s = _inputs(np.zeros(3), feet, support)
     e1, e2, _ = plane_basis(gravity)
     legs = np.flatnonzero(s)
-    p2 = np.stack((f[legs] @ e1, f[legs] @ e2), axis=1)
+    # to a picometre: coordinates that differ by round-off (1e-113 after a projection) would
+    # otherwise reorder nearly collinear feet in the monotone chain and lose an extreme one
+    p2 = np.round(np.stack((f[legs] @ e1, f[legs] @ e2), axis=1), 12)
     idx = _hull(p2)
     return p2[idx], [int(legs[i]) for i in idx]
 
@@ -130,6 +133,52 @@ def static_stability_margin(com: Any, feet: Any, support: Any, gravity: Any = GR
     if inside:
         return best
     return -min(_segment_distance(p, poly[i], poly[(i + 1) % k]) for i in range(k))
+
+
+_PAIRS = np.array([(i, j) for i in range(6) for j in range(6) if i != j])  # (30, 2) ordered
+
+
+def support_margins(com: Any, feet: Any, supports: Any, gravity: Any = GRAVITY) -> FloatArray:
+    """Static margins of many support sets at once, for one centre of mass and six feet.
+
+    Args:
+        com: (3,) centre of mass [m].
+        feet: (6, 3) feet [m].
+        supports: (P, 6) booleans, at least three stance feet per row.
+        gravity: Direction of projection.
+
+    Returns:
+        (P,) where the projected centre of mass is strictly inside a row's polygon, its static
+        stability margin exactly (as :func:`static_stability_margin`); otherwise a number
+        <= 0 (the most violated edge's signed distance, whose magnitude is at most the
+        distance to the polygon; −inf when the row's feet coincide). The sign is what a mask
+        needs; use :func:`static_stability_margin` for the exact distance outside. The hull
+        edges of every subset come from one (30, 6) table of which side of each ordered foot
+        pair the other feet lie on.
+    """
+    c = as_float_array("com", com, (3,))
+    f = as_float_array("feet", feet, (6, 3))
+    S = np.asarray(supports, dtype=bool)
+    if S.ndim != 2 or S.shape[1] != 6:
+        raise InvalidInputError(f"supports must have shape (P, 6), got {S.shape}")
+    if (S.sum(axis=1) < 3).any():
+        raise InvalidInputError("every support set needs at least three stance feet")
+    e1, e2, _ = plane_basis(gravity)
+    basis = np.stack((e1, e2), axis=1)
+    p, q = f @ basis, c @ basis  # (6, 2), (2,)
+    a, d = p[_PAIRS[:, 0]], p[_PAIRS[:, 1]] - p[_PAIRS[:, 0]]  # (30, 2)
+    L0 = np.hypot(d[:, 0], d[:, 1])
+    L = np.maximum(L0, 1e-12)
+    side = d[:, 0, None] * (p[None, :, 1] - a[:, None, 1]) - d[:, 1, None] * (
+        p[None, :, 0] - a[:, None, 0]
+    )  # (30, 6): > 0 where foot k lies left of the pair's line
+    left = side >= -1e-12 * L[:, None]
+    signed = (d[:, 0] * (q[1] - a[:, 1]) - d[:, 1] * (q[0] - a[:, 0])) / L  # (30,)
+    edge = np.all(left[None] | ~S[:, None, :], axis=2) & S[:, _PAIRS[:, 0]] & S[:, _PAIRS[:, 1]]
+    edge &= (L0 > 1e-9)[None, :]
+    out: FloatArray = np.where(edge, signed[None, :], np.inf).min(axis=1)
+    out[~edge.any(axis=1)] = -np.inf
+    return out
 
 
 def energy_stability_margin(com: Any, feet: Any, support: Any, gravity: Any = GRAVITY) -> float:

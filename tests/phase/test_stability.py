@@ -118,3 +118,39 @@ def test_bad_input(robot: Hexapod) -> None:
     bad[0, 0] = np.nan
     with pytest.raises(ValueError, match="feet must be finite"):
         static_stability_margin(np.zeros(3), bad, [True] * 6)
+
+
+from hypothesis import given, settings  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
+from hypothesis.extra.numpy import arrays  # noqa: E402
+
+from hexplan.phase import PHASES, support_margins  # noqa: E402
+
+_ALL_SUPPORTS = np.array([p.support for p in PHASES])
+
+
+@settings(max_examples=300, deadline=None)
+@given(
+    feet=arrays(float, (6, 3), elements=st.floats(-0.3, 0.3)),
+    com=arrays(float, (3,), elements=st.floats(-0.15, 0.15)),
+    tilt=arrays(float, (2,), elements=st.floats(-0.6, 0.6)),
+)
+def test_support_margins_agree_with_the_static_margin(
+    feet: np.ndarray, com: np.ndarray, tilt: np.ndarray
+) -> None:
+    gravity = (tilt[0], tilt[1], -1.0)
+    many = support_margins(com, feet, _ALL_SUPPORTS, gravity)
+    for k, s in enumerate(_ALL_SUPPORTS):
+        one = static_stability_margin(com, feet, s, gravity)
+        if one > 1e-9:
+            assert many[k] == pytest.approx(one, abs=1e-9)
+        else:  # outside, on the edge or degenerate: never reported as a stance
+            assert many[k] <= 1e-9
+
+
+def test_support_margins_bad_input() -> None:
+    feet = np.zeros((6, 3))
+    with pytest.raises(InvalidInputError, match="shape"):
+        support_margins(np.zeros(3), feet, np.ones(6, dtype=bool))
+    with pytest.raises(InvalidInputError, match="at least three"):
+        support_margins(np.zeros(3), feet, np.array([[1, 1, 0, 0, 0, 0]], dtype=bool))

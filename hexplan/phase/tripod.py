@@ -1,0 +1,71 @@
+"""TripodPlanner: the plain tripod gait, the simplest baseline.
+
+The two tripods (legs 1, 3, 5 and 2, 4, 6) alternate; every swing foot goes to the grid cell
+nearest its nominal foothold ``advance`` metres ahead along the heading, wherever the ground
+is (any cell with a candidate point): no terrain awareness beyond the grid, no search, no
+fallback. It is what the paper's redundancy rule falls back to, and what a learned or
+classical planner has to beat on rough ground.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+
+from hexplan.errors import InvalidInputError
+from hexplan.phase.action import GaitAction
+from hexplan.phase.phases import GAITS, Phase
+from hexplan.terrain.foothold import FootholdGrids
+
+__all__ = ["TripodPlanner"]
+
+
+class TripodPlanner:
+    """Alternating tripods, fixed stride.
+
+    Args:
+        advance: Where each swing foot aims, ahead of its nominal foothold [m].
+    """
+
+    def __init__(self, advance: float = 0.05) -> None:
+        if not (math.isfinite(advance) and advance >= 0.0):
+            raise InvalidInputError(f"advance must be a finite length >= 0 [m], got {advance}")
+        self.advance = float(advance)
+        self.cycle = GAITS["tripod"]
+        self._k = 0
+
+    def reset(self) -> None:
+        self._k = 0
+
+    def follow(self, last: Phase | None) -> None:
+        """Continue the cycle after ``last`` (the other tripod next; the first after anything
+        that is not a tripod)."""
+        self._k = 1 if last == self.cycle[0] else 0
+
+    def plan(
+        self,
+        grids: FootholdGrids,
+        feet: Any,
+        body: Any,
+        *,
+        check: Callable[[GaitAction], bool] | None = None,
+    ) -> GaitAction | None:
+        """The next tripod step (``check`` is not consulted: the plain gait does not search);
+        None when a swing leg's grid has no candidate at all."""
+        phase = self.cycle[self._k % 2]
+        heading = float(body.rpy[2])
+        head = np.array([math.cos(heading), math.sin(heading)])
+        cells: list[tuple[int, int] | None] = [None] * 6
+        for leg in phase.swing_legs:
+            target = grids.centers[leg, :2] + self.advance * head
+            d = np.hypot(grids.M[leg, 0] - target[0], grids.M[leg, 1] - target[1])
+            d = np.where(grids.valid[leg], d, np.inf)
+            if not np.isfinite(d).any():
+                return None
+            i, j = np.unravel_index(int(np.argmin(d)), d.shape)
+            cells[leg] = (int(i), int(j))
+        self._k += 1
+        return GaitAction(phase, tuple(cells))

@@ -1,0 +1,52 @@
+"""The plain tripod gait: alternating tripods, the cell nearest the aim, no search."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from hexplan.errors import InvalidInputError
+from hexplan.model import Hexapod
+from hexplan.phase import GAITS
+from hexplan.phase.tripod import TripodPlanner
+from hexplan.sim import QuasiStaticSimulator
+from hexplan.terrain import Terrain
+
+
+def test_alternates_and_aims_ahead() -> None:
+    robot = Hexapod()
+    sim = QuasiStaticSimulator(robot, Terrain.flat())
+    state = sim.reset(0.0)
+    grids = sim.grids(state, np.random.default_rng(0))
+    planner = TripodPlanner(advance=0.05)
+    a = planner.plan(grids, state.feet, state.body)
+    b = planner.plan(grids, state.feet, state.body)
+    assert a is not None and b is not None
+    assert (a.phase, b.phase) == GAITS["tripod"]
+    for leg in a.phase.swing_legs:
+        cell = a.cells[leg]
+        assert cell is not None
+        p = grids.M[leg, :2, cell[0], cell[1]]
+        aim = grids.centers[leg, :2] + (0.05, 0.0)
+        d = np.hypot(*(grids.M[leg, :2] - aim[:, None, None]))
+        assert np.hypot(*(p - aim)) == pytest.approx(np.where(grids.valid[leg], d, np.inf).min())
+    planner.reset()
+    again = planner.plan(grids, state.feet, state.body)
+    assert again is not None and again.phase == GAITS["tripod"][0]
+    planner.follow(GAITS["tripod"][0])  # after the first tripod: the second
+    nxt = planner.plan(grids, state.feet, state.body)
+    assert nxt is not None and nxt.phase == GAITS["tripod"][1]
+    planner.follow(None)
+    first = planner.plan(grids, state.feet, state.body)
+    assert first is not None and first.phase == GAITS["tripod"][0]
+
+
+def test_walks_flat_ground_and_refuses_bad_settings() -> None:
+    robot = Hexapod()
+    from hexplan.sim import QuasiStaticConfig
+
+    sim = QuasiStaticSimulator(robot, Terrain.flat(), QuasiStaticConfig(target_x=0.5))
+    walk = sim.walk(TripodPlanner(), sim.reset(0.0), np.random.default_rng(0), max_steps=40)
+    assert walk.success and walk.min_margin > 0.05
+    with pytest.raises(InvalidInputError, match="advance"):
+        TripodPlanner(advance=float("nan"))
