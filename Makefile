@@ -4,7 +4,10 @@ VENV   ?= .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 
-.PHONY: demo test lint pytest test-slow bench clean
+.PHONY: demo test lint pytest test-slow bench policies evaluate clean
+
+KINDS      := flat slope trench step_up step_down mixed
+POLICY_DIR := hexplan/rl/policies
 
 $(STAMP): pyproject.toml constraints.txt
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -36,6 +39,19 @@ test-slow: $(STAMP)
 ## every benchmark, each figure printed beside its DESIGN.md budget
 bench: $(STAMP)
 	$(BIN)/python benchmarks/run_all.py
+
+## retrain the shipped gait policies: flat first, then the others from it, two at a time
+## (each run is seeded and single-threaded)
+policies: $(STAMP)
+	$(MAKE) policy-flat
+	$(MAKE) -j2 $(addprefix policy-,$(filter-out flat,$(KINDS)))
+
+policy-%: $(STAMP)
+	$(BIN)/python -m hexplan.rl.train --terrain $* --out $(POLICY_DIR) --figures docs/training
+
+## the learned policies beside the classical and tripod planners on 100 unseen terrains per kind
+evaluate: $(STAMP)
+	$(BIN)/python -m hexplan.rl.evaluate --episodes 100 --out docs/policy_evaluation.md
 
 clean:
 	rm -rf $(VENV) .pytest_cache .mypy_cache .ruff_cache

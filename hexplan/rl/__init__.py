@@ -1,10 +1,33 @@
-"""Gait learning: Q-networks (dueling, branching dueling) and a general DQN agent.
+"""Gait learning (paper §2.2): the gymnasium environment, Q-networks (dueling, branching
+dueling), a general DQN agent, training, evaluation and the shipped policies.
 
-The gait environment, training loop and shipped policies follow (issue 5).
+``HexapodGaitEnv`` is registered with gymnasium as ``hexplan/HexapodGait-v0``.
 """
 
+import gymnasium as _gym
+
 from hexplan.rl.dqn import DQNAgent, DQNConfig, ReplayBuffer, TrainingLog
-from hexplan.rl.networks import BranchingDuelingQNetwork, DuelingQNetwork, GaitEncoder, mlp
+from hexplan.rl.env import (
+    GaitEnvConfig,
+    HexapodGaitEnv,
+    ObservationLayout,
+    RewardConfig,
+    action_mask,
+    action_to_gait,
+    gait_observation,
+    gait_to_action,
+)
+from hexplan.rl.networks import (
+    BranchingDuelingQNetwork,
+    DuelingQNetwork,
+    GaitEncoder,
+    GaitQNetwork,
+    mlp,
+)
+from hexplan.rl.policy import GaitPolicy, load_policy, shipped_policies
+
+if "hexplan/HexapodGait-v0" not in _gym.registry:
+    _gym.register("hexplan/HexapodGait-v0", entry_point="hexplan.rl.env:HexapodGaitEnv")
 
 __all__ = [
     "BranchingDuelingQNetwork",
@@ -12,7 +35,19 @@ __all__ = [
     "DQNConfig",
     "DuelingQNetwork",
     "GaitEncoder",
+    "GaitEnvConfig",
+    "GaitPolicy",
+    "GaitQNetwork",
+    "HexapodGaitEnv",
+    "ObservationLayout",
     "ReplayBuffer",
+    "RewardConfig",
     "TrainingLog",
+    "action_mask",
+    "action_to_gait",
+    "gait_observation",
+    "gait_to_action",
+    "load_policy",
     "mlp",
+    "shipped_policies",
 ]

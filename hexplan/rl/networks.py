@@ -14,7 +14,7 @@ from collections.abc import Sequence
 import torch
 from torch import nn
 
-__all__ = ["BranchingDuelingQNetwork", "DuelingQNetwork", "GaitEncoder", "mlp"]
+__all__ = ["BranchingDuelingQNetwork", "DuelingQNetwork", "GaitEncoder", "GaitQNetwork", "mlp"]
 
 
 def mlp(
@@ -99,3 +99,78 @@ class BranchingDuelingQNetwork(nn.Module):
         return [
             V + A - A.mean(dim=-1, keepdim=True) for A in (branch(h) for branch in self.branches)
         ]
+
+
+class GaitQNetwork(nn.Module):
+    """The branching dueling network for :class:`~hexplan.rl.env.HexapodGaitEnv`.
+
+    Reads the flat observation (grids, valid mask, τ; see the environment). The encoder is a
+    one 3×3 convolution shared by the six legs (one layer: on two CPU cores a second one
+    doubled the update time): each leg's grid enters as 9 channels (the candidates in
+    the body frame, the candidates relative to that foot, the valid mask, and the height
+    range over the 3×3 and 7×7 cells around each cell, which shows an edge or a hole nearby
+    beyond the convolution's reach), plus a bias from an
+    MLP over τ and the leg's identity. Its output gives
+
+    * each leg's cell branch fully convolutionally: one advantage per cell (a 1×1 convolution),
+      so the same local pattern (an edge, a hole) means the same thing in every cell;
+    * the phase branch and the state value from the legs' pooled features and τ.
+
+    ``Q_d = V + A_d − mean A_d`` per branch (eq. 7, branched). About 25 k parameters at
+    ``width=16``.
+
+    Args:
+        legs, cells: Grid layout (6, 10).
+        tau_dim: Length of τ + target (33).
+        n_phases: Phase branch size (40).
+        width: Channels of the CNN (the MLPs use 8 × width).
+    """
+
+    def __init__(self, legs: int, cells: int, tau_dim: int, n_phases: int, width: int = 16) -> None:
+        super().__init__()
+        self.legs, self.cells, self.tau_dim = legs, cells, tau_dim
+        hidden = 8 * width
+        self.context = mlp([tau_dim + legs, hidden, width])
+        self.conv = nn.Conv2d(9, width, kernel_size=3, padding=1)
+        self.cell_head = nn.Conv2d(width, 1, kernel_size=1)
+        self.tau = mlp([tau_dim, hidden], last_activation=True)
+        self.trunk = mlp([legs * 2 * width + hidden, hidden], last_activation=True)
+        self.value = nn.Linear(hidden, 1)
+        self.phase_head = nn.Linear(hidden, n_phases)
+        self.register_buffer("eye", torch.eye(legs), persistent=False)
+
+    def forward(self, obs: torch.Tensor) -> list[torch.Tensor]:
+        B, L, n = obs.shape[0], self.legs, self.cells
+        g_end = L * 3 * n * n
+        v_end = g_end + L * n * n
+        grids = obs[:, :g_end].reshape(B, L, 3, n, n)
+        valid = obs[:, g_end:v_end].reshape(B, L, 1, n, n)
+        tau = obs[:, v_end:]
+        feet = tau[:, 6 : 6 + 3 * L].reshape(B, L, 3, 1, 1)  # feet in the body frame
+        rel = (grids - feet) * valid
+        z = rel[:, :, 2].reshape(B * L, 1, n, n)  # empty cells count as level with the foot
+        rough = [  # the height range around each cell: edges and holes nearby
+            (nn.functional.max_pool2d(z, k, 1, k // 2) + nn.functional.max_pool2d(-z, k, 1, k // 2))
+            for k in (3, 7)
+        ]
+        x = torch.cat(
+            (
+                grids.reshape(B * L, 3, n, n),
+                rel.reshape(B * L, 3, n, n),
+                valid.reshape(B * L, 1, n, n),
+                *rough,
+            ),
+            dim=1,
+        )
+        eye: torch.Tensor = self.eye  # type: ignore[assignment]
+        ctx_in = torch.cat((tau[:, None, :].expand(B, L, self.tau_dim), eye.expand(B, L, L)), -1)
+        ctx = self.context(ctx_in).reshape(B * L, -1, 1, 1)
+        h = torch.relu(self.conv(x) + ctx)
+        cell_adv = self.cell_head(h).reshape(B, L, n * n)
+        pooled = torch.cat((h.mean(dim=(2, 3)), h.amax(dim=(2, 3))), dim=-1).reshape(B, -1)
+        z = self.trunk(torch.cat((pooled, self.tau(tau)), dim=-1))
+        V = self.value(z)
+        A_phase = self.phase_head(z)
+        out = [V + A_phase - A_phase.mean(dim=-1, keepdim=True)]
+        out += [V + A - A.mean(dim=-1, keepdim=True) for A in cell_adv.unbind(dim=1)]
+        return out

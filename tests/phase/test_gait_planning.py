@@ -4,8 +4,6 @@ from __future__ import annotations
 
 import itertools
 import math
-import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -17,9 +15,6 @@ from hexplan.phase.action import GaitAction
 from hexplan.phase.redundancy import choose_phase, redundancy
 from hexplan.phase.swing import SwingConfig, swing_path
 from hexplan.terrain import Terrain
-
-sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "benchmarks"))
-from free_gait import run_one
 
 BODY = BodyPose(position=(0.0, 0.0, 0.12))
 
@@ -73,13 +68,13 @@ def test_gait_action_validation() -> None:
 
 @pytest.mark.parametrize("kind", ["flat", "slope", "trench", "step_up", "step_down"])
 def test_free_gait_planner_crosses_each_terrain(robot: Hexapod, kind: str) -> None:
-    run = run_one(
-        robot,
-        kind,
-        np.random.default_rng(
-            {"flat": 1, "slope": 2, "trench": 3, "step_up": 4, "step_down": 5}[kind]
-        ),
+    from hexplan.rl.evaluate import run_planner
+    from hexplan.sim.scenarios import sample_scenario
+
+    sc = sample_scenario(
+        kind, {"flat": 1, "slope": 2, "trench": 3, "step_up": 4, "step_down": 5}[kind]
     )
+    run = run_planner("classical", robot, sc)
     assert run.success, run.reason
     assert run.min_margin > 0
     if kind == "slope":

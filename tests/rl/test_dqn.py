@@ -107,7 +107,7 @@ def test_same_seed_same_run_and_checkpoints_reload(tmp_path: Path) -> None:
 
 
 def test_bad_setups() -> None:
-    with pytest.raises(InvalidInputError, match="needs a Discrete action space"):
+    with pytest.raises(InvalidInputError, match="needs a Discrete or MultiDiscrete action space"):
         DQNAgent(gym.make("Pendulum-v1"))
     with pytest.raises(InvalidInputError, match="target_update must be 'hard' or 'polyak'"):
         DQNConfig(target_update="soft")  # type: ignore[arg-type]

@@ -1,0 +1,80 @@
+"""Gait-learning benchmarks: environment steps per second (DESIGN.md: ≥ 5,000 gait steps / s),
+where an environment step's time goes, and the DQN update and greedy-action costs."""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import torch
+from _harness import dump, per_call_us, report
+
+from hexplan.rl import DQNAgent, HexapodGaitEnv
+from hexplan.rl.env import action_mask, gait_observation
+from hexplan.rl.train import GAIT_DQN
+
+
+def main() -> None:
+    torch.set_num_threads(1)
+    env = HexapodGaitEnv("trench", seed=0)
+    agent = DQNAgent(env, GAIT_DQN, seed=0)
+    obs, info = env.reset(seed=0)
+    # environment steps with random allowed actions, resets included
+    n, t0 = 0, time.perf_counter()
+    while time.perf_counter() - t0 < 5.0:
+        a = agent.act(obs, info, 1.0)
+        nxt, r, term, trunc, info = env.step(a)
+        agent.buffer.add(obs, a, r, nxt, term, info["action_mask"])
+        obs = nxt
+        n += 1
+        if term or trunc:
+            obs, info = env.reset()
+    report(
+        "gait environment steps (random actions)",
+        n / (time.perf_counter() - t0),
+        5_000,
+        "steps/s",
+        higher_is_better=True,
+    )
+    # where one step goes
+    assert env.sim is not None and env.state is not None and env.grids is not None
+    s, g = env.state, env.grids
+    rng = np.random.default_rng(0)
+    act = agent.act(obs, info, 1.0)
+    from hexplan.rl.env import action_to_gait
+
+    gait = action_to_gait(act)
+    parts = {
+        "  of which: simulator step": per_call_us(lambda: env.sim.step(s, gait, g), repeat=3),  # type: ignore[union-attr]
+        "  of which: foothold grids (from the terrain)": per_call_us(
+            lambda: env.sim.grids(s, rng),  # type: ignore[union-attr]
+            repeat=3,
+        ),
+        "  of which: action mask (40 support margins)": per_call_us(
+            lambda: action_mask(g, s.feet, s.body, 0.002), repeat=3
+        ),
+        "  of which: observation vector": per_call_us(
+            lambda: gait_observation(g, s.body, s.feet, None, np.array([1.0, 0.0, 0.1])),
+            repeat=3,
+        ),
+    }
+    for name, us in parts.items():
+        print(f"{name:<52} {us:>12,.1f} µs", flush=True)
+    report(
+        "greedy action (GaitQNetwork forward)",
+        per_call_us(lambda: agent.predict(obs, info), repeat=3),
+        1_000,
+        "µs",
+        reference="the planning cycle's 1 ms",
+    )
+    upd = per_call_us(agent._update, repeat=3, min_time=1.0) / 1e3
+    print(
+        f"{'DQN update (batch 32, double, joint targets)':<52} {upd:>12,.1f} ms   "
+        f"(every {GAIT_DQN.train_freq} env steps: {upd / GAIT_DQN.train_freq:.1f} ms per step)",
+        flush=True,
+    )
+    dump()
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,379 @@
+"""HexapodGaitEnv: the paper's gait-learning problem (§2.2) as a gymnasium environment.
+
+One step is one gait step on the quasi-static simulator over a terrain sampled per kind
+(:func:`hexplan.sim.scenarios.sample_scenario`).
+
+Observation — the paper's state S = (M, τ, P_target) (eq. 10–13), one float32 vector:
+
+====================  =====  ==========================================================
+part                  size   content
+====================  =====  ==========================================================
+M                     1800   the six foothold grids, X, Y, Z of each cell's candidate in
+                             the body frame [m] (eq. 10–11), zero where a cell is empty
+valid                 600    1 where a cell has a candidate
+P_c                   3      centre of mass minus the mean of the feet [m]
+Euler angles          3      roll, pitch, yaw [rad]
+P (feet)              18     the six feet in the body frame [m]
+D (phase)             6      the last phase taken, 1 = that leg swung
+P_target              3      the target in the body frame [m]
+====================  =====  ==========================================================
+
+Action — (phase, P_k) (eq. 14), a ``MultiDiscrete([40, 100, 100, 100, 100, 100, 100])``:
+the index into :data:`hexplan.phase.PHASES`, then for each leg the foothold cell
+``i * 10 + j`` (ignored for stance legs). ``info["action_mask"]`` (640 bools, the branches
+concatenated) allows the phases whose support polygon holds the centre of mass now and whose
+swing legs have a candidate, and the cells that have one.
+
+Reward r = r_m + r_z + r_s (eq. 15), weights in :class:`RewardConfig`: r_m a bonus per swing
+foot landed within reach, a penalty when a foothold is out of reach; r_z the body's forward
+travel; r_s a penalty when the stability margin falls below zero, and (hexplan's addition) a
+small bonus growing with the margin up to 60 mm. hexplan adds a penalty for a
+collision or an impossible action and a bonus for reaching the target (the paper is silent on
+both; without them an episode that ends early in a trench would cost less than one that
+tries). Episodes end on reaching the target, a fall, a collision or an impossible action, or
+truncate after a step budget; a foothold out of reach costs the penalty and leaves the robot
+where it was (the step is refused, as the planner's reach check refuses it; the issue's list
+of endings leaves it out). Ending the episode there instead was tried and learned worse in
+short runs (0 of 20 trench walks after 8,000 steps against 12 of 20 after 16,000 this way),
+though a greedy policy that repeats a refused step now runs out of steps. At the end ``info["success"]`` is True when
+the target was reached with the margin above zero throughout and no collision.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, replace
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from numpy.typing import NDArray
+
+from hexplan._validation import FloatArray
+from hexplan.errors import InvalidInputError
+from hexplan.model.geometry import BodyPose
+from hexplan.model.hexapod import Hexapod
+from hexplan.phase.action import GaitAction
+from hexplan.phase.phases import PHASES, Phase, phase_index
+from hexplan.phase.stability import GRAVITY, support_margins
+from hexplan.sim.quasistatic import Outcome, QuasiStaticConfig, QuasiStaticSimulator, RobotState
+from hexplan.sim.scenarios import SCENARIO_KINDS, Scenario, ScenarioLimits, sample_scenario
+from hexplan.terrain.foothold import FootholdGridBuilder, FootholdGrids
+
+__all__ = [
+    "GRID_CELLS",
+    "GaitEnvConfig",
+    "HexapodGaitEnv",
+    "ObservationLayout",
+    "RewardConfig",
+    "action_mask",
+    "action_to_gait",
+    "gait_observation",
+    "gait_to_action",
+]
+
+GRID_CELLS = 10
+N_PHASES = len(PHASES)
+_SWING = np.array([p.swing for p in PHASES], dtype=bool)  # (40, 6)
+_SUPPORTS = ~_SWING
+
+
+@dataclass(frozen=True, slots=True)
+class ObservationLayout:
+    """Where each part of the observation vector lies (see the module docstring)."""
+
+    legs: int = 6
+    cells: int = GRID_CELLS
+
+    @property
+    def grid_size(self) -> int:
+        return self.legs * 3 * self.cells**2
+
+    @property
+    def valid_size(self) -> int:
+        return self.legs * self.cells**2
+
+    @property
+    def tau_size(self) -> int:
+        return 3 + 3 + 3 * self.legs + self.legs + 3
+
+    @property
+    def size(self) -> int:
+        return self.grid_size + self.valid_size + self.tau_size
+
+    @property
+    def branches(self) -> tuple[int, ...]:
+        return (N_PHASES,) + (self.cells**2,) * self.legs
+
+
+@dataclass(frozen=True, slots=True)
+class RewardConfig:
+    """Reward weights (eq. 15 and hexplan's additions).
+
+    Attributes:
+        reach_bonus: r_m per swing foot landed within reach.
+        reach_penalty: r_m when a foothold cannot be reached: the step is refused, as the
+            planner's feasibility check refuses it, and the robot stays where it was.
+        progress: r_z per metre the body travels forward [1/m].
+        fall_penalty: r_s when the stability margin falls below zero (the episode ends).
+        margin_bonus, margin_cap: r_s also pays ``margin_bonus · min(margin, margin_cap) /
+            margin_cap`` per step (hexplan's addition: with the paper's penalty alone the
+            policies walked at 3–10 mm of margin, which physics does not forgive).
+        collision_penalty: A leg or the body meets the terrain (the episode ends).
+        motion_penalty: The action cannot be carried out (the episode ends).
+        success_bonus: The target is reached.
+    """
+
+    reach_bonus: float = 0.02
+    reach_penalty: float = -0.5
+    progress: float = 10.0
+    fall_penalty: float = -1.0
+    margin_bonus: float = 0.1
+    margin_cap: float = 0.06
+    collision_penalty: float = -1.0
+    motion_penalty: float = -1.0
+    success_bonus: float = 1.0
+
+
+@dataclass(frozen=True, slots=True)
+class GaitEnvConfig:
+    """Environment settings.
+
+    Attributes:
+        steps_per_metre: The episode is truncated after this many gait steps per metre from
+            the start to the target (a walking step advances the body 35–40 mm).
+        reward: Reward weights.
+        limits: Terrain parameter ranges.
+        sim: The quasi-static simulator's settings (its ``target_x`` is set per episode). Its
+            ``required_margin`` (2 mm) is where a fall begins, and the action mask allows a
+            phase only when its supports hold the body by at least that much now; a margin of
+            exactly zero (the centre of mass on a support edge) is not a stance.
+    """
+
+    steps_per_metre: float = 40.0
+    reward: RewardConfig = field(default_factory=RewardConfig)
+    limits: ScenarioLimits = field(default_factory=ScenarioLimits)
+    sim: QuasiStaticConfig = field(default_factory=lambda: QuasiStaticConfig(required_margin=0.002))
+
+
+def gait_observation(
+    grids: FootholdGrids,
+    body: BodyPose,
+    feet: FloatArray,
+    last_phase: Phase | None,
+    target: FloatArray,
+    layout: ObservationLayout | None = None,
+) -> NDArray[np.float32]:
+    """The observation vector S = (M, τ, P_target) for a state (see the module docstring)."""
+    lay = layout or ObservationLayout()
+    feet = np.asarray(feet, dtype=float)
+    com = body.position
+    parts = [
+        grids.relative_to(body).ravel(),
+        grids.valid.astype(float).ravel(),
+        com - feet.mean(axis=0),
+        np.asarray(body.rpy, dtype=float),
+        body.points_to_body(feet).ravel(),
+        np.array(last_phase.swing if last_phase is not None else (False,) * 6, dtype=float),
+        body.points_to_body(np.asarray(target, dtype=float)[None, :])[0],
+    ]
+    obs = np.concatenate(parts).astype(np.float32)
+    if obs.shape != (lay.size,):
+        raise InvalidInputError(f"observation has {obs.shape[0]} values, expected {lay.size}")
+    return obs
+
+
+def action_mask(
+    grids: FootholdGrids, feet: FloatArray, body: BodyPose, required_margin: float = 0.0
+) -> NDArray[np.bool_]:
+    """(40 + 6·n²,) the phases and cells an action may use now.
+
+    A phase is allowed when its support feet hold the centre of mass with at least
+    ``required_margin`` at the current body pose (otherwise lifting its swing legs tips the
+    robot at once) and every swing leg has a candidate; a cell when it has a candidate. When no
+    phase qualifies, every phase whose swing legs have a candidate is allowed (the step then
+    reports the fall)."""
+    valid: NDArray[np.bool_] = grids.valid.reshape(6, -1)
+    has = np.asarray(valid.any(axis=1), dtype=bool)
+    reachable = np.asarray(~(_SWING & ~has).any(axis=1), dtype=bool)
+    margins = support_margins(body.position, feet, _SUPPORTS, GRAVITY)
+    phases: NDArray[np.bool_] = reachable & (margins >= required_margin)
+    if not phases.any():
+        phases = reachable if reachable.any() else np.ones(N_PHASES, dtype=bool)
+    cells = np.where(has[:, None], valid, True)  # a leg with no candidate: any cell (unused)
+    return np.concatenate((phases, cells.ravel()))
+
+
+def action_to_gait(action: Any, cells: int = GRID_CELLS) -> GaitAction:
+    """The GaitAction of an environment action (phase index, then a cell index per leg)."""
+    a = np.asarray(action, dtype=np.int64).ravel()
+    if a.shape != (7,):
+        raise InvalidInputError(f"a gait action has 7 entries (phase, 6 cells), got {a.shape}")
+    if not 0 <= a[0] < N_PHASES:
+        raise InvalidInputError(f"phase index {a[0]} is outside 0..{N_PHASES - 1}")
+    phase = PHASES[int(a[0])]
+    out: list[tuple[int, int] | None] = [None] * 6
+    for leg in phase.swing_legs:
+        c = int(a[1 + leg])
+        if not 0 <= c < cells * cells:
+            raise InvalidInputError(f"leg {leg}: cell index {c} is outside 0..{cells * cells - 1}")
+        out[leg] = divmod(c, cells)
+    return GaitAction(phase, tuple(out))
+
+
+def gait_to_action(action: GaitAction, cells: int = GRID_CELLS) -> NDArray[np.int64]:
+    """The environment action of a cell GaitAction (stance legs' cells are 0)."""
+    a = np.zeros(7, dtype=np.int64)
+    a[0] = phase_index(action.phase)
+    for leg in action.phase.swing_legs:
+        c = action.cells[leg]
+        if c is None:
+            raise InvalidInputError(f"leg {leg} swings but has no cell (explicit footholds?)")
+        a[1 + leg] = c[0] * cells + c[1]
+    return a
+
+
+def active_branches(actions: NDArray[np.int64]) -> NDArray[np.bool_]:
+    """(B, 7) which branches of each action matter: the phase, and the cells of its swing legs."""
+    a = np.asarray(actions).reshape(-1, 7)
+    out = np.ones(a.shape, dtype=bool)
+    out[:, 1:] = _SWING[a[:, 0]]
+    return out
+
+
+class HexapodGaitEnv(gym.Env[NDArray[np.float32], NDArray[np.int64]]):
+    """Gait steps on randomized terrain of one kind.
+
+    Args:
+        terrain: ``"flat" "slope" "trench" "step_up" "step_down" "mixed"``, or a fixed
+            :class:`~hexplan.sim.scenarios.Scenario` (every episode on it).
+        seed: Seeds the first reset (later resets continue the stream unless given a seed).
+        config: Episode length, reward weights, terrain ranges, simulator settings.
+        robot: The robot (default geometry).
+    """
+
+    metadata: dict[str, Any] = {"render_modes": []}  # noqa: RUF012
+
+    def __init__(
+        self,
+        terrain: str | Scenario = "slope",
+        seed: int | None = None,
+        config: GaitEnvConfig | None = None,
+        robot: Hexapod | None = None,
+    ) -> None:
+        if isinstance(terrain, str) and terrain not in SCENARIO_KINDS:
+            raise InvalidInputError(
+                f"unknown terrain kind {terrain!r}; expected one of {SCENARIO_KINDS}"
+            )
+        self.kind = terrain if isinstance(terrain, str) else terrain.kind
+        self._fixed = terrain if isinstance(terrain, Scenario) else None
+        self.config = config or GaitEnvConfig()
+        self.robot = robot or Hexapod()
+        self.layout = ObservationLayout()
+        self.grid_builder = FootholdGridBuilder(self.robot, height=self.config.sim.body_height)
+        self.observation_space = gym.spaces.Box(
+            -10.0, 10.0, shape=(self.layout.size,), dtype=np.float32
+        )
+        self.action_space = gym.spaces.MultiDiscrete(np.array(self.layout.branches))
+        self._seed = seed
+        self._rng = np.random.default_rng(seed)
+        self.scenario: Scenario | None = None
+        self.sim: QuasiStaticSimulator | None = None
+        self.state: RobotState | None = None
+        self.grids: FootholdGrids | None = None
+        self._last: Phase | None = None
+        self._min_margin = math.inf
+        self._steps = 0
+        self.max_steps = 1
+
+    # ------------------------------------------------------------------ gymnasium
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[NDArray[np.float32], dict[str, Any]]:
+        super().reset(seed=seed)
+        if seed is not None:
+            self._rng = np.random.default_rng(seed)
+        scenario = (options or {}).get("scenario", self._fixed)
+        if scenario is None:
+            scenario = sample_scenario(self.kind, self._rng, self.config.limits)
+        self.scenario = scenario
+        self.sim = QuasiStaticSimulator(
+            self.robot,
+            scenario.terrain,
+            replace(self.config.sim, target_x=scenario.target_x),
+            grids=self.grid_builder,
+        )
+        self.state = self.sim.reset(0.0)
+        self._last = None
+        self._min_margin = math.inf
+        self._steps = 0
+        self.max_steps = max(1, math.ceil(self.config.steps_per_metre * scenario.target_x))
+        self.grids = self.sim.grids(self.state, self._rng)
+        return self._observe(), self._info()
+
+    def step(self, action: Any) -> tuple[NDArray[np.float32], float, bool, bool, dict[str, Any]]:
+        if self.sim is None or self.state is None or self.grids is None:
+            raise InvalidInputError("HexapodGaitEnv.step called before reset")
+        gait = action_to_gait(action)
+        res = self.sim.step(self.state, gait, self.grids)
+        w = self.config.reward
+        self._steps += 1
+        out = res.outcome
+        reward = 0.0
+        if not out.failed:
+            reward += w.reach_bonus * len(gait.phase.swing_legs) + w.progress * res.progress
+            reward += w.margin_bonus * min(max(res.margin, 0.0), w.margin_cap) / w.margin_cap
+            self._min_margin = min(self._min_margin, res.margin)
+            self.state = res.state
+            self._last = gait.phase
+            self.grids = self.sim.grids(self.state, self._rng)
+        elif out is Outcome.FELL:
+            reward += w.fall_penalty
+            self._min_margin = min(self._min_margin, res.margin)
+        elif out is Outcome.OUT_OF_REACH:
+            reward += w.reach_penalty
+        elif out is Outcome.COLLIDED:
+            reward += w.collision_penalty
+        else:
+            reward += w.motion_penalty
+        terminated = (out.failed and out is not Outcome.OUT_OF_REACH) or out is Outcome.REACHED
+        if out is Outcome.REACHED:
+            reward += w.success_bonus
+        truncated = not terminated and self._steps >= self.max_steps
+        info = self._info()
+        info.update(outcome=out.value, margin=res.margin, progress=res.progress, reason=res.reason)
+        if terminated or truncated:
+            info["success"] = out is Outcome.REACHED and self._min_margin > 0.0
+            info["min_margin"] = self._min_margin
+        return self._observe(), float(reward), terminated, truncated, info
+
+    # ------------------------------------------------------------------ helpers
+    @staticmethod
+    def active_branches(actions: NDArray[np.int64]) -> NDArray[np.bool_]:
+        """Which action branches matter (for the branching DQN's loss and targets)."""
+        return active_branches(actions)
+
+    def _target(self) -> FloatArray:
+        assert self.scenario is not None and self.state is not None
+        p = self.state.body.position
+        return np.array([self.scenario.target_x, p[1], p[2]])
+
+    def _observe(self) -> NDArray[np.float32]:
+        assert self.state is not None and self.grids is not None
+        s = self.state
+        return np.clip(
+            gait_observation(self.grids, s.body, s.feet, self._last, self._target(), self.layout),
+            -10.0,
+            10.0,
+        )
+
+    def _info(self) -> dict[str, Any]:
+        assert self.state is not None and self.grids is not None and self.scenario is not None
+        s = self.state
+        return {
+            "action_mask": action_mask(self.grids, s.feet, s.body, self.config.sim.required_margin),
+            "x": float(s.body.position[0]),
+            "kind": self.scenario.kind,
+            "parameter": self.scenario.parameter,
+            "steps": self._steps,
+        }

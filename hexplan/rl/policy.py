@@ -1,0 +1,160 @@
+"""Trained gait policies: load the shipped one for a terrain kind and use it.
+
+``load_policy(kind)`` reads ``hexplan/rl/policies/<kind>/`` (weights + config JSON, written by
+:func:`hexplan.rl.train.train_policy`, reproduced by ``make policies``). A :class:`GaitPolicy`
+acts on environment observations (``act(obs, info)``) and plans on foothold grids like the
+classical planners (``plan(grids, feet, body, check=...)``), so the quasi-static simulator's
+``walk`` and the GaitPlanner drive it the same way.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Callable
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from numpy.typing import NDArray
+
+from hexplan.errors import InvalidInputError
+from hexplan.model.geometry import BodyPose
+from hexplan.phase.action import GaitAction
+from hexplan.phase.phases import Phase
+from hexplan.rl.dqn import joint_scores
+from hexplan.rl.env import (
+    N_PHASES,
+    ObservationLayout,
+    action_mask,
+    action_to_gait,
+    active_branches,
+    gait_observation,
+)
+from hexplan.rl.networks import GaitQNetwork
+from hexplan.sim.scenarios import SCENARIO_KINDS
+from hexplan.terrain.foothold import FootholdGrids
+
+__all__ = ["GaitPolicy", "load_policy", "policy_path", "shipped_policies"]
+
+
+def policy_path(kind: str) -> Path:
+    """Where the shipped policy for ``kind`` lives."""
+    if kind not in SCENARIO_KINDS:
+        raise InvalidInputError(f"unknown terrain kind {kind!r}; expected one of {SCENARIO_KINDS}")
+    return Path(str(resources.files("hexplan.rl") / "policies" / kind))
+
+
+def shipped_policies() -> list[str]:
+    """The terrain kinds that have a shipped policy."""
+    return [k for k in SCENARIO_KINDS if (policy_path(k) / "weights.pt").is_file()]
+
+
+class GaitPolicy:
+    """A greedy gait policy over a :class:`~hexplan.rl.networks.GaitQNetwork`.
+
+    Args:
+        network: The trained network.
+        kind: The terrain kind it was trained on.
+        meta: The checkpoint's metadata (config, steps, seed).
+    """
+
+    def __init__(self, network: GaitQNetwork, kind: str = "", meta: dict[str, Any] | None = None):
+        self.network = network.eval()
+        self.kind = kind
+        self.meta = dict(meta or {})
+        self.layout = ObservationLayout()
+        self._splits = np.cumsum(self.layout.branches)[:-1]
+        probe = np.zeros((N_PHASES, 7), dtype=np.int64)
+        probe[:, 0] = np.arange(N_PHASES)
+        self._table = torch.as_tensor(active_branches(probe))
+        self.target_x: float | None = None
+        self.last_phase: Phase | None = None
+        self.required_margin = 0.002  # as the training environment's mask [m]
+
+    @classmethod
+    def load(cls, path: str | Path, kind: str = "") -> GaitPolicy:
+        """A policy from a checkpoint directory (``weights.pt`` + ``config.json``)."""
+        p = Path(path)
+        if not (p / "weights.pt").is_file() or not (p / "config.json").is_file():
+            raise InvalidInputError(
+                f"{str(p)!r} is not a gait policy checkpoint (weights.pt + config.json)"
+            )
+        meta = json.loads((p / "config.json").read_text())
+        cfg = meta.get("config", {})
+        if cfg.get("network") != "gait":
+            raise InvalidInputError(
+                f"{str(p)!r} holds a {cfg.get('network')!r} network, not a gait policy"
+            )
+        lay = ObservationLayout()
+        net = GaitQNetwork(lay.legs, lay.cells, lay.tau_size, N_PHASES, int(cfg["width"]))
+        net.load_state_dict(torch.load(p / "weights.pt", weights_only=True))
+        return cls(net, kind or str(meta.get("kind", "")), meta)
+
+    # ------------------------------------------------------------------ acting
+    def q_values(self, obs: Any) -> list[NDArray[np.float64]]:
+        """Each branch's Q-values for one observation (phase first, then each leg's cells)."""
+        with torch.no_grad():
+            x = torch.as_tensor(np.asarray(obs, dtype=np.float32).reshape(1, -1))
+            return [q[0].numpy().astype(np.float64) for q in self.network(x)]
+
+    def _ranked(self, obs: Any, mask: NDArray[np.bool_]) -> tuple[list[int], list[int]]:
+        """Allowed phases best first (by the joint Q of each with its best cells), and each
+        leg's best allowed cell."""
+        masks = [
+            torch.as_tensor(m)[None] for m in np.split(np.asarray(mask, dtype=bool), self._splits)
+        ]
+        with torch.no_grad():
+            x = torch.as_tensor(np.asarray(obs, dtype=np.float32).reshape(1, -1))
+            scores, best = joint_scores(list(self.network(x)), masks, self._table)
+        sc = scores[0].numpy()
+        phases = [int(k) for k in np.argsort(-sc, kind="stable") if np.isfinite(sc[k])]
+        return phases, [int(c) for c in best[0]]
+
+    def act(self, obs: Any, info: dict[str, Any]) -> NDArray[np.int64]:
+        """The greedy environment action, honouring ``info["action_mask"]``."""
+        phases, cells = self._ranked(obs, info["action_mask"])
+        if not phases:
+            raise InvalidInputError('info["action_mask"] allows no phase')
+        return np.array([phases[0], *cells], dtype=np.int64)
+
+    def reset(self, target_x: float | None = None) -> None:
+        """Start a walk toward ``target_x`` [m] (ahead along x)."""
+        self.target_x = target_x
+        self.last_phase = None
+
+    def plan(
+        self,
+        grids: FootholdGrids,
+        feet: Any,
+        body: BodyPose,
+        *,
+        check: Callable[[GaitAction], bool] | None = None,
+    ) -> GaitAction | None:
+        """The policy's action on these grids. With ``check`` (e.g. the simulator's dry-run
+        step), the phases are tried best first with their greedy cells and the first that
+        passes is taken; None when none passes."""
+        f = np.asarray(feet, dtype=float)
+        tx = self.target_x if self.target_x is not None else float(body.position[0]) + 1.0
+        target = np.array([tx, body.position[1], body.position[2]])
+        obs = np.clip(gait_observation(grids, body, f, self.last_phase, target), -10.0, 10.0)
+        phases, cells = self._ranked(obs, action_mask(grids, f, body, self.required_margin))
+        for k in phases if check is not None else phases[:1]:
+            action = action_to_gait([k, *cells])
+            if check is None or check(action):
+                self.last_phase = action.phase
+                return action
+        return None
+
+
+def load_policy(kind: str) -> GaitPolicy:
+    """The shipped policy for a terrain kind (``"flat" "slope" "trench" "step_up"
+    "step_down" "mixed"``)."""
+    p = policy_path(kind)
+    if not (p / "weights.pt").is_file():
+        raise InvalidInputError(
+            f"no shipped policy for {kind!r} (looked in {p}); train one with "
+            f"`hexplan train --terrain {kind}` or `make policies`"
+        )
+    return GaitPolicy.load(p, kind)

@@ -1,0 +1,183 @@
+"""HexapodGaitEnv: gymnasium's checker, the observation layout, masks, rewards, endings."""
+
+from __future__ import annotations
+
+import math
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+
+from hexplan.errors import InvalidInputError
+from hexplan.phase import PHASES, GaitAction, static_stability_margin
+from hexplan.phase.tripod import TripodPlanner
+from hexplan.rl.env import (
+    GaitEnvConfig,
+    HexapodGaitEnv,
+    ObservationLayout,
+    action_to_gait,
+    gait_to_action,
+)
+from hexplan.sim.scenarios import sample_scenario
+
+
+@pytest.fixture(scope="module")
+def env() -> HexapodGaitEnv:
+    return HexapodGaitEnv("flat", seed=0)
+
+
+def test_passes_gymnasiums_checker_and_is_registered() -> None:
+    check_env(HexapodGaitEnv("trench", seed=0), skip_render_check=True)
+    made = gym.make("hexplan/HexapodGait-v0", terrain="step_up")
+    assert isinstance(made.unwrapped, HexapodGaitEnv) and made.unwrapped.kind == "step_up"
+
+
+def test_observation_is_the_papers_state(env: HexapodGaitEnv) -> None:
+    obs, _ = env.reset(seed=3)
+    lay = ObservationLayout()
+    assert obs.shape == (lay.size,) == (1800 + 600 + 33,)
+    assert env.grids is not None and env.state is not None
+    body = env.state.body
+    np.testing.assert_allclose(obs[:1800], env.grids.relative_to(body).ravel(), atol=1e-6)
+    np.testing.assert_array_equal(obs[1800:2400], env.grids.valid.ravel())
+    tau = obs[2400:]
+    np.testing.assert_allclose(tau[6:24], body.points_to_body(env.state.feet).ravel(), atol=1e-6)
+    assert not tau[24:30].any()  # no phase yet
+    assert env.scenario is not None
+    assert tau[30] == pytest.approx(env.scenario.target_x - body.position[0], abs=1e-5)
+
+
+def test_same_seed_same_episode() -> None:
+    a, b = HexapodGaitEnv("slope"), HexapodGaitEnv("slope")
+    oa, _ = a.reset(seed=11)
+    ob, _ = b.reset(seed=11)
+    np.testing.assert_array_equal(oa, ob)
+    assert a.scenario is not None and b.scenario is not None
+    assert a.scenario.parameter == b.scenario.parameter
+
+
+def test_action_round_trip_and_bad_actions() -> None:
+    g = action_to_gait([0, 5, 99, 0, 42, 0, 7])
+    assert g.phase is PHASES[0]
+    for leg in range(6):
+        assert (g.cells[leg] is None) == (not PHASES[0].swing[leg])
+    np.testing.assert_array_equal(
+        gait_to_action(action_to_gait(gait_to_action(g))), gait_to_action(g)
+    )
+    with pytest.raises(InvalidInputError, match="7 entries"):
+        action_to_gait([0, 1])
+    with pytest.raises(InvalidInputError, match="phase index 40"):
+        action_to_gait([40, 0, 0, 0, 0, 0, 0])
+
+
+def test_the_mask_allows_exactly_the_phases_that_hold_the_body(env: HexapodGaitEnv) -> None:
+    _, info = env.reset(seed=5)
+    assert env.state is not None and env.grids is not None
+    # walk a few tripod steps so the stance is not symmetric any more
+    tripod = TripodPlanner()
+    for _ in range(3):
+        act = tripod.plan(env.grids, env.state.feet, env.state.body)
+        assert act is not None
+        _, _, term, _, info = env.step(gait_to_action(act))
+        assert not term
+    mask = info["action_mask"]
+    assert mask.shape == (40 + 600,) and mask.dtype == bool
+    com, feet = env.state.body.position, env.state.feet
+    for k, p in enumerate(PHASES):
+        ok = static_stability_margin(com, feet, p.support) >= 0.0
+        assert mask[k] == ok, p
+    assert 0 < mask[:40].sum() < 40
+    np.testing.assert_array_equal(mask[40:], env.grids.valid.ravel())
+
+
+def test_a_tripod_step_on_flat_ground_earns_progress(env: HexapodGaitEnv) -> None:
+    env.reset(seed=1)
+    assert env.state is not None and env.grids is not None
+    act = TripodPlanner().plan(env.grids, env.state.feet, env.state.body)
+    assert act is not None
+    x0 = env.state.body.position[0]
+    _, r, term, trunc, info = env.step(gait_to_action(act))
+    w = env.config.reward
+    assert info["outcome"] == "ok" and not term and not trunc
+    assert info["progress"] == pytest.approx(env.state.body.position[0] - x0)
+    assert info["progress"] > 0.01
+    bonus = w.margin_bonus * min(info["margin"], w.margin_cap) / w.margin_cap
+    assert r == pytest.approx(3 * w.reach_bonus + w.progress * info["progress"] + bonus)
+    assert obs_phase(env) == act.phase.swing
+
+
+def obs_phase(env: HexapodGaitEnv) -> tuple[bool, ...]:
+    o = env._observe()
+    return tuple(bool(v) for v in o[2424:2430])
+
+
+def test_an_unreachable_foothold_is_refused_and_costs_the_penalty(env: HexapodGaitEnv) -> None:
+    outcomes = set()
+    for phase in (p for p in PHASES if len(p.swing_legs) == 1):
+        for cell in ((0, 0), (9, 9), (0, 9), (9, 0)):
+            env.reset(seed=2)
+            before = env.state
+            act = GaitAction(phase, tuple(cell if s else None for s in phase.swing))
+            _, r, term, _, info = env.step(gait_to_action(act))
+            outcomes.add(info["outcome"])
+            if info["outcome"] == "out_of_reach":
+                assert r == env.config.reward.reach_penalty and not term
+                assert env.state is before  # nothing moved
+                return
+    raise AssertionError(f"no corner cell was out of reach: {outcomes}")
+
+
+def test_reaching_the_target_ends_with_success() -> None:
+    env = HexapodGaitEnv("flat", seed=0)
+    env.reset(seed=0)
+    tripod = TripodPlanner()
+    term = trunc = False
+    total = 0.0
+    info: dict = {}
+    while not (term or trunc):
+        assert env.state is not None and env.grids is not None
+        act = tripod.plan(env.grids, env.state.feet, env.state.body)
+        assert act is not None
+        _, r, term, trunc, info = env.step(gait_to_action(act))
+        total += r
+    assert term and info["outcome"] == "reached" and info["success"] is True
+    assert info["min_margin"] > 0.0
+    assert total > env.config.reward.success_bonus
+
+
+def test_a_fall_ends_the_episode() -> None:
+    env = HexapodGaitEnv("flat", seed=0)
+    env.reset(seed=0)
+    assert env.state is not None and env.grids is not None
+    # swing legs 1, 3, 5 toward the rear corner: the body moves back over a thin support
+    phase = next(p for p in PHASES if p.swing_legs == (0, 1, 5))
+    act = GaitAction(phase, tuple((0, 0) if s else None for s in phase.swing))
+    _, r, term, _, info = env.step(gait_to_action(act))
+    assert info["outcome"] in ("fell", "out_of_reach", "collided")
+    if info["outcome"] == "fell":
+        assert term and r == env.config.reward.fall_penalty and info["success"] is False
+
+
+def test_episode_budget_and_fixed_scenarios() -> None:
+    sc = sample_scenario("step_up", 4)
+    env = HexapodGaitEnv(sc, config=GaitEnvConfig(steps_per_metre=2.0))
+    env.reset(seed=0)
+    assert env.scenario is sc
+    assert env.max_steps == math.ceil(2.0 * sc.target_x)
+    trunc = False
+    for _ in range(env.max_steps):
+        assert env.state is not None and env.grids is not None
+        act = TripodPlanner().plan(env.grids, env.state.feet, env.state.body)
+        assert act is not None
+        _, _, term, trunc, info = env.step(gait_to_action(act))
+        if term:
+            break
+    assert trunc and info["success"] is False
+
+
+def test_bad_setup() -> None:
+    with pytest.raises(InvalidInputError, match="unknown terrain kind 'lava'"):
+        HexapodGaitEnv("lava")
+    with pytest.raises(InvalidInputError, match="before reset"):
+        HexapodGaitEnv("flat").step(np.zeros(7, dtype=np.int64))

@@ -1,0 +1,35 @@
+"""The evaluation: the same scenarios for every planner, the table, and its failure list."""
+
+from __future__ import annotations
+
+import pytest
+
+from hexplan.errors import InvalidInputError
+from hexplan.model import Hexapod
+from hexplan.rl.evaluate import EpisodeResult, markdown_table, run_planner
+from hexplan.sim.scenarios import sample_scenario
+
+
+def test_baselines_walk_the_same_flat_scenario() -> None:
+    robot = Hexapod()
+    sc = sample_scenario("flat", 1_000_000)
+    for name in ("classical", "tripod"):
+        r = run_planner(name, robot, sc)
+        assert r.success and r.min_margin > 0.0 and r.outcome == "reached", r
+        assert r.seed == 1_000_000 and r.kind == "flat"
+    with pytest.raises(InvalidInputError, match="unknown planner 'greedy'"):
+        run_planner("greedy", robot, sc)
+    with pytest.raises(InvalidInputError, match="needs the policy"):
+        run_planner("learned+check", robot, sc)
+
+
+def test_table_counts_and_lists_failures() -> None:
+    rs = [
+        EpisodeResult("learned", "trench", 1, 0.05, True, 0.05, 30, "reached"),
+        EpisodeResult("learned", "trench", 2, 0.09, False, 0.04, 12, "collided", "legs [5] at x"),
+        EpisodeResult("tripod", "trench", 1, 0.05, True, 0.07, 28, "reached"),
+    ]
+    t = markdown_table(rs)
+    assert "| trench | learned | 1/2 = 50% | 40.0 mm | 45.0 mm | 21 |" in t
+    assert "| trench | tripod | 1/1 = 100% | 70.0 mm | 70.0 mm | 28 |" in t
+    assert "- trench, learned: 1 × collided (legs [5])" in t

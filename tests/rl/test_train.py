@@ -1,0 +1,76 @@
+"""Training runs: files written, reproducible from the seed, convergence rule, policy reload."""
+
+from __future__ import annotations
+
+import csv
+import json
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from hexplan.errors import InvalidInputError
+from hexplan.rl import GaitPolicy, HexapodGaitEnv
+from hexplan.rl.train import GAIT_DQN, converged_at, main, train_policy
+
+TINY = replace(GAIT_DQN, learning_starts=40, batch_size=8, buffer_size=500, train_freq=2)
+
+
+@pytest.fixture(scope="module")
+def run(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, object]:
+    out = tmp_path_factory.mktemp("train") / "flat"
+    agent, result = train_policy("flat", steps=150, seed=3, out=out, config=TINY, progress=False)
+    return out, (agent, result)
+
+
+def test_a_run_writes_checkpoint_log_and_figure(run: tuple[Path, object]) -> None:
+    out, (_, result) = run  # type: ignore[misc]
+    for name in ("weights.pt", "config.json", "training.csv", "training.png"):
+        assert (out / name).is_file(), name
+    meta = json.loads((out / "config.json").read_text())
+    assert meta["kind"] == "flat" and meta["config"]["network"] == "gait"
+    rows = list(csv.DictReader(open(out / "training.csv")))
+    assert len(rows) == result.episodes >= 1
+    assert {"episode", "return", "min_margin", "success", "outcome"} <= set(rows[0])
+    assert result.steps == 150 and int(rows[-1]["end_step"]) <= 150
+
+
+def test_same_seed_same_weights(run: tuple[Path, object], tmp_path: Path) -> None:
+    out, _ = run
+    train_policy("flat", steps=150, seed=3, out=tmp_path / "again", config=TINY, progress=False)
+    a = torch.load(out / "weights.pt", weights_only=True)
+    b = torch.load(tmp_path / "again" / "weights.pt", weights_only=True)
+    for k in a:
+        torch.testing.assert_close(a[k], b[k], rtol=0, atol=0)
+    assert (out / "training.csv").read_text() == (tmp_path / "again" / "training.csv").read_text()
+
+
+def test_the_policy_reloads_to_the_agents_greedy_actions(run: tuple[Path, object]) -> None:
+    out, (agent, _) = run  # type: ignore[misc]
+    policy = GaitPolicy.load(out)
+    env = HexapodGaitEnv("trench")
+    for seed in range(5):
+        obs, info = env.reset(seed=seed)
+        np.testing.assert_array_equal(policy.act(obs, info), agent.predict(obs, info))
+    assert env.grids is not None and env.state is not None
+    plan = policy.plan(env.grids, env.state.feet, env.state.body)
+    assert plan is not None  # (an untrained policy may well choose to stand: phase 000000)
+
+
+def test_convergence_rule() -> None:
+    assert converged_at([-1.0] * 30 + [2.0] * 60, [True] * 90) == 36  # 7 of 20 good: mean > 0
+    assert converged_at([2.0] * 50, [True] * 50) == 19  # from the first full window
+    assert converged_at([2.0] * 50 + [-5.0] * 30, [True] * 80) is None  # not good at the end
+    assert converged_at([2.0] * 60, [False] * 60) is None  # positive reward but falls
+    assert converged_at([1.0] * 5, [True] * 5) is None  # too short to tell
+
+
+def test_bad_requests(tmp_path: Path) -> None:
+    with pytest.raises(InvalidInputError, match="unknown terrain kind"):
+        train_policy("moon", steps=10)
+    with pytest.raises(InvalidInputError, match="steps must be >= 1"):
+        train_policy("flat", steps=0)
+    with pytest.raises(SystemExit):
+        main([])  # neither --terrain nor --all
