@@ -1,4 +1,10 @@
-"""The hexplan command line: ``hexplan hw scan|ping|read|stand|sit|torque-off|calibrate``."""
+"""The hexplan command line.
+
+``hexplan hw scan|ping|read|stand|sit|torque-off|calibrate`` talks to the servos;
+``hexplan train --terrain KIND`` trains a gait policy; ``hexplan evaluate`` compares the
+shipped policies with the classical and tripod planners in the quasi-static simulator;
+``hexplan validate`` runs all three planners in pybullet.
+"""
 
 from __future__ import annotations
 
@@ -102,14 +108,34 @@ def build_parser() -> argparse.ArgumentParser:
     hw.add_argument("--last", type=int, default=253, help="scan to this id")
     hw.add_argument("--seconds", type=float, default=3.0, help="stand/sit ramp duration [s]")
     hw.add_argument("--output", help="calibrate: where to write the calibration")
+    for name, text in (
+        ("train", "train a gait policy (hexplan train --help)"),
+        ("evaluate", "evaluate the shipped policies (hexplan evaluate --help)"),
+        ("validate", "the planners in pybullet over many seeds (hexplan validate --help)"),
+    ):
+        p = sub.add_parser(name, help=text, add_help=False)
+        p.add_argument("rest", nargs=argparse.REMAINDER)
     return ap
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
+    argv = list(sys.argv[1:] if argv is None else argv)
     from hexplan.errors import HexplanError
 
     try:
+        if argv and argv[0] in ("train", "evaluate", "validate"):  # their own parsers and --help
+            if argv[0] == "train":
+                from hexplan.rl.train import main as train_main
+
+                return train_main(argv[1:])
+            if argv[0] == "evaluate":
+                from hexplan.rl.evaluate import main as evaluate_main
+
+                return evaluate_main(argv[1:])
+            from hexplan.validate import main as validate_main
+
+            return validate_main(argv[1:])
+        args = build_parser().parse_args(argv)
         if args.group == "hw":
             return _hw(args)
     except HexplanError as e:

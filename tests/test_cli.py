@@ -51,22 +51,34 @@ def test_hw_stand_example_runs_on_the_emulator() -> None:
     assert summary["success"] and summary["emulated"]
 
 
-@pytest.mark.parametrize("terrain", ["slope", "trench"])
-def test_slope_demo_crosses_and_writes_its_figure(tmp_path: Path, terrain: str) -> None:
+def test_slope_demo_crosses_in_pybullet_and_writes_its_figure_and_gif(tmp_path: Path) -> None:
     out = subprocess.run(
         [
             sys.executable,
             str(ROOT / "examples" / "slope_demo.py"),
-            "--terrain",
-            terrain,
+            "--planner",
+            "classical",
             "--out",
             str(tmp_path),
         ],
         capture_output=True,
         text=True,
-        timeout=120,
-        check=True,
+        timeout=300,
     )
+    assert out.returncode == 0, out.stderr[-2000:]
     summary = json.loads(out.stdout.strip().splitlines()[-1])
     assert summary["success"] and summary["min_margin"] > 0
-    assert (tmp_path / f"{terrain}_demo.png").stat().st_size > 10_000
+    assert summary["max_tilt_deg"] > 30  # it climbed the 33° slope
+    assert (tmp_path / "slope.png").stat().st_size > 10_000
+    assert (tmp_path / "slope.gif").stat().st_size > 10_000
+
+
+def test_train_and_evaluate_commands_parse(capsys: pytest.CaptureFixture[str]) -> None:
+    with pytest.raises(SystemExit) as e:
+        main(["train", "--help"])
+    assert e.value.code == 0 and "--terrain" in capsys.readouterr().out
+    with pytest.raises(SystemExit) as e:
+        main(["validate", "--help"])
+    assert e.value.code == 0 and "--seeds" in capsys.readouterr().out
+    with pytest.raises(SystemExit):
+        main(["train"])  # no terrain given

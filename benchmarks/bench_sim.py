@@ -1,0 +1,77 @@
+"""Simulation and planning benchmarks: pybullet against real time (DESIGN.md: ≥ 10× real time
+for validation), one 240 Hz physics step, and the GaitPlanner's cycle (≤ 1 ms)."""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+from _harness import dump, per_call_us, report
+
+from hexplan.model import Hexapod
+from hexplan.planner import GaitPlanner, GaitPlannerConfig
+from hexplan.sim import RobotState
+from hexplan.sim.pybullet_world import PyBulletBackend, PyBulletWorld
+from hexplan.terrain import Terrain
+
+
+def main() -> None:
+    robot = Hexapod()
+    terrain = Terrain.trench(0.08, depth=0.2, start=0.6)
+    world = PyBulletWorld(robot, terrain)
+    q = robot.neutral_configuration()
+    world.send(q)
+    step_us = per_call_us(world.client.stepSimulation, repeat=3)
+    report("pybullet: one 240 Hz step, 18-DOF on a heightfield", step_us, 330, "µs")
+    # the whole closed loop, walking: planning, control, physics, observation
+    for planner in ("tripod", "classical"):
+        world.close()
+        world = PyBulletWorld(robot, terrain)
+        world.send(q)
+        world.step(0.3)
+        gp = GaitPlanner(robot, terrain, GaitPlannerConfig(planner=planner))  # type: ignore[arg-type]
+        t0 = time.perf_counter()
+        ep = gp.run(PyBulletBackend(world), world.observe, 0.9, max_steps=40, fell=world.fallen)
+        wall = time.perf_counter() - t0
+        report(
+            f"closed-loop walk in pybullet ({planner}), x real time",
+            ep.t[-1] / wall,
+            10,
+            "×",
+            higher_is_better=True,
+        )
+    world.close()
+    # one planning cycle (scan, features, grids, policy, feasibility, trajectory) on flat ground
+    sim_planner = GaitPlanner(robot, Terrain.flat(), GaitPlannerConfig(planner="tripod"))
+    state = sim_planner.sim.reset(0.0)
+    st = RobotState(state.body, state.feet, state.q, 0)
+    report(
+        "planning cycle (tripod: scan + features + grids + check + IK)",
+        per_call_us(lambda: sim_planner.plan_step(st), repeat=3) / 1e3,
+        1,
+        "ms",
+    )
+    learned = GaitPlanner(
+        robot, Terrain.slope(0.3, start=0.3), GaitPlannerConfig(planner="learned")
+    )
+    for _ in range(4):  # recognize the slope first
+        learned.perceive(st.body)
+    learned._kind = lambda body: "slope"  # type: ignore[method-assign]
+    report(
+        "planning cycle (learned policy + check)",
+        per_call_us(lambda: learned.plan_step(st), repeat=3) / 1e3,
+        1,
+        "ms",
+    )
+    print(
+        f"{'  of which: lidar scan':<52} {per_call_us(lambda: learned.lidar.scan(learned.terrain, st.body), repeat=3) / 1e3:>12,.2f} ms"
+    )
+    grids = learned.sim.grids(st, np.random.default_rng(0))
+    print(
+        f"{'  of which: one dry-run step (feasibility)':<52} {per_call_us(lambda: learned.sim.step(st, learned.tripod.plan(grids, st.feet, st.body)), repeat=3) / 1e3:>12,.2f} ms"
+    )  # type: ignore[arg-type]
+    dump()
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,430 @@
+"""GaitPlanner: DESIGN.md's planning cycle end to end, and the closed loop that drives a backend.
+
+One cycle (:meth:`GaitPlanner.plan_step`): a lidar scan at the body pose → the terrain
+feature (paper §2.1) → foothold grids → an action from the planner in charge (the shipped
+policy for the recognized terrain kind, the tripod gait on flat ground as the paper's §2.3.2,
+or the classical free-gait planner, or the plain tripod gait) → feasibility on the
+quasi-static simulator's dry-run step (reach, stability margin with the posture QP, lower-leg
+collision) with the redundancy rule (eq. 17) → fallbacks (the tripod gait, then the classical
+planner) → the body path and swing paths → joint trajectories by inverse kinematics.
+
+:meth:`GaitPlanner.run` drives a :class:`~hexplan.model.backend.JointBackend` closed-loop:
+every gait step is planned from the measured body pose and feet (``observe``), its joint
+trajectory is sent one control period at a time, and the episode record keeps the time series
+(body pose, margin, phases, footholds) and what happened.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, field, replace
+from typing import Any, Literal
+
+import numpy as np
+
+from hexplan._validation import FloatArray
+from hexplan.errors import InvalidInputError
+from hexplan.model.backend import JointBackend
+from hexplan.model.geometry import BodyPose
+from hexplan.model.hexapod import Hexapod
+from hexplan.phase.action import GaitAction
+from hexplan.phase.free_gait import FreeGaitPlanner
+from hexplan.phase.redundancy import redundancy
+from hexplan.phase.swing import swing_path
+from hexplan.phase.tripod import TripodPlanner
+from hexplan.sim.quasistatic import (
+    QuasiStaticConfig,
+    QuasiStaticSimulator,
+    RobotState,
+    StepResult,
+)
+from hexplan.terrain.features import TerrainFeature, TerrainFeatureExtractor, TerrainKind
+from hexplan.terrain.lidar import Lidar, LidarConfig
+from hexplan.terrain.surface import Terrain
+
+__all__ = ["Episode", "GaitPlanner", "GaitPlannerConfig", "StepPlan"]
+
+PlannerName = Literal["learned", "classical", "tripod"]
+
+
+@dataclass(frozen=True, slots=True)
+class GaitPlannerConfig:
+    """Planner settings.
+
+    Attributes:
+        planner: Who chooses the actions: ``"learned"`` (the shipped policy of the recognized
+            terrain kind; the tripod gait on flat ground), ``"classical"`` or ``"tripod"``.
+        step_time: Duration of one gait step [s].
+        control_period: Time between joint targets [s] (the backend's period).
+        redundancy_threshold: Room each support leg must keep (eq. 17) [m]; a learned
+            action below it falls back to the tripod gait.
+        sim: Feasibility settings (the quasi-static simulator's dry-run step).
+        lidar: The body's lidar.
+        fallback: Try the tripod gait, then the classical planner, when the chosen action
+            does not pass the feasibility check.
+        accept_margin: A learned action must keep at least this static margin [m] (the
+            policies were trained to keep it above zero; the planner asks for a reserve).
+        stall_progress, stall_steps: A learned action that moves the body less than
+            ``stall_progress`` [m] after ``stall_steps`` such steps in a row gives way to the
+            fallbacks (a greedy policy can settle on a step that goes nowhere).
+    """
+
+    planner: PlannerName = "learned"
+    step_time: float = 0.6
+    control_period: float = 0.02
+    redundancy_threshold: float = 0.02
+    sim: QuasiStaticConfig = field(default_factory=lambda: QuasiStaticConfig(required_margin=0.002))
+    lidar: LidarConfig = field(default_factory=LidarConfig)
+    fallback: bool = True
+    accept_margin: float = 0.03
+    stall_progress: float = 0.003
+    stall_steps: int = 2
+
+    def __post_init__(self) -> None:
+        if self.planner not in ("learned", "classical", "tripod"):
+            raise InvalidInputError(
+                f"planner must be 'learned', 'classical' or 'tripod', got {self.planner!r}"
+            )
+        if not (self.step_time > 0 and 0 < self.control_period <= self.step_time):
+            raise InvalidInputError(
+                "GaitPlannerConfig needs step_time > 0 and 0 < control_period <= step_time"
+            )
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class StepPlan:
+    """One planned gait step.
+
+    Attributes:
+        action: The phase and footholds.
+        chosen_by: Which planner chose it (``"learned:slope"``, ``"tripod"``,
+            ``"tripod (fallback)"``, ``"classical (fallback)"``...).
+        feature: The terrain feature recognized before planning (None: nothing yet).
+        margin: Least static stability margin of the step [m] (from the dry run).
+        times: (K,) sample times from the step's start [s].
+        body: (K,) planned body poses.
+        feet: (K, 6, 3) planned feet in the world [m].
+        q: (K, 6, 3) joint targets [rad].
+        dry_run: The quasi-static step that accepted it.
+    """
+
+    action: GaitAction
+    chosen_by: str
+    feature: TerrainFeature | None
+    margin: float
+    times: FloatArray
+    body: tuple[BodyPose, ...]
+    feet: FloatArray
+    q: FloatArray
+    dry_run: StepResult
+
+
+@dataclass(slots=True)
+class Episode:
+    """What a run did: time series and events (mutable record).
+
+    Attributes:
+        success: The target was reached with the margin above zero throughout.
+        reason: How it ended.
+        t, body, margin: Time [s], measured body pose, planned margin of the step in progress [m].
+        phases: Per gait step, its 6-bit phase string and who chose it.
+        footholds: Per gait step, the (6, 3) feet it planned.
+        events: Text events with their times (fallbacks, recognitions, the ending).
+    """
+
+    success: bool = False
+    reason: str = ""
+    t: list[float] = field(default_factory=list)
+    body: list[BodyPose] = field(default_factory=list)
+    margin: list[float] = field(default_factory=list)
+    phases: list[tuple[str, str]] = field(default_factory=list)
+    footholds: list[FloatArray] = field(default_factory=list)
+    features: list[str] = field(default_factory=list)
+    events: list[tuple[float, str]] = field(default_factory=list)
+    step_index: list[int] = field(default_factory=list)  # where each gait step begins in t/body
+
+    @property
+    def min_margin(self) -> float:
+        return min(self.margin, default=math.nan)
+
+    @property
+    def max_tilt(self) -> float:
+        """Largest body roll or pitch [rad]."""
+        return max((max(abs(b.rpy[0]), abs(b.rpy[1])) for b in self.body), default=0.0)
+
+    @property
+    def distance(self) -> float:
+        return float(self.body[-1].position[0] - self.body[0].position[0]) if self.body else 0.0
+
+
+_POLICY_OF = {
+    TerrainKind.SLOPE: "slope",
+    TerrainKind.TRENCH: "trench",
+    TerrainKind.STEP_UP: "step_up",
+    TerrainKind.STEP_DOWN: "step_down",
+}
+
+
+RELIABLE_RANGE = (0.28, 0.8)  # where the recognizer's estimates are trusted [m ahead]
+
+
+class GaitPlanner:
+    """Plans gait steps on a known terrain map, perceiving terrain kinds with the lidar.
+
+    Args:
+        robot: The robot.
+        terrain: The terrain map (foothold grids and feasibility use it; the lidar scans it).
+        config: Settings.
+        seed: Seeds the lidar noise and the foothold sampling.
+    """
+
+    def __init__(
+        self,
+        robot: Hexapod,
+        terrain: Terrain,
+        config: GaitPlannerConfig | None = None,
+        *,
+        seed: int = 0,
+    ) -> None:
+        self.robot = robot
+        self.terrain = terrain
+        self.config = config or GaitPlannerConfig()
+        self.sim = QuasiStaticSimulator(robot, terrain, self.config.sim)
+        self.lidar = Lidar(self.config.lidar, seed=seed)
+        self.extractor = TerrainFeatureExtractor(robot)
+        self.rng = np.random.default_rng(seed)
+        self.tripod = TripodPlanner()
+        self.classical = FreeGaitPlanner(robot)
+        self._policies: dict[str, Any] = {}
+        self.feature: TerrainFeature | None = None
+        self.last_phase: Any = None
+        self.target_x: float | None = None
+        self.last_plan: StepPlan | None = None
+        self.seen: list[tuple[TerrainKind, float, float]] = []  # (kind, x start, x end) [m]
+        self._stalls = 0
+
+    def policy(self, kind: str) -> Any:
+        """The shipped policy for a terrain kind (loaded once)."""
+        if kind not in self._policies:
+            from hexplan.rl.policy import load_policy
+
+            self._policies[kind] = load_policy(kind)
+        return self._policies[kind]
+
+    # ------------------------------------------------------------------ one cycle
+    def perceive(self, body: BodyPose) -> TerrainFeature | None:
+        """One lidar scan at ``body`` into the feature extractor; the current estimate."""
+        self.feature = self.extractor.update(self.lidar.scan(self.terrain, body), body)
+        return self.feature
+
+    def _remember(self, body: BodyPose) -> None:
+        """Keep what the lidar recognized where it lies (world x), from scans at a reliable
+        range: nearer than ~0.3 m a step shows too few points beyond its edge and reads as a
+        slope, so features are recorded while they are still ahead and remembered after."""
+        f = self.feature
+        if f is None or f.kind is TerrainKind.FLAT or not f.traversable:
+            return
+        if not RELIABLE_RANGE[0] <= f.distance <= RELIABLE_RANGE[1]:
+            return
+        x0 = float(body.position[0]) + f.distance
+        extent = f.width if f.kind is TerrainKind.TRENCH else 0.0
+        for k, (kind, a, _) in enumerate(self.seen):
+            if kind is f.kind and abs(a - x0) < 0.12:
+                self.seen[k] = (kind, x0, x0 + extent)  # the newer, nearer estimate
+                return
+        if self._kind(body) is None:  # on a feature, its own edges and pitch mislead the scans
+            self.seen.append((f.kind, x0, x0 + extent))
+
+    def _kind(self, body: BodyPose) -> str | None:
+        """The policy for where the body is: a remembered feature from 0.3 m before it to
+        0.35 m past its end (the rear legs' reach; on a slope, while the body is pitched or
+        within 0.5 m of its foot); None for the tripod gait."""
+        x = float(body.position[0])
+        best: tuple[float, str] | None = None
+        for kind, a, b in self.seen:
+            end = b + 0.35
+            if kind is TerrainKind.SLOPE:
+                end = max(a + 0.5, x + 0.01) if abs(float(body.rpy[1])) > 0.035 else a + 0.5
+            if a - 0.3 <= x <= end and (best is None or abs(a - x) < best[0]):
+                best = (abs(a - x), _POLICY_OF[kind])
+        return best[1] if best else None
+
+    def plan_step(self, state: RobotState) -> StepPlan | None:
+        """Plan the next gait step from ``state`` (measured body and feet); None when no
+        planner finds a feasible step."""
+        self.perceive(state.body)
+        self._remember(state.body)
+        grids = self.sim.grids(state, self.rng)
+        results: dict[int, StepResult] = {}
+
+        def check(a: GaitAction) -> bool:
+            r = self.sim.step(state, a, grids)
+            results[id(a)] = r
+            return not r.outcome.failed
+
+        heading = float(state.body.rpy[2])
+        direction = (math.cos(heading), math.sin(heading), 0.0)
+        tries: list[tuple[str, Callable[[], GaitAction | None]]] = []
+        name = self.config.planner
+        if name == "learned":
+            kind = self._kind(state.body)
+            if kind is not None:
+                pol = self.policy(kind)
+                pol.target_x = self.target_x
+                pol.last_phase = self.last_phase
+                tries.append(
+                    (
+                        f"learned:{kind}",
+                        lambda: pol.plan(grids, state.feet, state.body, check=check),
+                    )
+                )
+            else:
+                tries.append(("tripod", lambda: self._tripod(grids, state, check)))
+        elif name == "classical":
+            tries.append(
+                (
+                    "classical",
+                    lambda: self.classical.plan(grids, state.feet, state.body, check=check),
+                )
+            )
+        else:
+            tries.append(("tripod", lambda: self._tripod(grids, state, check)))
+        if self.config.fallback:
+            tries.append(("tripod (fallback)", lambda: self._tripod(grids, state, check)))
+            tries.append(
+                (
+                    "classical (fallback)",
+                    lambda: self.classical.plan(grids, state.feet, state.body, check=check),
+                )
+            )
+        for who, make in tries:
+            action = make()
+            if action is None:
+                continue
+            res = results.get(id(action)) or self.sim.step(state, action, grids)
+            if res.outcome.failed:
+                continue
+            if who.startswith("learned"):
+                if res.margin < self.config.accept_margin:
+                    continue
+                if res.progress < self.config.stall_progress:
+                    self._stalls += 1
+                    if self._stalls > self.config.stall_steps:
+                        continue  # going nowhere: let the fallbacks take this step
+                else:
+                    self._stalls = 0
+            if who.startswith("learned") and self.config.redundancy_threshold > 0:
+                red = redundancy(self.robot, res.state.feet, res.state.body, direction)
+                if (
+                    min(red[i] for i in action.phase.support_legs)
+                    < self.config.redundancy_threshold
+                ):
+                    continue  # eq. 17: fall back to the tripod gait
+            self.last_phase = action.phase
+            self.last_plan = self._trajectory(state, action, res, who)
+            return self.last_plan
+        return None
+
+    def _tripod(
+        self, grids: Any, state: RobotState, check: Callable[[GaitAction], bool]
+    ) -> GaitAction | None:
+        self.tripod.follow(self.last_phase)
+        a = self.tripod.plan(grids, state.feet, state.body)
+        return a if a is not None and check(a) else None
+
+    def _trajectory(
+        self, state: RobotState, action: GaitAction, res: StepResult, who: str
+    ) -> StepPlan:
+        cfg = self.config
+        k = max(2, round(cfg.step_time / cfg.control_period))
+        ts = np.linspace(0.0, 1.0, k + 1)[1:]  # the targets after each control period
+        path = res.body_path or (state.body, res.state.body)
+        # the body along its path (piecewise linear through the dry run's poses)
+        knots = np.linspace(0.0, 1.0, len(path))
+        P = np.array([p.position for p in path])
+        R = np.array([p.rpy for p in path])
+        bodies = tuple(
+            BodyPose(
+                position=[np.interp(t, knots, P[:, d]) for d in range(3)],
+                rpy=[np.interp(t, knots, R[:, d]) for d in range(3)],
+            )
+            for t in ts
+        )
+        feet = np.broadcast_to(state.feet, (k, 6, 3)).copy()
+        swing_cfg = replace(cfg.sim.swing, samples=max(cfg.sim.swing.samples, 9))
+        for leg in action.phase.swing_legs:
+            _, pts = swing_path(state.feet[leg], res.state.feet[leg], self.terrain, swing_cfg)
+            s = np.linspace(0.0, 1.0, len(pts))
+            feet[:, leg] = np.column_stack([np.interp(ts, s, pts[:, d]) for d in range(3)])
+        in_body = np.stack([bodies[i].points_to_body(feet[i]) for i in range(k)])
+        sol = self.robot.inverse_kinematics_batch(in_body)
+        q = self.robot.clamp_to_limits(sol.q)
+        return StepPlan(
+            action, who, self.feature, res.margin, ts * cfg.step_time, bodies, feet, q, res
+        )
+
+    # ------------------------------------------------------------------ the closed loop
+    def run(
+        self,
+        backend: JointBackend,
+        observe: Callable[[], tuple[BodyPose, FloatArray]],
+        target_x: float,
+        *,
+        max_steps: int = 200,
+        on_step: Callable[[int, StepPlan, Episode], None] | None = None,
+        fell: Callable[[], str] | None = None,
+    ) -> Episode:
+        """Walk until the body passes ``target_x`` [m].
+
+        Args:
+            backend: Receives the joint targets, one control period each.
+            observe: Returns the measured (body pose, (6, 3) feet in the world).
+            target_x: Success line along x [m].
+            max_steps: Gait-step budget.
+            on_step: Called after every gait step (progress output, recording frames).
+            fell: Returns a reason when the robot has fallen or touched the ground with its
+                body or legs (physics back-ends), '' otherwise.
+        """
+        self.target_x = target_x
+        ep = Episode()
+        t = 0.0
+        body, feet = observe()
+        ep.t.append(t)
+        ep.body.append(body)
+        for n in range(max_steps):
+            q_meas = backend.read().q
+            state = RobotState(body, np.asarray(feet, dtype=float), q_meas, n)
+            plan = self.plan_step(state)
+            if plan is None:
+                ep.reason = f"no feasible step at x = {body.position[0]:.2f} m"
+                ep.events.append((t, ep.reason))
+                return ep
+            if plan.chosen_by.endswith("(fallback)"):
+                ep.events.append((t, f"step {n}: {plan.chosen_by}"))
+            ep.step_index.append(len(ep.body) - 1)
+            ep.phases.append((plan.action.phase.bits, plan.chosen_by))
+            ep.footholds.append(plan.feet[-1].copy())
+            ep.features.append(plan.feature.kind.value if plan.feature else "")
+            for qk in plan.q:
+                backend.send(qk)
+                t += self.config.control_period
+                body, _ = observe()
+                ep.t.append(t)
+                ep.body.append(body)
+                ep.margin.append(plan.margin)
+                why = fell() if fell is not None else ""
+                if why:
+                    ep.reason = f"{why} at x = {body.position[0]:.2f} m"
+                    ep.events.append((t, ep.reason))
+                    return ep
+            body, feet = observe()
+            if on_step is not None:
+                on_step(n, plan, ep)
+            if body.position[0] >= target_x:
+                ep.success = ep.min_margin > 0.0
+                ep.reason = "reached" if ep.success else "reached with a margin below zero"
+                ep.events.append((t, ep.reason))
+                return ep
+        ep.reason = f"step limit ({max_steps}) at x = {body.position[0]:.2f} m"
+        return ep

@@ -1,0 +1,164 @@
+"""``hexplan validate``: the planners in pybullet physics over many seeds per terrain.
+
+Terrains are the paper's experiments (§3) — the 33° slope, the 100 mm trench, the 80 mm step up
+and step down — and the mixed course; each seed moves the feature's start (0.5–0.7 m ahead: the lidar
+recognizes a feature reliably from about 0.3 m on, after a few scans)
+and seeds the lidar noise and the foothold sampling (the mixed course is drawn anew per seed).
+For every planner (learned, classical, tripod) and run: success (the target reached with the
+margin above zero throughout and no fall or ground contact of the body or a leg), the least
+planned margin, the time to cross, and, when it failed, why (from the episode record). The
+table is written as Markdown.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+import time
+from collections import Counter
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from hexplan.demo import run_demo
+from hexplan.errors import InvalidInputError
+from hexplan.planner import PlannerName
+from hexplan.sim.scenarios import ScenarioLimits, sample_scenario
+from hexplan.terrain.surface import Terrain
+
+__all__ = ["VALIDATION_TERRAINS", "ValidationRun", "main", "scenario", "validate"]
+
+VALIDATION_TERRAINS = ("slope", "trench", "step_up", "step_down", "mixed")
+PLANNERS: tuple[PlannerName, ...] = ("learned", "classical", "tripod")
+
+
+@dataclass(frozen=True, slots=True)
+class ValidationRun:
+    terrain: str
+    planner: str
+    seed: int
+    success: bool
+    min_margin: float
+    time_s: float
+    reason: str
+
+
+def scenario(kind: str, seed: int) -> tuple[Terrain, float]:
+    """(terrain, target x) of a validation run."""
+    start = float(np.random.default_rng(seed).uniform(0.5, 0.7))
+    if kind == "slope":
+        return Terrain.slope(math.radians(33), start=start, length=1.2), start + 0.8
+    if kind == "trench":
+        return Terrain.trench(0.10, depth=0.2, start=start), start + 0.6
+    if kind in ("step_up", "step_down"):
+        return Terrain.step(0.08 if kind == "step_up" else -0.08, start=start), start + 0.5
+    if kind == "mixed":
+        sc = sample_scenario("mixed", seed, ScenarioLimits(start=(0.5, 0.7)))
+        return sc.terrain, sc.target_x
+    raise InvalidInputError(
+        f"unknown validation terrain {kind!r}; expected one of {VALIDATION_TERRAINS}"
+    )
+
+
+def validate(
+    terrains: tuple[str, ...] = VALIDATION_TERRAINS,
+    seeds: int = 20,
+    planners: tuple[PlannerName, ...] = PLANNERS,
+    first_seed: int = 0,
+    progress: bool = True,
+) -> list[ValidationRun]:
+    """Every planner on every terrain for ``seeds`` seeds, in pybullet (DIRECT)."""
+    out = []
+    for kind in terrains:
+        for s in range(first_seed, first_seed + seeds):
+            terrain, target = scenario(kind, s)
+            for name in planners:
+                t0 = time.time()
+                res = run_demo(
+                    kind,
+                    terrain,
+                    target,
+                    planner=name,
+                    out=None,
+                    seed=s,
+                    progress=False,
+                    max_steps=250,
+                )
+                ep = res.episode
+                out.append(
+                    ValidationRun(
+                        kind, name, s, ep.success, ep.min_margin, res.summary["time_s"], ep.reason
+                    )
+                )
+                if progress:
+                    print(
+                        f"[validate] {kind} seed {s} {name}: {ep.reason} "
+                        f"({time.time() - t0:.0f} s)",
+                        file=sys.stderr,
+                        flush=True,
+                    )
+    return out
+
+
+def markdown(runs: list[ValidationRun]) -> str:
+    """The table, then why runs failed."""
+    lines = [
+        "| terrain | planner | success | min margin, worst run | time to cross, median |",
+        "|---|---|---|---|---|",
+    ]
+    for kind in dict.fromkeys(r.terrain for r in runs):
+        for name in dict.fromkeys(r.planner for r in runs):
+            rs = [r for r in runs if r.terrain == kind and r.planner == name]
+            if not rs:
+                continue
+            ok = [r for r in rs if r.success]
+            m = [r.min_margin for r in rs if math.isfinite(r.min_margin)]
+            worst = f"{min(m) * 1e3:.1f} mm" if m else "–"
+            t = f"{np.median([r.time_s for r in ok]):.1f} s" if ok else "–"
+            lines.append(
+                f"| {kind} | {name} | {len(ok)}/{len(rs)} = {100 * len(ok) / len(rs):.0f}% | {worst} | {t} |"
+            )
+    fails = Counter(
+        (r.terrain, r.planner, r.reason.split(" at x")[0]) for r in runs if not r.success
+    )
+    if fails:
+        lines += ["", "Why runs failed:", ""]
+        for (kind, name, why), n in sorted(fails.items(), key=lambda kv: -kv[1]):
+            lines.append(f"- {kind}, {name}: {n} × {why}")
+    return "\n".join(lines) + "\n"
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(
+        prog="hexplan validate",
+        description="The learned, classical and tripod planners in pybullet over many seeds.",
+    )
+    ap.add_argument("--terrain", choices=VALIDATION_TERRAINS, action="append")
+    ap.add_argument("--planner", choices=PLANNERS, action="append")
+    ap.add_argument("--seeds", type=int, default=20)
+    ap.add_argument("--first-seed", type=int, default=0)
+    ap.add_argument("--out", default=None, help="write the Markdown table here")
+    args = ap.parse_args(argv)
+    t0 = time.time()
+    runs = validate(
+        tuple(args.terrain or VALIDATION_TERRAINS),
+        args.seeds,
+        tuple(args.planner or PLANNERS),
+        args.first_seed,
+    )
+    table = markdown(runs)
+    print(table)
+    if args.out:
+        Path(args.out).parent.mkdir(parents=True, exist_ok=True)
+        Path(args.out).write_text(
+            "# Validation in pybullet\n\n"
+            f"`hexplan validate --seeds {args.seeds}`: {len(runs)} runs in {time.time() - t0:.0f} s.\n\n"
+            + table
+        )
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,85 @@
+"""The pybullet world: terrain placement, standing, servo limits, the JointBackend, rendering."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from hexplan.errors import InvalidInputError
+from hexplan.model import Hexapod
+from hexplan.model.backend import JointBackend
+from hexplan.sim.pybullet_world import PyBulletBackend, PyBulletConfig, PyBulletWorld
+from hexplan.terrain import Terrain
+
+
+@pytest.fixture(scope="module")
+def robot() -> Hexapod:
+    return Hexapod()
+
+
+def test_the_heightfield_is_the_terrain(robot: Hexapod) -> None:
+    terrain = Terrain.step(0.06, start=0.3)
+    with PyBulletWorld(robot, terrain) as w:
+        xs = np.array([-0.5, 0.1, 0.29, 0.35, 1.0, 2.5])
+        ys = np.array([0.0, 0.2, -0.3, 0.05, 0.0, -0.1])
+        rays = w.client.rayTestBatch(
+            [[x, y, 1.0] for x, y in zip(xs, ys, strict=True)],
+            [[x, y, -1.0] for x, y in zip(xs, ys, strict=True)],
+        )
+        hit = np.array([r[3][2] for r in rays])
+        np.testing.assert_allclose(hit, terrain.height_at(xs, ys), atol=2e-3)
+
+
+def test_stands_still_on_flat_ground_and_on_a_slope(robot: Hexapod) -> None:
+    for terrain in (Terrain.flat(), Terrain.slope(math.radians(15), start=-0.5)):
+        with PyBulletWorld(robot, terrain) as w:
+            for _ in range(75):  # 1.5 s
+                w.send(robot.neutral_configuration())
+                w.step()
+            b = w.body_pose()
+            assert w.foot_contacts().all() and not w.leg_contacts().any() and not w.body_contact()
+            feet = w.foot_positions()
+            gap = feet[:, 2] - terrain.height_at(feet[:, 0], feet[:, 1])
+            np.testing.assert_allclose(gap, robot.geometry.legs[0].foot_radius, atol=4e-3)
+            assert abs(b.rpy[0]) < 0.03 and np.hypot(*b.position[:2]) < 0.08
+            np.testing.assert_allclose(w.joint_angles(), robot.neutral_configuration(), atol=0.05)
+
+
+def test_targets_are_clamped_nan_holds_and_speed_is_limited(robot: Hexapod) -> None:
+    cfg = PyBulletConfig()
+    with PyBulletWorld(robot, Terrain.flat(), cfg) as w:
+        q0 = w.joint_angles()
+        goal = robot.neutral_configuration().copy()
+        goal[0, 0] = 10.0  # far past the coxa's limit
+        goal[1, :] = np.nan  # hold this leg
+        w.send(goal)
+        assert w._targets[0, 0] == pytest.approx(robot.upper[0, 0])
+        np.testing.assert_allclose(w._targets[1], robot.neutral_configuration()[1])
+        w.step(0.1)
+        moved = abs(w.joint_angles()[0, 0] - q0[0, 0])
+        assert moved <= cfg.servo.speed * 0.1 * 1.1 + 0.02  # no faster than the servo
+        with pytest.raises(InvalidInputError):
+            w.send(np.zeros((6, 2)))
+
+
+def test_backend_protocol_and_render(robot: Hexapod) -> None:
+    world = PyBulletWorld(robot, Terrain.flat())
+    backend = PyBulletBackend(world)
+    assert isinstance(backend, JointBackend)
+    t0 = backend.read().timestamp
+    backend.send(robot.neutral_configuration())
+    state = backend.read()
+    assert state.q.shape == (6, 3)
+    cfg = world.config
+    period = round(cfg.control_period / cfg.time_step) * cfg.time_step  # whole physics steps
+    assert state.timestamp == pytest.approx(t0 + period, abs=1e-9)  # simulated time
+    img = world.render(64, 48)
+    assert img.shape == (48, 64, 3) and img.dtype == np.uint8 and img.std() > 1.0
+    backend.close()
+
+
+def test_bad_config() -> None:
+    with pytest.raises(InvalidInputError, match="control_period"):
+        PyBulletConfig(time_step=0.01, control_period=0.001)

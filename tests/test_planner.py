@@ -1,0 +1,98 @@
+"""The GaitPlanner: one planning cycle, fallbacks, the closed loop (kinematic and in pybullet)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from hexplan.errors import InvalidInputError
+from hexplan.model import Hexapod
+from hexplan.model.backend import MockBackend
+from hexplan.planner import GaitPlanner, GaitPlannerConfig
+from hexplan.sim import RobotState
+from hexplan.terrain import Terrain, TerrainKind
+
+
+@pytest.fixture(scope="module")
+def robot() -> Hexapod:
+    return Hexapod()
+
+
+class Kinematic:
+    """Perfect tracking: the body and feet are where the last plan ends."""
+
+    def __init__(self, planner: GaitPlanner) -> None:
+        s = planner.sim.reset(0.0)
+        self.start = (s.body, s.feet)
+        self.planner = planner
+
+    def observe(self):  # type: ignore[no-untyped-def]
+        p = self.planner.last_plan
+        return self.start if p is None else (p.body[-1], p.feet[-1])
+
+
+def test_one_cycle_gives_a_joint_trajectory_that_reaches_the_plan(robot: Hexapod) -> None:
+    gp = GaitPlanner(robot, Terrain.flat(), GaitPlannerConfig(planner="tripod"))
+    s = gp.sim.reset(0.0)
+    plan = gp.plan_step(RobotState(s.body, s.feet, s.q))
+    assert plan is not None and plan.chosen_by == "tripod"
+    k = round(gp.config.step_time / gp.config.control_period)
+    assert plan.q.shape == (k, 6, 3) and len(plan.body) == k
+    assert np.all(np.diff(plan.times) > 0) and plan.times[-1] == pytest.approx(gp.config.step_time)
+    assert robot.within_limits(plan.q).all()
+    for i in (0, k // 2, k - 1):  # the joints put the feet where the plan says
+        np.testing.assert_allclose(
+            robot.foot_positions(plan.q[i], plan.body[i]), plan.feet[i], atol=1e-6
+        )
+    np.testing.assert_allclose(plan.feet[-1], plan.dry_run.state.feet)
+    for leg in plan.action.phase.support_legs:  # stance feet stay put
+        np.testing.assert_allclose(plan.feet[:, leg], np.broadcast_to(s.feet[leg], (k, 3)))
+    assert plan.margin > 0.05
+
+
+def test_kinematic_loop_reaches_the_target_and_records_it(robot: Hexapod) -> None:
+    gp = GaitPlanner(robot, Terrain.step(0.05, start=0.5), GaitPlannerConfig(planner="classical"))
+    loop = Kinematic(gp)
+    backend = MockBackend(robot.lower, robot.upper, robot.neutral_configuration())
+    ep = gp.run(backend, loop.observe, 1.0, max_steps=60)
+    assert ep.success and ep.reason == "reached", ep.reason
+    assert ep.distance >= 1.0 and ep.min_margin > 0.0
+    assert len(ep.phases) == len(ep.footholds) == len(ep.step_index)
+    assert len(backend.commands) == len(ep.phases) * round(0.6 / 0.02)
+    assert any(f == TerrainKind.STEP_UP.value for f in ep.features)  # the lidar saw the step
+    assert [k for k, _, _ in gp.seen] == [TerrainKind.STEP_UP]
+    assert gp.seen[0][1] == pytest.approx(0.5, abs=0.02)  # where it is
+    assert gp._kind(ep.body[-1]) is None  # passed it: the tripod gait again
+
+
+def test_a_planner_without_options_stops_cleanly(robot: Hexapod) -> None:
+    # a trench far too wide, no fallback: the tripod gait has nowhere to step
+    terrain = Terrain.trench(0.6, depth=0.5, start=0.25)
+    gp = GaitPlanner(robot, terrain, GaitPlannerConfig(planner="tripod", fallback=False))
+    loop = Kinematic(gp)
+    backend = MockBackend(robot.lower, robot.upper, robot.neutral_configuration())
+    ep = gp.run(backend, loop.observe, 2.0, max_steps=40)
+    assert not ep.success and "no feasible step" in ep.reason
+    assert ep.events and ep.events[-1][1] == ep.reason
+
+
+def test_walks_in_pybullet(robot: Hexapod) -> None:
+    from hexplan.sim.pybullet_world import PyBulletBackend, PyBulletWorld
+
+    terrain = Terrain.slope(math.radians(12), start=0.15)
+    with PyBulletWorld(robot, terrain) as world:
+        world.step(0.3)
+        gp = GaitPlanner(robot, terrain, GaitPlannerConfig(planner="tripod"))
+        ep = gp.run(PyBulletBackend(world), world.observe, 0.35, max_steps=25, fell=world.fallen)
+        assert ep.success, ep.reason
+        assert world.foot_contacts().sum() >= 3 and not world.body_contact()
+        assert ep.body[-1].rpy[1] < -0.1  # pitched nose-up on the slope
+
+
+def test_bad_config() -> None:
+    with pytest.raises(InvalidInputError, match="planner must be"):
+        GaitPlannerConfig(planner="dqn")  # type: ignore[arg-type]
+    with pytest.raises(InvalidInputError, match="control_period"):
+        GaitPlannerConfig(step_time=0.1, control_period=0.5)

@@ -1,0 +1,52 @@
+"""hexplan validate and the demo runner: scenarios, one short run in pybullet, the table."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from hexplan.demo import run_demo
+from hexplan.errors import InvalidInputError
+from hexplan.terrain import Terrain
+from hexplan.validate import ValidationRun, markdown, scenario
+
+
+def test_scenarios_are_the_papers() -> None:
+    import math
+
+    t, target = scenario("slope", 3)
+    assert t.features[0]["angle"] == pytest.approx(math.radians(33))
+    assert 0.5 <= t.features[0]["start"] <= 0.7 and target > t.features[0]["start"]
+    assert scenario("trench", 1)[0].features[0]["width"] == pytest.approx(0.10)
+    assert scenario("step_down", 1)[0].features[0]["height"] == pytest.approx(-0.08)
+    assert len(scenario("mixed", 2)[0].features) == 3
+    with pytest.raises(InvalidInputError, match="unknown validation terrain"):
+        scenario("ice", 0)
+
+
+def test_a_demo_run_writes_its_figure_and_animation(tmp_path: Path) -> None:
+    res = run_demo(
+        "short", Terrain.flat(), 0.2, planner="tripod", out=tmp_path, progress=False, max_steps=20
+    )
+    assert res.episode.success, res.summary
+    assert res.figure is not None and res.figure.stat().st_size > 10_000
+    assert res.animation is not None and res.animation.stat().st_size > 1_000
+    s = res.summary
+    json.dumps(s)  # JSON-ready
+    assert s["success"] and s["distance_m"] >= 0.2 and s["min_margin"] > 0
+    assert s["chosen_by"] == {"tripod": s["steps"]}
+
+
+def test_table_and_reasons() -> None:
+    runs = [
+        ValidationRun("trench", "learned", 0, True, 0.05, 20.0, "reached"),
+        ValidationRun(
+            "trench", "learned", 1, False, 0.04, 9.0, "legs [5] touched the ground at x = 0.61 m"
+        ),
+        ValidationRun("trench", "tripod", 0, True, 0.07, 22.0, "reached"),
+    ]
+    t = markdown(runs)
+    assert "| trench | learned | 1/2 = 50% | 40.0 mm | 20.0 s |" in t
+    assert "- trench, learned: 1 × legs [5] touched the ground" in t
