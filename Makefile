@@ -45,6 +45,7 @@ bench: $(STAMP)
 policies: $(STAMP)
 	$(MAKE) policy-flat
 	$(MAKE) -j2 $(addprefix policy-,$(filter-out flat,$(KINDS)))
+	$(BIN)/python -m hexplan.rl.train --summary $(POLICY_DIR) > docs/training/summary.md
 
 policy-%: $(STAMP)
 	$(BIN)/python -m hexplan.rl.train --terrain $* --out $(POLICY_DIR) --figures docs/training

@@ -99,7 +99,9 @@ def support_polygon(
     legs = np.flatnonzero(s)
     # to a picometre: coordinates that differ by round-off (1e-113 after a projection) would
     # otherwise reorder nearly collinear feet in the monotone chain and lose an extreme one
-    p2 = np.round(np.stack((f[legs] @ e1, f[legs] @ e2), axis=1), 12)
+    p2: FloatArray = np.asarray(
+        np.round(np.stack((f[legs] @ e1, f[legs] @ e2), axis=1), 12), dtype=float
+    )
     idx = _hull(p2)
     return p2[idx], [int(legs[i]) for i in idx]
 

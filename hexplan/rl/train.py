@@ -316,6 +316,31 @@ def train_policy(
     return agent, result
 
 
+def training_table(policies: str | Path) -> str:
+    """Markdown: per shipped policy, its training run (from each ``config.json``)."""
+    lines = [
+        "| terrain | started from | steps | episodes | converged (episode / step) | kept weights of step | best validation | wall time |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for kind in SCENARIO_KINDS:
+        f = Path(policies) / kind / "config.json"
+        if not f.is_file():
+            continue
+        m = json.loads(f.read_text())
+        best = max((v[1] for v in m.get("validation", [])), default=0)
+        conv = (
+            f"{m['converged_episode']} / {m['converged_step']:,}"
+            if m.get("converged_episode") is not None
+            else "not within the run"
+        )
+        init = Path(m["init"]).name if m.get("init") else "scratch"
+        lines.append(
+            f"| {kind} | {init} | {m['steps']:,} | {m['episodes']} | {conv} | "
+            f"{m.get('best_step', 0):,} | {best}/{VALIDATION_EPISODES} | {m['wall_time_s'] / 60:.1f} min |"
+        )
+    return "\n".join(lines) + "\n"
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(
         prog="hexplan train", description="Train a gait policy (Dueling-DQN) per terrain kind."
@@ -329,7 +354,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument(
         "--scratch", action="store_true", help="do not start from the flat policy (WARM_START)"
     )
+    ap.add_argument("--summary", metavar="DIR", help="print the training table of DIR's policies")
     args = ap.parse_args(argv)
+    if args.summary:
+        print(training_table(args.summary), end="")
+        return 0
     kinds = list(SCENARIO_KINDS) if args.all else (args.terrain or [])
     if not kinds:
         ap.error("give --terrain KIND (repeatable) or --all")
