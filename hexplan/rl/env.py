@@ -27,7 +27,7 @@ swing legs have a candidate, and the cells that have one.
 Reward r = r_m + r_z + r_s (eq. 15), weights in :class:`RewardConfig`: r_m a bonus per swing
 foot landed within reach, a penalty when a foothold is out of reach; r_z the body's forward
 travel; r_s a penalty when the stability margin falls below zero, and (hexplan's addition) a
-small bonus growing with the margin up to 60 mm. hexplan adds a penalty for a
+small bonus growing with the margin up to 60 mm on steps that move the body forward. hexplan adds a penalty for a
 collision or an impossible action and a bonus for reaching the target (the paper is silent on
 both; without them an episode that ends early in a trench would cost less than one that
 tries). Episodes end on reaching the target, a fall, a collision or an impossible action, or
@@ -116,9 +116,11 @@ class RewardConfig:
             planner's feasibility check refuses it, and the robot stays where it was.
         progress: r_z per metre the body travels forward [1/m].
         fall_penalty: r_s when the stability margin falls below zero (the episode ends).
-        margin_bonus, margin_cap: r_s also pays ``margin_bonus · min(margin, margin_cap) /
-            margin_cap`` per step (hexplan's addition: with the paper's penalty alone the
-            policies walked at 3–10 mm of margin, which physics does not forgive).
+        margin_bonus, margin_cap, margin_min_progress: r_s also pays ``margin_bonus ·
+            min(margin, margin_cap) / margin_cap`` per step that moves the body at least
+            ``margin_min_progress`` forward (hexplan's addition: with the paper's penalty alone
+            the policies walked at 3–10 mm of margin, which physics does not forgive; paid for
+            standing still as well, it taught the policies to stand).
         collision_penalty: A leg or the body meets the terrain (the episode ends).
         motion_penalty: The action cannot be carried out (the episode ends).
         success_bonus: The target is reached.
@@ -130,6 +132,7 @@ class RewardConfig:
     fall_penalty: float = -1.0
     margin_bonus: float = 0.1
     margin_cap: float = 0.06
+    margin_min_progress: float = 0.01
     collision_penalty: float = -1.0
     motion_penalty: float = -1.0
     success_bonus: float = 1.0
@@ -322,7 +325,8 @@ class HexapodGaitEnv(gym.Env[NDArray[np.float32], NDArray[np.int64]]):
         reward = 0.0
         if not out.failed:
             reward += w.reach_bonus * len(gait.phase.swing_legs) + w.progress * res.progress
-            reward += w.margin_bonus * min(max(res.margin, 0.0), w.margin_cap) / w.margin_cap
+            if res.progress >= w.margin_min_progress:  # standing still earns no margin bonus
+                reward += w.margin_bonus * min(max(res.margin, 0.0), w.margin_cap) / w.margin_cap
             self._min_margin = min(self._min_margin, res.margin)
             self.state = res.state
             self._last = gait.phase

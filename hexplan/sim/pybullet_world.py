@@ -66,7 +66,7 @@ class PyBulletConfig:
     position_gain: float = 0.4
     friction: float = 0.9
     gui: bool = False
-    solver_iterations: int = 50
+    solver_iterations: int = 20
 
     def __post_init__(self) -> None:
         if not (self.time_step > 0 and self.control_period >= self.time_step):

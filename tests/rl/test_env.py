@@ -102,7 +102,7 @@ def test_a_tripod_step_on_flat_ground_earns_progress(env: HexapodGaitEnv) -> Non
     assert info["outcome"] == "ok" and not term and not trunc
     assert info["progress"] == pytest.approx(env.state.body.position[0] - x0)
     assert info["progress"] > 0.01
-    bonus = w.margin_bonus * min(info["margin"], w.margin_cap) / w.margin_cap
+    bonus = w.margin_bonus * min(info["margin"], w.margin_cap) / w.margin_cap  # it moved
     assert r == pytest.approx(3 * w.reach_bonus + w.progress * info["progress"] + bonus)
     assert obs_phase(env) == act.phase.swing
 
@@ -181,3 +181,12 @@ def test_bad_setup() -> None:
         HexapodGaitEnv("lava")
     with pytest.raises(InvalidInputError, match="before reset"):
         HexapodGaitEnv("flat").step(np.zeros(7, dtype=np.int64))
+
+
+def test_standing_still_earns_no_margin_bonus(env: HexapodGaitEnv) -> None:
+    env.reset(seed=1)
+    stand = next(k for k, p in enumerate(PHASES) if not p.swing_legs)
+    _, r, term, _, info = env.step(np.array([stand, 0, 0, 0, 0, 0, 0]))
+    assert info["outcome"] == "ok" and not term
+    assert abs(info["progress"]) < env.config.reward.margin_min_progress
+    assert r == pytest.approx(env.config.reward.progress * info["progress"])
