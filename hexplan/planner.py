@@ -215,7 +215,10 @@ class GaitPlanner:
     # ------------------------------------------------------------------ one cycle
     def perceive(self, body: BodyPose) -> TerrainFeature | None:
         """One lidar scan at ``body`` into the feature extractor; the current estimate."""
-        self.feature = self.extractor.update(self.lidar.scan(self.terrain, body), body)
+        cloud = self.lidar.scan(self.terrain, body)
+        if len(cloud.points) == 0:  # nothing in range (tipped over, or past the map's edge)
+            return self.feature  # keep the last estimate; the scan history stays as it was
+        self.feature = self.extractor.update(cloud, body)
         return self.feature
 
     def _remember(self, body: BodyPose) -> None:

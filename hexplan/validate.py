@@ -32,6 +32,7 @@ __all__ = ["VALIDATION_TERRAINS", "ValidationRun", "main", "scenario", "validate
 
 VALIDATION_TERRAINS = ("slope", "trench", "step_up", "step_down", "mixed")
 PLANNERS: tuple[PlannerName, ...] = ("learned", "classical", "tripod")
+MAX_STEPS = 250  # gait steps per run (the classical planner needs about 40 per metre)
 
 
 @dataclass(frozen=True, slots=True)
@@ -84,7 +85,7 @@ def validate(
                     out=None,
                     seed=s,
                     progress=False,
-                    max_steps=250,
+                    max_steps=MAX_STEPS,
                 )
                 ep = res.episode
                 out.append(

@@ -96,3 +96,16 @@ def test_bad_config() -> None:
         GaitPlannerConfig(planner="dqn")  # type: ignore[arg-type]
     with pytest.raises(InvalidInputError, match="control_period"):
         GaitPlannerConfig(step_time=0.1, control_period=0.5)
+
+
+def test_a_scan_that_sees_nothing_keeps_the_last_estimate(robot: Hexapod) -> None:
+    from hexplan.model import BodyPose
+
+    gp = GaitPlanner(robot, Terrain.step(0.05, start=0.5))
+    s = gp.sim.reset(0.0)
+    for _ in range(4):
+        seen = gp.perceive(s.body)
+    assert seen is not None
+    up_high = BodyPose(position=(0.0, 0.0, 50.0))  # far beyond the lidar's range
+    assert len(gp.lidar.scan(gp.terrain, up_high).points) == 0
+    assert gp.perceive(up_high) is seen

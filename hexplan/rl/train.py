@@ -66,7 +66,7 @@ TRAIN_STEPS: dict[str, int] = {
     "trench": 24_000,
     "step_up": 24_000,
     "step_down": 24_000,
-    "mixed": 30_000,
+    "mixed": 16_000,
 }
 
 #: Kinds whose training starts from the flat-ground policy's weights (transfer: the flat
