@@ -66,10 +66,11 @@ def main() -> None:
     print(
         f"{'  of which: lidar scan':<52} {per_call_us(lambda: learned.lidar.scan(learned.terrain, st.body), repeat=3) / 1e3:>12,.2f} ms"
     )
-    grids = learned.sim.grids(st, np.random.default_rng(0))
-    print(
-        f"{'  of which: one dry-run step (feasibility)':<52} {per_call_us(lambda: learned.sim.step(st, learned.tripod.plan(grids, st.feet, st.body)), repeat=3) / 1e3:>12,.2f} ms"
-    )  # type: ignore[arg-type]
+    grids = sim_planner.sim.grids(st, np.random.default_rng(0))
+    step = sim_planner.tripod.plan(grids, st.feet, st.body)
+    assert step is not None and not sim_planner.sim.step(st, step, grids).outcome.failed
+    us = per_call_us(lambda: sim_planner.sim.step(st, step, grids), repeat=3)
+    print(f"{'  of which: one dry-run step (feasibility)':<52} {us / 1e3:>12,.2f} ms")
     dump()
 
 
