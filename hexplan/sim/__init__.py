@@ -1,5 +1,8 @@
-"""Simulation: the quasi-static gait simulator (pybullet validation comes next)."""
+"""Simulation: the quasi-static gait simulator (training, evaluation, the planner's
+feasibility check), randomized scenarios, and the pybullet world with its JointBackend
+(pybullet is imported when a world is built)."""
 
+from hexplan.sim.pybullet_world import PyBulletBackend, PyBulletConfig, PyBulletWorld, ServoLimits
 from hexplan.sim.quasistatic import (
     Outcome,
     QuasiStaticConfig,
@@ -9,13 +12,22 @@ from hexplan.sim.quasistatic import (
     StepResult,
     Walk,
 )
+from hexplan.sim.scenarios import SCENARIO_KINDS, Scenario, ScenarioLimits, sample_scenario
 
 __all__ = [
+    "SCENARIO_KINDS",
     "Outcome",
+    "PyBulletBackend",
+    "PyBulletConfig",
+    "PyBulletWorld",
     "QuasiStaticConfig",
     "QuasiStaticSimulator",
     "RobotState",
+    "Scenario",
+    "ScenarioLimits",
+    "ServoLimits",
     "StepPlanner",
     "StepResult",
     "Walk",
+    "sample_scenario",
 ]
