@@ -6,7 +6,6 @@ pick a terrain and call :func:`run_demo`; so does ``hexplan validate`` (without 
 
 from __future__ import annotations
 
-import json
 import math
 import sys
 import time
@@ -161,7 +160,3 @@ def plot_episode(ep: Episode, terrain: Terrain, path: str | Path, title: str) ->
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
-
-
-def print_summary(summary: dict[str, Any]) -> None:
-    print(json.dumps(summary))

@@ -34,6 +34,7 @@ from hexplan.phase.redundancy import redundancy
 from hexplan.phase.swing import swing_path
 from hexplan.phase.tripod import TripodPlanner
 from hexplan.sim.quasistatic import (
+    FALL_MARGIN,
     QuasiStaticConfig,
     QuasiStaticSimulator,
     RobotState,
@@ -74,7 +75,9 @@ class GaitPlannerConfig:
     step_time: float = 0.6
     control_period: float = 0.02
     redundancy_threshold: float = 0.02
-    sim: QuasiStaticConfig = field(default_factory=lambda: QuasiStaticConfig(required_margin=0.002))
+    sim: QuasiStaticConfig = field(
+        default_factory=lambda: QuasiStaticConfig(required_margin=FALL_MARGIN)
+    )
     lidar: LidarConfig = field(default_factory=LidarConfig)
     fallback: bool = True
     accept_margin: float = 0.03
@@ -317,13 +320,13 @@ class GaitPlanner:
                         continue  # going nowhere: let the fallbacks take this step
                 else:
                     self._stalls = 0
-            if who.startswith("learned") and self.config.redundancy_threshold > 0:
-                red = redundancy(self.robot, res.state.feet, res.state.body, direction)
-                if (
-                    min(red[i] for i in action.phase.support_legs)
-                    < self.config.redundancy_threshold
-                ):
-                    continue  # eq. 17: fall back to the tripod gait
+                if self.config.redundancy_threshold > 0:
+                    red = redundancy(self.robot, res.state.feet, res.state.body, direction)
+                    if (
+                        min(red[i] for i in action.phase.support_legs)
+                        < self.config.redundancy_threshold
+                    ):
+                        continue  # eq. 17: fall back to the tripod gait
             self.last_phase = action.phase
             self.last_plan = self._trajectory(state, action, res, who)
             return self.last_plan

@@ -56,7 +56,13 @@ from hexplan.model.hexapod import Hexapod
 from hexplan.phase.action import GaitAction
 from hexplan.phase.phases import PHASES, Phase, phase_index
 from hexplan.phase.stability import GRAVITY, support_margins
-from hexplan.sim.quasistatic import Outcome, QuasiStaticConfig, QuasiStaticSimulator, RobotState
+from hexplan.sim.quasistatic import (
+    FALL_MARGIN,
+    Outcome,
+    QuasiStaticConfig,
+    QuasiStaticSimulator,
+    RobotState,
+)
 from hexplan.sim.scenarios import SCENARIO_KINDS, Scenario, ScenarioLimits, sample_scenario
 from hexplan.terrain.foothold import FootholdGridBuilder, FootholdGrids
 
@@ -156,7 +162,13 @@ class GaitEnvConfig:
     steps_per_metre: float = 40.0
     reward: RewardConfig = field(default_factory=RewardConfig)
     limits: ScenarioLimits = field(default_factory=ScenarioLimits)
-    sim: QuasiStaticConfig = field(default_factory=lambda: QuasiStaticConfig(required_margin=0.002))
+    sim: QuasiStaticConfig = field(
+        default_factory=lambda: QuasiStaticConfig(required_margin=FALL_MARGIN)
+    )
+
+    def step_budget(self, target_x: float) -> int:
+        """Gait steps an episode gets to reach ``target_x`` [m] from x = 0."""
+        return max(1, math.ceil(self.steps_per_metre * target_x))
 
 
 def gait_observation(
@@ -310,7 +322,7 @@ class HexapodGaitEnv(gym.Env[NDArray[np.float32], NDArray[np.int64]]):
         self._last = None
         self._min_margin = math.inf
         self._steps = 0
-        self.max_steps = max(1, math.ceil(self.config.steps_per_metre * scenario.target_x))
+        self.max_steps = self.config.step_budget(scenario.target_x)
         self.grids = self.sim.grids(self.state, self._rng)
         return self._observe(), self._info()
 

@@ -17,11 +17,10 @@ hexplan.rl.evaluate``) writes the table as Markdown.
 from __future__ import annotations
 
 import argparse
-import math
 import sys
 import time
 from collections import Counter
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -94,8 +93,6 @@ def run_planner(
     """The classical ``FreeGaitPlanner`` (``"classical"``), the plain ``"tripod"`` gait, or
     a policy with the simulator's check (``"learned+check"``, give ``policy``) walking
     ``scenario`` in the quasi-static simulator."""
-    from dataclasses import replace
-
     cfg = config or GaitEnvConfig()
     sim = QuasiStaticSimulator(
         robot, scenario.terrain, replace(cfg.sim, target_x=scenario.target_x)
@@ -113,8 +110,12 @@ def run_planner(
     else:
         raise InvalidInputError(f"unknown planner {name!r}; expected one of {PLANNERS}")
     seed = scenario.seed or 0
-    budget = max(1, math.ceil(cfg.steps_per_metre * scenario.target_x))
-    walk = sim.walk(planner, sim.reset(0.0), np.random.default_rng(seed), max_steps=budget)
+    walk = sim.walk(
+        planner,
+        sim.reset(0.0),
+        np.random.default_rng(seed),
+        max_steps=cfg.step_budget(scenario.target_x),
+    )
     ok = walk.success and walk.min_margin > 0.0
     outcome = walk.outcome.value if walk.outcome.failed or walk.success else "truncated"
     return EpisodeResult(

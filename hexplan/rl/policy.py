@@ -33,6 +33,7 @@ from hexplan.rl.env import (
     gait_observation,
 )
 from hexplan.rl.networks import GaitQNetwork
+from hexplan.sim.quasistatic import FALL_MARGIN
 from hexplan.sim.scenarios import SCENARIO_KINDS
 from hexplan.terrain.foothold import FootholdGrids
 
@@ -71,7 +72,7 @@ class GaitPolicy:
         self._table = torch.as_tensor(active_branches(probe))
         self.target_x: float | None = None
         self.last_phase: Phase | None = None
-        self.required_margin = 0.002  # as the training environment's mask [m]
+        self.required_margin = FALL_MARGIN  # as the training environment's mask [m]
 
     @classmethod
     def load(cls, path: str | Path, kind: str = "") -> GaitPolicy:

@@ -35,6 +35,7 @@ from hexplan.terrain.foothold import FootholdGridBuilder, FootholdGrids
 from hexplan.terrain.surface import Terrain
 
 __all__ = [
+    "FALL_MARGIN",
     "Outcome",
     "QuasiStaticConfig",
     "QuasiStaticSimulator",
@@ -43,6 +44,11 @@ __all__ = [
     "StepResult",
     "Walk",
 ]
+
+
+#: The margin below which training, evaluation and the GaitPlanner call a step a fall [m]
+#: (``QuasiStaticConfig`` itself defaults to 0: a plain kinematic check).
+FALL_MARGIN = 0.002
 
 
 class Outcome(Enum):

@@ -12,6 +12,7 @@ from hexplan.model import Hexapod
 from hexplan.rl import HexapodGaitEnv, load_policy, shipped_policies
 from hexplan.rl.policy import GaitPolicy
 from hexplan.sim import QuasiStaticConfig, QuasiStaticSimulator
+from hexplan.sim.quasistatic import FALL_MARGIN
 from hexplan.sim.scenarios import SCENARIO_KINDS, sample_scenario
 
 
@@ -42,7 +43,7 @@ def test_the_trench_policy_walks_a_trench_with_the_simulators_check() -> None:
     robot = Hexapod()
     sc = sample_scenario("trench", 2_000_000)
     sim = QuasiStaticSimulator(
-        robot, sc.terrain, QuasiStaticConfig(target_x=sc.target_x, required_margin=0.002)
+        robot, sc.terrain, QuasiStaticConfig(target_x=sc.target_x, required_margin=FALL_MARGIN)
     )
     policy = load_policy("trench")
     policy.reset(target_x=sc.target_x)
