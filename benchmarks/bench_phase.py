@@ -1,4 +1,8 @@
-"""Phase benchmarks: stability margin, warm posture QP, quasi-static gait steps per second."""
+"""Phase benchmarks: stability margin, warm posture QP, quasi-static gait steps per second.
+
+The quasi-static budget (DESIGN.md: ≥ 5,000 gait steps/s) is read as throughput: the batched
+simulator steps N robots, each on its own terrain, per numpy call; one robot alone is shown too.
+"""
 
 from __future__ import annotations
 
@@ -60,5 +64,66 @@ def main() -> None:
         )
 
 
+def batched(n: int = 256) -> None:
+    """Batched steps on n scenario terrains (all six kinds): tripod steps forward, then random
+    phases the action mask allows with random candidate footholds (as exploration takes)."""
+    from hexplan.phase import PHASES
+    from hexplan.rl.env import action_mask
+    from hexplan.sim import FALL_MARGIN
+    from hexplan.sim.batch import BatchQuasiStaticSimulator
+    from hexplan.sim.scenarios import SCENARIO_KINDS, sample_scenario
+    from hexplan.terrain.foothold import FootholdGridBuilder
+
+    robot = Hexapod()
+    terrains = [sample_scenario(SCENARIO_KINDS[i % 6], i).terrain for i in range(n)]
+    sim = BatchQuasiStaticSimulator(robot, terrains, QuasiStaticConfig())
+    s = sim.reset(0.0)
+    ph = GAITS["tripod"][0]
+    S = np.tile(np.array(ph.support), (n, 1))
+    F = s.feet.copy()
+    F[:, list(ph.swing_legs), 0] += 0.05
+    sim.step(s, S, F)
+    t0 = time.perf_counter()
+    for _ in range(5):
+        sim.step(s, S, F)
+    report(
+        f"quasi-static, batched {n} robots, tripod steps",
+        5 * n / (time.perf_counter() - t0),
+        5000,
+        "steps/s",
+        higher_is_better=True,
+    )
+    rng = np.random.default_rng(0)
+    builder = FootholdGridBuilder(robot)
+    elapsed, steps, postures = 0.0, 0, 0
+    for _ in range(4):
+        S = np.zeros((n, 6), dtype=bool)
+        F = np.full((n, 6, 3), np.nan)
+        for i in range(n):
+            g = builder.from_terrain(terrains[i], s.body(i), rng)
+            ok = np.flatnonzero(action_mask(g, s.feet[i], s.body(i), FALL_MARGIN)[: len(PHASES)])
+            phase = PHASES[int(rng.choice(ok))]
+            S[i] = phase.support
+            for leg in phase.swing_legs:
+                ij = np.argwhere(g.valid[leg])
+                a, b = ij[rng.integers(len(ij))]
+                F[i, leg] = g.M[leg, :, a, b] + (0.0, 0.0, sim.foot_radius)
+        before = sim._posture.solves if sim._posture else 0
+        t0 = time.perf_counter()
+        res = sim.step(s, S, F)
+        elapsed += time.perf_counter() - t0
+        postures += (sim._posture.solves if sim._posture else 0) - before
+        steps += n
+        s = s.replace_rows(~res.failed, res.state)
+    report(
+        f"quasi-static, batched {n}, masked random ({postures / steps:.0%} posture)",
+        steps / elapsed,
+        5000,
+        "steps/s",
+        higher_is_better=True,
+    )
+
+
 if __name__ == "__main__":
     main()
+    batched()

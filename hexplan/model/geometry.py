@@ -19,6 +19,7 @@ __all__ = [
     "HexapodGeometry",
     "LegGeometry",
     "rotation_from_rpy",
+    "rotations_from_rpy",
     "rpy_from_rotation",
 ]
 
@@ -232,6 +233,24 @@ def rotation_from_rpy(rpy: Any) -> FloatArray:
             [-sp, cp * sr, cp * cr],
         ]
     )
+
+
+def rotations_from_rpy(rpy: Any) -> FloatArray:
+    """(..., 3) roll, pitch, yaw [rad] → (..., 3, 3): :func:`rotation_from_rpy`, vectorized."""
+    a = np.asarray(rpy, dtype=float)
+    cr, cp, cy = np.cos(a[..., 0]), np.cos(a[..., 1]), np.cos(a[..., 2])
+    sr, sp, sy = np.sin(a[..., 0]), np.sin(a[..., 1]), np.sin(a[..., 2])
+    R = np.empty((*a.shape[:-1], 3, 3))
+    R[..., 0, 0] = cy * cp
+    R[..., 0, 1] = cy * sp * sr - sy * cr
+    R[..., 0, 2] = cy * sp * cr + sy * sr
+    R[..., 1, 0] = sy * cp
+    R[..., 1, 1] = sy * sp * sr + cy * cr
+    R[..., 1, 2] = sy * sp * cr - cy * sr
+    R[..., 2, 0] = -sp
+    R[..., 2, 1] = cp * sr
+    R[..., 2, 2] = cp * cr
+    return R
 
 
 def rpy_from_rotation(R: FloatArray) -> FloatArray:

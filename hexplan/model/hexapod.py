@@ -186,6 +186,13 @@ class Hexapod:
             return self._kin.joint_positions_flat(_flat18("q", q))
         return self._pin.joint_origins(as_float_array("q", q, (6, 3)))
 
+    def joint_positions_batch(self, q: Any) -> FloatArray:
+        """(N, 6, 3) joint angles → (N, 6, 4, 3) joint origins and feet in the body frame [m]."""
+        qa = as_float_array("q", q, (None, 6, 3))
+        if self.analytic:
+            return self._kin.joint_positions_batch(qa)
+        return np.array([self._pin.joint_origins(qi) for qi in qa]).reshape((-1, 6, 4, 3))
+
     def foot_positions_batch(self, q: Any) -> FloatArray:
         """(N, 6, 3) joint angles [rad] → (N, 6, 3) feet in the body frame [m], vectorized."""
         qa = as_float_array("q", q, (None, 6, 3))

@@ -180,6 +180,26 @@ class LegKinematics:
         out[..., 2] = self.mounts[:, 2] - f * np.sin(q1) - t * np.sin(q12)
         return out
 
+    def joint_positions_batch(self, q: FloatArray) -> FloatArray:
+        """(N, 6, 3) joint angles → (N, 6, 4, 3): as :meth:`joint_positions`, vectorized."""
+        c, f, t = self.lengths[:, 0], self.lengths[:, 1], self.lengths[:, 2]
+        q1 = q[..., 1]
+        q12 = q1 + q[..., 2]
+        a = self.yaws + q[..., 0]
+        ca, sa = np.cos(a), np.sin(a)
+        r1 = c + f * np.cos(q1)
+        z1 = self.mounts[:, 2] - f * np.sin(q1)
+        r2 = r1 + t * np.cos(q12)
+        out = np.empty((*q.shape[:-1], 4, 3))
+        out[..., 0, :] = self.mounts
+        for k, r in ((1, c), (2, r1), (3, r2)):
+            out[..., k, 0] = self.mounts[:, 0] + ca * r
+            out[..., k, 1] = self.mounts[:, 1] + sa * r
+        out[..., 1, 2] = self.mounts[:, 2]
+        out[..., 2, 2] = z1
+        out[..., 3, 2] = z1 - t * np.sin(q12)
+        return out
+
     def inverse_batch(self, feet: FloatArray) -> tuple[FloatArray, StatusArray]:
         """(N, 6, 3) feet in the body frame [m] → (q (N, 6, 3) within limits, status (N, 6)).
 

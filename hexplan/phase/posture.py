@@ -19,7 +19,7 @@ from __future__ import annotations
 import math
 import time
 import warnings
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any, Protocol
 
@@ -30,7 +30,14 @@ from hexplan._validation import FloatArray, as_float_array
 from hexplan.errors import InvalidInputError, SolverNotFoundError
 from hexplan.model.geometry import BodyPose, rpy_from_rotation
 from hexplan.model.hexapod import NOMINAL_BODY_HEIGHT, Hexapod
-from hexplan.phase.stability import GRAVITY, plane_basis, static_stability_margin, support_polygon
+from hexplan.phase.stability import (
+    _REVERSED,
+    GRAVITY,
+    _pair_edges,
+    plane_basis,
+    stability_margins,
+    support_polygon,
+)
 
 __all__ = [
     "PostureConfig",
@@ -43,7 +50,7 @@ __all__ = [
 ]
 
 N_VARS = 7  # dp (3), ω (3), m
-MAX_EDGES = 6
+MAX_EDGES = 12  # support-polygon edge rows (collinear feet on the hull add edges)
 
 
 @dataclass(frozen=True, slots=True)
@@ -162,72 +169,113 @@ def _linearization(
     ground_height: float | None,
     nominal: FloatArray | None = None,
 ) -> dict[str, Any]:
-    """Every matrix of the QP, dense, at the current pose (``nominal``: the nominal stance in
-    the body frame, computed here when not given)."""
+    """Every matrix of the QP, dense, at the current pose, only the rows that constrain
+    (:func:`_linearize` for one stance)."""
+    lin = _linearize(
+        robot,
+        feet[None],
+        support[None],
+        body.position[None],
+        body.rotation[None],
+        config,
+        gravity,
+        com_offset,
+        None if ground_height is None else np.array([ground_height]),
+        nominal,
+    )
+    rows = lin["active"][0]
+    out = {k: v[0] for k, v in lin.items() if k not in ("G", "h", "active")}
+    out["G"], out["h"] = lin["G"][0][rows], lin["h"][0][rows]
+    return out
+
+
+def _linearize(
+    robot: Hexapod,
+    feet: FloatArray,
+    support: NDArray[np.bool_],
+    p0: FloatArray,
+    R0: FloatArray,
+    config: PostureConfig,
+    gravity: Any,
+    com_offset: FloatArray,
+    ground_height: FloatArray | None,
+    nominal: FloatArray | None = None,
+) -> dict[str, Any]:
+    """Every matrix of the QP for M stances at once: feet (M, 6, 3), support (M, 6), body
+    positions (M, 3) and rotations (M, 3, 3). The constraint rows have a fixed layout
+    (:data:`MAX_EDGES` support-polygon edges, then two per joint of every leg); ``active``
+    (M, rows) marks the ones that constrain, the others are zero with h = +inf."""
+    M = feet.shape[0]
     e1, e2, up = plane_basis(gravity)
     E = np.stack((e1, e2), axis=1)  # (3, 2)
-    R0, p0 = body.rotation, body.position
-    r = R0 @ com_offset
+    r = R0 @ com_offset  # (M, 3)
     c0 = p0 + r
     # centre of mass ≈ c0 + dp − [r]× ω
-    Jc = np.hstack((np.eye(3), -_skew(r)))  # (3, 6)
-    poly, _ = support_polygon(feet, support, gravity)
-    k = len(poly)
-    c2 = E.T @ c0
-    G_rows, h_rows = [], []
-    if k >= 3:
-        for i in range(k):
-            a, b = poly[i], poly[(i + 1) % k]
-            edge = b - a
-            n = np.array([-edge[1], edge[0]]) / np.linalg.norm(edge)  # inward (CCW polygon)
-            # n·(E^T c(x) − a) ≥ m   ⇔   −n^T E^T Jc x_6 + m ≤ n·(c2 − a)
-            G_rows.append(np.concatenate((-(n @ E.T @ Jc), [1.0])))
-            h_rows.append(float(n @ (c2 - a)))
+    Jc = np.concatenate((np.broadcast_to(np.eye(3), (M, 3, 3)), -_skews(r)), axis=2)  # (M, 3, 6)
+    # support-polygon edges: n·(E^T c(x) − a) ≥ m  ⇔  −n^T E^T Jc x_6 + m ≤ n·(c2 − a)
+    a, d, edge = _pair_edges(feet @ E, support)  # (M, 30, 2), (M, 30, 2), (M, 30)
+    edge &= ~(edge & edge[:, _REVERSED]).any(axis=1, keepdims=True)  # a line: no polygon
+    order = np.argsort(~edge, axis=1, kind="stable")[:, :MAX_EDGES]
+    a = np.take_along_axis(a, order[..., None], axis=1)
+    d = np.take_along_axis(d, order[..., None], axis=1)
+    on = np.take_along_axis(edge, order, axis=1)  # (M, MAX_EDGES)
+    n = np.stack((-d[..., 1], d[..., 0]), axis=-1)
+    n /= np.maximum(np.linalg.norm(n, axis=-1, keepdims=True), 1e-12)  # inward (CCW)
+    c2 = c0 @ E  # (M, 2)
+    G_edge = np.concatenate((-(n @ E.T @ Jc), np.ones((M, MAX_EDGES, 1))), axis=2)
+    h_edge = np.einsum("mij,mij->mi", n, c2[:, None] - a)
     # stance feet in the body frame and joint angles, linearized
-    q0 = robot.inverse_kinematics(feet, body).q
-    Jleg = robot.foot_jacobians(q0)  # (6, 3, 3) d f_body / d q
-    feet_body = body.points_to_body(feet)
+    feet_body = (feet - p0[:, None]) @ R0  # (M, 6, 3)
+    q0 = robot.inverse_kinematics_batch(feet_body).q
+    Jleg = (
+        robot._kin.jacobians(q0)
+        if robot.analytic
+        else np.stack([robot.foot_jacobians(qi) for qi in q0])
+    )  # (M, 6, 3, 3) d f_body / d q
     if nominal is None:
         nominal = robot.neutral_feet_in_body(config.nominal_height)
-    Pf = np.zeros((6, 6))
-    qf = np.zeros(6)
-    for leg_i in np.flatnonzero(support):
-        i = int(leg_i)
-        d = feet[i] - p0
-        Jf = np.hstack((-R0.T, R0.T @ _skew(d)))  # d f_body / d (dp, ω)
-        Jq = np.linalg.solve(Jleg[i] + 1e-9 * np.eye(3), Jf)  # d q / d (dp, ω)
-        for j in range(3):
-            G_rows.append(np.concatenate((Jq[j], [0.0])))
-            h_rows.append(float(robot.upper[i, j] - q0[i, j]))
-            G_rows.append(np.concatenate((-Jq[j], [0.0])))
-            h_rows.append(float(q0[i, j] - robot.lower[i, j]))
-        err = feet_body[i] - nominal[i]
-        Pf += config.weight_feet * Jf.T @ Jf
-        qf += config.weight_feet * Jf.T @ err
+    Rt = np.swapaxes(R0, 1, 2)[:, None]  # (M, 1, 3, 3)
+    Jf = np.concatenate(
+        (np.broadcast_to(-Rt, (M, 6, 3, 3)), Rt @ _skews(feet - p0[:, None])), axis=3
+    )  # (M, 6, 3, 6) d f_body / d (dp, ω)
+    Jq = np.linalg.solve(Jleg + 1e-9 * np.eye(3), Jf)  # (M, 6, 3, 6) d q / d (dp, ω)
+    sup = support.astype(float)
+    # per leg and joint: Jq x ≤ upper − q0 and −Jq x ≤ q0 − lower (stance legs only)
+    G_joint = np.concatenate(
+        (np.stack((Jq, -Jq), axis=3).reshape(M, 36, 6), np.zeros((M, 36, 1))), axis=2
+    )
+    h_joint = np.stack((robot.upper - q0, q0 - robot.lower), axis=3).reshape(M, 36)
+    joint_on = np.repeat(support, 6, axis=1)
+    err = (feet_body - nominal) * sup[..., None]
+    Jfs = Jf * sup[..., None, None]
+    Pf = config.weight_feet * np.einsum("mlij,mlik->mjk", Jfs, Jfs)
+    qf = config.weight_feet * np.einsum("mlij,mli->mj", Jfs, err)
     # height: the body's height above the mean stance foot, along "up"
-    target = float(np.mean(feet[support] @ up)) + config.nominal_height
-    h_err = float(p0 @ up) - target
-    P = np.zeros((N_VARS, N_VARS))
-    P[:3, :3] += config.weight_shift * np.eye(3) + config.weight_height * np.outer(up, up)
-    P[3:6, 3:6] += config.weight_rotation * np.eye(3)
-    P[:6, :6] += Pf
-    P[6, 6] = 1e-6  # keep P positive definite for every back-end
+    target = (feet @ up * sup).sum(axis=1) / sup.sum(axis=1) + config.nominal_height
+    h_err = p0 @ up - target  # (M,)
+    P = np.zeros((M, N_VARS, N_VARS))
+    P[:, :3, :3] += config.weight_shift * np.eye(3) + config.weight_height * np.outer(up, up)
+    P[:, 3:6, 3:6] += config.weight_rotation * np.eye(3)
+    P[:, :6, :6] += Pf
+    P[:, 6, 6] = 1e-6  # keep P positive definite for every back-end
     P *= 2.0  # qpsolvers' ½ x^T P x
-    q = np.zeros(N_VARS)
-    q[:3] += 2.0 * config.weight_height * h_err * up
-    q[:6] += 2.0 * qf
-    q[6] = -config.weight_margin
+    q = np.zeros((M, N_VARS))
+    q[:, :3] += 2.0 * config.weight_height * h_err[:, None] * up
+    q[:, :6] += 2.0 * qf
+    q[:, 6] = -config.weight_margin
     lb = np.concatenate(
         (-np.array(config.max_shift), -np.full(3, config.max_rotation), [config.required_margin])
     )
     ub = np.concatenate(
         (np.array(config.max_shift), np.full(3, config.max_rotation), [config.margin_cap])
     )
+    lb, ub = np.tile(lb, (M, 1)), np.tile(ub, (M, 1))
     if ground_height is not None:  # the body's underside above the terrain
         half = robot.geometry.body_height / 2
-        lb[2] = max(lb[2], ground_height + config.body_clearance + half - float(p0[2]))
-    G = np.array(G_rows) if G_rows else np.zeros((0, N_VARS))
-    h = np.array(h_rows)
+        lb[:, 2] = np.maximum(lb[:, 2], ground_height + config.body_clearance + half - p0[:, 2])
+    active = np.concatenate((on, joint_on), axis=1)
+    G = np.where(active[..., None], np.concatenate((G_edge, G_joint), axis=1), 0.0)
+    h = np.where(active, np.concatenate((h_edge, h_joint), axis=1), np.inf)
     return {
         "P": P,
         "q": q,
@@ -235,9 +283,18 @@ def _linearization(
         "h": h,
         "lb": lb,
         "ub": ub,
-        "edges": k if k >= 3 else 0,
+        "edges": on.sum(axis=1),
         "q0": q0,
+        "active": active,
     }
+
+
+def _skews(v: FloatArray) -> FloatArray:
+    """(..., 3) → (..., 3, 3) cross-product matrices."""
+    out = np.zeros((*v.shape, 3))
+    out[..., 0, 1], out[..., 0, 2], out[..., 1, 2] = -v[..., 2], v[..., 1], -v[..., 0]
+    out -= np.swapaxes(out, -1, -2)
+    return out
 
 
 def build_posture_qp(
@@ -298,43 +355,91 @@ def _finish(
     reason: str = "",
 ) -> PostureResult:
     """Evaluate exactly; never hand back a pose worse than the input or out of reach."""
-    before = static_stability_margin(
-        body.position + body.rotation @ com_offset, feet, support, gravity
-    )
-    q_before = robot.inverse_kinematics(feet, body).q
-    if pose is not None:
-        sol = robot.inverse_kinematics(feet, pose)
-        margin = static_stability_margin(
-            pose.position + pose.rotation @ com_offset, feet, support, gravity
-        )
-        reach = bool(np.all(sol.reachable[support]))
-        if reach and margin >= before - 1e-12:
-            found = margin >= required - 1e-6
-            return PostureResult(
-                found,
-                pose,
-                margin,
-                before,
-                sol.q,
-                solver,
-                solve_time,
-                0.0,
-                "" if found else f"best margin {margin:.4f} m is below the required {required} m",
-                extras,
-            )
-        reason = "the linearized optimum lost reach or margin when evaluated exactly; kept the input pose"
-    return PostureResult(
-        False,
-        body,
-        before,
-        before,
-        q_before,
+    return _finish_batch(
+        robot,
+        feet[None],
+        support[None],
+        [body],
+        [pose],
+        gravity,
+        com_offset,
         solver,
-        solve_time,
-        0.0,
-        reason or "no solution",
-        extras,
-    )
+        [solve_time],
+        required,
+        [extras],
+        [reason],
+    )[0]
+
+
+def _finish_batch(
+    robot: Hexapod,
+    feet: FloatArray,
+    support: NDArray[np.bool_],
+    bodies: list[BodyPose],
+    poses: list[BodyPose | None],
+    gravity: Any,
+    com_offset: FloatArray,
+    solver: str,
+    solve_times: list[float],
+    required: float,
+    extras: list[dict[str, Any]],
+    reasons: list[str],
+) -> list[PostureResult]:
+    """:func:`_finish` for M stances: the margins and joint angles of the input and the
+    solved poses in one batched margin and one batched IK call."""
+    M = len(bodies)
+    cand = [b if p is None else p for b, p in zip(bodies, poses, strict=True)]
+    both = bodies + cand
+    pos = np.array([b.position for b in both])
+    rot = np.array([b.rotation for b in both])
+    coms = pos + rot @ com_offset
+    feet2 = np.concatenate((feet, feet))
+    margins = stability_margins(coms, feet2, np.concatenate((support, support)), gravity)
+    sol = robot.inverse_kinematics_batch((feet2 - pos[:, None]) @ rot)
+    out = []
+    for i in range(M):
+        before = float(margins[i])
+        reason = reasons[i]
+        if poses[i] is not None:
+            margin = float(margins[M + i])
+            if bool(np.all(sol.reachable[M + i][support[i]])) and margin >= before - 1e-12:
+                found = margin >= required - 1e-6
+                out.append(
+                    PostureResult(
+                        found,
+                        cand[i],
+                        margin,
+                        before,
+                        sol.q[M + i],
+                        solver,
+                        solve_times[i],
+                        0.0,
+                        ""
+                        if found
+                        else f"best margin {margin:.4f} m is below the required {required} m",
+                        extras[i],
+                    )
+                )
+                continue
+            reason = (
+                "the linearized optimum lost reach or margin when evaluated exactly; kept the "
+                "input pose"
+            )
+        out.append(
+            PostureResult(
+                False,
+                bodies[i],
+                before,
+                before,
+                sol.q[i],
+                solver,
+                solve_times[i],
+                0.0,
+                reason or "no solution",
+                extras[i],
+            )
+        )
+    return out
 
 
 class PostureBackend(Protocol):
@@ -632,53 +737,89 @@ class PostureOptimizer:
     def solve(
         self, feet: Any, support: Any, body: BodyPose, *, ground_height: float | None = None
     ) -> PostureResult:
+        """The best posture for one stance (:meth:`solve_batch` of one)."""
         f, s = _check(feet, support)
+        return self.solve_batch(
+            f[None], s[None], [body], None if ground_height is None else [ground_height]
+        )[0]
+
+    def solve_batch(
+        self,
+        feet: Any,
+        support: Any,
+        bodies: Sequence[BodyPose],
+        ground_height: Sequence[float] | None = None,
+    ) -> list[PostureResult]:
+        """The best posture for each of M stances: feet (M, 6, 3) [m], support (M, 6), one
+        body pose each (and the highest terrain under each body [m]). The problems are built
+        in one batched linearization; the workspace solves them in turn, warm-started."""
+        f = np.asarray(feet, dtype=float).reshape(-1, 6, 3)
+        s = np.asarray(support, dtype=bool).reshape(-1, 6)
+        if len(bodies) != len(f) or len(s) != len(f):
+            raise InvalidInputError(
+                f"solve_batch: {len(f)} feet sets, {len(s)} supports, {len(bodies)} bodies"
+            )
+        if (s.sum(axis=1) < 3).any():
+            raise InvalidInputError("posture needs at least three stance feet")
+        if not np.all(np.isfinite(f)):
+            raise InvalidInputError("posture: feet must be finite")
+        M = len(f)
+        if M == 0:
+            return []
         t0 = time.perf_counter()
-        lin = _linearization(
+        lin = _linearize(
             self.robot,
             f,
             s,
-            body,
+            np.array([b.position for b in bodies]).reshape(M, 3),
+            np.array([b.rotation for b in bodies]).reshape(M, 3, 3),
             self.config,
             self.gravity,
             self.com_offset,
-            ground_height,
+            None if ground_height is None else np.asarray(ground_height, dtype=float),
             self._nominal,
         )
-        A = np.zeros((self._rows, N_VARS))
-        l = np.full(self._rows, -np.inf)  # noqa: E741
-        u = np.full(self._rows, np.inf)
-        G, h = lin["G"], lin["h"]
-        ne = lin["edges"]
-        A[:ne] = G[:ne]
-        u[:ne] = h[:ne]
-        nj = len(G) - ne
-        A[MAX_EDGES : MAX_EDGES + nj] = G[ne:]
-        u[MAX_EDGES : MAX_EDGES + nj] = h[ne:]
-        A[-N_VARS:] = np.eye(N_VARS)
-        l[-N_VARS:] = lin["lb"]
-        u[-N_VARS:] = lin["ub"]
-        Px = np.triu(lin["P"]).T[np.tril_indices(N_VARS)]  # the upper triangle, column-major (CSC)
-        self._solver.update(q=lin["q"], l=l, u=u, Px=Px, Ax=A.T.ravel())
-        t1 = time.perf_counter()
-        r = self._solver.solve(raise_error=False)
-        t2 = time.perf_counter()
-        self.solves += 1
-        ok = r.info.status == "solved"
-        pose = apply_step(body, r.x) if ok else None
-        res = _finish(
+        t_build = (time.perf_counter() - t0) / M
+        rows = MAX_EDGES + 36
+        A = np.zeros((M, self._rows, N_VARS))
+        A[:, :rows] = lin["G"]
+        A[:, rows:] = np.eye(N_VARS)
+        Ax = np.swapaxes(A, 1, 2).reshape(M, -1)  # column-major (CSC of a dense pattern)
+        l = np.concatenate((np.full((M, rows), -np.inf), lin["lb"]), axis=1)  # noqa: E741
+        u = np.concatenate((lin["h"], lin["ub"]), axis=1)
+        iu = np.tril_indices(N_VARS)
+        Px = np.swapaxes(np.triu(lin["P"]), 1, 2)[:, iu[0], iu[1]]  # upper triangle, CSC order
+        poses: list[BodyPose | None] = []
+        times, extras, reasons = [], [], []
+        for i in range(M):
+            # fresh arrays: OSQP 1.1's update misreads row views of a larger array (the
+            # KKT matrix then fails to factor, "not quasidefinite")
+            self._solver.update(
+                q=lin["q"][i].copy(), l=l[i].copy(), u=u[i].copy(), Px=Px[i].copy(), Ax=Ax[i].copy()
+            )
+            t2 = time.perf_counter()
+            r = self._solver.solve(raise_error=False)
+            t3 = time.perf_counter()
+            self.solves += 1
+            ok = r.info.status == "solved"
+            poses.append(apply_step(bodies[i], r.x) if ok else None)
+            times.append(t3 - t2)
+            extras.append({"status": r.info.status, "iterations": r.info.iter, "x": r.x})
+            reasons.append("" if ok else f"OSQP: {r.info.status}")
+        results = _finish_batch(
             self.robot,
             f,
             s,
-            body,
-            pose,
+            list(bodies),
+            poses,
             self.gravity,
             self.com_offset,
             "osqp-warm",
-            t2 - t1,
+            times,
             self.config.required_margin,
-            {"status": r.info.status, "iterations": r.info.iter, "x": r.x},
-            "" if ok else f"OSQP: {r.info.status}",
+            extras,
+            reasons,
         )
-        res.build_time = t1 - t0
-        return res
+        for res in results:
+            res.build_time = t_build
+        return results

@@ -23,6 +23,7 @@ from hexplan.errors import InvalidInputError
 __all__ = [
     "energy_stability_margin",
     "plane_basis",
+    "stability_margins",
     "static_stability_margin",
     "support_margins",
     "support_polygon",
@@ -140,6 +141,39 @@ def static_stability_margin(com: Any, feet: Any, support: Any, gravity: Any = GR
 _PAIRS = np.array([(i, j) for i in range(6) for j in range(6) if i != j])  # (30, 2) ordered
 
 
+#: For each ordered pair of _PAIRS, the index of the reversed pair.
+_REVERSED = np.array(
+    [int(np.flatnonzero((_PAIRS[:, 0] == j) & (_PAIRS[:, 1] == i))[0]) for i, j in _PAIRS]
+)
+
+
+def _pair_edges(
+    p: FloatArray, S: NDArray[np.bool_]
+) -> tuple[FloatArray, FloatArray, NDArray[np.bool_]]:
+    """The support polygons' edges among the 30 ordered foot pairs.
+
+    Args:
+        p: (..., 6, 2) feet projected on the plane ⟂ gravity.
+        S: (..., 6) support sets.
+
+    Returns:
+        (a, d, edge): each pair's start (..., 30, 2) and direction (..., 30, 2), and whether
+        it is an edge of that support polygon, counter-clockwise (every other support on its
+        left). Collinear supports on the hull make both the short and the long pairs edges;
+        supports all on one line make every pair along it an edge in both directions.
+    """
+    a = p[..., _PAIRS[:, 0], :]
+    d = p[..., _PAIRS[:, 1], :] - a  # (..., 30, 2)
+    L0 = np.hypot(d[..., 0], d[..., 1])
+    side = d[..., 0, None] * (p[..., None, :, 1] - a[..., :, None, 1]) - d[..., 1, None] * (
+        p[..., None, :, 0] - a[..., :, None, 0]
+    )  # (..., 30, 6): > 0 where foot k lies left of the pair's line
+    left = side >= -1e-12 * np.maximum(L0, 1e-12)[..., None]
+    edge = np.all(left | ~S[..., None, :], axis=-1)
+    edge &= S[..., _PAIRS[:, 0]] & S[..., _PAIRS[:, 1]] & (L0 > 1e-9)
+    return a, d, edge
+
+
 def support_margins(com: Any, feet: Any, supports: Any, gravity: Any = GRAVITY) -> FloatArray:
     """Static margins of many support sets at once, for one centre of mass and six feet.
 
@@ -150,36 +184,61 @@ def support_margins(com: Any, feet: Any, supports: Any, gravity: Any = GRAVITY) 
         gravity: Direction of projection.
 
     Returns:
-        (P,) where the projected centre of mass is strictly inside a row's polygon, its static
-        stability margin exactly (as :func:`static_stability_margin`); otherwise a number
-        <= 0 (the most violated edge's signed distance, whose magnitude is at most the
-        distance to the polygon; −inf when the row's feet coincide). The sign is what a mask
-        needs; use :func:`static_stability_margin` for the exact distance outside. The hull
-        edges of every subset come from one (30, 6) table of which side of each ordered foot
-        pair the other feet lie on.
+        (P,) each row's static stability margin, as :func:`static_stability_margin`
+        (:func:`stability_margins` with the feet shared).
     """
-    c = as_float_array("com", com, (3,))
-    f = as_float_array("feet", feet, (6, 3))
     S = np.asarray(supports, dtype=bool)
     if S.ndim != 2 or S.shape[1] != 6:
         raise InvalidInputError(f"supports must have shape (P, 6), got {S.shape}")
-    if (S.sum(axis=1) < 3).any():
+    return stability_margins(
+        as_float_array("com", com, (3,)), as_float_array("feet", feet, (6, 3)), S, gravity
+    )
+
+
+def stability_margins(com: Any, feet: Any, supports: Any, gravity: Any = GRAVITY) -> FloatArray:
+    """Static stability margins of many stances at once [m], as :func:`static_stability_margin`.
+
+    Args:
+        com: (..., 3) centres of mass [m].
+        feet: (..., 6, 3) feet [m].
+        supports: (..., 6) booleans, at least three stance feet each.
+        gravity: Direction of projection.
+
+    The batch shapes broadcast (one set of feet against many support sets, say). The hull
+    edges of every support set come from one (30, 6) table of which side of each ordered
+    foot pair the other feet lie on: a pair is an edge when every other support lies to its
+    left. Inside, the least edge distance; outside (or with every support on one line), minus
+    the distance to the nearest edge.
+    """
+    c = np.asarray(com, dtype=float)
+    f = np.asarray(feet, dtype=float)
+    S = np.asarray(supports, dtype=bool)
+    if c.shape[-1:] != (3,) or f.shape[-2:] != (6, 3) or S.shape[-1:] != (6,):
+        raise InvalidInputError(
+            f"stability_margins needs com (..., 3), feet (..., 6, 3), supports (..., 6); got "
+            f"{c.shape}, {f.shape}, {S.shape}"
+        )
+    if not (np.all(np.isfinite(c)) and np.all(np.isfinite(f))):
+        raise InvalidInputError("stability_margins: com and feet must be finite")
+    if (S.sum(axis=-1) < 3).any():
         raise InvalidInputError("every support set needs at least three stance feet")
     e1, e2, _ = plane_basis(gravity)
     basis = np.stack((e1, e2), axis=1)
-    p, q = f @ basis, c @ basis  # (6, 2), (2,)
-    a, d = p[_PAIRS[:, 0]], p[_PAIRS[:, 1]] - p[_PAIRS[:, 0]]  # (30, 2)
-    L0 = np.hypot(d[:, 0], d[:, 1])
-    L = np.maximum(L0, 1e-12)
-    side = d[:, 0, None] * (p[None, :, 1] - a[:, None, 1]) - d[:, 1, None] * (
-        p[None, :, 0] - a[:, None, 0]
-    )  # (30, 6): > 0 where foot k lies left of the pair's line
-    left = side >= -1e-12 * L[:, None]
-    signed = (d[:, 0] * (q[1] - a[:, 1]) - d[:, 1] * (q[0] - a[:, 0])) / L  # (30,)
-    edge = np.all(left[None] | ~S[:, None, :], axis=2) & S[:, _PAIRS[:, 0]] & S[:, _PAIRS[:, 1]]
-    edge &= (L0 > 1e-9)[None, :]
-    out: FloatArray = np.where(edge, signed[None, :], np.inf).min(axis=1)
-    out[~edge.any(axis=1)] = -np.inf
+    p, q = f @ basis, (c @ basis)[..., None, :]  # (..., 6, 2), (..., 1, 2)
+    a, d, edge = _pair_edges(p, S)
+    L = np.maximum(np.hypot(d[..., 0], d[..., 1]), 1e-12)
+    rel = q - a  # (..., 30, 2)
+    signed = (d[..., 0] * rel[..., 1] - d[..., 1] * rel[..., 0]) / L  # (..., 30)
+    inner = np.where(edge, signed, np.inf).min(axis=-1)
+    t = np.clip((rel[..., 0] * d[..., 0] + rel[..., 1] * d[..., 1]) / (L * L), 0.0, 1.0)
+    gap = np.hypot(rel[..., 0] - t * d[..., 0], rel[..., 1] - t * d[..., 1])
+    outer = -np.where(edge, gap, np.inf).min(axis=-1)
+    line = (edge & edge[..., _REVERSED]).any(axis=-1)  # supports on one line: no inside
+    out: FloatArray = np.where((inner >= 0.0) & ~line, inner, outer)
+    none = ~edge.any(axis=-1)
+    if none.any():  # every support at one point: minus the distance to it
+        to_feet = np.hypot(*np.moveaxis(q - p, -1, 0))
+        out = np.where(none, -np.where(S, to_feet, np.inf).min(axis=-1), out)
     return out
 
 

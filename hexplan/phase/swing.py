@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
@@ -10,7 +11,7 @@ import numpy as np
 from hexplan._validation import FloatArray, as_float_array, finite_scalar
 from hexplan.terrain.surface import Terrain
 
-__all__ = ["SwingConfig", "swing_path"]
+__all__ = ["SwingConfig", "swing_path", "swing_paths"]
 
 
 @dataclass(frozen=True, slots=True)
@@ -36,31 +37,52 @@ def swing_path(
     Horizontal motion follows a smooth (cosine) profile, slow at both ends; the foot lifts by
     the clearance over the first quarter and sets down over the last, and every sample stays
     the clearance above the highest terrain between its neighbours (sampled densely, so a step
-    edge between two samples still counts).
+    edge between two samples still counts). :func:`swing_paths` for many feet at once.
     """
-    cfg = config or SwingConfig()
     a = as_float_array("start", start, (3,))
     b = as_float_array("end", end, (3,))
+
+    def heights(x: FloatArray, y: FloatArray) -> FloatArray:
+        z: FloatArray = terrain.height_at(x, y, outside="nan")
+        return z
+
+    times, paths = swing_paths(a[None], b[None], heights, config)
+    return times, paths[0]
+
+
+def swing_paths(
+    starts: FloatArray,
+    ends: FloatArray,
+    heights: Callable[[FloatArray, FloatArray], FloatArray],
+    config: SwingConfig | None = None,
+) -> tuple[FloatArray, FloatArray]:
+    """(times (S,) [s], positions (M, S, 3) [m]): :func:`swing_path` for M feet at once.
+
+    ``heights(x, y)`` gives the ground under (M, K) points, NaN where unknown (a
+    :class:`~hexplan.terrain.batch.TerrainBatch` query with each foot's terrain, say).
+    """
+    cfg = config or SwingConfig()
     finite_scalar("clearance", cfg.clearance, nonneg=True)
+    a, b = np.asarray(starts, dtype=float), np.asarray(ends, dtype=float)
     n = max(int(cfg.samples), 5)
     s = np.linspace(0.0, 1.0, n)
     h = 0.5 - 0.5 * np.cos(np.pi * s)  # horizontal progress, slow at both ends
-    xy = a[:2] + h[:, None] * (b[:2] - a[:2])
+    d = b[:, None, :2] - a[:, None, :2]  # (M, 1, 2)
+    xy = a[:, None, :2] + h[None, :, None] * d
     # lift by the clearance over the first quarter, set down over the last; each sample also
     # clears the highest terrain between its neighbours (sampled densely along the path, so an
     # edge between two samples counts)
     rise = np.clip(np.minimum(s, 1.0 - s) / 0.25, 0.0, 1.0)
-    base = a[2] + (b[2] - a[2]) * s
-    z = base + rise * cfg.clearance
+    z = a[:, 2, None] + (b[:, 2] - a[:, 2])[:, None] * s + rise * cfg.clearance  # (M, n)
     # the terrain along the path, densely: per interval between samples, its highest point
     per = 8
     fine = np.concatenate(
         [np.linspace(h[j], h[j + 1], per, endpoint=False) for j in range(n - 1)] + [h[-1:]]
     )
-    pts = a[:2] + fine[:, None] * (b[:2] - a[:2])
-    ground = np.nan_to_num(terrain.height_at(pts[:, 0], pts[:, 1], outside="nan"), nan=-np.inf)
-    seg = np.maximum.reduceat(ground[:-1], np.arange(0, per * (n - 1), per))  # (n − 1,)
-    seg = np.maximum(seg, ground[per::per][: n - 1])  # each interval's far end too
-    local = np.maximum(seg[:-1], seg[1:])  # interior sample k: intervals k − 1 and k
-    z[1:-1] = np.maximum(z[1:-1], local + cfg.clearance)
-    return s * cfg.duration, np.column_stack((xy, z))
+    pts = a[:, None, :2] + fine[None, :, None] * d  # (M, F, 2)
+    ground = np.nan_to_num(heights(pts[..., 0], pts[..., 1]), nan=-np.inf)
+    seg = np.maximum.reduceat(ground[:, :-1], np.arange(0, per * (n - 1), per), axis=1)
+    seg = np.maximum(seg, ground[:, per::per][:, : n - 1])  # each interval's far end too
+    local = np.maximum(seg[:, :-1], seg[:, 1:])  # interior sample k: intervals k − 1 and k
+    z[:, 1:-1] = np.maximum(z[:, 1:-1], local + cfg.clearance)
+    return s * cfg.duration, np.concatenate((xy, z[..., None]), axis=-1)

@@ -1,9 +1,12 @@
 """Simulation: the quasi-static gait simulator (training, evaluation, the planner's
-feasibility check), randomized scenarios, and the pybullet world with its JointBackend
-(pybullet is imported when a world is built)."""
+feasibility check) for one robot or a batch of robots on their own terrains, randomized
+scenarios, and the pybullet world with its JointBackend (pybullet is imported when a world is
+built)."""
 
+from hexplan.sim.batch import OUTCOMES, BatchQuasiStaticSimulator, BatchState, BatchStepResult
 from hexplan.sim.pybullet_world import PyBulletBackend, PyBulletConfig, PyBulletWorld, ServoLimits
 from hexplan.sim.quasistatic import (
+    FALL_MARGIN,
     Outcome,
     QuasiStaticConfig,
     QuasiStaticSimulator,
@@ -15,7 +18,12 @@ from hexplan.sim.quasistatic import (
 from hexplan.sim.scenarios import SCENARIO_KINDS, Scenario, ScenarioLimits, sample_scenario
 
 __all__ = [
+    "FALL_MARGIN",
+    "OUTCOMES",
     "SCENARIO_KINDS",
+    "BatchQuasiStaticSimulator",
+    "BatchState",
+    "BatchStepResult",
     "Outcome",
     "PyBulletBackend",
     "PyBulletConfig",

@@ -23,14 +23,10 @@ from typing import Literal, Protocol
 import numpy as np
 
 from hexplan._validation import FloatArray
-from hexplan.errors import InvalidInputError
 from hexplan.model.geometry import BodyPose
 from hexplan.model.hexapod import NOMINAL_BODY_HEIGHT, Hexapod
 from hexplan.phase.action import GaitAction
-from hexplan.phase.posture import PostureConfig, PostureOptimizer
-from hexplan.phase.stability import GRAVITY, static_stability_margin
-from hexplan.phase.swing import SwingConfig, swing_path
-from hexplan.terrain.collision import LegTerrainCollision, segment_collision
+from hexplan.phase.swing import SwingConfig
 from hexplan.terrain.foothold import FootholdGridBuilder, FootholdGrids
 from hexplan.terrain.surface import Terrain
 
@@ -164,33 +160,19 @@ class QuasiStaticSimulator:
         *,
         grids: FootholdGridBuilder | None = None,
     ) -> None:
+        from hexplan.sim.batch import BatchQuasiStaticSimulator  # batch imports this module
+
         self.robot = robot
         self.terrain = terrain
         self.config = config or QuasiStaticConfig()
         self.grid_builder = grids or FootholdGridBuilder(robot)
         self.foot_radius = max(leg.foot_radius for leg in robot.geometry.legs)
-        self._fcl = LegTerrainCollision(robot, terrain) if self.config.collision == "fcl" else None
-        self._posture: PostureOptimizer | None = None
-        self._nominal = robot.neutral_feet_in_body(self.config.body_height)
-        g = robot.geometry
-        gx, gy = np.meshgrid([-0.5, 0.0, 0.5], [-0.5, 0.0, 0.5], indexing="ij")
-        self._underside = np.column_stack(
-            (gx.ravel() * g.body_length, gy.ravel() * g.body_width, np.full(9, -g.body_height / 2))
-        )  # a 3×3 grid of points on the body's bottom face, body frame
+        self.batch = BatchQuasiStaticSimulator(robot, terrain.batch(), self.config)
 
     # ------------------------------------------------------------------ states
     def reset(self, x: float = 0.0, y: float = 0.0, yaw: float = 0.0) -> RobotState:
         """Standing on the terrain at (x, y): feet at their nominal places, on the ground."""
-        body = BodyPose(position=(x, y, 0.0), rpy=(0.0, 0.0, yaw))
-        feet = body.points_to_world(self._nominal)
-        feet[:, 2] = self.terrain.height_at(feet[:, 0], feet[:, 1]) + self.foot_radius
-        body = self.body_over(feet, yaw)
-        sol = self.robot.inverse_kinematics(feet, body)
-        if not sol.all_reachable:
-            raise InvalidInputError(
-                f"cannot stand at x = {x} m: legs {np.flatnonzero(~sol.reachable)} out of reach"
-            )
-        return RobotState(body, feet, sol.q, 0)
+        return self.batch.reset(x, y, yaw).robot_state(0)
 
     def grids(self, state: RobotState, rng: np.random.Generator) -> FootholdGrids:
         """Foothold grids around the body (perfect perception of the true terrain)."""
@@ -199,20 +181,8 @@ class QuasiStaticSimulator:
     def body_over(self, feet: FloatArray, yaw: float) -> BodyPose:
         """The body pose centred over ``feet``: ``body_height`` straight above their centroid,
         pitched and rolled to the plane through them (clipped to ``max_pitch``)."""
-        c = feet.mean(axis=0)
-        X = np.column_stack((np.ones(6), feet[:, 0] - c[0], feet[:, 1] - c[1]))
-        coef, *_ = np.linalg.lstsq(X, feet[:, 2], rcond=None)
-        gx, gy = float(coef[1]), float(coef[2])
-        lim = self.config.max_pitch
-        cy, sy = math.cos(yaw), math.sin(yaw)
-        along, across = cy * gx + sy * gy, -sy * gx + cy * gy
-        pitch = float(np.clip(-math.atan(along), -lim, lim))
-        roll = float(np.clip(math.atan(across), -lim, lim))
-        # straight above the feet's centroid (the foothold grids are centred the same way)
-        ground = c - np.array([0.0, 0.0, self.foot_radius])
-        return BodyPose(
-            position=ground + np.array([0.0, 0.0, self.config.body_height]), rpy=(roll, pitch, yaw)
-        )
+        pos, rpy = self.batch.body_over(np.asarray(feet, dtype=float)[None], np.array([yaw]))
+        return BodyPose(position=pos[0], rpy=rpy[0])
 
     # ------------------------------------------------------------------ a step
     def resolve(
@@ -243,105 +213,30 @@ class QuasiStaticSimulator:
     def step(
         self, state: RobotState, action: GaitAction, grids: FootholdGrids | None = None
     ) -> StepResult:
-        """Carry out one gait step; the state is unchanged when it fails."""
-        cfg = self.config
-        support = np.array(action.phase.support)
+        """Carry out one gait step; the state is unchanged when it fails (the batched
+        simulator's step for one robot)."""
+        from hexplan.sim.batch import BatchState
+
         resolved = self.resolve(state, action, grids)
         if isinstance(resolved, str):
             return StepResult(state, Outcome.MOTION_ERROR, -math.inf, reason=resolved)
-        new_feet = resolved
-        yaw = float(state.body.rpy[2])
+        r = self.batch.step(
+            BatchState.from_states([state]), np.array(action.phase.support)[None], resolved[None]
+        )
         A = state.body
-        B = self.body_over(new_feet, yaw)
-        com = self._com
-        m_a = static_stability_margin(com(A), state.feet, support, GRAVITY)
-        m_b = static_stability_margin(com(B), state.feet, support, GRAVITY)
-        if cfg.posture != "never" and (
-            cfg.posture == "always" or min(m_a, m_b) < cfg.posture_margin
-        ):
-            opt = self._posture_optimizer()
-            res = opt.solve(state.feet, support, B, ground_height=None)
-            if res.margin > m_b:
-                B, m_b = res.pose, res.margin
-        margin = min(m_a, m_b)
-        path = (A, self._between(A, B, 0.5), B)
-        if margin < cfg.required_margin:
-            return StepResult(
-                state,
-                Outcome.FELL,
-                margin,
-                reason=f"support margin {margin:.4f} m while the legs {action.phase.swing_legs} swing",
-                body_path=path,
-            )
-        # reach of the stance legs along the body's motion
-        for pose in path:
-            sol = self.robot.inverse_kinematics(state.feet, pose)
-            if not sol.reachable[support].all():
-                bad = [int(i) for i in np.flatnonzero(~sol.reachable & support)]
-                return StepResult(
-                    state,
-                    Outcome.OUT_OF_REACH,
-                    margin,
-                    reason=f"stance legs {bad}: {[sol.reasons[i] for i in bad]}",
-                    body_path=path,
-                )
-        # the swing paths: reach and lower-leg collision at every sample
-        swing = action.phase.swing_legs
-        paths = {
-            leg: swing_path(state.feet[leg], new_feet[leg], self.terrain, cfg.swing)[1]
-            for leg in swing
-        }
-        n = max(cfg.swing.samples, 5)
-        # every sample at once: feet in the interpolated body frames, one batched IK
-        ts = np.linspace(0.0, 1.0, n)
-        P = A.position + ts[:, None] * (B.position - A.position)  # (n, 3)
-        rpys = A.rpy + ts[:, None] * (B.rpy - A.rpy)
-        feet_k = np.broadcast_to(state.feet, (n, 6, 3)).copy()
-        for leg in swing:
-            feet_k[:, leg] = paths[leg]
-        poses = [BodyPose(position=P[k], rpy=rpys[k]) for k in range(n)]
-        in_body = np.stack([poses[k].points_to_body(feet_k[k]) for k in range(n)])
-        sol = self.robot.inverse_kinematics_batch(in_body)
-        if not sol.all_reachable:
-            k = int(np.flatnonzero(~sol.reachable.all(axis=1))[0])
-            bad = [int(i) for i in np.flatnonzero(~sol.reachable[k])]
-            return StepResult(
-                state,
-                Outcome.OUT_OF_REACH,
-                margin,
-                reason=f"legs {bad} at swing sample {k}: unreachable",
-                body_path=path,
-            )
-        if cfg.collision != "none":
-            for k in range(n):
-                hit = self._collides(sol.q[k], poses[k])
-                if hit.any():
-                    return StepResult(
-                        state,
-                        Outcome.COLLIDED,
-                        margin,
-                        reason=f"legs {[int(i) for i in np.flatnonzero(hit)]} touch the terrain at swing sample {k}",
-                        body_path=path,
-                    )
-        # the body's underside against the terrain below it
-        under = B.points_to_world(self._underside)
-        ground = self.terrain.height_at(under[:, 0], under[:, 1], outside="nan")
-        gap = under[:, 2] - ground
-        if np.nanmin(gap) < 0.0:
-            return StepResult(
-                state,
-                Outcome.COLLIDED,
-                margin,
-                reason=f"the body's underside is {-float(np.nanmin(gap)):.3f} m into the terrain",
-                body_path=path,
-            )
-        q_new = self.robot.inverse_kinematics(new_feet, B).q
-        m_all = static_stability_margin(com(B), new_feet, np.ones(6, dtype=bool), GRAVITY)
-        margin = min(margin, m_all)
-        new = RobotState(B, new_feet, q_new, state.steps + 1)
-        outcome = Outcome.REACHED if B.position[0] >= cfg.target_x else Outcome.OK
+        B = BodyPose(position=r.planned_position[0], rpy=r.planned_rpy[0])
+        mid = BodyPose(position=0.5 * (A.position + B.position), rpy=0.5 * (A.rpy + B.rpy))
+        outcome = r.outcomes()[0]
+        if outcome is Outcome.MOTION_ERROR:
+            return StepResult(state, outcome, -math.inf, reason=r.reasons[0])
+        new = r.state.robot_state(0) if not outcome.failed else state
         return StepResult(
-            new, outcome, margin, float(B.position[0] - A.position[0]), body_path=path
+            new,
+            outcome,
+            float(r.margin[0]),
+            float(r.progress[0]),
+            reason=r.reasons[0],
+            body_path=(A, mid, B),
         )
 
     def walk(
@@ -386,26 +281,3 @@ class QuasiStaticSimulator:
             state,
             f"step limit ({max_steps}) at x = {state.body.position[0]:.2f} m",
         )
-
-    # ------------------------------------------------------------------ helpers
-    @staticmethod
-    def _com(body: BodyPose) -> FloatArray:
-        return body.position  # the body's centre; legs are light and symmetric
-
-    @staticmethod
-    def _between(a: BodyPose, b: BodyPose, t: float) -> BodyPose:
-        return BodyPose(
-            position=a.position + t * (b.position - a.position), rpy=a.rpy + t * (b.rpy - a.rpy)
-        )
-
-    def _collides(self, q: FloatArray, body: BodyPose) -> np.ndarray:
-        if self.config.collision == "none":
-            return np.zeros(6, dtype=bool)
-        if self._fcl is not None:
-            return self._fcl.check(q, body, distance=False).colliding
-        return segment_collision(self.robot, self.terrain, q, body)
-
-    def _posture_optimizer(self) -> PostureOptimizer:
-        if self._posture is None:
-            self._posture = PostureOptimizer(self.robot, PostureConfig(required_margin=0.0))
-        return self._posture

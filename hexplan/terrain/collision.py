@@ -20,9 +20,16 @@ from hexplan.errors import InvalidInputError
 from hexplan.model.geometry import BodyPose
 from hexplan.model.hexapod import Hexapod
 from hexplan.terrain._fcl import FclShape, FclTerrain, quaternion_z_to
+from hexplan.terrain.batch import TerrainBatch
 from hexplan.terrain.surface import Terrain
 
-__all__ = ["CollisionReport", "LegTerrainCollision", "default_foot_exclusion", "segment_collision"]
+__all__ = [
+    "CollisionReport",
+    "LegTerrainCollision",
+    "default_foot_exclusion",
+    "segment_collision",
+    "segment_collision_batch",
+]
 
 LINKS = ("coxa", "femur", "tibia")
 
@@ -212,48 +219,70 @@ def segment_collision(
     ``foot_exclusion`` at the tip (as :class:`LegTerrainCollision`). Every heightfield sample
     in the square around the segment's ground projection (grown by the tibia radius) is
     compared with the segment's height at the nearest point of the projection: a sample higher
-    than that, less the tibia radius, is a collision.
+    than that, less the tibia radius, is a collision. (:func:`segment_collision_batch` for
+    many configurations and terrains at once.)
     """
     qa = as_float_array("q", q, (6, 3))
     body = body or BodyPose.identity()
+    jp = body.points_to_world(robot.joint_positions_in_body(qa))
+    hit = segment_collision_batch(
+        robot,
+        terrain.batch(),
+        np.zeros(1, dtype=np.intp),
+        jp[None, :, 2],
+        jp[None, :, 3],
+        foot_exclusion=foot_exclusion,
+    )
+    out: NDArray[np.bool_] = hit[0]
+    return out
+
+
+def segment_collision_batch(
+    robot: Hexapod,
+    terrains: TerrainBatch,
+    env: NDArray[np.intp],
+    knees: FloatArray,
+    feet: FloatArray,
+    *,
+    foot_exclusion: float | None = None,
+) -> NDArray[np.bool_]:
+    """Eq. 18 for B configurations at once: (B, 6) whether terrain rises above a lower leg.
+
+    Args:
+        robot: Link radii and the default foot exclusion.
+        terrains: The terrains; ``env`` (B,) says which one each configuration stands on.
+        knees: (B, 6, 3) tibia joints in the world [m].
+        feet: (B, 6, 3) feet in the world [m].
+        foot_exclusion: As :func:`segment_collision`.
+
+    A broad phase (the terrain's max-pooled pyramid over each segment's box) leaves only the
+    segments that may touch for the exact sample test.
+    """
     g = robot.geometry
     excl = default_foot_exclusion(robot) if foot_exclusion is None else float(foot_exclusion)
-    jp = body.points_to_world(robot.joint_positions_in_body(qa))
-    res = terrain.resolution
-    out = np.zeros(6, dtype=bool)
-    box_max = terrain.box_max_function()
-    for i in range(6):
-        a = jp[i, 2]
-        b = _tibia_end(a, jp[i, 3], excl)
-        r = g.legs[i].tibia_radius
-        lo = np.minimum(a[:2], b[:2]) - r
-        hi = np.maximum(a[:2], b[:2]) + r
-        # broad phase: the segment is nowhere lower than its lower end
-        if box_max(float(lo[0]), float(lo[1]), float(hi[0]), float(hi[1])) <= min(a[2], b[2]) - r:
-            continue
-        xs = np.arange(
-            np.ceil((lo[0] - terrain.origin[0]) / res),
-            np.floor((hi[0] - terrain.origin[0]) / res) + 1,
-        )
-        ys = np.arange(
-            np.ceil((lo[1] - terrain.origin[1]) / res),
-            np.floor((hi[1] - terrain.origin[1]) / res) + 1,
-        )
-        xs = xs[(xs >= 0) & (xs < terrain.shape[0])].astype(np.intp)
-        ys = ys[(ys >= 0) & (ys < terrain.shape[1])].astype(np.intp)
-        if len(xs) == 0 or len(ys) == 0:
-            continue
-        X, Y = np.meshgrid(
-            terrain.origin[0] + xs * res, terrain.origin[1] + ys * res, indexing="ij"
-        )
-        H = terrain.heights[np.ix_(xs, ys)]
-        d = b[:2] - a[:2]
-        dd = float(d @ d)
-        s = (
-            np.clip(((X - a[0]) * d[0] + (Y - a[1]) * d[1]) / dd, 0.0, 1.0)
-            if dd > 1e-12
-            else np.zeros_like(X)
-        )
-        z_seg = a[2] + s * (b[2] - a[2])
-        out[i] = bool(np.any(H > z_seg - r))
+    a = np.asarray(knees, dtype=float)
+    d = np.asarray(feet, dtype=float) - a
+    L = np.linalg.norm(d, axis=-1, keepdims=True)
+    b = a + d * np.maximum(L - excl, 1e-4) / np.maximum(L, 1e-12)
+    r = np.array([leg.tibia_radius for leg in g.legs])  # (6,)
+    lo = np.minimum(a[..., :2], b[..., :2]) - r[:, None]
+    hi = np.maximum(a[..., :2], b[..., :2]) + r[:, None]
+    e = np.broadcast_to(np.asarray(env, dtype=np.intp)[:, None], a.shape[:2])
+    # broad phase: the segment is nowhere lower than its lower end
+    bound = terrains.max_height_in(e, lo, hi)
+    out: NDArray[np.bool_] = np.asarray(bound > np.minimum(a[..., 2], b[..., 2]) - r)
+    if not out.any():
+        return out
+    ci, cl = np.nonzero(out)
+    A, Bq, R = a[ci, cl], b[ci, cl], r[cl]
+    X, Y, H, inside = terrains.samples_in_boxes(e[ci, cl], lo[ci, cl], hi[ci, cl])
+    D = Bq[:, :2] - A[:, :2]
+    dd = np.einsum("ij,ij->i", D, D)
+    safe = np.where(dd > 1e-12, dd, 1.0)[:, None, None]
+    s = ((X - A[:, 0, None, None]) * D[:, 0, None, None]) + (Y - A[:, 1, None, None]) * D[
+        :, 1, None, None
+    ]
+    s = np.where(dd[:, None, None] > 1e-12, np.clip(s / safe, 0.0, 1.0), 0.0)
+    z_seg = A[:, 2, None, None] + s * (Bq[:, 2] - A[:, 2])[:, None, None]
+    out[ci, cl] = np.any(inside & (H > z_seg - R[:, None, None]), axis=(1, 2))
     return out

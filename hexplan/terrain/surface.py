@@ -25,6 +25,34 @@ def _snap(value: float, resolution: float, origin: float = 0.0) -> float:
     return origin + round((value - origin) / resolution) * resolution
 
 
+def bilinear_flat(
+    heights: FloatArray,
+    offset: Any,
+    nx: Any,
+    ny: Any,
+    ox: Any,
+    oy: Any,
+    resolution: Any,
+    x: FloatArray,
+    y: FloatArray,
+) -> FloatArray:
+    """Bilinear interpolation in row-major heightfields stored flat from ``offset``, clamped to
+    each map; every grid parameter is a scalar or an array broadcasting with x and y."""
+    u = np.clip((x - ox) / resolution, 0.0, nx - 1.000001)
+    v = np.clip((y - oy) / resolution, 0.0, ny - 1.000001)
+    i, j = u.astype(np.intp), v.astype(np.intp)
+    fu, fv = u - i, v - j
+    k = offset + i * ny + j
+    h = heights
+    out: FloatArray = (
+        h[k] * (1 - fu) * (1 - fv)
+        + h[k + ny] * fu * (1 - fv)
+        + h[k + 1] * (1 - fu) * fv
+        + h[k + ny + 1] * fu * fv
+    )
+    return out
+
+
 class OutsideMapError(InvalidInputError):
     """A terrain query fell outside the heightfield."""
 
@@ -128,16 +156,16 @@ class Terrain:
     def _bilinear(self, x: FloatArray, y: FloatArray) -> FloatArray:
         """Bilinear interpolation, clamped to the map (callers handle outside points)."""
         nx, ny = self.shape
-        u = np.clip((x - self.origin[0]) / self.resolution, 0.0, nx - 1.000001)
-        v = np.clip((y - self.origin[1]) / self.resolution, 0.0, ny - 1.000001)
-        i, j = u.astype(np.intp), v.astype(np.intp)
-        fu, fv = u - i, v - j
-        h = self.heights
-        return (
-            h[i, j] * (1 - fu) * (1 - fv)
-            + h[i + 1, j] * fu * (1 - fv)
-            + h[i, j + 1] * (1 - fu) * fv
-            + h[i + 1, j + 1] * fu * fv
+        return bilinear_flat(
+            self.heights.reshape(-1),
+            0,
+            nx,
+            ny,
+            self.origin[0],
+            self.origin[1],
+            self.resolution,
+            x,
+            y,
         )
 
     def normal_at(self, x: Any, y: Any) -> FloatArray:
@@ -156,35 +184,20 @@ class Terrain:
 
         Read from a pyramid of 2×2 max-pooled grids (built once): each box is answered at the
         level where it spans at most 2×2 blocks, so the bound is tight to within a block.
-        Boxes reaching off the map use the whole map's maximum there.
+        Boxes reaching off the map are clamped to it. (:meth:`TerrainBatch.max_height_in`.)
         """
-        if "pyramid" not in self._cache:
-            levels = [self.heights]
-            while min(levels[-1].shape) > 1:
-                h = levels[-1]
-                nx, ny = (h.shape[0] + 1) // 2, (h.shape[1] + 1) // 2
-                pad = np.full((2 * nx, 2 * ny), -np.inf)
-                pad[: h.shape[0], : h.shape[1]] = h
-                levels.append(pad.reshape(nx, 2, ny, 2).max(axis=(1, 3)))
-            self._cache["pyramid"] = levels
-        levels = self._cache["pyramid"]
-        res = self.resolution
-        i0 = np.floor((lo[..., 0] - self.origin[0]) / res).astype(np.intp)
-        j0 = np.floor((lo[..., 1] - self.origin[1]) / res).astype(np.intp)
-        i1 = np.ceil((hi[..., 0] - self.origin[0]) / res).astype(np.intp)
-        j1 = np.ceil((hi[..., 1] - self.origin[1]) / res).astype(np.intp)
-        nx, ny = self.shape
-        i0, i1 = np.clip(i0, 0, nx - 1), np.clip(i1, 0, nx - 1)
-        j0, j1 = np.clip(j0, 0, ny - 1), np.clip(j1, 0, ny - 1)
-        span = np.maximum(i1 - i0, j1 - j0) + 1
-        k = np.clip(np.ceil(np.log2(np.maximum(span, 1))).astype(np.intp), 0, len(levels) - 1)
-        out = np.full(i0.shape, -np.inf)
-        for lv in np.unique(k):
-            m = k == lv
-            L = levels[lv]
-            a0, a1, b0, b1 = i0[m] >> lv, i1[m] >> lv, j0[m] >> lv, j1[m] >> lv
-            out[m] = np.maximum.reduce([L[a0, b0], L[a1, b0], L[a0, b1], L[a1, b1]])
-        return out
+        bound: FloatArray = self.batch().max_height_in(
+            0, np.asarray(lo, dtype=float), np.asarray(hi, dtype=float)
+        )
+        return bound
+
+    def batch(self) -> Any:
+        """This terrain as a :class:`~hexplan.terrain.batch.TerrainBatch` of one (built once)."""
+        if "batch" not in self._cache:
+            from hexplan.terrain.batch import TerrainBatch
+
+            self._cache["batch"] = TerrainBatch([self])
+        return self._cache["batch"]
 
     def max_height_in_box(self, x0: float, y0: float, x1: float, y1: float) -> float:
         """Scalar :meth:`max_height_in` for one box [m], without numpy overhead."""
@@ -193,8 +206,9 @@ class Terrain:
     def box_max_function(self) -> Callable[[float, float, float, float], float]:
         """A fast ``(x0, y0, x1, y1) -> upper bound of the height`` for hot loops (built once)."""
         if "box_max" not in self._cache:
-            self.max_height_in(np.zeros((1, 2)), np.zeros((1, 2)))  # builds the pyramid
-            levels = [lv.tolist() for lv in self._cache["pyramid"]]
+            from hexplan.terrain.batch import pyramid
+
+            levels = [lv.tolist() for lv in pyramid(self.heights)]
             inv, (ox, oy) = 1.0 / self.resolution, self.origin
             nx1, ny1 = self.shape[0] - 1, self.shape[1] - 1
             top = len(levels) - 1

@@ -13,8 +13,9 @@ from hexplan.model import BodyPose, Hexapod
 from hexplan.phase import GAITS, Phase
 from hexplan.phase.action import GaitAction
 from hexplan.phase.redundancy import choose_phase, redundancy
-from hexplan.phase.swing import SwingConfig, swing_path
+from hexplan.phase.swing import SwingConfig, swing_path, swing_paths
 from hexplan.terrain import Terrain
+from hexplan.terrain.batch import TerrainBatch
 
 BODY = BodyPose(position=(0.0, 0.0, 0.12))
 
@@ -55,6 +56,23 @@ def test_swing_path_clears_a_step_edge() -> None:
         for s in np.linspace(0, 1, 20):
             p = a + s * (b - a)
             assert p[2] >= t.height_at(p[0], p[1]) - 1e-9
+
+
+def test_swing_paths_batch_every_foot_as_alone() -> None:
+    terrains = (Terrain.step(0.08, start=0.5), Terrain.trench(0.1, start=0.5))
+    batch = TerrainBatch(terrains)
+    rng = np.random.default_rng(5)
+    a = np.column_stack((rng.uniform(0.35, 0.5, 20), rng.uniform(-0.2, 0.2, 20), np.zeros(20)))
+    b = a + np.column_stack((rng.uniform(0.0, 0.2, 20), rng.uniform(-0.05, 0.05, 20), np.zeros(20)))
+    env = np.arange(20) % 2
+    b[:, 2] = batch.height_at(env, b[:, 0], b[:, 1])
+    cfg = SwingConfig(clearance=0.03, samples=7)
+    times, paths = swing_paths(a, b, lambda x, y: batch.height_at(env[:, None], x, y), cfg)
+    assert paths.shape == (20, 7, 3)
+    for k in range(20):
+        t1, p1 = swing_path(a[k], b[k], terrains[env[k]], cfg)
+        np.testing.assert_array_equal(t1, times)
+        np.testing.assert_allclose(p1, paths[k], atol=1e-12)
 
 
 def test_gait_action_validation() -> None:

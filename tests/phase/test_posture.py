@@ -77,6 +77,30 @@ def test_warm_optimizer_matches_the_qp(robot: Hexapod) -> None:
     assert opt.solves == 10
 
 
+def test_solve_batch_is_each_stance_alone(robot: Hexapod) -> None:
+    stances = random_stances(robot, 12, seed=6)
+    feet = np.array([f for f, _, _ in stances])
+    sup = np.array([s for _, s, _ in stances])
+    bodies = [b for _, _, b in stances]
+    cfg = PostureConfig(required_margin=0.0)  # every stance feasible
+    many = PostureOptimizer(robot, cfg).solve_batch(feet, sup, bodies)
+    for k, (f, s, b) in enumerate(stances):
+        # a fresh workspace per stance: the batch's warm starts change the iterates, not the optimum
+        one = PostureOptimizer(robot, cfg).solve(f, s, b)
+        assert many[k].found == one.found
+        assert many[k].margin == pytest.approx(one.margin, abs=1e-5)
+        assert many[k].margin >= many[k].margin_before - 1e-12
+        # one after another in one workspace (OSQP 1.1 misread row views of the batch's arrays:
+        # the KKT matrix did not factor and the solves ran to thousands of iterations)
+        assert many[k].extras["status"] == one.extras["status"]
+    assert max(r.extras["iterations"] for r in many) < 4000
+    assert (
+        PostureOptimizer(robot).solve_batch(np.zeros((0, 6, 3)), np.zeros((0, 6), bool), []) == []
+    )
+    with pytest.raises(InvalidInputError, match="bodies"):
+        PostureOptimizer(robot).solve_batch(feet, sup, bodies[:3])
+
+
 def test_infeasible_and_bad_requests(robot: Hexapod, stance) -> None:  # type: ignore[no-untyped-def]
     feet, sup = stance
     res = solve_posture(robot, feet, sup, BODY, config=PostureConfig(required_margin=0.25))

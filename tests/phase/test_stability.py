@@ -125,6 +125,7 @@ from hypothesis import strategies as st  # noqa: E402
 from hypothesis.extra.numpy import arrays  # noqa: E402
 
 from hexplan.phase import PHASES, support_margins  # noqa: E402
+from hexplan.phase.stability import stability_margins  # noqa: E402
 
 _ALL_SUPPORTS = np.array([p.support for p in PHASES])
 
@@ -140,12 +141,39 @@ def test_support_margins_agree_with_the_static_margin(
 ) -> None:
     gravity = (tilt[0], tilt[1], -1.0)
     many = support_margins(com, feet, _ALL_SUPPORTS, gravity)
-    for k, s in enumerate(_ALL_SUPPORTS):
-        one = static_stability_margin(com, feet, s, gravity)
-        if one > 1e-9:
-            assert many[k] == pytest.approx(one, abs=1e-9)
-        else:  # outside, on the edge or degenerate: never reported as a stance
-            assert many[k] <= 1e-9
+    for k, s in enumerate(_ALL_SUPPORTS):  # exact inside, outside and on degenerate polygons
+        assert many[k] == pytest.approx(static_stability_margin(com, feet, s, gravity), abs=1e-9)
+
+
+@settings(max_examples=100, deadline=None)
+@given(
+    feet=arrays(float, (4, 6, 3), elements=st.floats(-0.3, 0.3)),
+    com=arrays(float, (4, 3), elements=st.floats(-0.15, 0.15)),
+    pick=arrays(np.int64, (4,), elements=st.integers(0, len(PHASES) - 1)),
+)
+def test_stability_margins_batch_each_stance_as_alone(
+    feet: np.ndarray, com: np.ndarray, pick: np.ndarray
+) -> None:
+    feet[1, :, 1] = 0.4 * feet[1, :, 0]  # one stance with every foot on a line
+    feet[2, 3] = feet[2, 0]  # one with two feet in one place
+    S = _ALL_SUPPORTS[pick]
+    many = stability_margins(com, feet, S)
+    assert many.shape == (4,)
+    for i in range(4):
+        assert many[i] == pytest.approx(static_stability_margin(com[i], feet[i], S[i]), abs=1e-9)
+    # broadcasting: two centres of mass over each stance
+    two = stability_margins(np.stack((com, com + 0.01), axis=1), feet[:, None], S[:, None])
+    assert two.shape == (4, 2)
+    np.testing.assert_allclose(two[:, 0], many)
+
+
+def test_stability_margins_bad_input() -> None:
+    with pytest.raises(InvalidInputError, match="com"):
+        stability_margins(np.zeros(2), np.zeros((6, 3)), np.ones(6, dtype=bool))
+    with pytest.raises(InvalidInputError, match="finite"):
+        stability_margins(np.full(3, np.nan), np.zeros((6, 3)), np.ones(6, dtype=bool))
+    with pytest.raises(InvalidInputError, match="at least three"):
+        stability_margins(np.zeros(3), np.zeros((6, 3)), np.array([1, 1, 0, 0, 0, 0], bool))
 
 
 def test_support_margins_bad_input() -> None:

@@ -1,0 +1,455 @@
+"""The batched quasi-static simulator: N robots, each on its own terrain, one gait step each per
+call, in vectorized numpy.
+
+It is the quasi-static step of :mod:`hexplan.sim.quasistatic` — the one implementation:
+:class:`~hexplan.sim.quasistatic.QuasiStaticSimulator` runs it with N = 1 — so a single robot
+and a batch get the same outcomes, margins and poses. The checks, in the order the reasons
+report them: the action (footholds finite and on the map), the support margin at both ends of
+the body's motion (after the posture optimizer where the margin is thin), the stance legs'
+reach along the motion, every leg's reach at every swing sample, the lower legs against the
+terrain at every sample (eq. 18, or FCL), the body's underside. Only the posture optimizer runs
+per robot (one warm OSQP workspace, for the robots whose margin is thin).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from hexplan._validation import FloatArray
+from hexplan.errors import InvalidInputError
+from hexplan.model.geometry import BodyPose, rotations_from_rpy
+from hexplan.model.hexapod import Hexapod
+from hexplan.model.kinematics import ReachStatus
+from hexplan.phase.posture import PostureConfig, PostureOptimizer
+from hexplan.phase.stability import GRAVITY, stability_margins
+from hexplan.phase.swing import swing_paths
+from hexplan.sim.quasistatic import Outcome, QuasiStaticConfig, RobotState
+from hexplan.terrain.batch import TerrainBatch
+from hexplan.terrain.collision import LegTerrainCollision, segment_collision_batch
+from hexplan.terrain.surface import Terrain
+
+__all__ = ["OUTCOMES", "BatchQuasiStaticSimulator", "BatchState", "BatchStepResult"]
+
+#: Outcome codes of a batch: ``OUTCOMES[code]``.
+OUTCOMES: tuple[Outcome, ...] = tuple(Outcome)
+_CODE = {o: np.int8(i) for i, o in enumerate(OUTCOMES)}
+_FAILED = np.array([o.failed for o in OUTCOMES])
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class BatchState:
+    """N robots: body positions (N, 3) [m] and roll-pitch-yaw (N, 3) [rad], feet (N, 6, 3)
+    in the world [m], joint angles (N, 6, 3) [rad], gait steps taken (N,)."""
+
+    position: FloatArray
+    rpy: FloatArray
+    feet: FloatArray
+    q: FloatArray
+    steps: NDArray[np.int64]
+
+    def __len__(self) -> int:
+        return int(self.position.shape[0])
+
+    @classmethod
+    def from_states(cls, states: Sequence[RobotState]) -> BatchState:
+        return cls(
+            np.array([s.body.position for s in states], dtype=float).reshape(-1, 3),
+            np.array([s.body.rpy for s in states], dtype=float).reshape(-1, 3),
+            np.array([s.feet for s in states], dtype=float).reshape(-1, 6, 3),
+            np.array([s.q for s in states], dtype=float).reshape(-1, 6, 3),
+            np.array([s.steps for s in states], dtype=np.int64),
+        )
+
+    def robot_state(self, i: int) -> RobotState:
+        """Robot ``i`` as a :class:`RobotState` (copies)."""
+        return RobotState(
+            BodyPose(position=self.position[i], rpy=self.rpy[i]),
+            self.feet[i].copy(),
+            self.q[i].copy(),
+            int(self.steps[i]),
+        )
+
+    def body(self, i: int) -> BodyPose:
+        return BodyPose(position=self.position[i], rpy=self.rpy[i])
+
+    def replace_rows(self, rows: NDArray[np.bool_], other: BatchState) -> BatchState:
+        """A new state: ``other``'s robots where ``rows`` (N,) is True, this one's elsewhere."""
+        r1, r2 = rows[:, None], rows[:, None, None]
+        return BatchState(
+            np.where(r1, other.position, self.position),
+            np.where(r1, other.rpy, self.rpy),
+            np.where(r2, other.feet, self.feet),
+            np.where(r2, other.q, self.q),
+            np.where(rows, other.steps, self.steps),
+        )
+
+
+@dataclass(slots=True)
+class BatchStepResult:
+    """One gait step of N robots (mutable result).
+
+    Attributes:
+        state: The new states (a failed robot keeps its old one).
+        outcome: (N,) codes into :data:`OUTCOMES`.
+        margin: (N,) least static stability margin during the step [m] (−inf: invalid action).
+        progress: (N,) body travel along +x [m] (0 where the step failed).
+        planned_position, planned_rpy: (N, 3) where each body was to end, also when it failed.
+        reasons: Per robot, why its step failed ("" when it did not).
+    """
+
+    state: BatchState
+    outcome: NDArray[np.int8]
+    margin: FloatArray
+    progress: FloatArray
+    planned_position: FloatArray
+    planned_rpy: FloatArray
+    reasons: list[str]
+
+    @property
+    def failed(self) -> NDArray[np.bool_]:
+        out: NDArray[np.bool_] = _FAILED[self.outcome]
+        return out
+
+    def outcomes(self) -> list[Outcome]:
+        return [OUTCOMES[int(c)] for c in self.outcome]
+
+
+class BatchQuasiStaticSimulator:
+    """Quasi-static gait steps of N robots on N terrains (build once; step many times).
+
+    Args:
+        robot: The robot (the same for every env).
+        terrains: One terrain per robot (a :class:`TerrainBatch` or a sequence of terrains).
+        config: Simulator settings, shared.
+    """
+
+    def __init__(
+        self,
+        robot: Hexapod,
+        terrains: Sequence[Terrain] | TerrainBatch,
+        config: QuasiStaticConfig | None = None,
+    ) -> None:
+        self.robot = robot
+        self.terrains = terrains if isinstance(terrains, TerrainBatch) else TerrainBatch(terrains)
+        self.config = config or QuasiStaticConfig()
+        self.foot_radius = max(leg.foot_radius for leg in robot.geometry.legs)
+        self._nominal = robot.neutral_feet_in_body(self.config.body_height)
+        g = robot.geometry
+        gx, gy = np.meshgrid([-0.5, 0.0, 0.5], [-0.5, 0.0, 0.5], indexing="ij")
+        self._underside = np.column_stack(
+            (gx.ravel() * g.body_length, gy.ravel() * g.body_width, np.full(9, -g.body_height / 2))
+        )  # a 3×3 grid of points on the body's bottom face, body frame
+        self._posture: PostureOptimizer | None = None
+        self._fcl: dict[int, LegTerrainCollision] = {}
+        n = max(int(self.config.swing.samples), 5)
+        self._ts = np.linspace(0.0, 1.0, n)
+
+    def __len__(self) -> int:
+        return len(self.terrains)
+
+    # ------------------------------------------------------------------ states
+    def reset(self, x: Any = 0.0, y: Any = 0.0, yaw: Any = 0.0) -> BatchState:
+        """Every robot standing on its terrain at (x, y) (scalars or (N,) arrays [m]): feet
+        at their nominal places, on the ground, the body over them."""
+        N = len(self)
+        xs, ys, yaws = (np.broadcast_to(np.asarray(v, dtype=float), (N,)) for v in (x, y, yaw))
+        R = rotations_from_rpy(np.stack((np.zeros(N), np.zeros(N), yaws), axis=1))
+        base = np.stack((xs, ys, np.zeros(N)), axis=1)
+        feet = np.einsum("nij,lj->nli", R, self._nominal) + base[:, None]
+        env = np.arange(N)[:, None]
+        ground = self.terrains.height_at(env, feet[..., 0], feet[..., 1])
+        if not np.all(np.isfinite(ground)):
+            i = int(np.flatnonzero(~np.isfinite(ground).all(axis=1))[0])
+            raise InvalidInputError(
+                f"robot {i}: cannot stand at x = {xs[i]} m, y = {ys[i]} m: feet off the terrain"
+            )
+        feet[..., 2] = ground + self.foot_radius
+        pos, rpy = self.body_over(feet, yaws)
+        sol = self.robot.inverse_kinematics_batch(self._to_body(feet, pos, rpy))
+        if not sol.all_reachable:
+            i = int(np.flatnonzero(~sol.reachable.all(axis=1))[0])
+            raise InvalidInputError(
+                f"cannot stand at x = {xs[i]} m: legs {np.flatnonzero(~sol.reachable[i])} "
+                "out of reach"
+            )
+        return BatchState(pos, rpy, feet, sol.q, np.zeros(N, dtype=np.int64))
+
+    def body_over(self, feet: FloatArray, yaw: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """Body poses (positions (N, 3), rpy (N, 3)) centred over ``feet`` (N, 6, 3):
+        ``body_height`` straight above their centroid, pitched and rolled to the least-squares
+        plane through them (clipped to ``max_pitch``)."""
+        c = feet.mean(axis=1)
+        dx, dy, z = feet[..., 0] - c[:, None, 0], feet[..., 1] - c[:, None, 1], feet[..., 2]
+        sxx, sxy, syy = (dx * dx).sum(1), (dx * dy).sum(1), (dy * dy).sum(1)
+        sxz, syz = (dx * z).sum(1), (dy * z).sum(1)
+        det = sxx * syy - sxy * sxy
+        ok = det > 1e-12 * np.maximum(sxx * syy, 1e-30)
+        safe = np.where(ok, det, 1.0)
+        gx = np.where(ok, (syy * sxz - sxy * syz) / safe, 0.0)
+        gy = np.where(ok, (sxx * syz - sxy * sxz) / safe, 0.0)
+        for i in np.flatnonzero(~ok):  # feet on a line: the least-norm plane, as lstsq
+            X = np.column_stack((np.ones(6), dx[i], dy[i]))
+            coef, *_ = np.linalg.lstsq(X, z[i], rcond=None)
+            gx[i], gy[i] = coef[1], coef[2]
+        lim = self.config.max_pitch
+        cy, sy = np.cos(yaw), np.sin(yaw)
+        along, across = cy * gx + sy * gy, -sy * gx + cy * gy
+        pitch = np.clip(-np.arctan(along), -lim, lim)
+        roll = np.clip(np.arctan(across), -lim, lim)
+        pos = c.copy()
+        pos[:, 2] += self.config.body_height - self.foot_radius
+        return pos, np.stack((roll, pitch, np.asarray(yaw, dtype=float)), axis=1)
+
+    # ------------------------------------------------------------------ a step
+    def step(
+        self,
+        state: BatchState,
+        support: Any,
+        footholds: Any,
+        *,
+        target_x: Any = None,
+    ) -> BatchStepResult:
+        """One gait step for every robot.
+
+        Args:
+            state: The N robots.
+            support: (N, 6) which legs stand (at least three).
+            footholds: (N, 6, 3) the swing legs' footholds in the world [m] (other rows are
+                ignored; NaN where a swing leg has none: an invalid action).
+            target_x: (N,) or scalar; a body reaching it is REACHED (default: the config's).
+        """
+        cfg = self.config
+        N = len(state)
+        S = np.asarray(support, dtype=bool).reshape(N, 6)
+        if (S.sum(axis=1) < 3).any():
+            raise InvalidInputError("every robot needs at least three support legs in a step")
+        F = np.asarray(footholds, dtype=float).reshape(N, 6, 3)
+        tx = np.broadcast_to(
+            np.asarray(cfg.target_x if target_x is None else target_x, dtype=float), (N,)
+        )
+        swing = ~S
+        env = np.arange(N)
+        code = np.full(N, _CODE[Outcome.OK])
+        reasons = [""] * N
+        margin = np.full(N, -math.inf)
+
+        def fail(rows: NDArray[np.bool_], outcome: Outcome, why: Any) -> NDArray[np.bool_]:
+            """Mark the still-live ``rows`` as failed; returns the robots still live."""
+            for i in np.flatnonzero(rows & live):
+                code[i] = _CODE[outcome]
+                reasons[i] = why(int(i))
+            return live & ~rows
+
+        live = np.ones(N, dtype=bool)
+        # the action: every swing leg lands on a finite foothold on its terrain's map
+        finite = np.isfinite(F).all(axis=2)
+        Fz = np.where(finite[..., None], F, 0.0)
+        on_map = self.terrains.contains(env[:, None], Fz[..., 0], Fz[..., 1]) & finite
+        bad = swing & ~on_map
+        live = fail(
+            bad.any(axis=1),
+            Outcome.MOTION_ERROR,
+            lambda i: "; ".join(
+                f"leg {leg}: foothold {F[i, leg]} is "
+                + ("not finite" if not finite[i, leg] else "off the terrain")
+                for leg in np.flatnonzero(bad[i])
+            ),
+        )
+        new_feet = np.where((swing & on_map)[..., None], Fz, state.feet)
+        A_pos, A_rpy = state.position, state.rpy
+        B_pos, B_rpy = self.body_over(new_feet, A_rpy[:, 2])
+        m = stability_margins(
+            np.stack((A_pos, B_pos), axis=1), state.feet[:, None], S[:, None], GRAVITY
+        )
+        m_a, m_b = m[:, 0], m[:, 1]
+        if cfg.posture != "never":
+            need = live & (
+                np.ones(N, dtype=bool)
+                if cfg.posture == "always"
+                else np.minimum(m_a, m_b) < cfg.posture_margin
+            )
+            rows = np.flatnonzero(need)
+            if len(rows):
+                results = self._posture_optimizer().solve_batch(
+                    state.feet[rows],
+                    S[rows],
+                    [BodyPose(position=B_pos[i], rpy=B_rpy[i]) for i in rows],
+                )
+                for i, res in zip(rows, results, strict=True):
+                    if res.margin > m_b[i]:
+                        B_pos[i], B_rpy[i], m_b[i] = res.pose.position, res.pose.rpy, res.margin
+        margin = np.where(live, np.minimum(m_a, m_b), margin)
+        live = fail(
+            margin < cfg.required_margin,
+            Outcome.FELL,
+            lambda i: (
+                f"support margin {margin[i]:.4f} m while the legs "
+                f"{tuple(int(k) for k in np.flatnonzero(swing[i]))} swing"
+            ),
+        )
+        # the stance legs' reach at both ends and halfway
+        idx = np.flatnonzero(live)
+        if len(idx):
+            t3 = np.array([0.0, 0.5, 1.0])
+            P3 = A_pos[idx, None] + t3[:, None] * (B_pos - A_pos)[idx, None]
+            R3 = rotations_from_rpy(A_rpy[idx, None] + t3[:, None] * (B_rpy - A_rpy)[idx, None])
+            feet3 = (state.feet[idx, None] - P3[:, :, None]) @ R3
+            st3 = self.robot.inverse_kinematics_batch(feet3.reshape(-1, 6, 3)).status
+            st3 = st3.reshape(len(idx), 3, 6)
+            bad3 = np.zeros((N, 6), dtype=bool)
+            first = np.zeros((N, 6), dtype=np.int8)
+            for k in (2, 1, 0):  # the first pose where a stance leg fails names the reason
+                hit = (st3[:, k] != 0) & S[idx]
+                rows = hit.any(axis=1)
+                bad3[idx[rows]] = hit[rows]
+                first[idx[rows]] = st3[rows, k]
+            live = fail(
+                np.asarray(bad3.any(axis=1)),
+                Outcome.OUT_OF_REACH,
+                lambda i: (
+                    f"stance legs {[int(k) for k in np.flatnonzero(bad3[i])]}: "
+                    f"{[ReachStatus(int(first[i, k])).name.lower() for k in np.flatnonzero(bad3[i])]}"
+                ),
+            )
+        # the swing paths: every leg's reach and the lower legs against the terrain, per sample
+        idx = np.flatnonzero(live)
+        q_samples: FloatArray | None = None
+        if len(idx):
+            ts = self._ts
+            n = len(ts)
+            P = A_pos[idx, None] + ts[:, None] * (B_pos - A_pos)[idx, None]  # (M, n, 3)
+            rp = A_rpy[idx, None] + ts[:, None] * (B_rpy - A_rpy)[idx, None]
+            R = rotations_from_rpy(rp)
+            feet_k = np.repeat(state.feet[idx, None], n, axis=1)  # (M, n, 6, 3)
+            si, sl = np.nonzero(swing[idx])
+            if len(si):
+                e_sw = idx[si]
+                _, paths = swing_paths(
+                    state.feet[e_sw, sl],
+                    new_feet[e_sw, sl],
+                    lambda x, y: self.terrains.height_at(e_sw[:, None], x, y),
+                    cfg.swing,
+                )
+                feet_k[si, :, sl] = paths
+            in_body = (feet_k - P[:, :, None]) @ R
+            sol = self.robot.inverse_kinematics_batch(in_body.reshape(-1, 6, 3))
+            reach = sol.reachable.reshape(len(idx), n, 6)
+            q_samples = sol.q.reshape(len(idx), n, 6, 3)
+            unreach = np.zeros(N, dtype=bool)
+            unreach[idx] = ~reach.all(axis=(1, 2))
+            where_k = {
+                int(idx[j]): int(np.flatnonzero(~reach[j].all(axis=1))[0])
+                for j in np.flatnonzero(unreach[idx])
+            }
+            live = fail(
+                unreach,
+                Outcome.OUT_OF_REACH,
+                lambda i: (
+                    f"legs {[int(k) for k in np.flatnonzero(~reach[np.searchsorted(idx, i), where_k[i]])]} "
+                    f"at swing sample {where_k[i]}: unreachable"
+                ),
+            )
+            if cfg.collision != "none":
+                keep = live[idx]
+                hits = self._leg_hits(
+                    idx[keep], q_samples[keep], P[keep], R[keep], rp[keep]
+                )  # (K, n, 6)
+                hit_any = np.zeros(N, dtype=bool)
+                hit_any[idx[keep]] = hits.any(axis=(1, 2))
+                first_k = {
+                    int(i): int(np.flatnonzero(h.any(axis=1))[0])
+                    for i, h in zip(idx[keep], hits, strict=True)
+                    if h.any()
+                }
+                hit_of = dict(zip((int(i) for i in idx[keep]), hits, strict=True))
+                live = fail(
+                    hit_any,
+                    Outcome.COLLIDED,
+                    lambda i: (
+                        f"legs {[int(k) for k in np.flatnonzero(hit_of[i][first_k[i]])]} "
+                        f"touch the terrain at swing sample {first_k[i]}"
+                    ),
+                )
+        # the body's underside against the terrain below it
+        idx = np.flatnonzero(live)
+        if len(idx):
+            RB = rotations_from_rpy(B_rpy[idx])
+            under = self._underside @ np.swapaxes(RB, -1, -2) + B_pos[idx, None]
+            ground = self.terrains.height_at(idx[:, None], under[..., 0], under[..., 1])
+            gap = np.where(np.isfinite(ground), under[..., 2] - ground, np.inf).min(axis=1)
+            low = np.zeros(N, dtype=bool)
+            low[idx] = gap < 0.0
+            depth = dict(zip((int(i) for i in idx), -gap, strict=True))
+            live = fail(
+                low,
+                Outcome.COLLIDED,
+                lambda i: f"the body's underside is {depth[i]:.3f} m into the terrain",
+            )
+        # the new states
+        new = state
+        progress = np.zeros(N)
+        idx = np.flatnonzero(live)
+        if len(idx):
+            q_new = self.robot.inverse_kinematics_batch(
+                self._to_body(new_feet[idx], B_pos[idx], B_rpy[idx])
+            ).q
+            m_all = stability_margins(B_pos[idx], new_feet[idx], np.ones(6, dtype=bool), GRAVITY)
+            margin[idx] = np.minimum(margin[idx], m_all)
+            progress[idx] = B_pos[idx, 0] - A_pos[idx, 0]
+            q = state.q.copy()
+            q[idx] = q_new
+            new = state.replace_rows(
+                live,
+                BatchState(B_pos, B_rpy, new_feet, q, state.steps + 1),
+            )
+            code[idx] = np.where(
+                B_pos[idx, 0] >= tx[idx], _CODE[Outcome.REACHED], _CODE[Outcome.OK]
+            )
+        return BatchStepResult(new, code, margin, progress, B_pos, B_rpy, reasons)
+
+    # ------------------------------------------------------------------ helpers
+    @staticmethod
+    def _to_body(feet: FloatArray, pos: FloatArray, rpy: FloatArray) -> FloatArray:
+        """(N, 6, 3) world points into each robot's body frame."""
+        out: FloatArray = (feet - pos[:, None]) @ rotations_from_rpy(rpy)
+        return out
+
+    def _leg_hits(
+        self, env: NDArray[np.intp], q: FloatArray, P: FloatArray, R: FloatArray, rpy: FloatArray
+    ) -> NDArray[np.bool_]:
+        """(K, n, 6) which lower legs touch the terrain at each swing sample."""
+        K, n = q.shape[:2]
+        if K == 0:
+            return np.zeros((0, n, 6), dtype=bool)
+        if self.config.collision == "fcl":
+            out = np.zeros((K, n, 6), dtype=bool)
+            for j, e in enumerate(env):
+                fcl = self._fcl.get(int(e))
+                if fcl is None:
+                    fcl = LegTerrainCollision(self.robot, self.terrains.terrains[int(e)])
+                    self._fcl[int(e)] = fcl
+                for k in range(n):
+                    pose = BodyPose(position=P[j, k], rpy=rpy[j, k])
+                    out[j, k] = fcl.check(q[j, k], pose, distance=False).colliding
+            return out
+        jp = self.robot.joint_positions_batch(q.reshape(-1, 6, 3)).reshape(K, n, 6, 4, 3)
+        world = jp[..., 2:, :] @ np.swapaxes(R, -1, -2)[:, :, None] + P[:, :, None, None]
+        hits = segment_collision_batch(
+            self.robot,
+            self.terrains,
+            np.repeat(env, n),
+            world[..., 0, :].reshape(-1, 6, 3),
+            world[..., 1, :].reshape(-1, 6, 3),
+        )
+        return hits.reshape(K, n, 6)
+
+    def _posture_optimizer(self) -> PostureOptimizer:
+        if self._posture is None:
+            self._posture = PostureOptimizer(self.robot, PostureConfig(required_margin=0.0))
+        return self._posture

@@ -1,0 +1,102 @@
+"""The batched quasi-static simulator: each robot as the single-robot simulator, bad input."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from hexplan.errors import InvalidInputError
+from hexplan.model import Hexapod
+from hexplan.phase import GAITS, PHASES
+from hexplan.phase.action import GaitAction
+from hexplan.sim import Outcome, QuasiStaticConfig, QuasiStaticSimulator
+from hexplan.sim.batch import OUTCOMES, BatchQuasiStaticSimulator, BatchState
+from hexplan.sim.scenarios import SCENARIO_KINDS, sample_scenario
+from hexplan.terrain import Terrain
+
+
+def _random_actions(
+    sims: list[QuasiStaticSimulator], state: BatchState, rng: np.random.Generator
+) -> tuple[np.ndarray, np.ndarray, list[GaitAction]]:
+    """A random phase and random candidate footholds per robot (many fail, on purpose)."""
+    N = len(sims)
+    S = np.zeros((N, 6), dtype=bool)
+    F = np.full((N, 6, 3), np.nan)
+    actions = []
+    for i, sim in enumerate(sims):
+        g = sim.grids(state.robot_state(i), rng)
+        phase = PHASES[int(rng.integers(len(PHASES)))]
+        S[i] = phase.support
+        feet = state.feet[i].copy()
+        for leg in phase.swing_legs:
+            ij = np.argwhere(g.valid[leg])
+            a, b = ij[rng.integers(len(ij))]
+            feet[leg] = g.M[leg, :, a, b] + (0.0, 0.0, sim.foot_radius)
+            F[i, leg] = feet[leg]
+        actions.append(GaitAction.to(phase, feet))
+    return S, F, actions
+
+
+@pytest.mark.parametrize("collision", ["segment", "none"])
+def test_every_robot_steps_as_the_single_robot_simulator(robot: Hexapod, collision: str) -> None:
+    cfg = QuasiStaticConfig(collision=collision, target_x=0.3)  # type: ignore[arg-type]
+    terrains = [sample_scenario(SCENARIO_KINDS[i % 6], i).terrain for i in range(12)]
+    batch = BatchQuasiStaticSimulator(robot, terrains, cfg)
+    sims = [QuasiStaticSimulator(robot, t, cfg) for t in terrains]
+    state = batch.reset(0.0)
+    for i, sim in enumerate(sims):
+        alone = sim.reset(0.0)
+        np.testing.assert_allclose(state.feet[i], alone.feet, atol=1e-12)
+        np.testing.assert_allclose(state.position[i], alone.body.position, atol=1e-12)
+    rng = np.random.default_rng(0)
+    seen = set()
+    for _ in range(8):
+        S, F, actions = _random_actions(sims, state, rng)
+        res = batch.step(state, S, F)
+        for i, sim in enumerate(sims):
+            one = sim.step(state.robot_state(i), actions[i])
+            got = OUTCOMES[res.outcome[i]]
+            seen.add(got)
+            if abs(one.margin) > 1e-9:  # a margin of exactly zero may round either way
+                assert got is one.outcome, (i, res.reasons[i], one.reason)
+                assert res.margin[i] == pytest.approx(one.margin, abs=1e-6)
+                assert res.reasons[i] == one.reason
+            if not one.outcome.failed and got is one.outcome:
+                np.testing.assert_allclose(res.state.feet[i], one.state.feet, atol=1e-9)
+                np.testing.assert_allclose(
+                    res.state.position[i], one.state.body.position, atol=1e-6
+                )
+                assert res.progress[i] == pytest.approx(one.progress, abs=1e-6)
+        assert np.all(res.progress[res.failed] == 0.0)
+        np.testing.assert_array_equal(res.state.feet[res.failed], state.feet[res.failed])
+        state = state.replace_rows(~res.failed, res.state)
+    assert Outcome.OK in seen and Outcome.FELL in seen  # both sides exercised
+
+
+def test_reached_and_invalid_footholds(robot: Hexapod) -> None:
+    batch = BatchQuasiStaticSimulator(robot, [Terrain.flat()] * 3)
+    s = batch.reset(0.0)
+    phase = GAITS["tripod"][0]
+    S = np.tile(np.array(phase.support), (3, 1))
+    F = s.feet.copy()
+    F[:, list(phase.swing_legs), 0] += 0.04
+    F[1, phase.swing_legs[0]] = np.nan  # no foothold
+    F[2, phase.swing_legs[0], 0] = 50.0  # off the map
+    res = batch.step(s, S, F, target_x=np.array([0.01, 0.0, 0.0]))
+    assert res.outcomes() == [Outcome.REACHED, Outcome.MOTION_ERROR, Outcome.MOTION_ERROR]
+    assert "not finite" in res.reasons[1] and "off the terrain" in res.reasons[2]
+    assert math.isinf(res.margin[1]) and res.margin[1] < 0
+    assert res.state.steps.tolist() == [1, 0, 0]
+
+
+def test_bad_input(robot: Hexapod) -> None:
+    batch = BatchQuasiStaticSimulator(robot, [Terrain.flat()] * 2)
+    s = batch.reset(0.0)
+    with pytest.raises(InvalidInputError, match="three support"):
+        batch.step(s, np.zeros((2, 6), dtype=bool), s.feet)
+    with pytest.raises(InvalidInputError, match="off the terrain"):
+        batch.reset(x=np.array([0.0, 99.0]))
+    with pytest.raises(InvalidInputError, match="at least one"):
+        BatchQuasiStaticSimulator(robot, [])

@@ -1,0 +1,97 @@
+"""TerrainBatch: many terrains (shapes, resolutions, origins) answer as each one alone."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from hexplan.errors import InvalidInputError
+from hexplan.model import BodyPose, Hexapod
+from hexplan.terrain import Terrain
+from hexplan.terrain.batch import TerrainBatch
+from hexplan.terrain.collision import segment_collision, segment_collision_batch
+
+TERRAINS = (
+    Terrain.flat(),
+    Terrain.step(0.08, start=0.1),
+    Terrain.trench(0.1, start=0.05),
+    Terrain.rough(0.05, seed=1),
+    Terrain(
+        np.random.default_rng(3).uniform(0, 0.1, (40, 25)), resolution=0.03, origin=(-0.4, -0.3)
+    ),
+)
+
+
+def test_heights_agree_with_each_terrain() -> None:
+    batch = TerrainBatch(TERRAINS)
+    rng = np.random.default_rng(0)
+    env = rng.integers(len(TERRAINS), size=4000)
+    x, y = rng.uniform(-1.5, 2.5, 4000), rng.uniform(-1.0, 1.0, 4000)
+    z = batch.height_at(env, x, y)
+    for e, t in enumerate(TERRAINS):
+        m = env == e
+        np.testing.assert_array_equal(z[m], t.height_at(x[m], y[m], outside="nan"))
+        np.testing.assert_array_equal(batch.contains(e, x[m], y[m]), t.contains(x[m], y[m]))
+    assert np.isnan(z).any() and np.isfinite(z).any()  # both on and off the maps
+
+
+def test_max_height_in_bounds_every_sample_in_the_box() -> None:
+    batch = TerrainBatch(TERRAINS)
+    rng = np.random.default_rng(1)
+    env = rng.integers(len(TERRAINS), size=500)
+    lo = np.column_stack((rng.uniform(-0.5, 1.5, 500), rng.uniform(-0.5, 0.5, 500)))
+    hi = lo + rng.uniform(0.0, 0.3, (500, 2))
+    bound = batch.max_height_in(env, lo, hi)
+    _, _, H, inside = batch.samples_in_boxes(env, lo, hi)
+    top = np.where(inside, H, -np.inf).max(axis=(1, 2))
+    assert np.all(bound >= top)
+    for e, t in enumerate(TERRAINS):  # the single terrain's method is the batch of one
+        m = env == e
+        np.testing.assert_array_equal(t.max_height_in(lo[m], hi[m]), bound[m])
+    # the windows hold exactly the grid samples inside each box
+    for k in range(0, 500, 50):
+        t = TERRAINS[env[k]]
+        pts = t.grid_points()
+        ok = np.all((pts[:, :2] >= lo[k]) & (pts[:, :2] <= hi[k]), axis=1)
+        assert inside[k].sum() == ok.sum()
+        np.testing.assert_allclose(np.sort(H[k][inside[k]]), np.sort(pts[ok, 2]))
+
+
+def test_segment_collision_batch_is_each_configuration_alone(robot: Hexapod) -> None:
+    rng = np.random.default_rng(2)
+    batch = TerrainBatch(TERRAINS)
+    q0 = robot.neutral_configuration()
+    qs, bodies, env = [], [], []
+    for _ in range(300):
+        qs.append(q0 + rng.normal(0, 0.4, (6, 3)))
+        bodies.append(
+            BodyPose(
+                position=(rng.uniform(-0.2, 0.4), rng.uniform(-0.1, 0.1), rng.uniform(0.02, 0.2)),
+                rpy=rng.normal(0, 0.2, 3),
+            )
+        )
+        env.append(int(rng.integers(len(TERRAINS))))
+    jp = np.array(
+        [
+            b.points_to_world(robot.joint_positions_in_body(q))
+            for q, b in zip(qs, bodies, strict=True)
+        ]
+    )
+    hits = segment_collision_batch(robot, batch, np.array(env), jp[:, :, 2], jp[:, :, 3])
+    alone = np.array(
+        [
+            segment_collision(robot, TERRAINS[e], q, b)
+            for q, b, e in zip(qs, bodies, env, strict=True)
+        ]
+    )
+    np.testing.assert_array_equal(hits, alone)
+    assert hits.any() and not hits.all()
+
+
+def test_bad_input() -> None:
+    with pytest.raises(InvalidInputError, match="at least one"):
+        TerrainBatch([])
+    with pytest.raises(InvalidInputError, match="Terrain"):
+        TerrainBatch([np.zeros((3, 3))])  # type: ignore[list-item]
+    with pytest.raises(InvalidInputError, match="finite"):
+        TerrainBatch(TERRAINS).height_at(0, np.nan, 0.0)
