@@ -51,11 +51,11 @@ from numpy.typing import NDArray
 
 from hexplan._validation import FloatArray
 from hexplan.errors import InvalidInputError
-from hexplan.model.geometry import BodyPose
+from hexplan.model.geometry import BodyPose, rotations_from_rpy
 from hexplan.model.hexapod import Hexapod
 from hexplan.phase.action import GaitAction
 from hexplan.phase.phases import PHASES, Phase, phase_index
-from hexplan.phase.stability import GRAVITY, support_margins
+from hexplan.phase.stability import GRAVITY, stability_margins
 from hexplan.sim.quasistatic import (
     FALL_MARGIN,
     Outcome,
@@ -73,8 +73,10 @@ __all__ = [
     "ObservationLayout",
     "RewardConfig",
     "action_mask",
+    "action_masks",
     "action_to_gait",
     "gait_observation",
+    "gait_observations",
     "gait_to_action",
 ]
 
@@ -180,22 +182,49 @@ def gait_observation(
     layout: ObservationLayout | None = None,
 ) -> NDArray[np.float32]:
     """The observation vector S = (M, τ, P_target) for a state (see the module docstring)."""
+    obs: NDArray[np.float32] = gait_observations(
+        grids.M[None],
+        grids.valid[None],
+        body.position[None],
+        np.asarray(body.rpy, dtype=float)[None],
+        np.asarray(feet, dtype=float)[None],
+        np.array([last_phase.swing if last_phase is not None else (False,) * 6]),
+        np.asarray(target, dtype=float)[None],
+    )[0]
     lay = layout or ObservationLayout()
-    feet = np.asarray(feet, dtype=float)
-    com = body.position
-    parts = [
-        grids.relative_to(body).ravel(),
-        grids.valid.astype(float).ravel(),
-        com - feet.mean(axis=0),
-        np.asarray(body.rpy, dtype=float),
-        body.points_to_body(feet).ravel(),
-        np.array(last_phase.swing if last_phase is not None else (False,) * 6, dtype=float),
-        body.points_to_body(np.asarray(target, dtype=float)[None, :])[0],
-    ]
-    obs = np.concatenate(parts).astype(np.float32)
     if obs.shape != (lay.size,):
         raise InvalidInputError(f"observation has {obs.shape[0]} values, expected {lay.size}")
     return obs
+
+
+def gait_observations(
+    M: FloatArray,
+    valid: NDArray[np.bool_],
+    position: FloatArray,
+    rpy: FloatArray,
+    feet: FloatArray,
+    last_swing: NDArray[np.bool_],
+    target: FloatArray,
+) -> NDArray[np.float32]:
+    """(N, size) observations of N states at once: grids M (N, 6, 3, n, n) and valid
+    (N, 6, n, n) in the world, body positions and rpy (N, 3), feet (N, 6, 3), the last phase's
+    swing legs (N, 6), targets (N, 3)."""
+    N = len(position)
+    R = rotations_from_rpy(rpy)  # (N, 3, 3)
+    p = np.moveaxis(M, 2, -1)  # (N, 6, n, n, 3)
+    rel = (p - position[:, None, None, None]) @ R[:, None, None]
+    rel[~valid] = 0.0
+    parts = [
+        np.moveaxis(rel, -1, 2).reshape(N, -1),
+        valid.reshape(N, -1).astype(float),
+        position - feet.mean(axis=1),
+        rpy,
+        ((feet - position[:, None]) @ R).reshape(N, -1),
+        last_swing.astype(float),
+        ((target - position)[:, None] @ R)[:, 0],
+    ]
+    out: NDArray[np.float32] = np.concatenate(parts, axis=1).astype(np.float32)
+    return out
 
 
 def action_mask(
@@ -207,16 +236,30 @@ def action_mask(
     ``required_margin`` at the current body pose (otherwise lifting its swing legs tips the
     robot at once) and every swing leg has a candidate; a cell when it has a candidate. When no
     phase qualifies, every phase whose swing legs have a candidate is allowed (the step then
-    reports the fall)."""
-    valid: NDArray[np.bool_] = grids.valid.reshape(6, -1)
-    has = np.asarray(valid.any(axis=1), dtype=bool)
-    reachable = np.asarray(~(_SWING & ~has).any(axis=1), dtype=bool)
-    margins = support_margins(body.position, feet, _SUPPORTS, GRAVITY)
-    phases: NDArray[np.bool_] = reachable & (margins >= required_margin)
-    if not phases.any():
-        phases = reachable if reachable.any() else np.ones(N_PHASES, dtype=bool)
-    cells = np.where(has[:, None], valid, True)  # a leg with no candidate: any cell (unused)
-    return np.concatenate((phases, cells.ravel()))
+    reports the fall). :func:`action_masks` for many states."""
+    mask: NDArray[np.bool_] = action_masks(
+        grids.valid[None], np.asarray(feet, dtype=float)[None], body.position[None], required_margin
+    )[0]
+    return mask
+
+
+def action_masks(
+    valid: NDArray[np.bool_], feet: FloatArray, com: FloatArray, required_margin: float = 0.0
+) -> NDArray[np.bool_]:
+    """(N, 40 + 6·n²) :func:`action_mask` of N states: valid (N, 6, n, n), feet (N, 6, 3),
+    centres of mass (N, 3)."""
+    N = len(valid)
+    v = valid.reshape(N, 6, -1)
+    has: NDArray[np.bool_] = np.asarray(v.any(axis=2))  # (N, 6)
+    reachable: NDArray[np.bool_] = np.asarray(~(_SWING[None] & ~has[:, None]).any(axis=2))
+    margins = stability_margins(com[:, None], feet[:, None], _SUPPORTS[None], GRAVITY)
+    phases: NDArray[np.bool_] = np.asarray(reachable & (margins >= required_margin))
+    none: NDArray[np.bool_] = np.asarray(~phases.any(axis=1))
+    fallback: NDArray[np.bool_] = reachable[none]
+    phases[none] = np.where(np.asarray(fallback.any(axis=1))[:, None], fallback, True)
+    cells = np.where(has[..., None], v, True)  # a leg with no candidate: any cell (unused)
+    out: NDArray[np.bool_] = np.concatenate((phases, cells.reshape(N, -1)), axis=1)
+    return out
 
 
 def action_to_gait(action: Any, cells: int = GRID_CELLS) -> GaitAction:

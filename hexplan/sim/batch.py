@@ -153,6 +153,11 @@ class BatchQuasiStaticSimulator:
     def __len__(self) -> int:
         return len(self.terrains)
 
+    def replace_terrain(self, i: int, terrain: Terrain) -> None:
+        """Robot ``i`` walks on ``terrain`` from now on (same grid shape as before)."""
+        self.terrains.replace(i, terrain)
+        self._fcl.pop(i, None)
+
     # ------------------------------------------------------------------ states
     def reset(self, x: Any = 0.0, y: Any = 0.0, yaw: Any = 0.0) -> BatchState:
         """Every robot standing on its terrain at (x, y) (scalars or (N,) arrays [m]): feet

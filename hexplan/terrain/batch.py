@@ -71,6 +71,31 @@ class TerrainBatch:
     def __len__(self) -> int:
         return len(self.terrains)
 
+    def replace(self, i: int, terrain: Terrain) -> None:
+        """Put ``terrain`` in slot ``i`` in place (a new episode's terrain); it must have the
+        slot's grid shape (its resolution and origin may differ)."""
+        if not isinstance(terrain, Terrain):
+            raise InvalidInputError(f"TerrainBatch takes Terrains, got {type(terrain).__name__}")
+        if terrain.shape != (int(self.nx[i]), int(self.ny[i])):
+            raise InvalidInputError(
+                f"slot {i} holds a {int(self.nx[i])}×{int(self.ny[i])} grid; the new terrain "
+                f"is {terrain.shape[0]}×{terrain.shape[1]} (build a new TerrainBatch)"
+            )
+        ts = list(self.terrains)
+        ts[i] = terrain
+        self.terrains = tuple(ts)
+        self.res[i] = terrain.resolution
+        self.ox[i], self.oy[i] = terrain.origin
+        self.x_max[i] = self.ox[i] + (self.nx[i] - 1) * self.res[i]
+        self.y_max[i] = self.oy[i] + (self.ny[i] - 1) * self.res[i]
+        levels = pyramid(terrain.heights)
+        for k, (flat, off, _) in enumerate(self._levels):
+            g = levels[min(k, len(levels) - 1)]
+            flat[off[i] : off[i] + g.size] = g.ravel()
+        self.heights[self.offset[i] : self.offset[i] + terrain.heights.size] = (
+            terrain.heights.ravel()
+        )
+
     @staticmethod
     def _flatten(grids: Sequence[FloatArray]) -> tuple[FloatArray, IntArray]:
         sizes = np.array([g.size for g in grids], dtype=np.intp)
@@ -89,12 +114,11 @@ class TerrainBatch:
     def height_at(self, env: Any, x: Any, y: Any) -> FloatArray:
         """Bilinear ground height [m] of each point on its terrain, NaN off the map (as
         :meth:`Terrain.height_at` with ``outside="nan"``); ``env``, x, y broadcast."""
-        e, xa, ya = np.broadcast_arrays(
-            np.asarray(env, dtype=np.intp), np.asarray(x, dtype=float), np.asarray(y, dtype=float)
-        )
+        e = np.asarray(env, dtype=np.intp)
+        xa, ya = np.broadcast_arrays(np.asarray(x, dtype=float), np.asarray(y, dtype=float))
         if not (np.all(np.isfinite(xa)) and np.all(np.isfinite(ya))):
             raise InvalidInputError("height_at: x and y must be finite")
-        z = self.bilinear(e, xa, ya)
+        z = self.bilinear(e, xa, ya)  # env broadcasts: per-terrain parameters stay small
         out: FloatArray = np.where(self.contains(e, xa, ya), z, np.nan)
         return out
 

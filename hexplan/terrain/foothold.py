@@ -23,6 +23,7 @@ from hexplan._validation import FloatArray, as_float_array
 from hexplan.errors import InvalidInputError
 from hexplan.model.geometry import BodyPose
 from hexplan.model.hexapod import NOMINAL_BODY_HEIGHT, Hexapod
+from hexplan.terrain.batch import TerrainBatch
 from hexplan.terrain.elevation import ElevationMap
 from hexplan.terrain.features import TerrainFeature, TerrainKind
 from hexplan.terrain.lidar import EmptyPointCloudError, PointCloud
@@ -146,9 +147,8 @@ class FootholdGridBuilder:
 
     def centers(self, body: BodyPose) -> FloatArray:
         """(6, 3) nominal footholds in the world for a body pose (heading-aligned, level)."""
-        yaw = float(body.rpy[2])
-        level = BodyPose(position=body.position, rpy=(0.0, 0.0, yaw))
-        return level.points_to_world(self.nominal_in_body)
+        c: FloatArray = self.centers_batch(body.position[None], np.array([body.rpy[2]]))[0]
+        return c
 
     def build(
         self,
@@ -186,34 +186,44 @@ class FootholdGridBuilder:
     ) -> FootholdGrids:
         """Grids from the true terrain: ``samples_per_cell`` random points per cell (the
         quasi-static simulator's perfect perception); points off the map are unknown."""
-        n, k = self.config.cells, self.config.samples_per_cell
-        c = self.side / n
-        b = self.config.border
-        centers = self.centers(body)
-        yaw = float(body.rpy[2])
-        i, j = np.meshgrid(np.arange(n), np.arange(n), indexing="ij")
-        frac = rng.uniform(b, 1 - b, size=(6, n, n, k, 2))
-        a = (i[None, :, :, None] + frac[..., 0]) * c - self.side / 2
-        bb = (j[None, :, :, None] + frac[..., 1]) * c - self.side / 2
-        cy, sy = math.cos(yaw), math.sin(yaw)
-        x = centers[:, 0, None, None, None] + cy * a - sy * bb
-        y = centers[:, 1, None, None, None] + sy * a + cy * bb
-        z = terrain.height_at(x, y, outside="nan")
-        if feature is not None:
-            pts = np.stack((x, y, z), -1).reshape(-1, 3)
-            pts = pts[np.isfinite(pts[:, 2])]
-            if len(pts) == 0:
-                raise EmptyPointCloudError("the foothold squares lie entirely off the terrain map")
-            return self._select(pts, body, rng, feature, feature_body or body)
-        # each sample's leg and cell are known: the paper's rule directly on (6, n, n, k)
+        if feature is None:
+            yaw = float(body.rpy[2])
+            M, valid, centers = self.from_terrains(
+                terrain.batch(), body.position[None], np.array([yaw]), rng
+            )
+            return FootholdGrids(M[0], valid[0], centers[0], yaw, self.side)
+        x, y, z, _ = self._sample(
+            terrain.batch(), body.position[None], np.array([body.rpy[2]]), rng
+        )
+        pts = np.stack((x[0], y[0], z[0]), -1).reshape(-1, 3)
+        pts = pts[np.isfinite(pts[:, 2])]
+        if len(pts) == 0:
+            raise EmptyPointCloudError("the foothold squares lie entirely off the terrain map")
+        return self._select(pts, body, rng, feature, feature_body or body)
+
+    def from_terrains(
+        self,
+        terrains: TerrainBatch,
+        position: FloatArray,
+        yaw: FloatArray,
+        rng: np.random.Generator,
+        env: NDArray[np.intp] | None = None,
+    ) -> tuple[FloatArray, NDArray[np.bool_], FloatArray]:
+        """:meth:`from_terrain` for N bodies at once: positions (N, 3) [m] and headings (N,)
+        [rad], body i on terrain ``env[i]`` (default i) → (M (N, 6, 3, n, n), valid
+        (N, 6, n, n), centres (N, 6, 3)). A body whose squares lie entirely off its map gets no
+        valid cell."""
+        x, y, z, frac = self._sample(terrains, position, yaw, rng, env)
+        # each sample's leg and cell are known: the paper's rule directly on (N, 6, n, n, k)
         known = np.isfinite(z)
-        if not known.any():
+        if len(position) == 1 and not known.any():
             raise EmptyPointCloudError("the foothold squares lie entirely off the terrain map")
         zk = np.where(known, z, np.inf)
         srt = np.sort(zk, axis=-1)
         cnt = known.sum(axis=-1)
         med = np.take_along_axis(srt, (cnt // 2)[..., None], axis=-1)  # upper median
         cfg = self.config
+        c = self.side / cfg.cells
         with np.errstate(invalid="ignore"):  # inf − inf where a whole cell is off the map
             spread_q = np.floor(np.abs(zk - med) / cfg.spread_quantum)
         dist = np.hypot(frac[..., 0] - 0.5, frac[..., 1] - 0.5) * c
@@ -222,11 +232,48 @@ class FootholdGridBuilder:
         key = np.where(known, spread_q * span + dist_q + rng.random(z.shape), np.inf)
         pick = np.argmin(key, axis=-1)[..., None]
         M = np.stack(
-            [np.take_along_axis(v, pick, axis=-1)[..., 0] for v in (x, y, z)], axis=1
-        )  # (6, 3, n, n)
+            [np.take_along_axis(v, pick, axis=-1)[..., 0] for v in (x, y, z)], axis=2
+        )  # (N, 6, 3, n, n)
         valid = cnt > 0
-        M = np.where(valid[:, None], M, 0.0)
-        return FootholdGrids(M, valid, centers, yaw, self.side)
+        M = np.where(valid[:, :, None], M, 0.0)
+        return M, valid, self.centers_batch(position, yaw)
+
+    def centers_batch(self, position: FloatArray, yaw: FloatArray) -> FloatArray:
+        """(N, 6, 3) nominal footholds for N bodies (heading-aligned, level)."""
+        cy, sy = np.cos(yaw)[:, None], np.sin(yaw)[:, None]
+        nb = self.nominal_in_body
+        out = np.empty((len(yaw), 6, 3))
+        out[..., 0] = position[:, None, 0] + cy * nb[:, 0] - sy * nb[:, 1]
+        out[..., 1] = position[:, None, 1] + sy * nb[:, 0] + cy * nb[:, 1]
+        out[..., 2] = position[:, None, 2] + nb[:, 2]
+        return out
+
+    def _sample(
+        self,
+        terrains: TerrainBatch,
+        position: FloatArray,
+        yaw: FloatArray,
+        rng: np.random.Generator,
+        env: NDArray[np.intp] | None = None,
+    ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+        """``samples_per_cell`` random points per cell of every square: x, y, z (N, 6, n, n, k)
+        [m] (z NaN off the map) and their fractions within the cell (N, 6, n, n, k, 2)."""
+        n, k = self.config.cells, self.config.samples_per_cell
+        c = self.side / n
+        b = self.config.border
+        N = len(yaw)
+        centers = self.centers_batch(position, yaw)
+        i, j = np.meshgrid(np.arange(n), np.arange(n), indexing="ij")
+        frac = rng.uniform(b, 1 - b, size=(N, 6, n, n, k, 2))
+        a = (i[:, :, None] + frac[..., 0]) * c - self.side / 2
+        bb = (j[:, :, None] + frac[..., 1]) * c - self.side / 2
+        cy = np.cos(yaw)[:, None, None, None, None]
+        sy = np.sin(yaw)[:, None, None, None, None]
+        x = centers[:, :, 0, None, None, None] + cy * a - sy * bb
+        y = centers[:, :, 1, None, None, None] + sy * a + cy * bb
+        e = np.arange(N) if env is None else np.asarray(env, dtype=np.intp)
+        z = terrains.height_at(e[:, None, None, None, None], x, y)
+        return x, y, z, frac
 
     def from_elevation_map(
         self,
