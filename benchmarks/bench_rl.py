@@ -1,5 +1,9 @@
 """Gait-learning benchmarks: environment steps per second (DESIGN.md: ≥ 5,000 gait steps / s),
-where an environment step's time goes, and the DQN update and greedy-action costs."""
+one environment and the vectorized one, where a step's time goes, and the DQN update and
+greedy-action costs.
+
+``python benchmarks/bench_rl.py [--envs N]`` (default 128 sub-environments).
+"""
 
 from __future__ import annotations
 
@@ -9,7 +13,7 @@ import numpy as np
 import torch
 from _harness import dump, per_call_us, report
 
-from hexplan.rl import DQNAgent, HexapodGaitEnv
+from hexplan.rl import DQNAgent, HexapodGaitEnv, HexapodGaitVectorEnv
 from hexplan.rl.env import action_mask, gait_observation
 from hexplan.rl.train import GAIT_DQN
 
@@ -73,8 +77,41 @@ def main() -> None:
         f"(every {GAIT_DQN.train_freq} env steps: {upd / GAIT_DQN.train_freq:.1f} ms per step)",
         flush=True,
     )
+    vector(args.envs)
     dump()
 
 
+def vector(num_envs: int) -> None:
+    """The vectorized environment: N robots per step, masked random actions, resets included."""
+    venv = HexapodGaitVectorEnv(num_envs, "trench", seed=0)
+    _, info = venv.reset()
+    rng = np.random.default_rng(0)
+    sim_s = steps = 0.0
+    t0 = time.perf_counter()
+    while time.perf_counter() - t0 < 5.0:
+        mask = info["action_mask"]
+        a = np.zeros((num_envs, 7), dtype=np.int64)
+        for i, m in enumerate(mask):  # (random choice stands in for the policy; not timed)
+            a[i, 0] = rng.choice(np.flatnonzero(m[:40]))
+            for leg in range(6):
+                a[i, 1 + leg] = rng.choice(np.flatnonzero(m[40 + 100 * leg : 140 + 100 * leg]))
+        t1 = time.perf_counter()
+        *_, info = venv.step(a)
+        sim_s += time.perf_counter() - t1
+        steps += num_envs
+    report(
+        f"vectorized gait environment, {num_envs} robots (random actions)",
+        steps / sim_s,
+        5_000,
+        "steps/s",
+        higher_is_better=True,
+    )
+
+
 if __name__ == "__main__":
+    import argparse
+
+    ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument("--envs", type=int, default=128)
+    args = ap.parse_args()
     main()

@@ -1,7 +1,8 @@
 """Gait learning (paper §2.2): the gymnasium environment, Q-networks (dueling, branching
 dueling), a general DQN agent, training, evaluation and the shipped policies.
 
-``HexapodGaitEnv`` is registered with gymnasium as ``hexplan/HexapodGait-v0``.
+``HexapodGaitEnv`` is registered with gymnasium as ``hexplan/HexapodGait-v0``;
+``HexapodGaitVectorEnv`` steps N of them as one batch.
 """
 
 import gymnasium as _gym
@@ -25,6 +26,7 @@ from hexplan.rl.networks import (
     mlp,
 )
 from hexplan.rl.policy import GaitPolicy, load_policy, shipped_policies
+from hexplan.rl.vector import HexapodGaitVectorEnv
 
 if "hexplan/HexapodGait-v0" not in _gym.registry:
     _gym.register("hexplan/HexapodGait-v0", entry_point="hexplan.rl.env:HexapodGaitEnv")
@@ -39,6 +41,7 @@ __all__ = [
     "GaitPolicy",
     "GaitQNetwork",
     "HexapodGaitEnv",
+    "HexapodGaitVectorEnv",
     "ObservationLayout",
     "ReplayBuffer",
     "RewardConfig",

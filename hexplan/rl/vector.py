@@ -173,8 +173,8 @@ class HexapodGaitVectorEnv(gym.vector.VectorEnv[Any, Any, Any]):
             self._reset_rows(done)
             obs = self._observe()
             fresh = self._infos()
-            infos["action_mask"][done] = fresh["action_mask"][done]
-            infos["x"][done] = fresh["x"][done]
+            for key in ("action_mask", "x", "steps"):
+                infos[key][done] = fresh[key][done]
         return obs, reward, terminated, truncated, infos
 
     # ------------------------------------------------------------------ helpers
