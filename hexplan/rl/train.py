@@ -66,7 +66,7 @@ TRAIN_STEPS: dict[str, int] = {
     "trench": 24_000,
     "step_up": 24_000,
     "step_down": 24_000,
-    "mixed": 16_000,
+    "mixed": 24_000,  # the hardest course: at 16,000 its best validation was 0 of 10
 }
 
 #: Kinds whose training starts from the flat-ground policy's weights (transfer: the flat
@@ -245,19 +245,24 @@ def train_policy(
     next_check = [min(VALIDATION_INTERVAL, n)]
 
     def validate(step: int) -> None:
-        wins, total = 0, 0.0
+        wins, margins = 0, []
         for sc in scenarios:
             obs, info = val_env.reset(seed=0, options={"scenario": sc})
             done = False
             while not done:
-                obs, r, term, trunc, info = val_env.step(agent.predict(obs, info))
-                total += float(r)
+                obs, _, term, trunc, info = val_env.step(agent.predict(obs, info))
                 done = term or trunc
             wins += bool(info["success"])
+            margins.append(float(info["min_margin"]) if info["success"] else -math.inf)
+        # successes first, then the median least margin: of two weights that walk as many
+        # terrains, keep the one with more margin to spare (a policy at 4 mm walks in the
+        # quasi-static simulator, not in pybullet, and the warm-started policies inherit it)
+        total = float(np.median(margins))
         history.append((step, wins))
         if progress:
             print(
-                f"[train] {kind}: validation at {step} steps: {wins}/{len(scenarios)} reached",
+                f"[train] {kind}: validation at {step} steps: {wins}/{len(scenarios)} reached"
+                + (f", median least margin {total * 1e3:.1f} mm" if math.isfinite(total) else ""),
                 file=sys.stderr,
                 flush=True,
             )

@@ -39,17 +39,23 @@ def test_shipped_policy_acts_within_the_mask(kind: str) -> None:
             break
 
 
-def test_the_trench_policy_walks_a_trench_with_the_simulators_check() -> None:
+def test_the_trench_policy_walks_trenches_with_the_simulators_check() -> None:
+    """Eight trenches the policy never saw: most crossed, the margin above zero on every one
+    crossed (the evaluation in docs/policy_evaluation.md has the rate over 50)."""
     robot = Hexapod()
-    sc = sample_scenario("trench", 2_000_000)
-    sim = QuasiStaticSimulator(
-        robot, sc.terrain, QuasiStaticConfig(target_x=sc.target_x, required_margin=FALL_MARGIN)
-    )
     policy = load_policy("trench")
-    policy.reset(target_x=sc.target_x)
-    walk = sim.walk(policy, sim.reset(0.0), np.random.default_rng(0), max_steps=80)
-    assert walk.success, walk.reason
-    assert walk.min_margin > 0.0
+    crossed = 0
+    for k in range(8):
+        sc = sample_scenario("trench", 2_000_000 + k)
+        sim = QuasiStaticSimulator(
+            robot, sc.terrain, QuasiStaticConfig(target_x=sc.target_x, required_margin=FALL_MARGIN)
+        )
+        policy.reset(target_x=sc.target_x)
+        walk = sim.walk(policy, sim.reset(0.0), np.random.default_rng(0), max_steps=80)
+        if walk.success:
+            crossed += 1
+            assert walk.min_margin > 0.0
+    assert crossed >= 6
 
 
 def test_missing_and_bad_policies(tmp_path: Path) -> None:
