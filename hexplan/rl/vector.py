@@ -6,7 +6,8 @@ step of all N robots on the batched quasi-static simulator
 and observations computed for all N in numpy. Observation, action, reward and endings are the
 single environment's (its module docstring); a sub-environment whose episode ends is reset in
 the same step (gymnasium's ``SAME_STEP`` autoreset): the returned observation is the new
-episode's first, and ``infos["final_obs"]`` holds the last one of the episode that ended.
+episode's first, and ``infos["final_obs"]`` holds the last one of the episode that ended
+(``infos["_final_obs"]`` marks which, gymnasium's convention).
 """
 
 from __future__ import annotations
@@ -167,7 +168,7 @@ class HexapodGaitVectorEnv(gym.vector.VectorEnv[Any, Any, Any]):
         infos["margin"], infos["progress"] = res.margin, res.progress
         infos["success"] = done & (out == _REACHED) & (self._min_margin > 0.0)
         infos["min_margin"] = self._min_margin.copy()
-        infos["_final"] = done
+        infos["_final_obs"] = done
         if done.any():
             infos["final_obs"] = obs.copy()
             self._reset_rows(done)
@@ -202,16 +203,10 @@ class HexapodGaitVectorEnv(gym.vector.VectorEnv[Any, Any, Any]):
             self._valid = np.zeros((self.num_envs, 6, GRID_CELLS, GRID_CELLS), dtype=bool)
         if len(idx) == 0:
             return
-        terr = self._sim.terrains
-        if len(idx) < self.num_envs:  # a subset of the bodies, each on its own terrain
-            M, valid, _ = self.grid_builder.from_terrains(
-                terr, s.position[idx], s.rpy[idx, 2], self._rng, env=idx
-            )
-            self._M[idx], self._valid[idx] = M, valid
-        else:
-            self._M, self._valid, _ = self.grid_builder.from_terrains(
-                terr, s.position, s.rpy[:, 2], self._rng
-            )
+        M, valid, _ = self.grid_builder.from_terrains(
+            self._sim.terrains, s.position[idx], s.rpy[idx, 2], self._rng, env=idx
+        )
+        self._M[idx], self._valid[idx] = M, valid
 
     def _observe(self) -> NDArray[np.float32]:
         assert self.state is not None

@@ -155,6 +155,8 @@ class BatchQuasiStaticSimulator:
 
     def replace_terrain(self, i: int, terrain: Terrain) -> None:
         """Robot ``i`` walks on ``terrain`` from now on (same grid shape as before)."""
+        if self.terrains.shared:  # never change a terrain's own batch: copy it first
+            self.terrains = TerrainBatch(self.terrains.terrains)
         self.terrains.replace(i, terrain)
         self._fcl.pop(i, None)
 

@@ -7,6 +7,8 @@ both ends of the body's motion (the margin is concave over the polygon, so the e
 every leg's reach along the motion, the lower legs against the terrain along the swing paths
 (eq. 18 by default, FCL on request), and the body's clearance. It reports the next state, or
 what went wrong. This is what learning trains on and what the classical planner is scored on.
+:class:`QuasiStaticSimulator` runs the batched simulator (:mod:`hexplan.sim.batch`, the one
+implementation of the step) for one robot.
 
 Departure from DESIGN.md's import table: ``hexplan.sim`` imports ``hexplan.phase`` here (the
 posture optimizer, margins and GaitAction); ``phase`` never imports ``sim``.
@@ -166,8 +168,8 @@ class QuasiStaticSimulator:
         self.terrain = terrain
         self.config = config or QuasiStaticConfig()
         self.grid_builder = grids or FootholdGridBuilder(robot)
-        self.foot_radius = max(leg.foot_radius for leg in robot.geometry.legs)
         self.batch = BatchQuasiStaticSimulator(robot, terrain.batch(), self.config)
+        self.foot_radius = self.batch.foot_radius
 
     # ------------------------------------------------------------------ states
     def reset(self, x: float = 0.0, y: float = 0.0, yaw: float = 0.0) -> RobotState:

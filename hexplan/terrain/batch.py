@@ -43,7 +43,9 @@ class TerrainBatch:
         terrains: The terrains, in env order (at least one).
     """
 
-    def __init__(self, terrains: Sequence[Terrain]) -> None:
+    def __init__(self, terrains: Sequence[Terrain], *, shared: bool = False) -> None:
+        #: A batch shared by reference (a terrain's own, :meth:`Terrain.batch`) is read-only.
+        self.shared = shared
         ts = tuple(terrains)
         if not ts:
             raise InvalidInputError("TerrainBatch needs at least one terrain")
@@ -74,6 +76,10 @@ class TerrainBatch:
     def replace(self, i: int, terrain: Terrain) -> None:
         """Put ``terrain`` in slot ``i`` in place (a new episode's terrain); it must have the
         slot's grid shape (its resolution and origin may differ)."""
+        if self.shared:
+            raise InvalidInputError(
+                "this TerrainBatch is shared (a terrain's own): build a new one"
+            )
         if not isinstance(terrain, Terrain):
             raise InvalidInputError(f"TerrainBatch takes Terrains, got {type(terrain).__name__}")
         if terrain.shape != (int(self.nx[i]), int(self.ny[i])):

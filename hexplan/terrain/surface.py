@@ -192,11 +192,12 @@ class Terrain:
         return bound
 
     def batch(self) -> Any:
-        """This terrain as a :class:`~hexplan.terrain.batch.TerrainBatch` of one (built once)."""
+        """This terrain as a read-only :class:`~hexplan.terrain.batch.TerrainBatch` of one
+        (built once, shared by every caller)."""
         if "batch" not in self._cache:
             from hexplan.terrain.batch import TerrainBatch
 
-            self._cache["batch"] = TerrainBatch([self])
+            self._cache["batch"] = TerrainBatch([self], shared=True)
         return self._cache["batch"]
 
     def max_height_in_box(self, x0: float, y0: float, x1: float, y1: float) -> float:

@@ -68,7 +68,7 @@ def test_rewards_follow_outcomes_and_episodes_restart(robot: Hexapod) -> None:
             elif out[i] == "ok":
                 assert reward[i] >= 0.0 or info["progress"][i] < 0.0
         done = term | trunc
-        assert np.all(info["_final"] == done)
+        assert np.all(info["_final_obs"] == done)
         ended += int(done.sum())
         # a finished sub-environment starts over in the same step
         assert np.all(info["steps"][done] == 0)

@@ -91,6 +91,15 @@ def test_reached_and_invalid_footholds(robot: Hexapod) -> None:
     assert res.state.steps.tolist() == [1, 0, 0]
 
 
+def test_a_new_terrain_leaves_the_terrains_own_batch_alone(robot: Hexapod) -> None:
+    flat, step = Terrain.flat(), Terrain.step(0.08, start=0.1)
+    sim = QuasiStaticSimulator(robot, flat)  # runs on flat's own, shared batch
+    sim.batch.replace_terrain(0, step)
+    assert sim.batch.terrains is not flat.batch()
+    assert flat.batch().terrains == (flat,)
+    assert sim.batch.terrains.height_at(0, 0.2, 0.0) == pytest.approx(0.08)
+
+
 def test_bad_input(robot: Hexapod) -> None:
     batch = BatchQuasiStaticSimulator(robot, [Terrain.flat()] * 2)
     s = batch.reset(0.0)

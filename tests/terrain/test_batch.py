@@ -95,3 +95,18 @@ def test_bad_input() -> None:
         TerrainBatch([np.zeros((3, 3))])  # type: ignore[list-item]
     with pytest.raises(InvalidInputError, match="finite"):
         TerrainBatch(TERRAINS).height_at(0, np.nan, 0.0)
+
+
+def test_replace_puts_a_new_terrain_in_its_slot_and_shared_batches_stay_put() -> None:
+    a, b = Terrain.flat(), Terrain.step(0.08, start=0.1)
+    batch = TerrainBatch([a, a])
+    batch.replace(1, b)
+    x, y = np.linspace(-0.5, 1.5, 50), np.zeros(50)
+    np.testing.assert_array_equal(batch.height_at(1, x, y), b.height_at(x, y, outside="nan"))
+    np.testing.assert_array_equal(batch.height_at(0, x, y), a.height_at(x, y, outside="nan"))
+    lo, hi = np.array([[0.05, -0.05]]), np.array([[0.15, 0.05]])
+    assert batch.max_height_in(1, lo, hi)[0] == b.max_height_in(lo, hi)[0] > 0.0
+    with pytest.raises(InvalidInputError, match="grid"):
+        batch.replace(0, Terrain(np.zeros((5, 5))))
+    with pytest.raises(InvalidInputError, match="shared"):
+        a.batch().replace(0, b)  # a terrain's own batch is read-only
