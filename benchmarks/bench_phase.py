@@ -37,9 +37,9 @@ def main() -> None:
     opt = PostureOptimizer(robot)
     opt.solve(feet, sup, body)
     solve_only = float(np.median([opt.solve(feet, sup, body).solve_time for _ in range(100)]))
-    report("posture QP, warm-started OSQP solve only", solve_only * 1e6, 50, "µs")
+    report("posture QP, warm OSQP workspace: update + solve", solve_only * 1e6, 50, "µs")
     report(
-        "posture QP, warm-started, update + solve",
+        "posture QP, PostureOptimizer.solve (+ linearization, exact check)",
         per_call_us(lambda: opt.solve(feet, sup, body), repeat=3),
         50,
         "µs",

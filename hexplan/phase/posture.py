@@ -102,7 +102,8 @@ class PostureResult:
         margin_before: Exact margin at the input pose [m].
         q: (6, 3) joint angles at ``pose`` with the stance feet where they are [rad].
         solver: Back-end name.
-        solve_time: Wall time of the solver call [s]; ``build_time`` of building the problem.
+        solve_time: Wall time of the solver's calls [s] (the warm OSQP workspace: its update
+            and solve); ``build_time`` of building the problem.
         reason: Why not found (empty when found).
         extras: Back-end detail (status, iterations, objective).
     """
@@ -694,6 +695,9 @@ def solve_posture(
     )
 
 
+_INF = 1e30  # OSQP_INFTY
+
+
 class PostureOptimizer:
     """The hot path: one OSQP workspace, built once with a fixed sparsity, updated and
     warm-started on every :meth:`solve` (never a dense ``solve_qp`` per tick)."""
@@ -732,6 +736,9 @@ class PostureOptimizer:
             eps_rel=1e-6,
             max_iter=4000,
         )
+        # osqp 1.x keeps its extension solver here; update + solve through it skips the
+        # wrapper's per-call checks (same data, same iterates)
+        self._ext = getattr(self._solver, "_solver", None)
         self.solves = 0
 
     def solve(
@@ -785,8 +792,9 @@ class PostureOptimizer:
         A[:, :rows] = lin["G"]
         A[:, rows:] = np.eye(N_VARS)
         Ax = np.swapaxes(A, 1, 2).reshape(M, -1)  # column-major (CSC of a dense pattern)
-        l = np.concatenate((np.full((M, rows), -np.inf), lin["lb"]), axis=1)  # noqa: E741
-        u = np.concatenate((lin["h"], lin["ub"]), axis=1)
+        # OSQP's own infinity, as its update() would clip
+        l = np.maximum(np.concatenate((np.full((M, rows), -np.inf), lin["lb"]), axis=1), -_INF)  # noqa: E741
+        u = np.minimum(np.concatenate((lin["h"], lin["ub"]), axis=1), _INF)
         iu = np.tril_indices(N_VARS)
         Px = np.swapaxes(np.triu(lin["P"]), 1, 2)[:, iu[0], iu[1]]  # upper triangle, CSC order
         poses: list[BodyPose | None] = []
@@ -794,18 +802,24 @@ class PostureOptimizer:
         for i in range(M):
             # fresh arrays: OSQP 1.1's update misreads row views of a larger array (the
             # KKT matrix then fails to factor, "not quasidefinite")
-            self._solver.update(
-                q=lin["q"][i].copy(), l=l[i].copy(), u=u[i].copy(), Px=Px[i].copy(), Ax=Ax[i].copy()
-            )
+            qi, li, ui, Pi, Ai = (a[i].copy() for a in (lin["q"], l, u, Px, Ax))
             t2 = time.perf_counter()
-            r = self._solver.solve(raise_error=False)
+            if self._ext is not None:  # the extension object: no per-call Python wrapper
+                self._ext.update_data_vec(q=qi, l=li, u=ui)
+                self._ext.update_data_mat(P_x=Pi, P_i=None, A_x=Ai, A_i=None)
+                self._ext.solve()
+                info, x = self._ext.info, self._ext.solution.x.copy()
+            else:
+                self._solver.update(q=qi, l=li, u=ui, Px=Pi, Ax=Ai)
+                r = self._solver.solve(raise_error=False)
+                info, x = r.info, r.x
             t3 = time.perf_counter()
             self.solves += 1
-            ok = r.info.status == "solved"
-            poses.append(apply_step(bodies[i], r.x) if ok else None)
+            ok = info.status == "solved"
+            poses.append(apply_step(bodies[i], x) if ok else None)
             times.append(t3 - t2)
-            extras.append({"status": r.info.status, "iterations": r.info.iter, "x": r.x})
-            reasons.append("" if ok else f"OSQP: {r.info.status}")
+            extras.append({"status": info.status, "iterations": info.iter, "x": x})
+            reasons.append("" if ok else f"OSQP: {info.status}")
         results = _finish_batch(
             self.robot,
             f,

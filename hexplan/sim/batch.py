@@ -7,7 +7,8 @@ and a batch get the same outcomes, margins and poses. The checks, in the order t
 report them: the action (footholds finite and on the map), the support margin at both ends of
 the body's motion (after the posture optimizer where the margin is thin), the stance legs'
 reach along the motion, every leg's reach at every swing sample, the lower legs against the
-terrain at every sample (eq. 18, or FCL), the body's underside. Only the posture optimizer runs
+terrain at every sample (eq. 18, or FCL) and the hips and thighs (capsules), the body's
+underside. Only the posture optimizer runs
 per robot (one warm OSQP workspace, for the robots whose margin is thin).
 """
 
@@ -31,7 +32,7 @@ from hexplan.phase.stability import GRAVITY, stability_margins
 from hexplan.phase.swing import swing_paths
 from hexplan.sim.quasistatic import Outcome, QuasiStaticConfig, RobotState
 from hexplan.terrain.batch import TerrainBatch
-from hexplan.terrain.collision import LegTerrainCollision, segment_collision_batch
+from hexplan.terrain.collision import LegTerrainCollision, leg_collision_batch
 from hexplan.terrain.surface import Terrain
 
 __all__ = ["OUTCOMES", "BatchQuasiStaticSimulator", "BatchState", "BatchStepResult"]
@@ -324,7 +325,7 @@ class BatchQuasiStaticSimulator:
                     f"{[ReachStatus(int(first[i, k])).name.lower() for k in np.flatnonzero(bad3[i])]}"
                 ),
             )
-        # the swing paths: every leg's reach and the lower legs against the terrain, per sample
+        # the swing paths: every leg's reach and its links against the terrain, per sample
         idx = np.flatnonzero(live)
         q_samples: FloatArray | None = None
         if len(idx):
@@ -430,31 +431,33 @@ class BatchQuasiStaticSimulator:
     def _leg_hits(
         self, env: NDArray[np.intp], q: FloatArray, P: FloatArray, R: FloatArray, rpy: FloatArray
     ) -> NDArray[np.bool_]:
-        """(K, n, 6) which lower legs touch the terrain at each swing sample."""
+        """(K, n, 6) which legs touch the terrain at each swing sample (any link but the
+        foot)."""
         K, n = q.shape[:2]
         if K == 0:
             return np.zeros((0, n, 6), dtype=bool)
-        if self.config.collision == "fcl":
-            out = np.zeros((K, n, 6), dtype=bool)
-            for j, e in enumerate(env):
-                fcl = self._fcl.get(int(e))
-                if fcl is None:
-                    fcl = LegTerrainCollision(self.robot, self.terrains.terrains[int(e)])
-                    self._fcl[int(e)] = fcl
+        jp = self.robot.joint_positions_batch(q.reshape(-1, 6, 3)).reshape(K, n, 6, 4, 3)
+        # one (24, 3) @ (3, 3) product per sample (faster than broadcasting over the legs)
+        world = (
+            jp.reshape(K * n, 24, 3) @ np.swapaxes(R, -1, -2).reshape(K * n, 3, 3)
+            + P.reshape(K * n, 1, 3)
+        ).reshape(-1, 6, 4, 3)
+        e = np.repeat(env, n)
+        fcl = self.config.collision == "fcl"
+        # the coxa and the thigh as capsules; the lower leg by eq. 18 or by FCL
+        hits = leg_collision_batch(
+            self.robot, self.terrains, e, world, links=(0, 1) if fcl else (0, 1, 2)
+        ).reshape(K, n, 6)
+        if fcl:
+            for j, t in enumerate(env):
+                check = self._fcl.get(int(t))
+                if check is None:
+                    check = LegTerrainCollision(self.robot, self.terrains.terrains[int(t)])
+                    self._fcl[int(t)] = check
                 for k in range(n):
                     pose = BodyPose(position=P[j, k], rpy=rpy[j, k])
-                    out[j, k] = fcl.check(q[j, k], pose, distance=False).colliding
-            return out
-        jp = self.robot.joint_positions_batch(q.reshape(-1, 6, 3)).reshape(K, n, 6, 4, 3)
-        world = jp[..., 2:, :] @ np.swapaxes(R, -1, -2)[:, :, None] + P[:, :, None, None]
-        hits = segment_collision_batch(
-            self.robot,
-            self.terrains,
-            np.repeat(env, n),
-            world[..., 0, :].reshape(-1, 6, 3),
-            world[..., 1, :].reshape(-1, 6, 3),
-        )
-        return hits.reshape(K, n, 6)
+                    hits[j, k] |= check.check(q[j, k], pose, distance=False).colliding
+        return hits
 
     def _posture_optimizer(self) -> PostureOptimizer:
         if self._posture is None:

@@ -5,7 +5,8 @@ while the body moves from its pose to one centred over the new footholds (follow
 terrain's slope); the stance feet stay put. The step checks the support polygon's margin at
 both ends of the body's motion (the margin is concave over the polygon, so the ends bound it),
 every leg's reach along the motion, the lower legs against the terrain along the swing paths
-(eq. 18 by default, FCL on request), and the body's clearance. It reports the next state, or
+(eq. 18 by default, FCL on request) and the hips and thighs with them, and the body's
+clearance. It reports the next state, or
 what went wrong. This is what learning trains on and what the classical planner is scored on.
 :class:`QuasiStaticSimulator` runs the batched simulator (:mod:`hexplan.sim.batch`, the one
 implementation of the step) for one robot.
@@ -134,8 +135,11 @@ class QuasiStaticConfig:
         posture: ``"when_needed"`` runs the posture optimizer only when the plain body motion
             leaves less than ``posture_margin``; ``"always"``; ``"never"``.
         posture_margin: See ``posture`` [m].
-        collision: ``"segment"`` (eq. 18, no set-up cost), ``"fcl"`` (capsules, a BVH per
-            terrain) or ``"none"``.
+        collision: How the lower legs are checked against the terrain: ``"segment"`` (eq. 18,
+            no set-up cost), ``"fcl"`` (capsules, a BVH per terrain) or ``"none"`` (no leg
+            check at all). With either check the coxa and the thigh are checked too, as
+            capsules against the height samples (:func:`~hexplan.terrain.collision.
+            leg_collision_batch`): on a steep slope the front hips touch first.
         swing: Swing path shape.
         target_x: The body reaching this x [m] ends the run (REACHED).
         max_pitch: Largest body pitch and roll when following the terrain [rad].

@@ -245,15 +245,17 @@ def segment_collision_batch(
     feet: FloatArray,
     *,
     foot_exclusion: float | None = None,
+    radius: FloatArray | None = None,
 ) -> NDArray[np.bool_]:
     """Eq. 18 for B configurations at once: (B, 6) whether terrain rises above a lower leg.
 
     Args:
         robot: Link radii and the default foot exclusion.
         terrains: The terrains; ``env`` (B,) says which one each configuration stands on.
-        knees: (B, 6, 3) tibia joints in the world [m].
-        feet: (B, 6, 3) feet in the world [m].
-        foot_exclusion: As :func:`segment_collision`.
+        knees: (B, 6, 3) tibia joints in the world [m] (a segment's upper ends).
+        feet: (B, 6, 3) feet in the world [m] (its lower ends).
+        foot_exclusion: As :func:`segment_collision`; 0 for a segment without a foot.
+        radius: (6,) the segments' radii [m]; the tibia radii by default.
 
     A broad phase (the terrain's max-pooled pyramid over each segment's box) leaves only the
     segments that may touch for the exact sample test.
@@ -261,10 +263,30 @@ def segment_collision_batch(
     g = robot.geometry
     excl = default_foot_exclusion(robot) if foot_exclusion is None else float(foot_exclusion)
     a = np.asarray(knees, dtype=float)
-    d = np.asarray(feet, dtype=float) - a
+    r = (
+        np.array([leg.tibia_radius for leg in g.legs])
+        if radius is None
+        else np.broadcast_to(np.asarray(radius, dtype=float), (6,))
+    )
+    return _segment_hits(terrains, env, a, _shortened(a, np.asarray(feet, dtype=float), excl), r)
+
+
+def _shortened(a: FloatArray, b: FloatArray, exclusion: float) -> FloatArray:
+    """Segments a→b less ``exclusion`` at b (the foot's end of a lower leg)."""
+    if exclusion <= 0:
+        return b
+    d = b - a
     L = np.linalg.norm(d, axis=-1, keepdims=True)
-    b = a + d * np.maximum(L - excl, 1e-4) / np.maximum(L, 1e-12)
-    r = np.array([leg.tibia_radius for leg in g.legs])  # (6,)
+    out: FloatArray = a + d * np.maximum(L - exclusion, 1e-4) / np.maximum(L, 1e-12)
+    return out
+
+
+def _segment_hits(
+    terrains: TerrainBatch, env: NDArray[np.intp], a: FloatArray, b: FloatArray, r: FloatArray
+) -> NDArray[np.bool_]:
+    """(B, L) whether terrain rises into the capsules a→b (B, L, 3) of radii r (L,) [m]: every
+    height sample in the capsule's box against the segment's height at the nearest point of
+    its ground projection, less the radius."""
     lo = np.minimum(a[..., :2], b[..., :2]) - r[:, None]
     hi = np.maximum(a[..., :2], b[..., :2]) + r[:, None]
     e = np.broadcast_to(np.asarray(env, dtype=np.intp)[:, None], a.shape[:2])
@@ -285,4 +307,59 @@ def segment_collision_batch(
     s = np.where(dd[:, None, None] > 1e-12, np.clip(s / safe, 0.0, 1.0), 0.0)
     z_seg = A[:, 2, None, None] + s * (Bq[:, 2] - A[:, 2])[:, None, None]
     out[ci, cl] = np.any(inside & (H > z_seg - R[:, None, None]), axis=(1, 2))
+    return out
+
+
+def leg_collision_batch(
+    robot: Hexapod,
+    terrains: TerrainBatch,
+    env: NDArray[np.intp],
+    joints: FloatArray,
+    *,
+    links: Sequence[int] = (0, 1, 2),
+    clearance: float = 0.0,
+) -> NDArray[np.bool_]:
+    """(B, 6) whether terrain touches any link of a leg: the coxa and the thigh as capsules of
+    their radii, the lower leg as in eq. 18 (less the foot). The paper checks the lower leg
+    only; on a steep slope the front hips are what touches first.
+
+    Args:
+        robot: Link radii.
+        terrains, env: As :func:`segment_collision_batch`.
+        joints: (B, 6, 4, 3) each leg's mount, thigh joint, knee and foot in the world [m]
+            (:meth:`~hexplan.model.Hexapod.joint_positions_batch`, moved to the world).
+        links: Which links: 0 the coxa, 1 the thigh, 2 the lower leg.
+        clearance: Gap every link must keep to the terrain [m] (added to its radius).
+    """
+    j = np.asarray(joints, dtype=float)
+    legs = robot.geometry.legs
+    names = ("coxa_radius", "femur_radius", "tibia_radius")
+    excl = default_foot_exclusion(robot)
+    B = len(j)
+    out = np.zeros((B, 6), dtype=bool)
+    upper = [k for k in links if k < 2]
+    rows = np.arange(B)
+    if upper:  # one box over all the hips and thighs first: most stand well clear
+        pts = j[:, :, min(upper) : max(upper) + 2, :].reshape(B, -1, 3)
+        rad = max(getattr(leg, names[k]) for leg in legs for k in upper) + clearance
+        lo, hi = pts[..., :2].min(axis=1) - rad, pts[..., :2].max(axis=1) + rad
+        bound = terrains.max_height_in(np.asarray(env, dtype=np.intp), lo, hi)
+        rows = np.flatnonzero(bound > pts[..., 2].min(axis=1) - rad)
+        if 2 not in links and not len(rows):
+            return out
+    groups = [(list(links), rows)] if len(rows) == B else [(upper, rows), ([2], np.arange(B))]
+    for ks, r_ in groups:
+        ks = [k for k in ks if k in links]
+        if not ks or not len(r_):
+            continue
+        jr = j[r_]
+        # every chosen link of every leg as one (R, 6·links) batch of capsules
+        a = np.concatenate([jr[..., k, :] for k in ks], axis=1)
+        b = np.concatenate(
+            [_shortened(jr[..., k, :], jr[..., k + 1, :], excl if k == 2 else 0.0) for k in ks],
+            axis=1,
+        )
+        r = np.concatenate([[getattr(leg, names[k]) + clearance for leg in legs] for k in ks])
+        hits = _segment_hits(terrains, np.asarray(env, dtype=np.intp)[r_], a, b, r)
+        out[r_] |= hits.reshape(len(r_), len(ks), 6).any(axis=1)
     return out

@@ -77,6 +77,19 @@ def test_warm_optimizer_matches_the_qp(robot: Hexapod) -> None:
     assert opt.solves == 10
 
 
+def test_the_extension_path_takes_the_same_iterates_as_the_wrapper(robot: Hexapod) -> None:
+    """The hot path calls osqp 1.x's extension solver directly; the public update/solve
+    wrapper, given the same data, gives the same solutions bit for bit."""
+    fast, plain = PostureOptimizer(robot), PostureOptimizer(robot)
+    assert fast._ext is not None
+    plain._ext = None
+    for feet, sup, body in random_stances(robot, 12, seed=8):
+        a, b = fast.solve(feet, sup, body), plain.solve(feet, sup, body)
+        assert a.extras["iterations"] == b.extras["iterations"]
+        np.testing.assert_array_equal(a.extras["x"], b.extras["x"])
+        assert a.pose.position.tolist() == b.pose.position.tolist()
+
+
 def test_solve_batch_is_each_stance_alone(robot: Hexapod) -> None:
     stances = random_stances(robot, 12, seed=6)
     feet = np.array([f for f, _, _ in stances])

@@ -92,3 +92,22 @@ def test_target_and_bad_reset(robot: Hexapod) -> None:
     assert sim.step(s, forward(s, GAITS["tripod"][0], 0.06)).outcome is Outcome.REACHED
     with pytest.raises(InvalidInputError, match="cannot stand at x"):
         QuasiStaticSimulator(robot, Terrain.step(0.5, start=0.1)).reset(0.0)
+
+
+@pytest.mark.parametrize(
+    ("below_hip", "outcome"), [(-0.004, Outcome.COLLIDED), (0.006, Outcome.OK)]
+)
+def test_a_post_under_a_hip_is_a_collision(
+    robot: Hexapod, below_hip: float, outcome: Outcome
+) -> None:
+    """One height sample just outside the body's side, under the front-left coxa (radius
+    20 mm at the body's height): the lower legs and the underside miss it, the hip does not."""
+    z_hip = QuasiStaticSimulator(robot, Terrain.flat()).reset(0.0).body.position[2]
+    h = np.zeros((61, 61))
+    h[44, 39] = z_hip - robot.geometry.legs[5].coxa_radius - below_hip  # at (0.14, 0.09) m
+    sim = QuasiStaticSimulator(robot, Terrain(h, resolution=0.01, origin=(-0.3, -0.3)))
+    s = sim.reset(0.0)
+    res = sim.step(s, forward(s, GAITS["tripod"][0], 0.04))
+    assert res.outcome is outcome
+    if outcome is Outcome.COLLIDED:
+        assert res.reason.startswith("legs [5] touch the terrain")

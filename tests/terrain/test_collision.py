@@ -96,3 +96,31 @@ def test_bad_input(robot: Hexapod) -> None:
         c.check(q, BODY)
     with pytest.raises(InvalidInputError, match="links must be among"):
         LegTerrainCollision(robot, Terrain.flat(), links=["toe"])
+
+
+def _post_under_front_left_hip(height: float) -> Terrain:
+    """Flat ground with one height sample raised under the front-left coxa's middle."""
+    h = np.zeros((61, 61))
+    h[30 + 14, 30 + 9] = height  # (0.14, 0.09) m at 10 mm spacing around the origin
+    return Terrain(h, resolution=0.01, origin=(-0.3, -0.3))
+
+
+@pytest.mark.parametrize(("height", "hit"), [(0.106, True), (0.094, False)])
+def test_the_hips_and_thighs_are_checked_as_capsules(
+    robot: Hexapod, height: float, hit: bool
+) -> None:
+    from hexplan.terrain.collision import leg_collision_batch
+
+    t = _post_under_front_left_hip(height)
+    assert t.height_at(0.14, 0.09) == pytest.approx(height)
+    jp = BODY.points_to_world(robot.joint_positions_in_body(robot.neutral_configuration()))
+    # the front-left coxa runs at z = 0.12 m with radius 0.02 m over the post
+    assert np.linalg.norm(jp[5, 0, :2] - (0.12, 0.07)) < 0.01
+    env = np.zeros(1, dtype=np.intp)
+    hits = leg_collision_batch(robot, t.batch(), env, jp[None])[0]
+    assert hits.tolist() == [False] * 5 + [hit]
+    # the paper's eq. 18 alone (the lower legs) never sees it
+    assert not leg_collision_batch(robot, t.batch(), env, jp[None], links=(2,)).any()
+    assert not segment_collision(robot, t, robot.neutral_configuration(), BODY).any()
+    # a clearance reserve makes the low post count too
+    assert leg_collision_batch(robot, t.batch(), env, jp[None], clearance=0.015)[0, 5]
