@@ -69,6 +69,10 @@ class GaitPlannerConfig:
         stall_progress, stall_steps: A learned action that moves the body less than
             ``stall_progress`` [m] after ``stall_steps`` such steps in a row gives way to the
             fallbacks (a greedy policy can settle on a step that goes nowhere).
+        handover_steps: Once a fallback has walked in the policy's place, the fallbacks keep
+            this many more steps before the policy is asked again. Handing back and forth
+            every step mixes two gaits' foot sequences: on the 33° slope in pybullet the
+            feet then fell behind the body until no planner could step forward.
     """
 
     planner: PlannerName = "learned"
@@ -83,12 +87,15 @@ class GaitPlannerConfig:
     accept_margin: float = 0.03
     stall_progress: float = 0.003
     stall_steps: int = 2
+    handover_steps: int = 6
 
     def __post_init__(self) -> None:
         if self.planner not in ("learned", "classical", "tripod"):
             raise InvalidInputError(
                 f"planner must be 'learned', 'classical' or 'tripod', got {self.planner!r}"
             )
+        if self.stall_steps < 0 or self.handover_steps < 0:
+            raise InvalidInputError("GaitPlannerConfig stall_steps and handover_steps must be >= 0")
         if not (self.step_time > 0 and 0 < self.control_period <= self.step_time):
             raise InvalidInputError(
                 "GaitPlannerConfig needs step_time > 0 and 0 < control_period <= step_time"
@@ -206,6 +213,7 @@ class GaitPlanner:
         self.last_plan: StepPlan | None = None
         self.seen: list[tuple[TerrainKind, float, float]] = []  # (kind, x start, x end) [m]
         self._stalls = 0
+        self._handover = 0  # steps left to the fallbacks before the policy is asked again
 
     def policy(self, kind: str) -> Any:
         """The shipped policy for a terrain kind (loaded once)."""
@@ -275,7 +283,9 @@ class GaitPlanner:
         name = self.config.planner
         if name == "learned":
             kind = self._kind(state.body)
-            if kind is not None:
+            if kind is not None and self._handover > 0:
+                self._handover -= 1  # the fallbacks below keep this step
+            elif kind is not None:
                 pol = self.policy(kind)
                 pol.target_x = self.target_x
                 pol.last_phase = self.last_phase
@@ -327,6 +337,8 @@ class GaitPlanner:
                         < self.config.redundancy_threshold
                     ):
                         continue  # eq. 17: fall back to the tripod gait
+            if who.endswith("(fallback)") and tries[0][0].startswith("learned"):
+                self._handover = self.config.handover_steps  # the policy was asked and refused
             self.last_phase = action.phase
             self.last_plan = self._trajectory(state, action, res, who)
             return self.last_plan

@@ -44,6 +44,9 @@ class ValidationRun:
     min_margin: float
     time_s: float
     reason: str
+    #: Share of the gait steps the planner's own choice took (for ``learned``: the policy's
+    #: steps; the rest were the tripod gait off features and the fallbacks).
+    own_steps: float = 1.0
 
 
 def scenario(kind: str, seed: int) -> tuple[Terrain, float]:
@@ -88,9 +91,18 @@ def validate(
                     max_steps=MAX_STEPS,
                 )
                 ep = res.episode
+                who = [w for _, w in ep.phases]
+                own = sum(w.startswith(name) for w in who) / len(who) if who else 0.0
                 out.append(
                     ValidationRun(
-                        kind, name, s, ep.success, ep.min_margin, res.summary["time_s"], ep.reason
+                        kind,
+                        name,
+                        s,
+                        ep.success,
+                        ep.min_margin,
+                        res.summary["time_s"],
+                        ep.reason,
+                        own,
                     )
                 )
                 if progress:
@@ -106,8 +118,9 @@ def validate(
 def markdown(runs: list[ValidationRun]) -> str:
     """The table, then why runs failed."""
     lines = [
-        "| terrain | planner | success | min margin, worst run | time to cross, median |",
-        "|---|---|---|---|---|",
+        "| terrain | planner | success | min margin, worst run | time to cross, median "
+        "| steps the planner chose |",
+        "|---|---|---|---|---|---|",
     ]
     for kind in dict.fromkeys(r.terrain for r in runs):
         for name in dict.fromkeys(r.planner for r in runs):
@@ -118,8 +131,10 @@ def markdown(runs: list[ValidationRun]) -> str:
             m = [r.min_margin for r in rs if math.isfinite(r.min_margin)]
             worst = f"{min(m) * 1e3:.1f} mm" if m else "–"
             t = f"{np.median([r.time_s for r in ok]):.1f} s" if ok else "–"
+            own = 100 * float(np.mean([r.own_steps for r in rs]))
             lines.append(
-                f"| {kind} | {name} | {len(ok)}/{len(rs)} = {100 * len(ok) / len(rs):.0f}% | {worst} | {t} |"
+                f"| {kind} | {name} | {len(ok)}/{len(rs)} = {100 * len(ok) / len(rs):.0f}% "
+                f"| {worst} | {t} | {own:.0f}% |"
             )
     fails = Counter(
         (r.terrain, r.planner, r.reason.split(" at x")[0]) for r in runs if not r.success

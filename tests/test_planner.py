@@ -67,6 +67,39 @@ def test_kinematic_loop_reaches_the_target_and_records_it(robot: Hexapod) -> Non
     assert gp._kind(ep.body[-1]) is None  # passed it: the tripod gait again
 
 
+class Refusing:
+    """A policy whose every step the feasibility check refuses."""
+
+    def __init__(self) -> None:
+        self.asked = 0
+        self.target_x: float | None = None
+        self.last_phase = None
+
+    def plan(self, grids, feet, body, check=None):  # type: ignore[no-untyped-def]
+        self.asked += 1
+        return None
+
+
+@pytest.mark.parametrize(("handover", "asked"), [(0, 10), (3, 3), (6, 2)])
+def test_a_refused_policy_hands_over_to_the_fallbacks(
+    robot: Hexapod, handover: int, asked: int
+) -> None:
+    gp = GaitPlanner(robot, Terrain.flat(), GaitPlannerConfig(handover_steps=handover))
+    policy = Refusing()
+    gp._policies["slope"] = policy
+    gp.seen = [(TerrainKind.SLOPE, 0.0, 0.0)]  # the slope policy's zone from x = -0.3 m
+    loop = Kinematic(gp)
+    who = []
+    for n in range(10):
+        body, feet = loop.observe()
+        plan = gp.plan_step(RobotState(body, feet, robot.neutral_configuration(), n))
+        assert plan is not None
+        who.append(plan.chosen_by)
+    # asked at steps 0, h + 1, 2 (h + 1), ...; the fallbacks walked every step
+    assert policy.asked == asked
+    assert all(w.endswith("(fallback)") for w in who)
+
+
 def test_a_planner_without_options_stops_cleanly(robot: Hexapod) -> None:
     # a trench far too wide, no fallback: the tripod gait has nowhere to step
     terrain = Terrain.trench(0.6, depth=0.5, start=0.25)
@@ -96,6 +129,8 @@ def test_bad_config() -> None:
         GaitPlannerConfig(planner="dqn")  # type: ignore[arg-type]
     with pytest.raises(InvalidInputError, match="control_period"):
         GaitPlannerConfig(step_time=0.1, control_period=0.5)
+    with pytest.raises(InvalidInputError, match="handover_steps"):
+        GaitPlannerConfig(handover_steps=-1)
 
 
 def test_a_scan_that_sees_nothing_keeps_the_last_estimate(robot: Hexapod) -> None:

@@ -41,12 +41,20 @@ def test_a_demo_run_writes_its_figure_and_animation(tmp_path: Path) -> None:
 
 def test_table_and_reasons() -> None:
     runs = [
-        ValidationRun("trench", "learned", 0, True, 0.05, 20.0, "reached"),
+        ValidationRun("trench", "learned", 0, True, 0.05, 20.0, "reached", 0.6),
         ValidationRun(
-            "trench", "learned", 1, False, 0.04, 9.0, "legs [5] touched the ground at x = 0.61 m"
+            "trench",
+            "learned",
+            1,
+            False,
+            0.04,
+            9.0,
+            "legs [5] touched the ground at x = 0.61 m",
+            0.2,
         ),
         ValidationRun("trench", "tripod", 0, True, 0.07, 22.0, "reached"),
     ]
     t = markdown(runs)
-    assert "| trench | learned | 1/2 = 50% | 40.0 mm | 20.0 s |" in t
+    assert "| trench | learned | 1/2 = 50% | 40.0 mm | 20.0 s | 40% |" in t
+    assert "| trench | tripod | 1/1 = 100% | 70.0 mm | 22.0 s | 100% |" in t
     assert "- trench, learned: 1 × legs [5] touched the ground" in t
