@@ -31,7 +31,14 @@ def main() -> None:
         world.step(0.3)
         gp = GaitPlanner(robot, terrain, GaitPlannerConfig(planner=planner))  # type: ignore[arg-type]
         t0 = time.perf_counter()
-        ep = gp.run(PyBulletBackend(world), world.observe, 0.9, max_steps=40, fell=world.fallen)
+        ep = gp.run(
+            PyBulletBackend(world),
+            world.observe,
+            0.9,
+            max_steps=40,
+            fell=world.fallen,
+            pose=world.body_pose,
+        )
         wall = time.perf_counter() - t0
         report(
             f"closed-loop walk in pybullet ({planner}), x real time",

@@ -31,13 +31,14 @@ def as_float_array(
         raise ShapeError(
             f"{name} must be an array of numbers with shape {_shape_text(shape)}, got {value!r}"
         ) from e
-    if arr.ndim != len(shape) or any(
-        s is not None and s != a for s, a in zip(shape, arr.shape, strict=True)
+    if arr.shape != shape and (
+        arr.ndim != len(shape)
+        or any(s is not None and s != a for s, a in zip(shape, arr.shape, strict=True))
     ):
         raise ShapeError(
             f"{name} must have shape {_shape_text(shape)}, got shape {_shape_text(arr.shape)}"
         )
-    if finite and not np.all(np.isfinite(arr)):
+    if finite and not np.isfinite(arr).all():
         bad = np.argwhere(~np.isfinite(arr))
         where = tuple(int(i) for i in bad[0]) if arr.ndim else ()
         raise NonFiniteError(

@@ -84,6 +84,7 @@ def run_demo(
             max_steps=max_steps,
             on_step=on_step,
             fell=world.fallen,
+            pose=world.body_pose,
         )
     finally:
         world.close()
@@ -113,6 +114,7 @@ def run_demo(
         "max_tilt_deg": round(math.degrees(ep.max_tilt), 1),
         "real_time_factor": round(sim_time / max(wall, 1e-9), 1),
         "chosen_by": dict(chosen),
+        "policy_refused": dict(ep.refusals),
         "reason": ep.reason,
         "figure": str(fig_path) if fig_path else None,
         "animation": str(gif_path) if gif_path else None,

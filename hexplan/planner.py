@@ -17,6 +17,7 @@ trajectory is sent one control period at a time, and the episode record keeps th
 from __future__ import annotations
 
 import math
+from collections import Counter
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 from typing import Any, Literal
@@ -141,6 +142,7 @@ class Episode:
         phases: Per gait step, its 6-bit phase string and who chose it.
         footholds: Per gait step, the (6, 3) feet it planned.
         events: Text events with their times (fallbacks, recognitions, the ending).
+        refusals: How often the policy's step was refused, by reason (learned planner).
     """
 
     success: bool = False
@@ -153,6 +155,7 @@ class Episode:
     features: list[str] = field(default_factory=list)
     events: list[tuple[float, str]] = field(default_factory=list)
     step_index: list[int] = field(default_factory=list)  # where each gait step begins in t/body
+    refusals: Counter[str] = field(default_factory=Counter)
 
     @property
     def min_margin(self) -> float:
@@ -214,6 +217,7 @@ class GaitPlanner:
         self.seen: list[tuple[TerrainKind, float, float]] = []  # (kind, x start, x end) [m]
         self._stalls = 0
         self._handover = 0  # steps left to the fallbacks before the policy is asked again
+        self.refusals: Counter[str] = Counter()  # why the policy's steps were refused
 
     def policy(self, kind: str) -> Any:
         """The shipped policy for a terrain kind (loaded once)."""
@@ -314,19 +318,27 @@ class GaitPlanner:
                     lambda: self.classical.plan(grids, state.feet, state.body, check=check),
                 )
             )
+        refuse = self.refusals
         for who, make in tries:
+            policy = who.startswith("learned")
             action = make()
             if action is None:
+                if policy:
+                    refuse["no phase passed the dry run"] += 1
                 continue
             res = results.get(id(action)) or self.sim.step(state, action, grids)
             if res.outcome.failed:
+                if policy:
+                    refuse[f"dry run: {res.outcome.value}"] += 1
                 continue
-            if who.startswith("learned"):
+            if policy:
                 if res.margin < self.config.accept_margin:
+                    refuse["margin below accept_margin"] += 1
                     continue
                 if res.progress < self.config.stall_progress:
                     self._stalls += 1
                     if self._stalls > self.config.stall_steps:
+                        refuse["stalled"] += 1
                         continue  # going nowhere: let the fallbacks take this step
                 else:
                     self._stalls = 0
@@ -336,6 +348,7 @@ class GaitPlanner:
                         min(red[i] for i in action.phase.support_legs)
                         < self.config.redundancy_threshold
                     ):
+                        refuse["redundancy (eq. 17)"] += 1
                         continue  # eq. 17: fall back to the tripod gait
             if who.endswith("(fallback)") and tries[0][0].startswith("learned"):
                 self._handover = self.config.handover_steps  # the policy was asked and refused
@@ -362,13 +375,9 @@ class GaitPlanner:
         knots = np.linspace(0.0, 1.0, len(path))
         P = np.array([p.position for p in path])
         R = np.array([p.rpy for p in path])
-        bodies = tuple(
-            BodyPose(
-                position=[np.interp(t, knots, P[:, d]) for d in range(3)],
-                rpy=[np.interp(t, knots, R[:, d]) for d in range(3)],
-            )
-            for t in ts
-        )
+        Pt = np.column_stack([np.interp(ts, knots, P[:, d]) for d in range(3)])
+        Rt = np.column_stack([np.interp(ts, knots, R[:, d]) for d in range(3)])
+        bodies = tuple(BodyPose(position=p, rpy=r) for p, r in zip(Pt, Rt, strict=True))
         feet = np.broadcast_to(state.feet, (k, 6, 3)).copy()
         swing_cfg = replace(cfg.sim.swing, samples=max(cfg.sim.swing.samples, 9))
         for leg in action.phase.swing_legs:
@@ -392,6 +401,7 @@ class GaitPlanner:
         max_steps: int = 200,
         on_step: Callable[[int, StepPlan, Episode], None] | None = None,
         fell: Callable[[], str] | None = None,
+        pose: Callable[[], BodyPose] | None = None,
     ) -> Episode:
         """Walk until the body passes ``target_x`` [m].
 
@@ -403,9 +413,14 @@ class GaitPlanner:
             on_step: Called after every gait step (progress output, recording frames).
             fell: Returns a reason when the robot has fallen or touched the ground with its
                 body or legs (physics back-ends), '' otherwise.
+            pose: Returns the measured body pose alone, for the record between plans (each
+                control period); ``observe``'s pose by default (the feet are read only when
+                a step is planned).
         """
         self.target_x = target_x
-        ep = Episode()
+        body_now = pose or (lambda: observe()[0])
+        self.refusals = Counter()
+        ep = Episode(refusals=self.refusals)
         t = 0.0
         body, feet = observe()
         ep.t.append(t)
@@ -427,7 +442,7 @@ class GaitPlanner:
             for qk in plan.q:
                 backend.send(qk)
                 t += self.config.control_period
-                body, _ = observe()
+                body = body_now()
                 ep.t.append(t)
                 ep.body.append(body)
                 ep.margin.append(plan.margin)

@@ -98,6 +98,7 @@ def test_a_refused_policy_hands_over_to_the_fallbacks(
     # asked at steps 0, h + 1, 2 (h + 1), ...; the fallbacks walked every step
     assert policy.asked == asked
     assert all(w.endswith("(fallback)") for w in who)
+    assert gp.refusals == {"no phase passed the dry run": asked}
 
 
 def test_a_planner_without_options_stops_cleanly(robot: Hexapod) -> None:

@@ -222,7 +222,7 @@ def _ro(a: FloatArray) -> FloatArray:
 
 def rotation_from_rpy(rpy: Any) -> FloatArray:
     """R = Rz(yaw)·Ry(pitch)·Rx(roll), as ``pinocchio.rpy.rpyToMatrix`` [rad]."""
-    r, p, y = (float(v) for v in rpy)
+    r, p, y = rpy.tolist() if isinstance(rpy, np.ndarray) else (float(v) for v in rpy)
     cr, sr = math.cos(r), math.sin(r)
     cp, sp = math.cos(p), math.sin(p)
     cy, sy = math.cos(y), math.sin(y)

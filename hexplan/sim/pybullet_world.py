@@ -147,6 +147,8 @@ class PyBulletWorld:
         self._joint_list = [int(j) for j in self.joint_ids.ravel()]
         self._targets = self.q0.copy()  # the goal sent
         self._setpoint = self.q0.copy()  # where the servos' speed-limited profile is now
+        self._forces = [self.config.servo.torque] * 18  # the motor settings, as lists, once
+        self._gains = [self.config.position_gain] * 18
         self.send(self.q0)
 
     # ------------------------------------------------------------------ set-up
@@ -198,8 +200,8 @@ class PyBulletWorld:
             self._joint_list,
             self.pb.POSITION_CONTROL,
             targetPositions=self._setpoint.ravel().tolist(),
-            forces=[self.config.servo.torque] * 18,
-            positionGains=[self.config.position_gain] * 18,
+            forces=self._forces,
+            positionGains=self._gains,
         )
 
     def step(self, seconds: float | None = None) -> None:
@@ -246,12 +248,25 @@ class PyBulletWorld:
         """(6,) whether a leg touches the ground other than with its foot: the tip of the
         tibia within the collision checks' foot exclusion counts as the foot (as in
         :class:`~hexplan.terrain.LegTerrainCollision`)."""
+        return self._contacts()[1]
+
+    def body_contact(self) -> bool:
+        """Whether the body itself touches the ground."""
+        return self._contacts()[0]
+
+    def _contacts(self) -> tuple[bool, NDArray[np.bool_]]:
+        """(the body touches the ground, (6,) legs touching other than with their feet), from
+        one contact query."""
         out = np.zeros(6, dtype=bool)
+        body = False
         feet = set(self.foot_links)
         foot_pos = None
         for pt in self.client.getContactPoints(self.body_id, self.ground):
             link = int(pt[3])
-            if link < 0 or link in feet:
+            if link < 0:
+                body = True
+                continue
+            if link in feet:
                 continue
             leg = self._leg_of_link[link]
             if link == int(self.joint_ids[leg, 2]):  # the tibia: near the foot is the foot
@@ -259,11 +274,7 @@ class PyBulletWorld:
                 if np.linalg.norm(np.asarray(pt[5]) - foot_pos[leg]) <= self._tip:
                     continue
             out[leg] = True
-        return out
-
-    def body_contact(self) -> bool:
-        """Whether the body itself touches the ground."""
-        return len(self.client.getContactPoints(self.body_id, self.ground, linkIndexA=-1)) > 0
+        return body, out
 
     def observe(self) -> tuple[BodyPose, FloatArray]:
         """(body pose, (6, 3) feet in the world): what the planner plans from."""
@@ -272,9 +283,9 @@ class PyBulletWorld:
     def fallen(self, max_tilt: float = 0.8) -> str:
         """Why the robot has failed, or '': the body on the ground, a leg other than its foot
         on the ground, or the body tilted past ``max_tilt`` [rad]."""
-        if self.body_contact():
+        body, legs = self._contacts()
+        if body:
             return "the body touched the ground"
-        legs = self.leg_contacts()
         if legs.any():
             return f"legs {[int(i) for i in np.flatnonzero(legs)]} touched the ground"
         rpy = self.body_pose().rpy
