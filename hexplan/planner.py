@@ -74,6 +74,10 @@ class GaitPlannerConfig:
             this many more steps before the policy is asked again. Handing back and forth
             every step mixes two gaits' foot sequences: on the 33° slope in pybullet the
             feet then fell behind the body until no planner could step forward.
+        handover_to: Which fallback is tried first while it keeps the steps (the other
+            second); the step the policy was refused in tries the tripod gait first (eq. 17).
+            In pybullet (20 seeds per terrain) "classical" did no better overall: 18/20 on
+            the slope against 20, 9/20 on the mixed course against 6.
     """
 
     planner: PlannerName = "learned"
@@ -89,6 +93,7 @@ class GaitPlannerConfig:
     stall_progress: float = 0.003
     stall_steps: int = 2
     handover_steps: int = 6
+    handover_to: Literal["tripod", "classical"] = "tripod"
 
     def __post_init__(self) -> None:
         if self.planner not in ("learned", "classical", "tripod"):
@@ -285,10 +290,12 @@ class GaitPlanner:
         direction = (math.cos(heading), math.sin(heading), 0.0)
         tries: list[tuple[str, Callable[[], GaitAction | None]]] = []
         name = self.config.planner
+        handing_over = False
         if name == "learned":
             kind = self._kind(state.body)
             if kind is not None and self._handover > 0:
                 self._handover -= 1  # the fallbacks below keep this step
+                handing_over = True
             elif kind is not None:
                 pol = self.policy(kind)
                 pol.target_x = self.target_x
@@ -311,13 +318,16 @@ class GaitPlanner:
         else:
             tries.append(("tripod", lambda: self._tripod(grids, state, check)))
         if self.config.fallback:
-            tries.append(("tripod (fallback)", lambda: self._tripod(grids, state, check)))
-            tries.append(
+            fallbacks = [
+                ("tripod (fallback)", lambda: self._tripod(grids, state, check)),
                 (
                     "classical (fallback)",
                     lambda: self.classical.plan(grids, state.feet, state.body, check=check),
-                )
-            )
+                ),
+            ]
+            if handing_over and self.config.handover_to == "classical":
+                fallbacks.reverse()
+            tries += fallbacks
         refuse = self.refusals
         for who, make in tries:
             policy = who.startswith("learned")

@@ -17,7 +17,7 @@ import math
 import sys
 import time
 from collections import Counter
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -28,7 +28,7 @@ from hexplan.planner import PlannerName
 from hexplan.sim.scenarios import ScenarioLimits, sample_scenario
 from hexplan.terrain.surface import Terrain
 
-__all__ = ["VALIDATION_TERRAINS", "ValidationRun", "main", "scenario", "validate"]
+__all__ = ["VALIDATION_TERRAINS", "ValidationRun", "main", "run_one", "scenario", "validate"]
 
 VALIDATION_TERRAINS = ("slope", "trench", "step_up", "step_down", "mixed")
 PLANNERS: tuple[PlannerName, ...] = ("learned", "classical", "tripod")
@@ -47,6 +47,8 @@ class ValidationRun:
     #: Share of the gait steps the planner's own choice took (for ``learned``: the policy's
     #: steps; the rest were the tripod gait off features and the fallbacks).
     own_steps: float = 1.0
+    #: Why the policy's steps were refused, with counts (learned planner).
+    refusals: dict[str, int] = field(default_factory=dict)
 
 
 def scenario(kind: str, seed: int) -> tuple[Terrain, float]:
@@ -66,53 +68,86 @@ def scenario(kind: str, seed: int) -> tuple[Terrain, float]:
     )
 
 
+def run_one(
+    kind: str, seed: int, planner: PlannerName, max_steps: int = MAX_STEPS
+) -> ValidationRun:
+    """One validation run: ``planner`` on ``kind``'s terrain of ``seed``, in pybullet."""
+    terrain, target = scenario(kind, seed)
+    res = run_demo(
+        kind,
+        terrain,
+        target,
+        planner=planner,
+        out=None,
+        seed=seed,
+        progress=False,
+        max_steps=max_steps,
+    )
+    ep = res.episode
+    who = [w for _, w in ep.phases]
+    own = sum(w.startswith(planner) for w in who) / len(who) if who else 0.0
+    return ValidationRun(
+        kind,
+        planner,
+        seed,
+        ep.success,
+        ep.min_margin,
+        res.summary["time_s"],
+        ep.reason,
+        own,
+        dict(ep.refusals),
+    )
+
+
 def validate(
     terrains: tuple[str, ...] = VALIDATION_TERRAINS,
     seeds: int = 20,
     planners: tuple[PlannerName, ...] = PLANNERS,
     first_seed: int = 0,
     progress: bool = True,
+    *,
+    jobs: int = 1,
+    max_steps: int = MAX_STEPS,
 ) -> list[ValidationRun]:
-    """Every planner on every terrain for ``seeds`` seeds, in pybullet (DIRECT)."""
-    out = []
-    for kind in terrains:
-        for s in range(first_seed, first_seed + seeds):
-            terrain, target = scenario(kind, s)
-            for name in planners:
-                t0 = time.time()
-                res = run_demo(
-                    kind,
-                    terrain,
-                    target,
-                    planner=name,
-                    out=None,
-                    seed=s,
-                    progress=False,
-                    max_steps=MAX_STEPS,
-                )
-                ep = res.episode
-                who = [w for _, w in ep.phases]
-                own = sum(w.startswith(name) for w in who) / len(who) if who else 0.0
-                out.append(
-                    ValidationRun(
-                        kind,
-                        name,
-                        s,
-                        ep.success,
-                        ep.min_margin,
-                        res.summary["time_s"],
-                        ep.reason,
-                        own,
-                    )
-                )
-                if progress:
-                    print(
-                        f"[validate] {kind} seed {s} {name}: {ep.reason} "
-                        f"({time.time() - t0:.0f} s)",
-                        file=sys.stderr,
-                        flush=True,
-                    )
-    return out
+    """Every planner on every terrain for ``seeds`` seeds, in pybullet (DIRECT), in ``jobs``
+    processes (each run is independent and seeded: the same runs for any ``jobs``)."""
+    if jobs < 1:
+        raise InvalidInputError(f"jobs must be >= 1, got {jobs}")
+    tasks = [
+        (kind, s, name)
+        for kind in terrains
+        for s in range(first_seed, first_seed + seeds)
+        for name in planners
+    ]
+    t0 = time.time()
+
+    def report(k: int, run: ValidationRun) -> None:
+        if progress:
+            print(
+                f"[validate] {k}/{len(tasks)} {run.terrain} seed {run.seed} {run.planner}: "
+                f"{run.reason} ({time.time() - t0:.0f} s)",
+                file=sys.stderr,
+                flush=True,
+            )
+
+    if jobs == 1:
+        out = []
+        for kind, s, name in tasks:
+            out.append(run_one(kind, s, name, max_steps))
+            report(len(out), out[-1])
+        return out
+    from concurrent.futures import ProcessPoolExecutor, as_completed
+
+    done: dict[int, ValidationRun] = {}
+    with ProcessPoolExecutor(max_workers=jobs) as pool:
+        futures = {
+            pool.submit(run_one, kind, s, name, max_steps): i
+            for i, (kind, s, name) in enumerate(tasks)
+        }
+        for f in as_completed(futures):
+            done[futures[f]] = f.result()
+            report(len(done), done[futures[f]])
+    return [done[i] for i in range(len(tasks))]
 
 
 def markdown(runs: list[ValidationRun]) -> str:
@@ -143,6 +178,15 @@ def markdown(runs: list[ValidationRun]) -> str:
         lines += ["", "Why runs failed:", ""]
         for (kind, name, why), n in sorted(fails.items(), key=lambda kv: -kv[1]):
             lines.append(f"- {kind}, {name}: {n} × {why}")
+    refused: dict[tuple[str, str], Counter[str]] = {}
+    for r in runs:
+        if r.refusals:
+            refused.setdefault((r.terrain, r.planner), Counter()).update(r.refusals)
+    if refused:
+        lines += ["", "Why the policy's steps were refused (all runs, counts):", ""]
+        for (kind, name), c in refused.items():
+            text = ", ".join(f"{n} × {why}" for why, n in c.most_common())
+            lines.append(f"- {kind}, {name}: {text}")
     return "\n".join(lines) + "\n"
 
 
@@ -156,6 +200,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seeds", type=int, default=20)
     ap.add_argument("--first-seed", type=int, default=0)
     ap.add_argument("--out", default=None, help="write the Markdown table here")
+    ap.add_argument("--jobs", type=int, default=1, help="runs in parallel processes")
     args = ap.parse_args(argv)
     t0 = time.time()
     runs = validate(
@@ -163,15 +208,19 @@ def main(argv: list[str] | None = None) -> int:
         args.seeds,
         tuple(args.planner or PLANNERS),
         args.first_seed,
+        jobs=args.jobs,
     )
     table = markdown(runs)
+    wall = time.time() - t0
+    sim = sum(r.time_s for r in runs)
     print(table)
+    print(f"{len(runs)} runs in {wall:.0f} s: {sim / wall:.1f}× real time", file=sys.stderr)
     if args.out:
         Path(args.out).parent.mkdir(parents=True, exist_ok=True)
         Path(args.out).write_text(
             "# Validation in pybullet\n\n"
-            f"`hexplan validate --seeds {args.seeds}`: {len(runs)} runs in {time.time() - t0:.0f} s.\n\n"
-            + table
+            f"`hexplan validate --seeds {args.seeds} --jobs {args.jobs}`: {len(runs)} runs in "
+            f"{wall:.0f} s, {sim / wall:.1f}× real time over all runs.\n\n" + table
         )
     return 0
 

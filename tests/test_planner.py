@@ -101,6 +101,27 @@ def test_a_refused_policy_hands_over_to_the_fallbacks(
     assert gp.refusals == {"no phase passed the dry run": asked}
 
 
+def test_the_handover_can_go_to_the_classical_planner(robot: Hexapod) -> None:
+    cfg = GaitPlannerConfig(handover_steps=2, handover_to="classical")
+    gp = GaitPlanner(robot, Terrain.flat(), cfg)
+    gp._policies["slope"] = Refusing()
+    gp.seen = [(TerrainKind.SLOPE, 0.0, 0.0)]
+    loop = Kinematic(gp)
+    who = []
+    for n in range(4):
+        body, feet = loop.observe()
+        plan = gp.plan_step(RobotState(body, feet, robot.neutral_configuration(), n))
+        assert plan is not None
+        who.append(plan.chosen_by)
+    # refused: the tripod gait first (eq. 17); handing over: the classical planner first
+    assert who == [
+        "tripod (fallback)",
+        "classical (fallback)",
+        "classical (fallback)",
+        "tripod (fallback)",
+    ]
+
+
 def test_a_planner_without_options_stops_cleanly(robot: Hexapod) -> None:
     # a trench far too wide, no fallback: the tripod gait has nowhere to step
     terrain = Terrain.trench(0.6, depth=0.5, start=0.25)

@@ -58,3 +58,26 @@ def test_table_and_reasons() -> None:
     assert "| trench | learned | 1/2 = 50% | 40.0 mm | 20.0 s | 40% |" in t
     assert "| trench | tripod | 1/1 = 100% | 70.0 mm | 22.0 s | 100% |" in t
     assert "- trench, learned: 1 × legs [5] touched the ground" in t
+
+
+def test_parallel_runs_are_the_serial_ones() -> None:
+    from hexplan.validate import validate
+
+    kw = dict(seeds=2, planners=("tripod",), progress=False, max_steps=2)
+    one = validate(("step_up",), jobs=1, **kw)  # type: ignore[arg-type]
+    two = validate(("step_up",), jobs=2, **kw)  # type: ignore[arg-type]
+    assert [r.seed for r in two] == [0, 1]
+    assert one == two
+    assert all(r.reason.startswith("step limit (2)") for r in one)
+    with pytest.raises(InvalidInputError, match="jobs"):
+        validate(("step_up",), jobs=0)
+
+
+def test_refusals_are_summed_per_terrain() -> None:
+    runs = [
+        ValidationRun("slope", "learned", 0, True, 0.05, 30.0, "reached", 0.5, {"stalled": 2}),
+        ValidationRun(
+            "slope", "learned", 1, True, 0.05, 30.0, "reached", 0.5, {"stalled": 1, "x": 4}
+        ),
+    ]
+    assert "- slope, learned: 4 × x, 3 × stalled" in markdown(runs)

@@ -446,7 +446,12 @@ class BatchQuasiStaticSimulator:
         fcl = self.config.collision == "fcl"
         # the coxa and the thigh as capsules; the lower leg by eq. 18 or by FCL
         hits = leg_collision_batch(
-            self.robot, self.terrains, e, world, links=(0, 1) if fcl else (0, 1, 2)
+            self.robot,
+            self.terrains,
+            e,
+            world,
+            links=(0, 1) if fcl else (0, 1, 2),
+            clearance=self.config.leg_clearance,
         ).reshape(K, n, 6)
         if fcl:
             for j, t in enumerate(env):

@@ -26,6 +26,7 @@ from typing import Literal, Protocol
 import numpy as np
 
 from hexplan._validation import FloatArray
+from hexplan.errors import InvalidInputError
 from hexplan.model.geometry import BodyPose
 from hexplan.model.hexapod import NOMINAL_BODY_HEIGHT, Hexapod
 from hexplan.phase.action import GaitAction
@@ -140,6 +141,9 @@ class QuasiStaticConfig:
             check at all). With either check the coxa and the thigh are checked too, as
             capsules against the height samples (:func:`~hexplan.terrain.collision.
             leg_collision_batch`): on a steep slope the front hips touch first.
+        leg_clearance: Gap every leg link must keep to the terrain in the collision check
+            [m] (added to the link radii; the lower legs' FCL check takes none). 0 for
+            training; a planner's dry run asks for a reserve against tracking error.
         swing: Swing path shape.
         target_x: The body reaching this x [m] ends the run (REACHED).
         max_pitch: Largest body pitch and roll when following the terrain [rad].
@@ -150,9 +154,16 @@ class QuasiStaticConfig:
     posture: Literal["when_needed", "always", "never"] = "when_needed"
     posture_margin: float = 0.015
     collision: Literal["segment", "fcl", "none"] = "segment"
+    leg_clearance: float = 0.0
     swing: SwingConfig = field(default_factory=SwingConfig)
     target_x: float = math.inf
     max_pitch: float = math.radians(35)
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.leg_clearance) and self.leg_clearance >= 0):
+            raise InvalidInputError(
+                f"QuasiStaticConfig.leg_clearance must be >= 0 m, got {self.leg_clearance}"
+            )
 
 
 class QuasiStaticSimulator:

@@ -111,3 +111,16 @@ def test_a_post_under_a_hip_is_a_collision(
     assert res.outcome is outcome
     if outcome is Outcome.COLLIDED:
         assert res.reason.startswith("legs [5] touch the terrain")
+
+
+def test_a_leg_clearance_reserve_widens_the_check(robot: Hexapod) -> None:
+    z_hip = QuasiStaticSimulator(robot, Terrain.flat()).reset(0.0).body.position[2]
+    h = np.zeros((61, 61))
+    h[44, 39] = z_hip - robot.geometry.legs[5].coxa_radius - 0.006  # 6 mm under the hip
+    terrain = Terrain(h, resolution=0.01, origin=(-0.3, -0.3))
+    for clearance, outcome in ((0.0, Outcome.OK), (0.01, Outcome.COLLIDED)):
+        sim = QuasiStaticSimulator(robot, terrain, QuasiStaticConfig(leg_clearance=clearance))
+        s = sim.reset(0.0)
+        assert sim.step(s, forward(s, GAITS["tripod"][0], 0.04)).outcome is outcome
+    with pytest.raises(InvalidInputError, match="leg_clearance"):
+        QuasiStaticConfig(leg_clearance=-0.01)
