@@ -1,18 +1,18 @@
 """The slope demo: the paper's 33° slope, walked in pybullet.
 
     python examples/slope_demo.py                          # no arguments needed
-    python examples/slope_demo.py --planner learned        # the shipped Dueling-DQN policies
+    python examples/slope_demo.py --planner classical      # the classical free-gait planner
     python examples/slope_demo.py --terrain trench --out /tmp/demo
     python examples/slope_demo.py --gui                     # watch it (needs a display)
 
-The GaitPlanner scans with the lidar, recognizes the slope, plans every step (with
-``--planner learned``: switches to the shipped slope policy, the tripod gait on the flat
-approach, as the paper's §2.3.2), checks its reach, margin and collisions, and sends the
-joint trajectories to pybullet. The default planner is the classical free-gait planner: the
-learned slope policy does not yet climb the 33° slope in pybullet (it stalls a few
-centimetres onto it; see docs/validation.md), and the demo must cross. Prints progress,
-then a one-line JSON summary last; writes ``OUT/slope.png`` and ``OUT/slope.gif``; exits
-non-zero if the robot did not cross.
+The GaitPlanner scans with the lidar, recognizes the slope, plans every step (the shipped
+slope policy on the slope, the tripod gait on the flat approach, as the paper's §2.3.2),
+checks its reach, margin and collisions, and sends the joint trajectories to pybullet. A
+policy step the check or the redundancy rule refuses goes to the fallbacks (the tripod
+gait, then the classical planner), which keep the next few steps; the summary counts who
+chose the steps (``chosen_by``) and why the policy's were refused (``policy_refused``).
+Prints progress, then a one-line JSON summary last; writes ``OUT/slope.png`` and
+``OUT/slope.gif``; exits non-zero if the robot did not cross.
 """
 
 from __future__ import annotations
@@ -37,7 +37,7 @@ def main() -> int:
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
     ap.add_argument("--terrain", choices=sorted(TERRAINS), default="slope")
-    ap.add_argument("--planner", choices=["learned", "classical", "tripod"], default="classical")
+    ap.add_argument("--planner", choices=["learned", "classical", "tripod"], default="learned")
     ap.add_argument("--gui", action="store_true", help="open pybullet's window")
     ap.add_argument("--out", default="out", help="folder for the PNG and the GIF")
     ap.add_argument("--seed", type=int, default=0)
