@@ -45,9 +45,18 @@ from hexplan.terrain.features import TerrainFeature, TerrainFeatureExtractor, Te
 from hexplan.terrain.lidar import Lidar, LidarConfig
 from hexplan.terrain.surface import Terrain
 
-__all__ = ["Episode", "GaitPlanner", "GaitPlannerConfig", "StepPlan"]
+__all__ = ["REFUSALS", "Episode", "GaitPlanner", "GaitPlannerConfig", "StepPlan"]
 
 PlannerName = Literal["learned", "classical", "tripod"]
+
+
+#: Why the planner refused a policy step (Episode.refusals' keys; a failed dry run is
+#: ``"dry run: <outcome>"``).
+REFUSED_NO_STEP = "no phase passed the dry run"
+REFUSED_MARGIN = "margin below accept_margin"
+REFUSED_STALL = "stalled"
+REFUSED_REDUNDANCY = "redundancy (eq. 17)"
+REFUSALS = (REFUSED_NO_STEP, REFUSED_MARGIN, REFUSED_STALL, REFUSED_REDUNDANCY, "dry run")
 
 
 @dataclass(frozen=True, slots=True)
@@ -76,8 +85,12 @@ class GaitPlannerConfig:
             feet then fell behind the body until no planner could step forward.
         handover_to: Which fallback is tried first while it keeps the steps (the other
             second); the step the policy was refused in tries the tripod gait first (eq. 17).
-            In pybullet (20 seeds per terrain) "classical" did no better overall: 18/20 on
-            the slope against 20, 9/20 on the mixed course against 6.
+            In pybullet (20 seeds per terrain) "classical" did no better overall.
+        handover_on: The refusals (of :data:`REFUSALS`) after which the fallbacks keep the
+            next ``handover_steps``: a policy that stalls or runs out of workspace tends to
+            again, while after a one-off refusal (a thin margin, an infeasible step) it is
+            asked again at once. Handing over after every refusal crossed the mixed course
+            in pybullet 6 times in 20, after these two 13.
     """
 
     planner: PlannerName = "learned"
@@ -94,11 +107,17 @@ class GaitPlannerConfig:
     stall_steps: int = 2
     handover_steps: int = 6
     handover_to: Literal["tripod", "classical"] = "tripod"
+    handover_on: tuple[str, ...] = (REFUSED_STALL, REFUSED_REDUNDANCY)
 
     def __post_init__(self) -> None:
         if self.planner not in ("learned", "classical", "tripod"):
             raise InvalidInputError(
                 f"planner must be 'learned', 'classical' or 'tripod', got {self.planner!r}"
+            )
+        unknown = [r for r in self.handover_on if r not in REFUSALS]
+        if unknown:
+            raise InvalidInputError(
+                f"GaitPlannerConfig.handover_on: unknown refusals {unknown}; expected of {REFUSALS}"
             )
         if self.stall_steps < 0 or self.handover_steps < 0:
             raise InvalidInputError("GaitPlannerConfig stall_steps and handover_steps must be >= 0")
@@ -328,27 +347,27 @@ class GaitPlanner:
             if handing_over and self.config.handover_to == "classical":
                 fallbacks.reverse()
             tries += fallbacks
-        refuse = self.refusals
+        why = ""  # why the policy's step was refused, if it was
         for who, make in tries:
             policy = who.startswith("learned")
             action = make()
             if action is None:
                 if policy:
-                    refuse["no phase passed the dry run"] += 1
+                    why = self._refused(REFUSED_NO_STEP)
                 continue
             res = results.get(id(action)) or self.sim.step(state, action, grids)
             if res.outcome.failed:
                 if policy:
-                    refuse[f"dry run: {res.outcome.value}"] += 1
+                    why = self._refused(f"dry run: {res.outcome.value}")
                 continue
             if policy:
                 if res.margin < self.config.accept_margin:
-                    refuse["margin below accept_margin"] += 1
+                    why = self._refused(REFUSED_MARGIN)
                     continue
                 if res.progress < self.config.stall_progress:
                     self._stalls += 1
                     if self._stalls > self.config.stall_steps:
-                        refuse["stalled"] += 1
+                        why = self._refused(REFUSED_STALL)
                         continue  # going nowhere: let the fallbacks take this step
                 else:
                     self._stalls = 0
@@ -358,14 +377,21 @@ class GaitPlanner:
                         min(red[i] for i in action.phase.support_legs)
                         < self.config.redundancy_threshold
                     ):
-                        refuse["redundancy (eq. 17)"] += 1
+                        why = self._refused(REFUSED_REDUNDANCY)
                         continue  # eq. 17: fall back to the tripod gait
             if who.endswith("(fallback)") and tries[0][0].startswith("learned"):
-                self._handover = self.config.handover_steps  # the policy was asked and refused
+                # the policy was asked and refused: after a stall or the redundancy rule the
+                # fallbacks keep the next steps too
+                if why.split(":")[0] in self.config.handover_on:
+                    self._handover = self.config.handover_steps
             self.last_phase = action.phase
             self.last_plan = self._trajectory(state, action, res, who)
             return self.last_plan
         return None
+
+    def _refused(self, reason: str) -> str:
+        self.refusals[reason] += 1
+        return reason
 
     def _tripod(
         self, grids: Any, state: RobotState, check: Callable[[GaitAction], bool]

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -10,7 +11,7 @@ import pytest
 from hexplan.errors import InvalidInputError
 from hexplan.model import Hexapod
 from hexplan.model.backend import MockBackend
-from hexplan.planner import GaitPlanner, GaitPlannerConfig
+from hexplan.planner import REFUSED_NO_STEP, GaitPlanner, GaitPlannerConfig
 from hexplan.sim import RobotState
 from hexplan.terrain import Terrain, TerrainKind
 
@@ -80,11 +81,24 @@ class Refusing:
         return None
 
 
-@pytest.mark.parametrize(("handover", "asked"), [(0, 10), (3, 3), (6, 2)])
+@pytest.mark.parametrize(
+    ("handover", "on", "asked"),
+    [
+        (0, (REFUSED_NO_STEP,), 10),
+        (3, (REFUSED_NO_STEP,), 3),
+        (6, (REFUSED_NO_STEP,), 2),
+        (6, None, 10),
+    ],
+)
 def test_a_refused_policy_hands_over_to_the_fallbacks(
-    robot: Hexapod, handover: int, asked: int
+    robot: Hexapod, handover: int, on: tuple[str, ...] | None, asked: int
 ) -> None:
-    gp = GaitPlanner(robot, Terrain.flat(), GaitPlannerConfig(handover_steps=handover))
+    """Refused (no phase passed): the fallbacks keep ``handover`` more steps when that refusal
+    is one to hand over on; by default only stalls and the redundancy rule are."""
+    cfg = GaitPlannerConfig(handover_steps=handover)
+    if on is not None:
+        cfg = replace(cfg, handover_on=on)
+    gp = GaitPlanner(robot, Terrain.flat(), cfg)
     policy = Refusing()
     gp._policies["slope"] = policy
     gp.seen = [(TerrainKind.SLOPE, 0.0, 0.0)]  # the slope policy's zone from x = -0.3 m
@@ -102,7 +116,9 @@ def test_a_refused_policy_hands_over_to_the_fallbacks(
 
 
 def test_the_handover_can_go_to_the_classical_planner(robot: Hexapod) -> None:
-    cfg = GaitPlannerConfig(handover_steps=2, handover_to="classical")
+    cfg = GaitPlannerConfig(
+        handover_steps=2, handover_to="classical", handover_on=(REFUSED_NO_STEP,)
+    )
     gp = GaitPlanner(robot, Terrain.flat(), cfg)
     gp._policies["slope"] = Refusing()
     gp.seen = [(TerrainKind.SLOPE, 0.0, 0.0)]
@@ -153,6 +169,8 @@ def test_bad_config() -> None:
         GaitPlannerConfig(step_time=0.1, control_period=0.5)
     with pytest.raises(InvalidInputError, match="handover_steps"):
         GaitPlannerConfig(handover_steps=-1)
+    with pytest.raises(InvalidInputError, match="unknown refusals"):
+        GaitPlannerConfig(handover_on=("bored",))
 
 
 def test_a_scan_that_sees_nothing_keeps_the_last_estimate(robot: Hexapod) -> None:
