@@ -56,7 +56,15 @@ REFUSED_NO_STEP = "no phase passed the dry run"
 REFUSED_MARGIN = "margin below accept_margin"
 REFUSED_STALL = "stalled"
 REFUSED_REDUNDANCY = "redundancy (eq. 17)"
-REFUSALS = (REFUSED_NO_STEP, REFUSED_MARGIN, REFUSED_STALL, REFUSED_REDUNDANCY, "dry run")
+REFUSED_EDGE = "foothold at an edge"
+REFUSALS = (
+    REFUSED_NO_STEP,
+    REFUSED_MARGIN,
+    REFUSED_STALL,
+    REFUSED_REDUNDANCY,
+    REFUSED_EDGE,
+    "dry run",
+)
 
 
 @dataclass(frozen=True, slots=True)
@@ -91,6 +99,13 @@ class GaitPlannerConfig:
             again, while after a one-off refusal (a thin margin, an infeasible step) it is
             asked again at once. Handing over after every refusal crossed the mixed course
             in pybullet 6 times in 20, after these two 13.
+        edge_tolerance, edge_radius: The learned planner refuses a step (the policy's, or
+            the tripod gait's in its place) that puts a foot where the ground within
+            ``edge_radius`` [m] departs more than ``edge_tolerance`` [m] from a plane
+            (:meth:`~hexplan.terrain.Terrain.unevenness`): a foot on a trench's or a step's
+            edge slips off in physics. A slope is a plane; its foot's kink is 6 mm. The
+            classical fallback, which picks flat footholds itself, is the last resort and
+            not refused; ``edge_tolerance = inf`` turns the rule off.
     """
 
     planner: PlannerName = "learned"
@@ -108,6 +123,8 @@ class GaitPlannerConfig:
     handover_steps: int = 6
     handover_to: Literal["tripod", "classical"] = "tripod"
     handover_on: tuple[str, ...] = (REFUSED_STALL, REFUSED_REDUNDANCY)
+    edge_tolerance: float = 0.01
+    edge_radius: float = 0.03
 
     def __post_init__(self) -> None:
         if self.planner not in ("learned", "classical", "tripod"):
@@ -118,6 +135,10 @@ class GaitPlannerConfig:
         if unknown:
             raise InvalidInputError(
                 f"GaitPlannerConfig.handover_on: unknown refusals {unknown}; expected of {REFUSALS}"
+            )
+        if not (self.edge_tolerance >= 0 and self.edge_radius > 0):
+            raise InvalidInputError(
+                "GaitPlannerConfig needs edge_tolerance >= 0 and edge_radius > 0 [m]"
             )
         if self.stall_steps < 0 or self.handover_steps < 0:
             raise InvalidInputError("GaitPlannerConfig stall_steps and handover_steps must be >= 0")
@@ -360,6 +381,17 @@ class GaitPlanner:
                 if policy:
                     why = self._refused(f"dry run: {res.outcome.value}")
                 continue
+            if (
+                name == "learned"
+                and who != "classical (fallback)"
+                and math.isfinite(self.config.edge_tolerance)
+            ):
+                landed = res.state.feet[list(action.phase.swing_legs)]
+                rough = self.terrain.unevenness(landed[:, 0], landed[:, 1], self.config.edge_radius)
+                if (rough > self.config.edge_tolerance).any():
+                    if policy:
+                        why = self._refused(REFUSED_EDGE)
+                    continue
             if policy:
                 if res.margin < self.config.accept_margin:
                     why = self._refused(REFUSED_MARGIN)

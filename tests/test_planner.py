@@ -11,7 +11,7 @@ import pytest
 from hexplan.errors import InvalidInputError
 from hexplan.model import Hexapod
 from hexplan.model.backend import MockBackend
-from hexplan.planner import REFUSED_NO_STEP, GaitPlanner, GaitPlannerConfig
+from hexplan.planner import REFUSED_EDGE, REFUSED_NO_STEP, GaitPlanner, GaitPlannerConfig
 from hexplan.sim import RobotState
 from hexplan.terrain import Terrain, TerrainKind
 
@@ -138,6 +138,49 @@ def test_the_handover_can_go_to_the_classical_planner(robot: Hexapod) -> None:
     ]
 
 
+class OntoTheEdge:
+    """A policy that puts the front right foot on a step's edge, 40 mm ahead."""
+
+    def __init__(self, terrain: Terrain) -> None:
+        self.terrain = terrain
+        self.target_x: float | None = None
+        self.last_phase = None
+
+    def plan(self, grids, feet, body, check=None):  # type: ignore[no-untyped-def]
+        from hexplan.phase import GAITS
+        from hexplan.phase.action import GaitAction
+
+        phase = GAITS["tripod"][0]
+        f = np.array(feet, dtype=float)
+        f[list(phase.swing_legs), 0] += 0.04
+        f[list(phase.swing_legs), 2] = (
+            self.terrain.height_at(f[list(phase.swing_legs), 0], f[list(phase.swing_legs), 1])
+            + 0.012
+        )
+        a = GaitAction.to(phase, f)
+        return a if check is None or check(a) else None
+
+
+@pytest.mark.parametrize("tolerance", [0.01, math.inf])
+def test_a_foothold_on_an_edge_is_refused(robot: Hexapod, tolerance: float) -> None:
+    start = GaitPlanner(robot, Terrain.flat()).sim.reset(0.0)
+    x_edge = float(start.feet[0, 0]) + 0.04
+    terrain = Terrain.step(0.08, start=x_edge)
+    gp = GaitPlanner(robot, terrain, GaitPlannerConfig(edge_tolerance=tolerance))
+    gp._policies["step_up"] = OntoTheEdge(terrain)
+    gp.seen = [(TerrainKind.STEP_UP, x_edge, x_edge)]
+    s = gp.sim.reset(0.0)
+    plan = gp.plan_step(RobotState(s.body, s.feet, s.q, 0))
+    assert plan is not None
+    if math.isfinite(tolerance):
+        assert gp.refusals == {REFUSED_EDGE: 1}
+        assert plan.chosen_by.endswith("(fallback)")
+        landed = plan.feet[-1][list(plan.action.phase.swing_legs)]
+        assert (terrain.unevenness(landed[:, 0], landed[:, 1]) <= 0.01).all()
+    else:
+        assert plan.chosen_by == "learned:step_up" and not gp.refusals
+
+
 def test_a_planner_without_options_stops_cleanly(robot: Hexapod) -> None:
     # a trench far too wide, no fallback: the tripod gait has nowhere to step
     terrain = Terrain.trench(0.6, depth=0.5, start=0.25)
@@ -171,6 +214,8 @@ def test_bad_config() -> None:
         GaitPlannerConfig(handover_steps=-1)
     with pytest.raises(InvalidInputError, match="unknown refusals"):
         GaitPlannerConfig(handover_on=("bored",))
+    with pytest.raises(InvalidInputError, match="edge_tolerance"):
+        GaitPlannerConfig(edge_radius=0.0)
 
 
 def test_a_scan_that_sees_nothing_keeps_the_last_estimate(robot: Hexapod) -> None:

@@ -153,6 +153,27 @@ class Terrain:
             z = np.where(inside, z, np.nan)
         return float(z) if z.ndim == 0 else z
 
+    def unevenness(self, x: Any, y: Any, radius: float = 0.03) -> FloatArray:
+        """How far the ground within ``radius`` [m] of each (x, y) [m] departs from its best
+        plane [m] (5 × 5 samples over the square; a plane, a slope included, gives 0, an
+        edge its drop's share): (N,) for N points, +inf where the square leaves the map."""
+        xa = np.asarray(x, dtype=float).reshape(-1)
+        ya = np.asarray(y, dtype=float).reshape(-1)
+        if xa.shape != ya.shape or not (np.all(np.isfinite(xa)) and np.all(np.isfinite(ya))):
+            raise InvalidInputError("unevenness: x and y must be finite and of one length")
+        if not (math.isfinite(radius) and radius > 0):
+            raise InvalidInputError(f"unevenness: radius must be > 0 m, got {radius}")
+        o = np.linspace(-radius, radius, 5)
+        ox, oy = (g.ravel() for g in np.meshgrid(o, o, indexing="ij"))
+        A = np.column_stack((np.ones(25), ox, oy))
+        Z = self.height_at(xa[:, None] + ox, ya[:, None] + oy, outside="nan")
+        Z = np.asarray(Z, dtype=float).reshape(len(xa), 25)
+        resid = Z - (Z @ np.linalg.pinv(A).T) @ A.T
+        out: FloatArray = np.where(
+            np.isfinite(Z).all(axis=1), np.abs(np.nan_to_num(resid)).max(axis=1), np.inf
+        )
+        return out
+
     def _bilinear(self, x: FloatArray, y: FloatArray) -> FloatArray:
         """Bilinear interpolation, clamped to the map (callers handle outside points)."""
         nx, ny = self.shape

@@ -139,3 +139,35 @@ def test_max_height_bound_is_an_upper_bound() -> None:
         X, Y = np.meshgrid(xs, ys)
         assert t.height_at(X, Y).max() <= bound[k] + 1e-12
         assert t.max_height_in_box(*lo[k], *hi[k]) == bound[k]
+
+
+@settings(max_examples=40, deadline=None)
+@given(
+    st.floats(-0.6, 0.6),
+    st.floats(-0.6, 0.6),
+    st.floats(-0.5, 0.5),
+    st.floats(0.0, 1.0),
+    st.floats(-0.3, 0.3),
+)
+def test_a_plane_is_even_anywhere(gx: float, gy: float, z0: float, x: float, y: float) -> None:
+    xs, ys = np.meshgrid(np.arange(81) * 0.02 - 0.4, np.arange(41) * 0.02 - 0.4, indexing="ij")
+    t = Terrain(z0 + gx * xs + gy * ys, resolution=0.02, origin=(-0.4, -0.4))
+    assert t.unevenness([x], [y])[0] == pytest.approx(0.0, abs=1e-9)
+
+
+def test_unevenness_finds_edges_and_the_map_border() -> None:
+    trench = Terrain.trench(0.1, depth=0.2, start=0.6)
+    u = trench.unevenness([0.3, 0.6, 0.7, 0.9], [0.0, 0.0, 0.0, 0.0])
+    assert u[0] == 0.0 and u[3] == 0.0  # flat ground on either side
+    assert u[1] > 0.05 and u[2] > 0.05  # the trench's two edges
+    step = Terrain.step(0.08, start=0.6)
+    assert step.unevenness([0.59], [0.0])[0] > 0.02
+    slope = Terrain.slope(0.576, start=0.6, length=1.2)  # 33°: a plane but at its foot
+    assert slope.unevenness([0.9], [0.0])[0] < 1e-9
+    assert slope.unevenness([0.6], [0.0])[0] < 0.01
+    x_end = trench.x_range[1]
+    assert trench.unevenness([x_end - 0.01], [0.0])[0] == np.inf  # the square leaves the map
+    with pytest.raises(InvalidInputError, match="finite"):
+        trench.unevenness([np.nan], [0.0])
+    with pytest.raises(InvalidInputError, match="radius"):
+        trench.unevenness([0.3], [0.0], radius=0.0)
