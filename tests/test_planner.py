@@ -81,6 +81,21 @@ class Refusing:
         return None
 
 
+def refused_walk(robot: Hexapod, gp: GaitPlanner, policy: Refusing, steps: int) -> list[str]:
+    """``steps`` planned steps with ``policy`` as the slope policy (the slope's zone from
+    x = -0.3 m) and perfect tracking; who chose each."""
+    gp._policies["slope"] = policy
+    gp.seen = [(TerrainKind.SLOPE, 0.0, 0.0)]
+    loop = Kinematic(gp)
+    who = []
+    for n in range(steps):
+        body, feet = loop.observe()
+        plan = gp.plan_step(RobotState(body, feet, robot.neutral_configuration(), n))
+        assert plan is not None
+        who.append(plan.chosen_by)
+    return who
+
+
 @pytest.mark.parametrize(
     ("handover", "on", "asked"),
     [
@@ -100,15 +115,7 @@ def test_a_refused_policy_hands_over_to_the_fallbacks(
         cfg = replace(cfg, handover_on=on)
     gp = GaitPlanner(robot, Terrain.flat(), cfg)
     policy = Refusing()
-    gp._policies["slope"] = policy
-    gp.seen = [(TerrainKind.SLOPE, 0.0, 0.0)]  # the slope policy's zone from x = -0.3 m
-    loop = Kinematic(gp)
-    who = []
-    for n in range(10):
-        body, feet = loop.observe()
-        plan = gp.plan_step(RobotState(body, feet, robot.neutral_configuration(), n))
-        assert plan is not None
-        who.append(plan.chosen_by)
+    who = refused_walk(robot, gp, policy, 10)
     # asked at steps 0, h + 1, 2 (h + 1), ...; the fallbacks walked every step
     assert policy.asked == asked
     assert all(w.endswith("(fallback)") for w in who)
@@ -119,16 +126,7 @@ def test_the_handover_can_go_to_the_classical_planner(robot: Hexapod) -> None:
     cfg = GaitPlannerConfig(
         handover_steps=2, handover_to="classical", handover_on=(REFUSED_NO_STEP,)
     )
-    gp = GaitPlanner(robot, Terrain.flat(), cfg)
-    gp._policies["slope"] = Refusing()
-    gp.seen = [(TerrainKind.SLOPE, 0.0, 0.0)]
-    loop = Kinematic(gp)
-    who = []
-    for n in range(4):
-        body, feet = loop.observe()
-        plan = gp.plan_step(RobotState(body, feet, robot.neutral_configuration(), n))
-        assert plan is not None
-        who.append(plan.chosen_by)
+    who = refused_walk(robot, GaitPlanner(robot, Terrain.flat(), cfg), Refusing(), 4)
     # refused: the tripod gait first (eq. 17); handing over: the classical planner first
     assert who == [
         "tripod (fallback)",

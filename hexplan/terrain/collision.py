@@ -332,27 +332,26 @@ def leg_collision_batch(
         clearance: Gap every link must keep to the terrain [m] (added to its radius).
     """
     j = np.asarray(joints, dtype=float)
+    e = np.asarray(env, dtype=np.intp)
     legs = robot.geometry.legs
     names = ("coxa_radius", "femur_radius", "tibia_radius")
     excl = default_foot_exclusion(robot)
     B = len(j)
-    out = np.zeros((B, 6), dtype=bool)
+    groups: list[tuple[list[int], NDArray[np.intp]]] = []  # links, the rows to test them in
     upper = [k for k in links if k < 2]
-    rows = np.arange(B)
     if upper:  # one box over all the hips and thighs first: most stand well clear
         pts = j[:, :, min(upper) : max(upper) + 2, :].reshape(B, -1, 3)
         rad = max(getattr(leg, names[k]) for leg in legs for k in upper) + clearance
         lo, hi = pts[..., :2].min(axis=1) - rad, pts[..., :2].max(axis=1) + rad
-        bound = terrains.max_height_in(np.asarray(env, dtype=np.intp), lo, hi)
-        rows = np.flatnonzero(bound > pts[..., 2].min(axis=1) - rad)
-        if 2 not in links and not len(rows):
-            return out
-    groups = [(list(links), rows)] if len(rows) == B else [(upper, rows), ([2], np.arange(B))]
-    for ks, r_ in groups:
-        ks = [k for k in ks if k in links]
-        if not ks or not len(r_):
+        bound = terrains.max_height_in(e, lo, hi)
+        groups.append((upper, np.flatnonzero(bound > pts[..., 2].min(axis=1) - rad)))
+    if 2 in links:
+        groups.append(([2], np.arange(B)))
+    out = np.zeros((B, 6), dtype=bool)
+    for ks, rows in groups:
+        if not len(rows):
             continue
-        jr = j[r_]
+        jr = j[rows]
         # every chosen link of every leg as one (R, 6·links) batch of capsules
         a = np.concatenate([jr[..., k, :] for k in ks], axis=1)
         b = np.concatenate(
@@ -360,6 +359,6 @@ def leg_collision_batch(
             axis=1,
         )
         r = np.concatenate([[getattr(leg, names[k]) + clearance for leg in legs] for k in ks])
-        hits = _segment_hits(terrains, np.asarray(env, dtype=np.intp)[r_], a, b, r)
-        out[r_] |= hits.reshape(len(r_), len(ks), 6).any(axis=1)
+        hits = _segment_hits(terrains, e[rows], a, b, r)
+        out[rows] |= hits.reshape(len(rows), len(ks), 6).any(axis=1)
     return out
