@@ -14,6 +14,7 @@ targets for one control period of physics steps, ``read`` returns the measured j
 
 from __future__ import annotations
 
+import math
 import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -58,6 +59,11 @@ class PyBulletConfig:
         friction: Lateral friction of feet and ground.
         gui: Open pybullet's window (needs a display).
         solver_iterations: Constraint-solver iterations per step.
+        touch_distance: A contact point counts as a touch when its two surfaces are at most
+            this far apart [m] (negative: into each other). pybullet also reports the points
+            of a contact manifold that are up to its contact-breaking threshold (20 mm)
+            apart and carry no force: a tibia passing 1.5 mm from a step's edge is not on
+            the ground.
     """
 
     time_step: float = 1.0 / 240.0
@@ -67,8 +73,13 @@ class PyBulletConfig:
     friction: float = 0.9
     gui: bool = False
     solver_iterations: int = 20
+    touch_distance: float = 0.0
 
     def __post_init__(self) -> None:
+        if not math.isfinite(self.touch_distance):
+            raise InvalidInputError(
+                f"PyBulletConfig.touch_distance must be finite, got {self.touch_distance}"
+            )
         if not (self.time_step > 0 and self.control_period >= self.time_step):
             raise InvalidInputError(
                 "PyBulletConfig needs time_step > 0 and control_period >= time_step "
@@ -236,10 +247,17 @@ class PyBulletWorld:
         )
 
     def foot_contacts(self) -> NDArray[np.bool_]:
-        """(6,) whether each foot touches the ground."""
+        """(6,) whether each foot touches the ground (a contact point at most
+        ``touch_distance`` apart)."""
+        d = self.config.touch_distance
         return np.array(
             [
-                len(self.client.getContactPoints(self.body_id, self.ground, linkIndexA=link)) > 0
+                any(
+                    pt[8] <= d
+                    for pt in self.client.getContactPoints(
+                        self.body_id, self.ground, linkIndexA=link
+                    )
+                )
                 for link in self.foot_links
             ]
         )
@@ -261,7 +279,10 @@ class PyBulletWorld:
         body = False
         feet = set(self.foot_links)
         foot_pos = None
+        touch = self.config.touch_distance
         for pt in self.client.getContactPoints(self.body_id, self.ground):
+            if pt[8] > touch:  # a manifold point short of touching (no force)
+                continue
             link = int(pt[3])
             if link < 0:
                 body = True

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 import pytest
@@ -83,3 +84,40 @@ def test_backend_protocol_and_render(robot: Hexapod) -> None:
 def test_bad_config() -> None:
     with pytest.raises(InvalidInputError, match="control_period"):
         PyBulletConfig(time_step=0.01, control_period=0.001)
+
+
+class _NearMiss:
+    """The world's client with one extra contact point on a leg's coxa, ``gap`` apart."""
+
+    def __init__(self, client: Any, body: int, link: int, gap: float) -> None:
+        self._client, self._body, self._link, self._gap = client, body, link, gap
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self._client, name)
+
+    def getContactPoints(self, *args: Any, **kwargs: Any) -> tuple[Any, ...]:
+        pts = tuple(self._client.getContactPoints(*args, **kwargs))
+        if "linkIndexA" in kwargs:
+            return pts
+        fake = (0, self._body, args[1], self._link, -1, (0.1, 0.1, 0.0), (0.1, 0.1, 0.0))
+        return (*pts, (*fake, (0.0, 0.0, 1.0), self._gap, 0.0))
+
+
+def test_a_contact_point_short_of_touching_is_not_a_touch(robot: Hexapod) -> None:
+    with PyBulletWorld(robot, Terrain.flat()) as w:
+        w.send(robot.neutral_configuration())
+        w.step(0.3)
+        real = w.client
+        coxa = int(w.joint_ids[2, 0])
+        w.client = _NearMiss(real, w.body_id, coxa, 0.0015)  # 1.5 mm apart, no force
+        assert not w.leg_contacts().any() and w.fallen() == ""
+        w.client = _NearMiss(real, w.body_id, coxa, -1e-4)  # into the ground
+        assert w.leg_contacts().tolist() == [False, False, True, False, False, False]
+        assert w.fallen() == "legs [2] touched the ground"
+        w.client = real
+    loose = PyBulletConfig(touch_distance=0.002)
+    with PyBulletWorld(robot, Terrain.flat(), loose) as w:
+        w.client = _NearMiss(w.client, w.body_id, int(w.joint_ids[2, 0]), 0.0015)
+        assert w.leg_contacts()[2]
+    with pytest.raises(InvalidInputError, match="touch_distance"):
+        PyBulletConfig(touch_distance=math.nan)
