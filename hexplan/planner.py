@@ -163,6 +163,8 @@ class StepPlan:
         feet: (K, 6, 3) planned feet in the world [m].
         q: (K, 6, 3) joint targets [rad].
         dry_run: The quasi-static step that accepted it.
+        tolerated: Legs the feasibility check found on the terrain before the step (from
+            the measured state), not held against it while they stand.
     """
 
     action: GaitAction
@@ -174,6 +176,7 @@ class StepPlan:
     feet: FloatArray
     q: FloatArray
     dry_run: StepResult
+    tolerated: tuple[int, ...] = ()
 
 
 @dataclass(slots=True)
@@ -320,9 +323,13 @@ class GaitPlanner:
         self._remember(state.body)
         grids = self.sim.grids(state, self.rng)
         results: dict[int, StepResult] = {}
+        # legs the check finds on the terrain already (a measured state: slip, servo lag) are
+        # not held against every step, or no step would pass and the walk would end here
+        touching = self.sim.contacts(state)
+        tolerate = touching if touching.any() else None
 
         def check(a: GaitAction) -> bool:
-            r = self.sim.step(state, a, grids)
+            r = self.sim.step(state, a, grids, tolerate=tolerate)
             results[id(a)] = r
             return not r.outcome.failed
 
@@ -376,7 +383,7 @@ class GaitPlanner:
                 if policy:
                     why = self._refused(REFUSED_NO_STEP)
                 continue
-            res = results.get(id(action)) or self.sim.step(state, action, grids)
+            res = results.get(id(action)) or self.sim.step(state, action, grids, tolerate=tolerate)
             if res.outcome.failed:
                 if policy:
                     why = self._refused(f"dry run: {res.outcome.value}")
@@ -417,7 +424,9 @@ class GaitPlanner:
                 if why.split(":")[0] in self.config.handover_on:
                     self._handover = self.config.handover_steps
             self.last_phase = action.phase
-            self.last_plan = self._trajectory(state, action, res, who)
+            self.last_plan = self._trajectory(
+                state, action, res, who, tuple(int(i) for i in np.flatnonzero(touching))
+            )
             return self.last_plan
         return None
 
@@ -433,7 +442,12 @@ class GaitPlanner:
         return a if a is not None and check(a) else None
 
     def _trajectory(
-        self, state: RobotState, action: GaitAction, res: StepResult, who: str
+        self,
+        state: RobotState,
+        action: GaitAction,
+        res: StepResult,
+        who: str,
+        tolerated: tuple[int, ...] = (),
     ) -> StepPlan:
         cfg = self.config
         k = max(2, round(cfg.step_time / cfg.control_period))
@@ -456,7 +470,16 @@ class GaitPlanner:
         sol = self.robot.inverse_kinematics_batch(in_body)
         q = self.robot.clamp_to_limits(sol.q)
         return StepPlan(
-            action, who, self.feature, res.margin, ts * cfg.step_time, bodies, feet, q, res
+            action,
+            who,
+            self.feature,
+            res.margin,
+            ts * cfg.step_time,
+            bodies,
+            feet,
+            q,
+            res,
+            tolerated,
         )
 
     # ------------------------------------------------------------------ the closed loop
@@ -503,6 +526,10 @@ class GaitPlanner:
                 return ep
             if plan.chosen_by.endswith("(fallback)"):
                 ep.events.append((t, f"step {n}: {plan.chosen_by}"))
+            if plan.tolerated:
+                ep.events.append(
+                    (t, f"step {n}: legs {list(plan.tolerated)} start on the terrain (tolerated)")
+                )
             ep.step_index.append(len(ep.body) - 1)
             ep.phases.append((plan.action.phase.bits, plan.chosen_by))
             ep.footholds.append(plan.feet[-1].copy())

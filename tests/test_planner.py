@@ -227,3 +227,20 @@ def test_a_scan_that_sees_nothing_keeps_the_last_estimate(robot: Hexapod) -> Non
     up_high = BodyPose(position=(0.0, 0.0, 50.0))  # far beyond the lidar's range
     assert len(gp.lidar.scan(gp.terrain, up_high).points) == 0
     assert gp.perceive(up_high) is seen
+
+
+def test_a_leg_already_on_the_terrain_does_not_end_the_walk(robot: Hexapod) -> None:
+    """Measured feet can leave a link on the terrain by the planner's check (in pybullet a
+    slipped foot left every step failing at its first sample): the leg is tolerated while it
+    stands, and the plan says so."""
+    z_hip = GaitPlanner(robot, Terrain.flat()).sim.reset(0.0).body.position[2]
+    h = np.zeros((61, 61))
+    h[44, 39] = z_hip - robot.geometry.legs[5].coxa_radius + 0.004  # into leg 5's hip
+    terrain = Terrain(h, resolution=0.01, origin=(-0.3, -0.3))
+    gp = GaitPlanner(robot, terrain, GaitPlannerConfig(planner="tripod", fallback=False))
+    s = gp.sim.reset(0.0)
+    plan = gp.plan_step(RobotState(s.body, s.feet, s.q, 0))
+    assert plan is not None and plan.tolerated == (5,)
+    assert 5 in plan.action.phase.support_legs  # swinging it would not clear the post
+    clear = GaitPlanner(robot, Terrain.flat(), GaitPlannerConfig(planner="tripod"))
+    assert clear.plan_step(RobotState(s.body, s.feet, s.q, 0)).tolerated == ()  # type: ignore[union-attr]

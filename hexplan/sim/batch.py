@@ -222,6 +222,7 @@ class BatchQuasiStaticSimulator:
         footholds: Any,
         *,
         target_x: Any = None,
+        tolerate: Any = None,
     ) -> BatchStepResult:
         """One gait step for every robot.
 
@@ -231,6 +232,10 @@ class BatchQuasiStaticSimulator:
             footholds: (N, 6, 3) the swing legs' footholds in the world [m] (other rows are
                 ignored; NaN where a swing leg has none: an invalid action).
             target_x: (N,) or scalar; a body reaching it is REACHED (default: the config's).
+            tolerate: (N, 6) legs whose touching the terrain in ``state`` already
+                (:meth:`contacts`) is not held against the step: their start, and while
+                they stand, are not checked. A planner stepping from a measured state
+                gives it; nothing is tolerated by default.
         """
         cfg = self.config
         N = len(state)
@@ -368,6 +373,10 @@ class BatchQuasiStaticSimulator:
                 hits = self._leg_hits(
                     idx[keep], q_samples[keep], P[keep], R[keep], rp[keep]
                 )  # (K, n, 6)
+                if tolerate is not None:
+                    tol = np.asarray(tolerate, dtype=bool).reshape(N, 6)[idx[keep]]
+                    hits[:, 0] &= ~tol
+                    hits &= ~(tol & S[idx[keep]])[:, None]
                 hit_any = np.zeros(N, dtype=bool)
                 hit_any[idx[keep]] = hits.any(axis=(1, 2))
                 first_k = {
@@ -420,6 +429,20 @@ class BatchQuasiStaticSimulator:
                 B_pos[idx, 0] >= tx[idx], _CODE[Outcome.REACHED], _CODE[Outcome.OK]
             )
         return BatchStepResult(new, code, margin, progress, B_pos, B_rpy, reasons)
+
+    def contacts(self, state: BatchState) -> NDArray[np.bool_]:
+        """(N, 6) which legs touch the terrain (any link but the foot, by the configured
+        check) with the feet and body where ``state`` has them (``"none"``: no leg)."""
+        N = len(state)
+        if self.config.collision == "none" or N == 0:
+            return np.zeros((N, 6), dtype=bool)
+        q = self.robot.inverse_kinematics_batch(
+            self._to_body(state.feet, state.position, state.rpy)
+        ).q
+        R = rotations_from_rpy(state.rpy)
+        return self._leg_hits(
+            np.arange(N), q[:, None], state.position[:, None], R[:, None], state.rpy[:, None]
+        )[:, 0]
 
     # ------------------------------------------------------------------ helpers
     @staticmethod

@@ -21,9 +21,10 @@ import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from enum import Enum
-from typing import Literal, Protocol
+from typing import Any, Literal, Protocol
 
 import numpy as np
+from numpy.typing import NDArray
 
 from hexplan._validation import FloatArray
 from hexplan.errors import InvalidInputError
@@ -228,17 +229,26 @@ class QuasiStaticSimulator:
         return feet
 
     def step(
-        self, state: RobotState, action: GaitAction, grids: FootholdGrids | None = None
+        self,
+        state: RobotState,
+        action: GaitAction,
+        grids: FootholdGrids | None = None,
+        *,
+        tolerate: Any = None,
     ) -> StepResult:
         """Carry out one gait step; the state is unchanged when it fails (the batched
-        simulator's step for one robot)."""
+        simulator's step for one robot; ``tolerate``: (6,) legs already touching the terrain
+        in ``state`` (:meth:`contacts`), not held against the step while they stand)."""
         from hexplan.sim.batch import BatchState
 
         resolved = self.resolve(state, action, grids)
         if isinstance(resolved, str):
             return StepResult(state, Outcome.MOTION_ERROR, -math.inf, reason=resolved)
         r = self.batch.step(
-            BatchState.from_states([state]), np.array(action.phase.support)[None], resolved[None]
+            BatchState.from_states([state]),
+            np.array(action.phase.support)[None],
+            resolved[None],
+            tolerate=None if tolerate is None else np.asarray(tolerate, dtype=bool)[None],
         )
         A = state.body
         B = BodyPose(position=r.planned_position[0], rpy=r.planned_rpy[0])
@@ -255,6 +265,13 @@ class QuasiStaticSimulator:
             reason=r.reasons[0],
             body_path=(A, mid, B),
         )
+
+    def contacts(self, state: RobotState) -> NDArray[np.bool_]:
+        """(6,) which legs touch the terrain (any link but the foot) in ``state``."""
+        from hexplan.sim.batch import BatchState
+
+        out: NDArray[np.bool_] = self.batch.contacts(BatchState.from_states([state]))[0]
+        return out
 
     def walk(
         self,

@@ -124,3 +124,27 @@ def test_a_leg_clearance_reserve_widens_the_check(robot: Hexapod) -> None:
         assert sim.step(s, forward(s, GAITS["tripod"][0], 0.04)).outcome is outcome
     with pytest.raises(InvalidInputError, match="leg_clearance"):
         QuasiStaticConfig(leg_clearance=-0.01)
+
+
+def test_legs_already_on_the_terrain_are_tolerated_while_they_stand(robot: Hexapod) -> None:
+    """A post 4 mm into the front-left coxa from the start (a measured state can be so):
+    every step fails the check unless the leg is tolerated; tolerated, it may stand, and
+    swinging it is still checked from its first move."""
+    z_hip = QuasiStaticSimulator(robot, Terrain.flat()).reset(0.0).body.position[2]
+    h = np.zeros((61, 61))
+    h[44, 39] = z_hip - robot.geometry.legs[5].coxa_radius + 0.004
+    sim = QuasiStaticSimulator(robot, Terrain(h, resolution=0.01, origin=(-0.3, -0.3)))
+    s = sim.reset(0.0)
+    touching = sim.contacts(s)
+    assert touching.tolist() == [False] * 5 + [True]
+    assert not QuasiStaticSimulator(robot, Terrain.flat()).contacts(s).any()
+    stand, swing = GAITS["tripod"]  # leg 5 stands in the first, swings in the second
+    assert 5 in stand.support_legs and 5 in swing.swing_legs
+    for phase in (stand, swing):
+        assert sim.step(s, forward(s, phase, 0.04)).outcome is Outcome.COLLIDED
+    assert sim.step(s, forward(s, stand, 0.04), tolerate=touching).outcome is Outcome.OK
+    res = sim.step(s, forward(s, swing, 0.04), tolerate=touching)
+    assert res.outcome is Outcome.COLLIDED
+    assert res.reason == "legs [5] touch the terrain at swing sample 1"
+    none = QuasiStaticSimulator(robot, sim.terrain, QuasiStaticConfig(collision="none"))
+    assert not none.contacts(s).any()
