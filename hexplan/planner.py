@@ -32,7 +32,7 @@ from hexplan.model.hexapod import Hexapod
 from hexplan.phase.action import GaitAction
 from hexplan.phase.free_gait import FreeGaitPlanner
 from hexplan.phase.redundancy import redundancy
-from hexplan.phase.swing import swing_path
+from hexplan.phase.swing import SwingConfig, swing_path
 from hexplan.phase.tripod import TripodPlanner
 from hexplan.sim.quasistatic import (
     FALL_MARGIN,
@@ -78,7 +78,9 @@ class GaitPlannerConfig:
         control_period: Time between joint targets [s] (the backend's period).
         redundancy_threshold: Room each support leg must keep (eq. 17) [m]; a learned
             action below it falls back to the tripod gait.
-        sim: Feasibility settings (the quasi-static simulator's dry-run step).
+        sim: Feasibility settings (the quasi-static simulator's dry-run step). Its swing
+            shape is the one walked: here the foot comes straight down over the last
+            quarter of its swing (``SwingConfig.set_down``; training keeps the plain shape).
         lidar: The body's lidar.
         fallback: Try the tripod gait, then the classical planner, when the chosen action
             does not pass the feasibility check.
@@ -113,7 +115,9 @@ class GaitPlannerConfig:
     control_period: float = 0.02
     redundancy_threshold: float = 0.02
     sim: QuasiStaticConfig = field(
-        default_factory=lambda: QuasiStaticConfig(required_margin=FALL_MARGIN)
+        default_factory=lambda: QuasiStaticConfig(
+            required_margin=FALL_MARGIN, swing=SwingConfig(set_down=0.25)
+        )
     )
     lidar: LidarConfig = field(default_factory=LidarConfig)
     fallback: bool = True

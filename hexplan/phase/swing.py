@@ -9,6 +9,7 @@ from typing import Any
 import numpy as np
 
 from hexplan._validation import FloatArray, as_float_array, finite_scalar
+from hexplan.errors import InvalidInputError
 from hexplan.terrain.surface import Terrain
 
 __all__ = ["SwingConfig", "swing_path", "swing_paths"]
@@ -22,11 +23,22 @@ class SwingConfig:
         clearance: Least height of the foot above the terrain along the path [m].
         samples: Points per path (including both ends).
         duration: Phase duration [s]; the path's times run from 0 to it.
+        set_down: Fraction of the swing, at its end, in which the foot only moves down onto
+            its foothold; until then the lifted foot keeps the clearance over its start
+            (0: the horizontal motion spans the whole swing, and the foot comes down as it
+            goes). Servos lag most
+            in the horizontal motion; a foot still moving forward as it sets down lands
+            short, and in pybullet its lower leg then met the edge it had just stepped over.
     """
 
     clearance: float = 0.03
     samples: int = 9
     duration: float = 0.5
+    set_down: float = 0.0
+
+    def __post_init__(self) -> None:
+        if not 0.0 <= self.set_down < 1.0:
+            raise InvalidInputError(f"SwingConfig.set_down must be in [0, 1), got {self.set_down}")
 
 
 def swing_path(
@@ -34,8 +46,9 @@ def swing_path(
 ) -> tuple[FloatArray, FloatArray]:
     """(times (S,) [s], positions (S, 3) [m]) of a foot from ``start`` to ``end`` (world).
 
-    Horizontal motion follows a smooth (cosine) profile, slow at both ends; the foot lifts by
-    the clearance over the first quarter and sets down over the last, and every sample stays
+    Horizontal motion follows a smooth (cosine) profile, slow at both ends (and done before
+    the last ``set_down`` of the swing); the foot lifts by the clearance over the first
+    quarter and sets down over the last, and every sample stays
     the clearance above the highest terrain between its neighbours (sampled densely, so a step
     edge between two samples still counts). :func:`swing_paths` for many feet at once.
     """
@@ -66,14 +79,26 @@ def swing_paths(
     a, b = np.asarray(starts, dtype=float), np.asarray(ends, dtype=float)
     n = max(int(cfg.samples), 5)
     s = np.linspace(0.0, 1.0, n)
-    h = 0.5 - 0.5 * np.cos(np.pi * s)  # horizontal progress, slow at both ends
+    # horizontal progress, slow at both ends, done before the set-down
+    h = 0.5 - 0.5 * np.cos(np.pi * np.minimum(s / (1.0 - cfg.set_down), 1.0))
     d = b[:, None, :2] - a[:, None, :2]  # (M, 1, 2)
     xy = a[:, None, :2] + h[None, :, None] * d
     # lift by the clearance over the first quarter, set down over the last; each sample also
     # clears the highest terrain between its neighbours (sampled densely along the path, so an
     # edge between two samples counts)
+    az, bz = a[:, 2, None], b[:, 2, None]
     rise = np.clip(np.minimum(s, 1.0 - s) / 0.25, 0.0, 1.0)
-    z = a[:, 2, None] + (b[:, 2] - a[:, 2])[:, None] * s + rise * cfg.clearance  # (M, n)
+    z = az + (bz - az) * s + rise * cfg.clearance  # (M, n)
+    if cfg.set_down > 0.0:
+        # once lifted, not below the clearance over the start until the set-down (a foot
+        # stepping down stays over the edge it passes); then straight down from there
+        across = (s >= 0.25) & (s <= 1.0 - cfg.set_down)
+        z = np.where(across, np.maximum(z, az + cfg.clearance), z)
+        k = int(np.searchsorted(s, 1.0 - cfg.set_down, side="right")) - 1  # the last across
+        z_from = z[:, k, None]
+        s_from = s[k]
+        down = s > s_from
+        z = np.where(down, bz + (z_from - bz) * (1.0 - s) / (1.0 - s_from), z)
     # the terrain along the path, densely: per interval between samples, its highest point
     per = 8
     fine = np.concatenate(

@@ -44,9 +44,10 @@ def test_choose_phase_falls_back_to_the_tripod(robot: Hexapod) -> None:
         choose_phase(robot, [wave], [feet, feet], BODY)
 
 
-def test_swing_path_clears_a_step_edge() -> None:
+@pytest.mark.parametrize("set_down", [0.0, 0.25])
+def test_swing_path_clears_a_step_edge(set_down: float) -> None:
     t = Terrain.step(0.08, start=0.5)
-    cfg = SwingConfig(clearance=0.03, samples=9)
+    cfg = SwingConfig(clearance=0.03, samples=9, set_down=set_down)
     times, path = swing_path((0.45, 0.1, 0.012), (0.56, 0.1, 0.092), t, cfg)
     assert times[0] == 0.0 and times[-1] == pytest.approx(cfg.duration)
     np.testing.assert_allclose(path[0], (0.45, 0.1, 0.012))
@@ -56,6 +57,20 @@ def test_swing_path_clears_a_step_edge() -> None:
         for s in np.linspace(0, 1, 20):
             p = a + s * (b - a)
             assert p[2] >= t.height_at(p[0], p[1]) - 1e-9
+
+
+def test_a_set_down_lowers_the_foot_straight_onto_its_foothold() -> None:
+    t = Terrain.step(-0.08, start=0.5)  # a step down: the foot lands 30 mm past the edge
+    a, b = (0.42, 0.1, 0.012), (0.53, 0.1, -0.068)
+    _, plain = swing_path(a, b, t, SwingConfig(samples=9))
+    _, down = swing_path(a, b, t, SwingConfig(samples=9, set_down=0.25))
+    # plain: below the edge's top while still short of the foothold
+    assert ((plain[:, 2] < 0.0) & (plain[:, 0] < b[0] - 0.004)).any()
+    np.testing.assert_allclose(down[-3:, :2], np.broadcast_to(b[:2], (3, 2)), atol=1e-12)  # down
+    assert np.all(np.diff(down[:, 0]) >= 0) and down[-3, 2] >= 0.03  # from above the edge's top
+    assert not ((down[:, 2] < 0.0) & (down[:, 0] < b[0])).any()
+    with pytest.raises(InvalidInputError, match="set_down"):
+        SwingConfig(set_down=1.0)
 
 
 def test_swing_paths_batch_every_foot_as_alone() -> None:
