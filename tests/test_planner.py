@@ -50,6 +50,14 @@ def test_one_cycle_gives_a_joint_trajectory_that_reaches_the_plan(robot: Hexapod
     np.testing.assert_allclose(plan.feet[-1], plan.dry_run.state.feet)
     for leg in plan.action.phase.support_legs:  # stance feet stay put
         np.testing.assert_allclose(plan.feet[:, leg], np.broadcast_to(s.feet[leg], (k, 3)))
+    # the swing feet come straight down over the last quarter (SwingConfig.set_down)
+    last = plan.times >= 0.75 * gp.config.step_time
+    assert gp.config.sim.swing.set_down == 0.25 and last.sum() >= 7
+    for leg in plan.action.phase.swing_legs:
+        end = np.broadcast_to(plan.feet[-1, leg, :2], (int(last.sum()), 2))
+        np.testing.assert_allclose(plan.feet[last, leg, :2], end, atol=1e-9)
+        assert np.all(np.diff(plan.feet[last, leg, 2]) < 0)
+        assert plan.feet[-1, leg, 0] - plan.feet[0, leg, 0] > 0.02  # it did travel
     assert plan.margin > 0.05
 
 
