@@ -158,6 +158,10 @@ class PyBulletWorld:
         self._joint_list = [int(j) for j in self.joint_ids.ravel()]
         self._targets = self.q0.copy()  # the goal sent
         self._setpoint = self.q0.copy()  # where the servos' speed-limited profile is now
+        # the physics loop's two calls, bound once (the client wrapper builds a partial per
+        # attribute access)
+        self._step_simulation = self.client.stepSimulation
+        self._set_motors = self.client.setJointMotorControlArray
         self._forces = [self.config.servo.torque] * 18  # the motor settings, as lists, once
         self._gains = [self.config.position_gain] * 18
         self.send(self.q0)
@@ -205,8 +209,9 @@ class PyBulletWorld:
         """Move the position set-point toward the goal at the servo speed (a servo's profile)
         and hand it to pybullet's motors (one call for the 18 joints)."""
         step = self.config.servo.speed * dt
-        self._setpoint = self._setpoint + np.clip(self._targets - self._setpoint, -step, step)
-        self.client.setJointMotorControlArray(
+        move = np.minimum(np.maximum(self._targets - self._setpoint, -step), step)
+        self._setpoint = self._setpoint + move
+        self._set_motors(
             self.body_id,
             self._joint_list,
             self.pb.POSITION_CONTROL,
@@ -221,7 +226,7 @@ class PyBulletWorld:
         n = max(1, round((self.config.control_period if seconds is None else seconds) / dt))
         for _ in range(n):
             self._command(dt)
-            self.client.stepSimulation()
+            self._step_simulation()
         self.time += n * dt
 
     def joint_angles(self) -> FloatArray:
