@@ -26,9 +26,9 @@ class SwingConfig:
         set_down: Fraction of the swing, at its end, in which the foot only moves down onto
             its foothold; until then the lifted foot keeps the clearance over its start
             (0: the horizontal motion spans the whole swing, and the foot comes down as it
-            goes). Servos lag most
-            in the horizontal motion; a foot still moving forward as it sets down lands
-            short, and in pybullet its lower leg then met the edge it had just stepped over.
+            goes). Servos lag most in the horizontal motion; a foot still moving forward as
+            it sets down lands short, and in pybullet its lower leg then met the edge it had
+            just stepped over.
     """
 
     clearance: float = 0.03
@@ -48,9 +48,9 @@ def swing_path(
 
     Horizontal motion follows a smooth (cosine) profile, slow at both ends (and done before
     the last ``set_down`` of the swing); the foot lifts by the clearance over the first
-    quarter and sets down over the last, and every sample stays
-    the clearance above the highest terrain between its neighbours (sampled densely, so a step
-    edge between two samples still counts). :func:`swing_paths` for many feet at once.
+    quarter and sets down over the last, and every sample stays the clearance above the
+    highest terrain between its neighbours (sampled densely, so a step edge between two
+    samples still counts). :func:`swing_paths` for many feet at once.
     """
     a = as_float_array("start", start, (3,))
     b = as_float_array("end", end, (3,))
@@ -95,10 +95,7 @@ def swing_paths(
         across = (s >= 0.25) & (s <= 1.0 - cfg.set_down)
         z = np.where(across, np.maximum(z, az + cfg.clearance), z)
         k = int(np.searchsorted(s, 1.0 - cfg.set_down, side="right")) - 1  # the last across
-        z_from = z[:, k, None]
-        s_from = s[k]
-        down = s > s_from
-        z = np.where(down, bz + (z_from - bz) * (1.0 - s) / (1.0 - s_from), z)
+        z = np.where(s > s[k], bz + (z[:, k, None] - bz) * (1.0 - s) / (1.0 - s[k]), z)
     # the terrain along the path, densely: per interval between samples, its highest point
     per = 8
     fine = np.concatenate(

@@ -254,18 +254,7 @@ class PyBulletWorld:
     def foot_contacts(self) -> NDArray[np.bool_]:
         """(6,) whether each foot touches the ground (a contact point at most
         ``touch_distance`` apart)."""
-        d = self.config.touch_distance
-        return np.array(
-            [
-                any(
-                    pt[8] <= d
-                    for pt in self.client.getContactPoints(
-                        self.body_id, self.ground, linkIndexA=link
-                    )
-                )
-                for link in self.foot_links
-            ]
-        )
+        return np.array([len(self._touches(linkIndexA=link)) > 0 for link in self.foot_links])
 
     def leg_contacts(self) -> NDArray[np.bool_]:
         """(6,) whether a leg touches the ground other than with its foot: the tip of the
@@ -277,6 +266,16 @@ class PyBulletWorld:
         """Whether the body itself touches the ground."""
         return self._contacts()[0]
 
+    def _touches(self, **query: int) -> list[Any]:
+        """The robot's contact points with the ground that touch (at most
+        ``touch_distance`` apart; the manifold's nearer-than-breaking points carry no force)."""
+        d = self.config.touch_distance
+        return [
+            pt
+            for pt in self.client.getContactPoints(self.body_id, self.ground, **query)
+            if pt[8] <= d
+        ]
+
     def _contacts(self) -> tuple[bool, NDArray[np.bool_]]:
         """(the body touches the ground, (6,) legs touching other than with their feet), from
         one contact query."""
@@ -284,10 +283,7 @@ class PyBulletWorld:
         body = False
         feet = set(self.foot_links)
         foot_pos = None
-        touch = self.config.touch_distance
-        for pt in self.client.getContactPoints(self.body_id, self.ground):
-            if pt[8] > touch:  # a manifold point short of touching (no force)
-                continue
+        for pt in self._touches():
             link = int(pt[3])
             if link < 0:
                 body = True
