@@ -718,9 +718,16 @@ class PostureOptimizer:
         self.gravity = as_float_array("gravity", gravity, (3,))
         self.com_offset = as_float_array("com_offset", com_offset, (3,))
         self._nominal = robot.neutral_feet_in_body(self.config.nominal_height)
-        self._rows = MAX_EDGES + 36 + N_VARS  # edges, joint limits (2 per joint), bounds
-        dense_A = np.ones((self._rows, N_VARS))
-        self._A_pattern = sp.csc_matrix(dense_A)
+        # rows: the support-polygon edges, one two-sided row per joint (lower − q0 ≤ Jq x ≤
+        # upper − q0; the margin m does not enter it) and the variable bounds (identity).
+        # Only these entries are structural: a sparse KKT matrix factors in half the time.
+        self._rows = MAX_EDGES + 18 + N_VARS
+        pattern = np.zeros((self._rows, N_VARS), dtype=bool)
+        pattern[:MAX_EDGES] = True
+        pattern[MAX_EDGES : MAX_EDGES + 18, :6] = True
+        pattern[MAX_EDGES + 18 :] = np.eye(N_VARS, dtype=bool)
+        self._A_mask = pattern.T  # CSC stores column by column
+        self._A_pattern = sp.csc_matrix(pattern.astype(float))
         self._P_pattern = sp.csc_matrix(np.triu(np.ones((N_VARS, N_VARS))))
         self._solver = osqp.OSQP()
         self._solver.setup(
@@ -735,6 +742,9 @@ class PostureOptimizer:
             eps_abs=1e-6,
             eps_rel=1e-6,
             max_iter=4000,
+            # test convergence every 5 iterations, not OSQP's 25: a warm re-solve stops
+            # after 5 instead of 25 (the same tolerances; the residual test costs ~1 µs)
+            check_termination=5,
         )
         # osqp 1.x keeps its extension solver here; update + solve through it skips the
         # wrapper's per-call checks (same data, same iterates)
@@ -787,14 +797,20 @@ class PostureOptimizer:
             self._nominal,
         )
         t_build = (time.perf_counter() - t0) / M
-        rows = MAX_EDGES + 36
+        # the joint rows come in pairs (Jq x ≤ upper − q0, −Jq x ≤ q0 − lower): one row each
+        G, h = lin["G"], lin["h"]
+        Gj = G[:, MAX_EDGES:].reshape(M, 18, 2, N_VARS)
+        hj = h[:, MAX_EDGES:].reshape(M, 18, 2)
         A = np.zeros((M, self._rows, N_VARS))
-        A[:, :rows] = lin["G"]
-        A[:, rows:] = np.eye(N_VARS)
-        Ax = np.swapaxes(A, 1, 2).reshape(M, -1)  # column-major (CSC of a dense pattern)
+        A[:, :MAX_EDGES] = G[:, :MAX_EDGES]
+        A[:, MAX_EDGES : MAX_EDGES + 18] = Gj[:, :, 0]
+        A[:, MAX_EDGES + 18 :] = np.eye(N_VARS)
+        Ax = np.swapaxes(A, 1, 2)[:, self._A_mask]  # the structural entries, column-major
+        lower = np.concatenate((np.full((M, MAX_EDGES), -np.inf), -hj[..., 1], lin["lb"]), axis=1)
+        upper = np.concatenate((h[:, :MAX_EDGES], hj[..., 0], lin["ub"]), axis=1)
         # OSQP's own infinity, as its update() would clip
-        l = np.maximum(np.concatenate((np.full((M, rows), -np.inf), lin["lb"]), axis=1), -_INF)  # noqa: E741
-        u = np.minimum(np.concatenate((lin["h"], lin["ub"]), axis=1), _INF)
+        l = np.maximum(lower, -_INF)  # noqa: E741
+        u = np.minimum(upper, _INF)
         iu = np.tril_indices(N_VARS)
         Px = np.swapaxes(np.triu(lin["P"]), 1, 2)[:, iu[0], iu[1]]  # upper triangle, CSC order
         poses: list[BodyPose | None] = []
