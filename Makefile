@@ -52,7 +52,7 @@ policy-%: $(STAMP)
 
 ## the learned policies beside the classical and tripod planners on 100 unseen terrains per kind
 evaluate: $(STAMP)
-	$(BIN)/python -m hexplan.rl.evaluate --episodes 100 --out docs/policy_evaluation.md
+	$(BIN)/python -m hexplan.rl.evaluate --episodes 100 --jobs 2 --out docs/policy_evaluation.md
 
 clean:
 	rm -rf $(VENV) .pytest_cache .mypy_cache .ruff_cache

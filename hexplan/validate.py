@@ -136,10 +136,13 @@ def validate(
             out.append(run_one(kind, s, name, max_steps))
             report(len(out), out[-1])
         return out
+    import multiprocessing
     from concurrent.futures import ProcessPoolExecutor, as_completed
 
     done: dict[int, ValidationRun] = {}
-    with ProcessPoolExecutor(max_workers=jobs) as pool:
+    # spawned, not forked: a fork after torch has run its thread pool can hang the child
+    ctx = multiprocessing.get_context("spawn")
+    with ProcessPoolExecutor(max_workers=jobs, mp_context=ctx) as pool:
         futures = {
             pool.submit(run_one, kind, s, name, max_steps): i
             for i, (kind, s, name) in enumerate(tasks)

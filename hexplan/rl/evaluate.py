@@ -22,6 +22,7 @@ import time
 from collections import Counter
 from dataclasses import dataclass, replace
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -131,35 +132,77 @@ def run_planner(
     )
 
 
+_CACHE: dict[str, Any] = {}
+
+
+def _terrain(kind: str, seed: int, planners: tuple[str, ...]) -> list[EpisodeResult]:
+    """Every planner on the scenario of ``kind`` drawn from ``seed`` (the policy and its
+    environment loaded once per process)."""
+    robot = _CACHE.setdefault("robot", Hexapod())
+    learned = any(p.startswith("learned") for p in planners)
+    if learned and kind not in _CACHE:
+        _CACHE[kind] = (load_policy(kind), HexapodGaitEnv(kind, robot=robot))
+    policy, env = _CACHE[kind] if learned else (None, None)
+    sc = sample_scenario(kind, seed)
+    out = []
+    for name in planners:
+        if name == "learned":
+            assert policy is not None and env is not None
+            out.append(run_learned(policy, sc, env))
+        else:
+            out.append(run_planner(name, robot, sc, policy=policy))
+    return out
+
+
 def evaluate(
     kinds: tuple[str, ...] = SCENARIO_KINDS,
     episodes: int = 100,
     seed: int = EVAL_SEED,
     planners: tuple[str, ...] = PLANNERS,
     progress: bool = True,
+    *,
+    jobs: int = 1,
 ) -> list[EpisodeResult]:
-    """Every planner on ``episodes`` scenarios per kind (scenario k from seed ``seed + k``)."""
-    robot = Hexapod()
-    out: list[EpisodeResult] = []
-    for kind in kinds:
-        policy = load_policy(kind) if any(p.startswith("learned") for p in planners) else None
-        env = HexapodGaitEnv(kind, robot=robot) if policy is not None else None
-        t0 = time.time()
-        for k in range(episodes):
-            sc = sample_scenario(kind, seed + k)
-            for name in planners:
-                if name == "learned":
-                    assert policy is not None and env is not None
-                    out.append(run_learned(policy, sc, env))
-                else:
-                    out.append(run_planner(name, robot, sc, policy=policy))
-            if progress and (k + 1) % max(episodes // 5, 1) == 0:
-                print(
-                    f"[evaluate] {kind}: {k + 1}/{episodes} terrains, {time.time() - t0:.0f} s",
-                    file=sys.stderr,
-                    flush=True,
-                )
-    return out
+    """Every planner on ``episodes`` scenarios per kind (scenario k from seed ``seed + k``),
+    in ``jobs`` processes (every episode is seeded on its own: the same results for any
+    ``jobs``)."""
+    if jobs < 1:
+        raise InvalidInputError(f"jobs must be >= 1, got {jobs}")
+    unknown = [p for p in planners if p not in PLANNERS]
+    if unknown:
+        raise InvalidInputError(f"unknown planners {unknown}; expected some of {PLANNERS}")
+    tasks = [(kind, seed + k) for kind in kinds for k in range(episodes)]
+    t0 = time.time()
+    done: dict[int, list[EpisodeResult]] = {}
+
+    def report(i: int) -> None:
+        kind = tasks[i][0]
+        n = sum(1 for j in done if tasks[j][0] == kind)
+        if progress and n % max(episodes // 5, 1) == 0:
+            print(
+                f"[evaluate] {kind}: {n}/{episodes} terrains, {time.time() - t0:.0f} s",
+                file=sys.stderr,
+                flush=True,
+            )
+
+    if jobs == 1:
+        for i, (kind, s) in enumerate(tasks):
+            done[i] = _terrain(kind, s, planners)
+            report(i)
+    else:
+        import multiprocessing
+        from concurrent.futures import ProcessPoolExecutor, as_completed
+
+        # spawned, not forked: a fork after torch has run its thread pool can hang the child
+        ctx = multiprocessing.get_context("spawn")
+        with ProcessPoolExecutor(max_workers=jobs, mp_context=ctx) as pool:
+            futures = {
+                pool.submit(_terrain, kind, s, planners): i for i, (kind, s) in enumerate(tasks)
+            }
+            for f in as_completed(futures):
+                done[futures[f]] = f.result()
+                report(futures[f])
+    return [r for i in range(len(tasks)) for r in done[i]]
 
 
 def markdown_table(results: list[EpisodeResult]) -> str:
@@ -206,16 +249,17 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seed", type=int, default=EVAL_SEED)
     ap.add_argument("--planner", choices=PLANNERS, action="append")
     ap.add_argument("--out", default=None, help="write the Markdown table here")
+    ap.add_argument("--jobs", type=int, default=1, help="episodes in parallel processes")
     args = ap.parse_args(argv)
     kinds = tuple(args.terrain or SCENARIO_KINDS)
     planners = tuple(args.planner or PLANNERS)
     t0 = time.time()
-    res = evaluate(kinds, args.episodes, args.seed, planners)
+    res = evaluate(kinds, args.episodes, args.seed, planners, jobs=args.jobs)
     table = markdown_table(res)
     head = (
         f"Quasi-static simulator, {args.episodes} terrains per kind from seeds "
-        f"{args.seed}–{args.seed + args.episodes - 1} (not used in training); "
-        f"{time.time() - t0:.0f} s.\n\n"
+        f"{args.seed}–{args.seed + args.episodes - 1} (not used in training), every planner "
+        f"on the same terrains; {time.time() - t0:.0f} s in {args.jobs} process(es).\n\n"
     )
     print(table)
     if args.out:

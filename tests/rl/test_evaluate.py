@@ -6,7 +6,7 @@ import pytest
 
 from hexplan.errors import InvalidInputError
 from hexplan.model import Hexapod
-from hexplan.rl.evaluate import EpisodeResult, markdown_table, run_planner
+from hexplan.rl.evaluate import EpisodeResult, evaluate, markdown_table, run_planner
 from hexplan.sim.scenarios import sample_scenario
 
 
@@ -33,3 +33,20 @@ def test_table_counts_and_lists_failures() -> None:
     assert "| trench | learned | 1/2 = 50% | 40.0 mm | 45.0 mm | 21 |" in t
     assert "| trench | tripod | 1/1 = 100% | 70.0 mm | 70.0 mm | 28 |" in t
     assert "- trench, learned: 1 × collided (legs [5])" in t
+
+
+def test_evaluation_in_processes_gives_the_same_episodes() -> None:
+    kw = {"kinds": ("flat",), "episodes": 2, "planners": ("learned", "tripod"), "progress": False}
+    one = evaluate(**kw)  # type: ignore[arg-type]
+    two = evaluate(**kw, jobs=2)  # type: ignore[arg-type]
+    assert [(r.planner, r.seed) for r in one] == [
+        ("learned", 1_000_000),
+        ("tripod", 1_000_000),
+        ("learned", 1_000_001),
+        ("tripod", 1_000_001),
+    ]
+    assert one == two
+    with pytest.raises(InvalidInputError, match="jobs must be >= 1"):
+        evaluate(("flat",), 1, jobs=0)
+    with pytest.raises(InvalidInputError, match="unknown planners"):
+        evaluate(("flat",), 1, planners=("greedy",))
