@@ -22,6 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
+from hexplan._parallel import run_all
 from hexplan.demo import run_demo
 from hexplan.errors import InvalidInputError
 from hexplan.planner import PlannerName
@@ -111,46 +112,26 @@ def validate(
 ) -> list[ValidationRun]:
     """Every planner on every terrain for ``seeds`` seeds, in pybullet (DIRECT), in ``jobs``
     processes (each run is independent and seeded: the same runs for any ``jobs``)."""
-    if jobs < 1:
-        raise InvalidInputError(f"jobs must be >= 1, got {jobs}")
     tasks = [
-        (kind, s, name)
+        (kind, s, name, max_steps)
         for kind in terrains
         for s in range(first_seed, first_seed + seeds)
         for name in planners
     ]
     t0 = time.time()
+    finished = [0]
 
-    def report(k: int, run: ValidationRun) -> None:
+    def report(_: int, run: ValidationRun) -> None:
+        finished[0] += 1
         if progress:
             print(
-                f"[validate] {k}/{len(tasks)} {run.terrain} seed {run.seed} {run.planner}: "
-                f"{run.reason} ({time.time() - t0:.0f} s)",
+                f"[validate] {finished[0]}/{len(tasks)} {run.terrain} seed {run.seed} "
+                f"{run.planner}: {run.reason} ({time.time() - t0:.0f} s)",
                 file=sys.stderr,
                 flush=True,
             )
 
-    if jobs == 1:
-        out = []
-        for kind, s, name in tasks:
-            out.append(run_one(kind, s, name, max_steps))
-            report(len(out), out[-1])
-        return out
-    import multiprocessing
-    from concurrent.futures import ProcessPoolExecutor, as_completed
-
-    done: dict[int, ValidationRun] = {}
-    # spawned, not forked: a fork after torch has run its thread pool can hang the child
-    ctx = multiprocessing.get_context("spawn")
-    with ProcessPoolExecutor(max_workers=jobs, mp_context=ctx) as pool:
-        futures = {
-            pool.submit(run_one, kind, s, name, max_steps): i
-            for i, (kind, s, name) in enumerate(tasks)
-        }
-        for f in as_completed(futures):
-            done[futures[f]] = f.result()
-            report(len(done), done[futures[f]])
-    return [done[i] for i in range(len(tasks))]
+    return run_all(run_one, tasks, jobs, report)
 
 
 def markdown(runs: list[ValidationRun]) -> str:

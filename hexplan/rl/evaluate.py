@@ -26,6 +26,7 @@ from typing import Any
 
 import numpy as np
 
+from hexplan._parallel import run_all
 from hexplan.errors import InvalidInputError
 from hexplan.model.hexapod import Hexapod
 from hexplan.phase.free_gait import FreeGaitPlanner
@@ -166,43 +167,25 @@ def evaluate(
     """Every planner on ``episodes`` scenarios per kind (scenario k from seed ``seed + k``),
     in ``jobs`` processes (every episode is seeded on its own: the same results for any
     ``jobs``)."""
-    if jobs < 1:
-        raise InvalidInputError(f"jobs must be >= 1, got {jobs}")
     unknown = [p for p in planners if p not in PLANNERS]
     if unknown:
         raise InvalidInputError(f"unknown planners {unknown}; expected some of {PLANNERS}")
-    tasks = [(kind, seed + k) for kind in kinds for k in range(episodes)]
+    tasks = [(kind, seed + k, planners) for kind in kinds for k in range(episodes)]
     t0 = time.time()
-    done: dict[int, list[EpisodeResult]] = {}
+    finished: Counter[str] = Counter()
 
-    def report(i: int) -> None:
+    def report(i: int, _: list[EpisodeResult]) -> None:
         kind = tasks[i][0]
-        n = sum(1 for j in done if tasks[j][0] == kind)
-        if progress and n % max(episodes // 5, 1) == 0:
+        finished[kind] += 1
+        if progress and finished[kind] % max(episodes // 5, 1) == 0:
             print(
-                f"[evaluate] {kind}: {n}/{episodes} terrains, {time.time() - t0:.0f} s",
+                f"[evaluate] {kind}: {finished[kind]}/{episodes} terrains, "
+                f"{time.time() - t0:.0f} s",
                 file=sys.stderr,
                 flush=True,
             )
 
-    if jobs == 1:
-        for i, (kind, s) in enumerate(tasks):
-            done[i] = _terrain(kind, s, planners)
-            report(i)
-    else:
-        import multiprocessing
-        from concurrent.futures import ProcessPoolExecutor, as_completed
-
-        # spawned, not forked: a fork after torch has run its thread pool can hang the child
-        ctx = multiprocessing.get_context("spawn")
-        with ProcessPoolExecutor(max_workers=jobs, mp_context=ctx) as pool:
-            futures = {
-                pool.submit(_terrain, kind, s, planners): i for i, (kind, s) in enumerate(tasks)
-            }
-            for f in as_completed(futures):
-                done[futures[f]] = f.result()
-                report(futures[f])
-    return [r for i in range(len(tasks)) for r in done[i]]
+    return [r for rs in run_all(_terrain, tasks, jobs, report) for r in rs]
 
 
 def markdown_table(results: list[EpisodeResult]) -> str:

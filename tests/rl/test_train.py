@@ -74,3 +74,25 @@ def test_bad_requests(tmp_path: Path) -> None:
         train_policy("flat", steps=0)
     with pytest.raises(SystemExit):
         main([])  # neither --terrain nor --all
+
+
+@pytest.mark.slow
+def test_the_shipped_flat_run_repeats_in_this_environment() -> None:
+    """``make policies`` reproduces the shipped weights only where the environment computes
+    what it computed (the versions in constraints.txt): the first 30 episodes of a fresh flat
+    run, DQN updates included, are the shipped ``training.csv`` line for line."""
+    from hexplan.rl import DQNAgent
+    from hexplan.rl.policy import policy_path
+    from hexplan.rl.train import TRAIN_STEPS, _rows
+
+    shipped = list(csv.DictReader(open(policy_path("flat") / "training.csv")))
+    meta = json.loads((policy_path("flat") / "config.json").read_text())
+    assert meta["init"] is None and meta["steps"] == TRAIN_STEPS["flat"]
+    torch.set_num_threads(1)
+    env = HexapodGaitEnv("flat", seed=meta["seed"])
+    agent = DQNAgent(env, GAIT_DQN, seed=meta["seed"])
+    log = agent.learn(TRAIN_STEPS["flat"], callback=lambda _, lg: len(lg.returns) >= 30)
+    fresh = [{k: str(v) for k, v in row.items()} for row in _rows(log)]
+    assert len(fresh) == 30
+    for k, (a, b) in enumerate(zip(fresh, shipped, strict=False)):
+        assert a == b, f"episode {k} differs from the shipped training.csv"
