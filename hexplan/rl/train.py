@@ -85,6 +85,9 @@ WARM_EXPLORATION = 0.3  # ε starts here when training from another policy's wei
 VALIDATION_SEED = 500_000  # validation scenarios: apart from training's stream and EVAL_SEED
 VALIDATION_EPISODES = 10
 VALIDATION_INTERVAL = 2_000  # environment steps
+#: A validation walk counts as robust when it keeps this margin throughout [m]: the
+#: GaitPlanner's ``accept_margin``, below which it refuses the policy's step and a fallback walks.
+VALIDATION_RESERVE = 0.03
 
 WINDOW = 20  # episodes in the moving averages
 
@@ -101,8 +104,10 @@ class TrainingResult:
         converged_episode, converged_step: Where the moving averages became and stayed good
             (see :func:`converged_at`); None if they never did.
         out: The output directory, if one was written.
-        best_step: The step whose weights were kept (the best greedy validation).
-        validation: (step, successes out of ``VALIDATION_EPISODES``) at each validation.
+        best_step: The step whose weights were kept (the best greedy validation: the most
+            robust walks, then the most successes, then the larger median least margin).
+        validation: (step, successes, robust successes — least margin at least
+            :data:`VALIDATION_RESERVE`) out of ``VALIDATION_EPISODES`` at each validation.
     """
 
     kind: str
@@ -113,7 +118,7 @@ class TrainingResult:
     converged_step: int | None
     out: Path | None
     best_step: int = 0
-    validation: tuple[tuple[int, int], ...] = ()
+    validation: tuple[tuple[int, int, int], ...] = ()
 
 
 def _moving(x: np.ndarray, w: int = WINDOW) -> np.ndarray:
@@ -240,8 +245,8 @@ def train_policy(
         sample_scenario(kind, VALIDATION_SEED + k, val_env.config.limits)
         for k in range(VALIDATION_EPISODES)
     ]
-    history: list[tuple[int, int]] = []
-    best: dict[str, Any] = {"score": (-1, -math.inf), "state": None, "step": 0}
+    history: list[tuple[int, int, int]] = []
+    best: dict[str, Any] = {"score": (-1, -1, -math.inf), "state": None, "step": 0}
     next_check = [min(VALIDATION_INTERVAL, n)]
 
     def validate(step: int) -> None:
@@ -254,20 +259,26 @@ def train_policy(
                 done = term or trunc
             wins += bool(info["success"])
             margins.append(float(info["min_margin"]) if info["success"] else -math.inf)
-        # successes first, then the median least margin: of two weights that walk as many
-        # terrains, keep the one with more margin to spare (a policy at 4 mm walks in the
-        # quasi-static simulator, not in pybullet, and the warm-started policies inherit it)
+        # robust walks first: the GaitPlanner refuses a step that keeps less than its
+        # accept_margin, so a policy that reaches the target at 4 mm in the quasi-static
+        # simulator hands most steps to the fallbacks in pybullet (a slope policy kept at 8/10
+        # walks with a 3.6 mm median lost 5 of 20 pybullet runs); then successes, then the
+        # median least margin
+        robust = sum(m >= VALIDATION_RESERVE for m in margins)
         total = float(np.median(margins))
-        history.append((step, wins))
+        history.append((step, wins, robust))
         if progress:
             print(
-                f"[train] {kind}: validation at {step} steps: {wins}/{len(scenarios)} reached"
+                f"[train] {kind}: validation at {step} steps: {wins}/{len(scenarios)} reached, "
+                f"{robust} keeping {VALIDATION_RESERVE * 1e3:.0f} mm"
                 + (f", median least margin {total * 1e3:.1f} mm" if math.isfinite(total) else ""),
                 file=sys.stderr,
                 flush=True,
             )
-        if (wins, total) > best["score"]:
-            best.update(score=(wins, total), state=copy.deepcopy(agent.q.state_dict()), step=step)
+        if (robust, wins, total) > best["score"]:
+            best.update(
+                score=(robust, wins, total), state=copy.deepcopy(agent.q.state_dict()), step=step
+            )
 
     def on_episode(step: int, _: TrainingLog) -> None:
         if step >= next_check[0] and step >= agent.config.learning_starts:
@@ -324,7 +335,7 @@ def train_policy(
 def training_table(policies: str | Path) -> str:
     """Markdown: per shipped policy, its training run (from each ``config.json``)."""
     lines = [
-        "| terrain | started from | steps | episodes | converged (episode / step) | kept weights of step | best validation | wall time |",
+        "| terrain | started from | steps | episodes | converged (episode / step) | kept weights of step | their validation | wall time |",
         "|---|---|---|---|---|---|---|---|",
     ]
     for kind in SCENARIO_KINDS:
@@ -332,7 +343,13 @@ def training_table(policies: str | Path) -> str:
         if not f.is_file():
             continue
         m = json.loads(f.read_text())
-        best = max((v[1] for v in m.get("validation", [])), default=0)
+        kept = [v for v in m.get("validation", []) if v[0] == m.get("best_step")]
+        best = (
+            f"{kept[0][1]}/{VALIDATION_EPISODES}"
+            + (f" ({kept[0][2]} robust)" if len(kept[0]) > 2 else "")
+            if kept
+            else "–"
+        )
         conv = (
             f"{m['converged_episode']} / {m['converged_step']:,}"
             if m.get("converged_episode") is not None
@@ -341,7 +358,7 @@ def training_table(policies: str | Path) -> str:
         init = Path(m["init"]).name if m.get("init") else "scratch"
         lines.append(
             f"| {kind} | {init} | {m['steps']:,} | {m['episodes']} | {conv} | "
-            f"{m.get('best_step', 0):,} | {best}/{VALIDATION_EPISODES} | {m['wall_time_s'] / 60:.1f} min |"
+            f"{m.get('best_step', 0):,} | {best} | {m['wall_time_s'] / 60:.1f} min |"
         )
     return "\n".join(lines) + "\n"
 

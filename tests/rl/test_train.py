@@ -35,6 +35,17 @@ def test_a_run_writes_checkpoint_log_and_figure(run: tuple[Path, object]) -> Non
     assert len(rows) == result.episodes >= 1
     assert {"episode", "return", "min_margin", "success", "outcome"} <= set(rows[0])
     assert result.steps == 150 and int(rows[-1]["end_step"]) <= 150
+    # one validation at the end of so short a run: (step, successes, robust successes)
+    ((step, wins, robust),) = result.validation
+    assert step == 150 and 0 <= robust <= wins <= 10 and result.best_step == 150
+    assert meta["validation"] == [[step, wins, robust]]
+
+
+def test_validation_counts_robust_walks_at_the_planners_accept_margin() -> None:
+    from hexplan.planner import GaitPlannerConfig
+    from hexplan.rl.train import VALIDATION_RESERVE
+
+    assert GaitPlannerConfig().accept_margin == VALIDATION_RESERVE
 
 
 def test_same_seed_same_weights(run: tuple[Path, object], tmp_path: Path) -> None:
