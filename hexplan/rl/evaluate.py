@@ -17,6 +17,7 @@ hexplan.rl.evaluate``) writes the table as Markdown.
 from __future__ import annotations
 
 import argparse
+import re
 import sys
 import time
 from collections import Counter
@@ -188,6 +189,11 @@ def evaluate(
     return [r for rs in run_all(_terrain, tasks, jobs, report) for r in rs]
 
 
+def _why(reason: str) -> str:
+    """A failure's reason without its place and step count, so that like ones count together."""
+    return re.sub(r"step limit \(\d+\)", "step limit", reason.split(" at ")[0])[:70]
+
+
 def markdown_table(results: list[EpisodeResult]) -> str:
     """Success rate and least margins per terrain kind and planner, then the failure reasons."""
     kinds = list(dict.fromkeys(r.kind for r in results))
@@ -211,9 +217,7 @@ def markdown_table(results: list[EpisodeResult]) -> str:
                 f"{median} | {int(np.median([r.steps for r in rs]))} |"
             )
     fails = Counter(
-        (r.kind, r.planner, r.outcome, r.reason.split(" at ")[0][:70])
-        for r in results
-        if not r.success
+        (r.kind, r.planner, r.outcome, _why(r.reason)) for r in results if not r.success
     )
     if fails:
         lines += ["", "Failures (terrain, planner: count × how it ended):", ""]

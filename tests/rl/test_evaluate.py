@@ -33,6 +33,13 @@ def test_table_counts_and_lists_failures() -> None:
     assert "| trench | learned | 1/2 = 50% | 40.0 mm | 45.0 mm | 21 |" in t
     assert "| trench | tripod | 1/1 = 100% | 70.0 mm | 70.0 mm | 28 |" in t
     assert "- trench, learned: 1 × collided (legs [5])" in t
+    rs += [
+        EpisodeResult(
+            "tripod", "trench", k, 0.05, False, 0.07, 50 + k, "truncated", f"step limit ({50 + k})"
+        )
+        for k in range(2)
+    ]
+    assert "- trench, tripod: 2 × truncated (step limit)" in markdown_table(rs)
 
 
 def test_evaluation_in_processes_gives_the_same_episodes() -> None:
