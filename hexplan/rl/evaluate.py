@@ -172,6 +172,7 @@ def evaluate(
     if unknown:
         raise InvalidInputError(f"unknown planners {unknown}; expected some of {PLANNERS}")
     tasks = [(kind, seed + k, planners) for kind in kinds for k in range(episodes)]
+    _CACHE.clear()  # policies as they are on disk now (spawned workers start empty anyway)
     t0 = time.time()
     finished: Counter[str] = Counter()
 
