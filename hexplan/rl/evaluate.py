@@ -17,13 +17,13 @@ hexplan.rl.evaluate``) writes the table as Markdown.
 from __future__ import annotations
 
 import argparse
+import functools
 import re
 import sys
 import time
 from collections import Counter
 from dataclasses import dataclass, replace
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 
@@ -134,17 +134,21 @@ def run_planner(
     )
 
 
-_CACHE: dict[str, Any] = {}
+@functools.cache
+def _robot() -> Hexapod:
+    return Hexapod()
+
+
+@functools.cache
+def _learner(kind: str) -> tuple[GaitPolicy, HexapodGaitEnv]:
+    """The shipped policy of ``kind`` and an environment for it, loaded once per process."""
+    return load_policy(kind), HexapodGaitEnv(kind, robot=_robot())
 
 
 def _terrain(kind: str, seed: int, planners: tuple[str, ...]) -> list[EpisodeResult]:
-    """Every planner on the scenario of ``kind`` drawn from ``seed`` (the policy and its
-    environment loaded once per process)."""
-    robot = _CACHE.setdefault("robot", Hexapod())
+    """Every planner on the scenario of ``kind`` drawn from ``seed``."""
     learned = any(p.startswith("learned") for p in planners)
-    if learned and kind not in _CACHE:
-        _CACHE[kind] = (load_policy(kind), HexapodGaitEnv(kind, robot=robot))
-    policy, env = _CACHE[kind] if learned else (None, None)
+    policy, env = _learner(kind) if learned else (None, None)
     sc = sample_scenario(kind, seed)
     out = []
     for name in planners:
@@ -152,7 +156,7 @@ def _terrain(kind: str, seed: int, planners: tuple[str, ...]) -> list[EpisodeRes
             assert policy is not None and env is not None
             out.append(run_learned(policy, sc, env))
         else:
-            out.append(run_planner(name, robot, sc, policy=policy))
+            out.append(run_planner(name, _robot(), sc, policy=policy))
     return out
 
 
@@ -172,7 +176,7 @@ def evaluate(
     if unknown:
         raise InvalidInputError(f"unknown planners {unknown}; expected some of {PLANNERS}")
     tasks = [(kind, seed + k, planners) for kind in kinds for k in range(episodes)]
-    _CACHE.clear()  # policies as they are on disk now (spawned workers start empty anyway)
+    _learner.cache_clear()  # the policies as they are on disk now (workers start empty)
     t0 = time.time()
     finished: Counter[str] = Counter()
 
