@@ -83,8 +83,12 @@ WARM_START: dict[str, str] = {
 WARM_EXPLORATION = 0.3  # ε starts here when training from another policy's weights
 
 VALIDATION_SEED = 500_000  # validation scenarios: apart from training's stream and EVAL_SEED
-VALIDATION_EPISODES = 10
-VALIDATION_INTERVAL = 2_000  # environment steps
+#: Walks per validation, and how often one runs. Validation only reads the agent (greedy
+#: actions on its own environment), so it does not change the training run, only which
+#: checkpoint is kept. With 10 walks every 2,000 steps the kept step-up and mixed-course
+#: checkpoints reached 4/10 and 2/10; one walk more or less is ±10 % there.
+VALIDATION_EPISODES = 30
+VALIDATION_INTERVAL = 1_000  # environment steps
 #: A validation walk counts as robust when it keeps this margin throughout [m]: the
 #: GaitPlanner's ``accept_margin``, below which it refuses the policy's step and a fallback walks.
 VALIDATION_RESERVE = 0.03

@@ -13,7 +13,7 @@ import torch
 
 from hexplan.errors import InvalidInputError
 from hexplan.rl import GaitPolicy, HexapodGaitEnv
-from hexplan.rl.train import GAIT_DQN, converged_at, main, train_policy
+from hexplan.rl.train import GAIT_DQN, VALIDATION_EPISODES, converged_at, main, train_policy
 
 TINY = replace(GAIT_DQN, learning_starts=40, batch_size=8, buffer_size=500, train_freq=2)
 
@@ -37,7 +37,7 @@ def test_a_run_writes_checkpoint_log_and_figure(run: tuple[Path, object]) -> Non
     assert result.steps == 150 and int(rows[-1]["end_step"]) <= 150
     # one validation at the end of so short a run: (step, successes, robust successes)
     ((step, wins, robust),) = result.validation
-    assert step == 150 and 0 <= robust <= wins <= 10 and result.best_step == 150
+    assert step == 150 and 0 <= robust <= wins <= VALIDATION_EPISODES and result.best_step == 150
     assert meta["validation"] == [[step, wins, robust]]
 
 
