@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -156,6 +157,51 @@ class Lidar:
     def ray_count(self) -> int:
         return len(self._dirs_body)
 
+    def _march_start(self, terrain: Terrain, origin: FloatArray, dirs: FloatArray) -> Any:
+        """Per ray, the first march sample worth testing (len(steps) where none is).
+
+        No sample above the surface's highest point around it can be under ground or beside
+        an edge. Each ray first goes down to the terrain's highest point, then on in stretches
+        of 8 cm, each skipped while its lowest point stays above the highest point of the
+        terrain within a cell of it (:meth:`~Terrain.max_height_in`); marching starts two
+        samples before the ray sinks to that height in the first stretch that may reach the
+        ground. The samples tested are the same ones, so are the hits. A ray that starts off
+        the map is marched from its first sample.
+        """
+        s, step, size, cell = self._steps, self.config.march_step, 0.04, terrain.resolution
+        top = terrain.max_height()
+        dz = dirs[:, 2]
+        start = np.full(len(dirs), float(len(s)))
+        with np.errstate(divide="ignore", invalid="ignore"):
+            reach = np.where(dz < 0, (origin[2] - top) / -dz, np.where(origin[2] <= top, 0, np.inf))
+            t_now = np.maximum(reach, s[0])
+            todo = np.flatnonzero(t_now <= s[-1])
+            t_now = t_now[todo]
+            ahead = size * np.arange(6)  # five stretches at a time
+            while len(todo):
+                t = t_now[:, None] + ahead
+                P = origin + t[..., None] * dirs[todo, None, :]  # (T, 6, 3)
+                low = np.minimum(P[:, :-1, 2], P[:, 1:, 2])
+                a, b = P[:, :-1, :2], P[:, 1:, :2]
+                bound = terrain.max_height_in(np.minimum(a, b) - cell, np.maximum(a, b) + cell)
+                may = low <= bound
+                found = may.any(axis=1)
+                f = np.argmax(may, axis=1)
+                rows = np.flatnonzero(found)
+                fr = f[rows]
+                sink = np.where(
+                    dz[todo[rows]] < 0,
+                    (P[rows, fr, 2] - bound[rows, fr]) / -dz[todo[rows]],
+                    0.0,
+                )
+                t0 = t[rows, fr] + np.clip(sink, 0.0, size)
+                start[todo[rows]] = np.floor((t0 - s[0]) / step) - 2
+                t_now = t[:, -1]
+                go = ~found & (t_now <= s[-1])
+                todo, t_now = todo[go], t_now[go]
+        start = np.where(terrain.contains(*(origin[:2] + s[0] * dirs[:, :2]).T), start, 0)
+        return np.clip(start, 0, len(s)).astype(np.intp)
+
     def scan(self, terrain: Terrain, body: BodyPose) -> PointCloud:
         """One scan from ``body`` (world pose): the first ground hit of every ray, body frame."""
         origin = body.points_to_world(self._origin_body)
@@ -166,31 +212,38 @@ class Lidar:
         # bracket (lo, hi) of each ray's first ground crossing; hi = inf while none is found
         lo = np.zeros(n_rays)
         hi = np.full(n_rays, np.inf)
-        active = np.arange(n_rays)
-        block = 48
+        start = self._march_start(terrain, origin, dirs)
+        active = np.flatnonzero(start < len(s))
         sub = np.linspace(-1.0, 1.0, 17)[None, :] * step  # fine samples around a suspect one
-        for k0 in range(0, len(s), block):
-            sk = s[k0 : k0 + block]
-            P = origin + sk[None, :, None] * dirs[active, None, :]  # (A, B, 3)
-            inside = terrain.contains(P[..., 0], P[..., 1])
-            below = inside & (P[..., 2] <= terrain._bilinear(P[..., 0], P[..., 1]))
+        s_end = np.append(s, np.inf)  # index len(s): past the last sample, off the map
+        k0 = 0
+        while k0 < len(s):
+            # short blocks first: most rays, started near the ground, hit within a few samples
+            block = min(16 << min(k0 // 16, 2), 64)  # 16, 32, 64, 64, ... samples
+            rel = np.arange(block)
+            kk = np.minimum(start[active, None] + (k0 + rel), len(s))  # (A, B) sample indices
+            k0 += block
+            sk = s_end[kk]
+            skf = np.where(np.isfinite(sk), sk, 0.0)
+            px, py, pz = (origin[c] + skf * dirs[active, c, None] for c in range(3))
             # a sample above the surface but under its cell's highest corner may sit beside an
-            # edge the ray clips between two samples: look there finely
-            suspect = inside & ~below & (P[..., 2] <= terrain.cell_max_at(P[..., 0], P[..., 1]))
+            # edge the ray clips between two samples (suspect): look there finely
+            inside, below, suspect = terrain.ground_tests(px, py, pz)
+            inside &= kk < len(s)
+            below &= inside
+            suspect &= inside
             out_at = np.where((~inside).any(axis=1), np.argmax(~inside, axis=1), block + 1)
             hit_at = np.where(below.any(axis=1), np.argmax(below, axis=1), block + 1)
             got = hit_at < out_at
             rows = np.flatnonzero(got)
-            k = k0 + hit_at[rows]
+            k = kk[rows, hit_at[rows]]
             ok = k > 0  # a ray already under ground at min_range returns nothing
             hi[active[rows[ok]]] = s[k[ok]]
             lo[active[rows[ok]]] = s[k[ok] - 1]
             if suspect.any():
-                ri, ci = np.nonzero(
-                    suspect & (np.arange(sk.size)[None, :] < np.minimum(hit_at, out_at)[:, None])
-                )
+                ri, ci = np.nonzero(suspect & (rel[None, :] < np.minimum(hit_at, out_at)[:, None]))
                 if len(ri):
-                    t = sk[ci][:, None] + sub  # (S, 17)
+                    t = sk[ri, ci][:, None] + sub  # (S, 17)
                     Q = origin + t[..., None] * dirs[active[ri], None, :]
                     q_in = terrain.contains(Q[..., 0], Q[..., 1])
                     q_below = q_in & (Q[..., 2] <= terrain._bilinear(Q[..., 0], Q[..., 1]))

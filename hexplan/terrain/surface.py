@@ -9,6 +9,7 @@ from pathlib import Path
 from typing import Any, Literal
 
 import numpy as np
+from numpy.typing import NDArray
 
 from hexplan._validation import FloatArray, as_float_array, finite_scalar
 from hexplan.errors import InvalidInputError
@@ -252,6 +253,36 @@ class Terrain:
             self._cache["box_max"] = box_max
         fn: Callable[[float, float, float, float], float] = self._cache["box_max"]
         return fn
+
+    def max_height(self) -> float:
+        """The highest sample of the heightfield [m] (an upper bound of the whole surface)."""
+        if "max" not in self._cache:
+            self._cache["max"] = float(self.heights.max())
+        return float(self._cache["max"])
+
+    def ground_tests(
+        self, x: FloatArray, y: FloatArray, z: FloatArray
+    ) -> tuple[NDArray[np.bool_], NDArray[np.bool_], NDArray[np.bool_]]:
+        """For points (x, y, z) [m]: whether each lies on the map, is at or under the surface
+        (:meth:`_bilinear`), and, above it, is at or under its cell's highest corner
+        (:meth:`cell_max_at`: beside an edge a ray may clip). One pass over the four corner
+        samples instead of three (the lidar's ray march)."""
+        nx, ny = self.shape
+        (x0, x1), (y0, y1) = self.x_range, self.y_range
+        inside = (x >= x0) & (x <= x1) & (y >= y0) & (y <= y1)
+        u = np.clip((x - self.origin[0]) / self.resolution, 0.0, nx - 1.000001)
+        v = np.clip((y - self.origin[1]) / self.resolution, 0.0, ny - 1.000001)
+        i, j = u.astype(np.intp), v.astype(np.intp)
+        fu, fv = u - i, v - j
+        k = i * ny + j
+        h = self.heights.reshape(-1)
+        h00, h10, h01, h11 = h[k], h[k + ny], h[k + 1], h[k + ny + 1]
+        surface = (
+            h00 * (1 - fu) * (1 - fv) + h10 * fu * (1 - fv) + h01 * (1 - fu) * fv + h11 * fu * fv
+        )
+        below = inside & (z <= surface)
+        top = np.maximum(np.maximum(h00, h10), np.maximum(h01, h11))
+        return inside, below, inside & ~below & (z <= top)
 
     def cell_max_at(self, x: FloatArray, y: FloatArray) -> FloatArray:
         """Highest of the four samples around each (x, y): an upper bound of the surface in that

@@ -79,3 +79,35 @@ def test_elevation_map_accumulates_and_keeps_unknown() -> None:
     assert emap.height_at(0.8, 0.0) == pytest.approx(0.08, abs=0.01)
     assert emap.height_at(0.5, 0.0) == pytest.approx(0.0, abs=0.01)
     assert emap.scans == 6
+
+
+@pytest.mark.parametrize(
+    "terrain",
+    [
+        Terrain.slope(0.576, start=0.3),
+        Terrain.trench(0.1, depth=0.2, start=0.4),
+        Terrain.step(0.08, start=0.4),
+        Terrain.step(-0.08, start=0.4),
+        Terrain.rough(0.04, seed=2),
+    ],
+)
+def test_skipping_samples_high_above_the_ground_finds_the_same_hits(terrain: Terrain) -> None:
+    """The march starts where a ray may first reach the ground (Lidar._march_start); marching
+    every ray from its first sample finds the same hits, to the bisection's micrometre."""
+    rng = np.random.default_rng(1)
+    skipped = 0
+    for _ in range(6):
+        x = float(rng.uniform(-1.1, 1.5))  # some off the map's back edge (x ≥ -1)
+        body = BodyPose(
+            position=(x, rng.uniform(-0.3, 0.3), 0.12 + float(terrain.height_at(max(x, -1), 0))),
+            rpy=rng.uniform(-0.2, 0.2, 3) * [1, 1, 8],  # any heading
+        )
+        fast = Lidar(LidarConfig(noise_std=0.0))
+        full = Lidar(LidarConfig(noise_std=0.0))
+        full._march_start = lambda t, o, d: np.zeros(len(d), dtype=np.intp)  # type: ignore[method-assign]
+        a, b = fast.scan(terrain, body), full.scan(terrain, body)
+        origin = body.points_to_world(fast._origin_body)
+        skipped += int(fast._march_start(terrain, origin, fast._dirs_body @ body.rotation.T).sum())
+        np.testing.assert_array_equal(a.channels, b.channels)
+        np.testing.assert_allclose(a.points, b.points, atol=2e-6)
+    assert skipped > 6 * fast.ray_count  # more than a sample per ray on average

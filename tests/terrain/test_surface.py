@@ -171,3 +171,17 @@ def test_unevenness_finds_edges_and_the_map_border() -> None:
         trench.unevenness([np.nan], [0.0])
     with pytest.raises(InvalidInputError, match="radius"):
         trench.unevenness([0.3], [0.0], radius=0.0)
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.integers(0, 10_000))
+def test_ground_tests_agree_with_the_separate_queries(seed: int) -> None:
+    t = Terrain.rough(0.05, seed=seed % 7)
+    rng = np.random.default_rng(seed)
+    x, y = rng.uniform(-1.2, 3.2, 200), rng.uniform(-0.7, 0.7, 200)
+    z = t._bilinear(x, y) + rng.normal(0.0, 0.02, 200)
+    inside, below, suspect = t.ground_tests(x, y, z)
+    np.testing.assert_array_equal(inside, t.contains(x, y))
+    np.testing.assert_array_equal(below, inside & (z <= t._bilinear(x, y)))
+    np.testing.assert_array_equal(suspect, inside & ~below & (z <= t.cell_max_at(x, y)))
+    assert below.any() and suspect.any() and (inside & ~below & ~suspect).any()
