@@ -32,7 +32,7 @@ from hexplan.model.hexapod import Hexapod
 from hexplan.phase.action import GaitAction
 from hexplan.phase.free_gait import FreeGaitPlanner
 from hexplan.phase.redundancy import redundancy
-from hexplan.phase.swing import SwingConfig, swing_path
+from hexplan.phase.swing import SwingConfig, swing_paths
 from hexplan.phase.tripod import TripodPlanner
 from hexplan.sim.quasistatic import (
     FALL_MARGIN,
@@ -463,14 +463,22 @@ class GaitPlanner:
         R = np.array([p.rpy for p in path])
         Pt = np.column_stack([np.interp(ts, knots, P[:, d]) for d in range(3)])
         Rt = np.column_stack([np.interp(ts, knots, R[:, d]) for d in range(3)])
-        bodies = tuple(BodyPose(position=p, rpy=r) for p, r in zip(Pt, Rt, strict=True))
+        bodies = BodyPose.sequence(Pt, Rt)
         feet = np.broadcast_to(state.feet, (k, 6, 3)).copy()
         swing_cfg = replace(cfg.sim.swing, samples=max(cfg.sim.swing.samples, 9))
-        for leg in action.phase.swing_legs:
-            _, pts = swing_path(state.feet[leg], res.state.feet[leg], self.terrain, swing_cfg)
-            s = np.linspace(0.0, 1.0, len(pts))
-            feet[:, leg] = np.column_stack([np.interp(ts, s, pts[:, d]) for d in range(3)])
-        in_body = np.stack([bodies[i].points_to_body(feet[i]) for i in range(k)])
+        legs = list(action.phase.swing_legs)
+        if legs:
+            _, pts = swing_paths(
+                state.feet[legs],
+                res.state.feet[legs],
+                lambda x, y: self.terrain.height_at(x, y, outside="nan"),
+                swing_cfg,
+            )  # (L, S, 3)
+            s = np.linspace(0.0, 1.0, pts.shape[1])
+            for i, leg in enumerate(legs):
+                feet[:, leg] = np.column_stack([np.interp(ts, s, pts[i, :, d]) for d in range(3)])
+        Rb = np.stack([b.rotation for b in bodies])  # (k, 3, 3) body → world
+        in_body = (feet - Pt[:, None]) @ Rb
         sol = self.robot.inverse_kinematics_batch(in_body)
         q = self.robot.clamp_to_limits(sol.q)
         return StepPlan(

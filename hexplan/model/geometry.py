@@ -10,7 +10,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from hexplan._validation import FloatArray, as_float_array, finite_scalar
-from hexplan.errors import GeometryError, InvalidInputError
+from hexplan.errors import GeometryError, InvalidInputError, ShapeError
 
 __all__ = [
     "JOINT_NAMES",
@@ -282,6 +282,24 @@ class BodyPose:
         s(self, "position", as_float_array("BodyPose.position", position, (3,)))
         s(self, "rpy", as_float_array("BodyPose.rpy", rpy, (3,)))
         s(self, "rotation", _ro(rotation_from_rpy(self.rpy)))
+
+    @classmethod
+    def sequence(cls, positions: ArrayLike, rpy: ArrayLike) -> tuple[BodyPose, ...]:
+        """K poses from (K, 3) positions [m] and (K, 3) roll, pitch, yaw [rad]: the same poses
+        as K constructor calls, with the arrays checked once (a trajectory's samples)."""
+        P = as_float_array("BodyPose.sequence positions", positions, (None, 3))
+        A = as_float_array("BodyPose.sequence rpy", rpy, (None, 3))
+        if len(P) != len(A):
+            raise ShapeError(f"BodyPose.sequence: {len(P)} positions but {len(A)} rpy rows")
+        out = []
+        s = object.__setattr__
+        for p, a in zip(P, A, strict=True):
+            pose = object.__new__(cls)
+            s(pose, "position", _ro(p.copy()))
+            s(pose, "rpy", _ro(a.copy()))
+            s(pose, "rotation", _ro(rotation_from_rpy(a)))
+            out.append(pose)
+        return tuple(out)
 
     @classmethod
     def identity(cls) -> BodyPose:

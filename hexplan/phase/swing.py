@@ -98,8 +98,9 @@ def swing_paths(
         z = np.where(s > s[k], bz + (z[:, k, None] - bz) * (1.0 - s) / (1.0 - s[k]), z)
     # the terrain along the path, densely: per interval between samples, its highest point
     per = 8
-    fine = np.concatenate(
-        [np.linspace(h[j], h[j + 1], per, endpoint=False) for j in range(n - 1)] + [h[-1:]]
+    # each interval's np.linspace(h[j], h[j + 1], per, endpoint=False), in one expression
+    fine = np.append(
+        (np.arange(per)[None, :] * ((h[1:] - h[:-1]) / per)[:, None]) + h[:-1, None], h[-1]
     )
     pts = a[:, None, :2] + fine[None, :, None] * d  # (M, F, 2)
     ground = np.nan_to_num(heights(pts[..., 0], pts[..., 1]), nan=-np.inf)

@@ -106,3 +106,22 @@ def test_body_pose_rejects_bad_input() -> None:
         BodyPose(position=np.zeros(4))
     with pytest.raises(NonFiniteError, match=r"BodyPose\.rpy must be finite"):
         BodyPose(rpy=(0.0, float("nan"), 0.0))
+
+
+def test_a_pose_sequence_is_the_poses_one_by_one() -> None:
+    rng = np.random.default_rng(5)
+    P, A = rng.normal(size=(7, 3)), rng.uniform(-1.0, 1.0, (7, 3))
+    poses = BodyPose.sequence(P, A)
+    assert len(poses) == 7
+    for p, a, pose in zip(P, A, poses, strict=True):
+        one = BodyPose(position=p, rpy=a)
+        assert pose == one
+        np.testing.assert_array_equal(pose.rotation, one.rotation)
+        assert not pose.position.flags.writeable and not pose.rotation.flags.writeable
+    P[0, 0] = 9.0  # the poses own their arrays
+    assert poses[0].position[0] != 9.0
+    with pytest.raises(ShapeError, match="3 positions but 2 rpy rows"):
+        BodyPose.sequence(P[:3], A[:2])
+    with pytest.raises(NonFiniteError, match=r"BodyPose\.sequence rpy"):
+        BodyPose.sequence(P[:1], [[0.0, np.nan, 0.0]])
+    assert BodyPose.sequence(np.zeros((0, 3)), np.zeros((0, 3))) == ()
