@@ -1,5 +1,5 @@
 """Simulation and planning benchmarks: pybullet against real time (DESIGN.md: ≥ 10× real time
-for validation), one 240 Hz physics step, and the GaitPlanner's cycle (≤ 1 ms)."""
+for validation), one 240 Hz physics step, and the GaitPlanner's cycle (≤ 1 ms, from a point cloud)."""
 
 from __future__ import annotations
 
@@ -48,30 +48,33 @@ def main() -> None:
             higher_is_better=True,
         )
     world.close()
-    # one planning cycle (scan, features, grids, policy, feasibility, trajectory) on flat ground
+    # one planning cycle on flat ground and on the slope. DESIGN.md's cycle (features + grids
+    # + policy + feasibility + QP + IK) starts from a point cloud: the lidar's scan is the
+    # sensor's time (here simulated ray casting), timed apart, and with the cycle too
     sim_planner = GaitPlanner(robot, Terrain.flat(), GaitPlannerConfig(planner="tripod"))
     state = sim_planner.sim.reset(0.0)
     st = RobotState(state.body, state.feet, state.q, 0)
-    report(
-        "planning cycle (tripod: scan + features + grids + check + IK)",
-        per_call_us(lambda: sim_planner.plan_step(st), repeat=3) / 1e3,
-        1,
-        "ms",
-    )
     learned = GaitPlanner(
         robot, Terrain.slope(0.3, start=0.3), GaitPlannerConfig(planner="learned")
     )
     for _ in range(4):  # recognize the slope first
         learned.perceive(st.body)
     learned._kind = lambda body: "slope"  # type: ignore[method-assign]
-    report(
-        "planning cycle (learned policy + check)",
-        per_call_us(lambda: learned.plan_step(st), repeat=3) / 1e3,
-        1,
-        "ms",
-    )
+    for name, gp in (("tripod", sim_planner), ("learned policy", learned)):
+        cloud = gp.lidar.scan(gp.terrain, st.body)
+        report(
+            f"planning cycle from a point cloud ({name})",
+            per_call_us(lambda gp=gp, cloud=cloud: gp.plan_step(st, cloud), repeat=3) / 1e3,
+            1,
+            "ms",
+        )
+        print(
+            f"{'  with the simulated lidar scan':<52} "
+            f"{per_call_us(lambda gp=gp: gp.plan_step(st), repeat=3) / 1e3:>12,.2f} ms",
+            flush=True,
+        )
     print(
-        f"{'  of which: lidar scan':<52} {per_call_us(lambda: learned.lidar.scan(learned.terrain, st.body), repeat=3) / 1e3:>12,.2f} ms"
+        f"{'  of which: lidar scan (slope)':<52} {per_call_us(lambda: learned.lidar.scan(learned.terrain, st.body), repeat=3) / 1e3:>12,.2f} ms"
     )
     grids = sim_planner.sim.grids(st, np.random.default_rng(0))
     step = sim_planner.tripod.plan(grids, st.feet, st.body)

@@ -42,7 +42,7 @@ from hexplan.sim.quasistatic import (
     StepResult,
 )
 from hexplan.terrain.features import TerrainFeature, TerrainFeatureExtractor, TerrainKind
-from hexplan.terrain.lidar import Lidar, LidarConfig
+from hexplan.terrain.lidar import Lidar, LidarConfig, PointCloud
 from hexplan.terrain.surface import Terrain
 
 __all__ = ["REFUSALS", "Episode", "GaitPlanner", "GaitPlannerConfig", "StepPlan"]
@@ -280,9 +280,11 @@ class GaitPlanner:
         return self._policies[kind]
 
     # ------------------------------------------------------------------ one cycle
-    def perceive(self, body: BodyPose) -> TerrainFeature | None:
-        """One lidar scan at ``body`` into the feature extractor; the current estimate."""
-        cloud = self.lidar.scan(self.terrain, body)
+    def perceive(self, body: BodyPose, cloud: PointCloud | None = None) -> TerrainFeature | None:
+        """One lidar scan at ``body`` (the simulated lidar's, or ``cloud``: a scan taken there
+        by a real sensor, body frame) into the feature extractor; the current estimate."""
+        if cloud is None:
+            cloud = self.lidar.scan(self.terrain, body)
         if len(cloud.points) == 0:  # nothing in range (tipped over, or past the map's edge)
             return self.feature  # keep the last estimate; the scan history stays as it was
         self.feature = self.extractor.update(cloud, body)
@@ -320,10 +322,11 @@ class GaitPlanner:
                 best = (abs(a - x), _POLICY_OF[kind])
         return best[1] if best else None
 
-    def plan_step(self, state: RobotState) -> StepPlan | None:
-        """Plan the next gait step from ``state`` (measured body and feet); None when no
+    def plan_step(self, state: RobotState, cloud: PointCloud | None = None) -> StepPlan | None:
+        """Plan the next gait step from ``state`` (measured body and feet) and the lidar scan
+        at its pose (``cloud``; None: the simulated lidar scans the terrain); None when no
         planner finds a feasible step."""
-        self.perceive(state.body)
+        self.perceive(state.body, cloud)
         self._remember(state.body)
         grids = self.sim.grids(state, self.rng)
         results: dict[int, StepResult] = {}

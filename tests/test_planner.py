@@ -237,6 +237,24 @@ def test_a_scan_that_sees_nothing_keeps_the_last_estimate(robot: Hexapod) -> Non
     assert gp.perceive(up_high) is seen
 
 
+def test_a_given_point_cloud_is_what_the_planner_perceives(robot: Hexapod) -> None:
+    """plan_step(state, cloud): a real sensor's scan in place of the simulated lidar's."""
+    from hexplan.terrain import Lidar
+
+    gp = GaitPlanner(robot, Terrain.flat(), GaitPlannerConfig(planner="tripod"))
+    s = gp.sim.reset(0.0)
+    state = RobotState(s.body, s.feet, s.q, 0)
+    cloud = Lidar(seed=1).scan(Terrain.step(0.08, start=0.45), s.body)
+    for _ in range(4):
+        plan = gp.plan_step(state, cloud)
+    assert plan is not None and gp.feature is not None
+    assert gp.feature.kind is TerrainKind.STEP_UP
+    own = GaitPlanner(robot, Terrain.flat(), GaitPlannerConfig(planner="tripod"))
+    for _ in range(4):
+        own.plan_step(state)  # its own lidar, on its own (flat) terrain
+    assert own.feature is not None and own.feature.kind is TerrainKind.FLAT
+
+
 def test_a_leg_already_on_the_terrain_does_not_end_the_walk(robot: Hexapod) -> None:
     """Measured feet can leave a link on the terrain by the planner's check (in pybullet a
     slipped foot left every step failing at its first sample): the leg is tolerated while it
