@@ -32,10 +32,27 @@ def one_torch_thread() -> Iterator[None]:
         torch.set_num_threads(before)
 
 
-def _worker_init() -> None:
+def _worker_init(parent: int | None = None) -> None:
     import torch
 
     torch.set_num_threads(1)
+    if parent is not None:
+        _exit_with(parent)
+
+
+def _exit_with(parent: int, period: float = 0.5) -> None:
+    """End this worker once ``parent`` is gone: a killed ``validate`` or ``evaluate`` leaves
+    no idle workers behind (Ctrl-C reaches them all; SIGTERM or SIGKILL reaches the parent only)."""
+    import os
+    import threading
+    import time
+
+    def watch() -> None:
+        while os.getppid() == parent:
+            time.sleep(period)
+        os._exit(1)
+
+    threading.Thread(target=watch, name="hexplan-parent-watch", daemon=True).start()
 
 
 def run_all(
@@ -61,7 +78,11 @@ def run_all(
     from concurrent.futures import ProcessPoolExecutor, as_completed
 
     ctx = multiprocessing.get_context("spawn")
-    with ProcessPoolExecutor(max_workers=jobs, mp_context=ctx, initializer=_worker_init) as pool:
+    import os
+
+    with ProcessPoolExecutor(
+        max_workers=jobs, mp_context=ctx, initializer=_worker_init, initargs=(os.getpid(),)
+    ) as pool:
         futures = {pool.submit(fn, *task): i for i, task in enumerate(tasks)}
         for f in as_completed(futures):
             i = futures[f]

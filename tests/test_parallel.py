@@ -3,6 +3,12 @@
 from __future__ import annotations
 
 import math
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
 
 import pytest
 import torch
@@ -31,3 +37,56 @@ def test_one_torch_thread_inside_and_the_count_restored() -> None:
     with pytest.raises(RuntimeError), one_torch_thread():
         raise RuntimeError("restored on errors too")
     assert torch.get_num_threads() == before
+
+
+def _children(pid: int) -> list[int]:
+    """The worker processes of ``pid`` (spawned by multiprocessing, not its resource tracker)."""
+    out = []
+    for d in Path("/proc").iterdir():
+        if not d.name.isdigit():
+            continue
+        try:
+            ppid = int((d / "stat").read_text().rsplit(")", 1)[1].split()[1])
+            cmd = (d / "cmdline").read_bytes().decode(errors="replace")
+        except (OSError, IndexError, ValueError):
+            continue
+        if ppid == pid and "spawn_main" in cmd:
+            out.append(int(d.name))
+    return out
+
+
+def _alive(pid: int) -> bool:
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except (OSError, IndexError):
+        return False
+    return state != "Z"
+
+
+@pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="needs Linux /proc")
+def test_workers_end_when_the_parent_is_killed() -> None:
+    code = (
+        "import time\n"
+        "from hexplan._parallel import run_all\n"
+        "run_all(time.sleep, [(60.0,), (60.0,)], 2)\n"
+    )
+    parent = subprocess.Popen([sys.executable, "-c", code])
+    try:
+        deadline = time.monotonic() + 60.0
+        workers: list[int] = []
+        while len(workers) < 2 and time.monotonic() < deadline:
+            time.sleep(0.2)
+            workers = _children(parent.pid)
+        assert len(workers) == 2, "the two workers did not start"
+        time.sleep(1.0)  # past their initializer
+        parent.send_signal(signal.SIGKILL)
+        parent.wait()
+        deadline = time.monotonic() + 10.0
+        while any(_alive(w) for w in workers) and time.monotonic() < deadline:
+            time.sleep(0.2)
+        assert not any(_alive(w) for w in workers), "workers outlived their parent"
+    finally:
+        if parent.poll() is None:
+            parent.kill()
+        for w in _children(parent.pid):
+            os.kill(w, signal.SIGKILL)
