@@ -39,7 +39,8 @@ def test_the_port_is_a_pty_any_serial_client_opens(emu: ServoBusEmulator) -> Non
 
 def test_ping_scan_and_the_sts3215_identity(emu: ServoBusEmulator, bus: ServoBus) -> None:
     assert bus.ping(1) and not bus.ping(40)
-    assert bus.scan(range(0, 25), timeout=0.003) == list(range(1, 19))
+    # a timeout with room for a loaded machine (the emulator answers from a thread)
+    assert bus.scan(range(0, 25), timeout=0.05) == list(range(1, 19))
     assert bus.read_register(7, "model_number") == 777  # STS3215 at address 3
     assert emu.packets(Instruction.PING)[0].encode() == bytes.fromhex("FF FF 01 02 01 FB")
 

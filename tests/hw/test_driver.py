@@ -27,7 +27,8 @@ from hexplan.model.backend import JointBackend
 
 @pytest.fixture
 def rig(robot: Hexapod) -> Iterator[tuple[ServoBusEmulator, ServoBus, Calibration]]:
-    with ServoBusEmulator() as emu, ServoBus(emu.port, retries=0) as bus:
+    # no retries (every packet counts), and time for the emulator's thread on a loaded machine
+    with ServoBusEmulator() as emu, ServoBus(emu.port, retries=0, timeout=0.2) as bus:
         yield emu, bus, Calibration.default(robot.lower, robot.upper)
 
 
@@ -80,13 +81,13 @@ def test_no_packet_leaves_the_limits_or_steps_past_the_rate_limit(
 ) -> None:
     cal = Calibration.default(robot.lower, robot.upper)
     cfg = DriverConfig(max_step=0.05, watchdog_timeout=10.0)
-    with ServoBusEmulator() as emu, ServoBus(emu.port, retries=0) as bus:
+    with ServoBusEmulator() as emu, ServoBus(emu.port, retries=0, timeout=0.2) as bus:
         driver = HexapodDriver(bus, cal, cfg)
         driver.start()
         for q in seq:
             driver.send(q)
         driver.close(release=False)
-        emu.wait_for(len(seq) + 1, Instruction.SYNC_WRITE)
+        emu.wait_for(len(seq) + 1, Instruction.SYNC_WRITE, timeout=5.0)
         sent = goals_sent(emu)
     lo = cal.ticks_from_radians(cal.lower)
     hi = cal.ticks_from_radians(cal.upper)

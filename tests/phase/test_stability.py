@@ -141,8 +141,10 @@ def test_support_margins_agree_with_the_static_margin(
 ) -> None:
     gravity = (tilt[0], tilt[1], -1.0)
     many = support_margins(com, feet, _ALL_SUPPORTS, gravity)
-    for k, s in enumerate(_ALL_SUPPORTS):  # exact inside, outside and on degenerate polygons
-        assert many[k] == pytest.approx(static_stability_margin(com, feet, s, gravity), abs=1e-9)
+    # inside, outside and on degenerate polygons, to 10 nm: feet a nanometre apart (hypothesis
+    # tries them) make a triangle of 1e-10 m² that one method calls a line and the other not
+    for k, s in enumerate(_ALL_SUPPORTS):
+        assert many[k] == pytest.approx(static_stability_margin(com, feet, s, gravity), abs=1e-8)
 
 
 @settings(max_examples=100, deadline=None)
