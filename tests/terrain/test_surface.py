@@ -179,7 +179,13 @@ def test_ground_tests_agree_with_the_separate_queries(seed: int) -> None:
     t = Terrain.rough(0.05, seed=seed % 7)
     rng = np.random.default_rng(seed)
     x, y = rng.uniform(-1.2, 3.2, 200), rng.uniform(-0.7, 0.7, 200)
-    z = t._bilinear(x, y) + rng.normal(0.0, 0.02, 200)
+    # under the surface, between it and its cell's highest corner, and above both
+    ground, top = t._bilinear(x, y), t.cell_max_at(x, y)
+    top = np.where(np.isfinite(top), top, ground)  # off the map
+    z = np.choose(
+        np.arange(200) % 3,
+        [ground - rng.uniform(0, 0.02, 200), 0.5 * (ground + top), top + rng.uniform(0, 0.02, 200)],
+    )
     inside, below, suspect = t.ground_tests(x, y, z)
     np.testing.assert_array_equal(inside, t.contains(x, y))
     np.testing.assert_array_equal(below, inside & (z <= t._bilinear(x, y)))
