@@ -101,6 +101,27 @@ class BranchingDuelingQNetwork(nn.Module):
         ]
 
 
+def _window_max(z: torch.Tensor, k: int) -> torch.Tensor:
+    """``max_pool2d(z, k, stride 1, padding k // 2)``, the same values (a maximum is exact).
+
+    torch's CPU max pooling is slow on many small images: a training batch of 32
+    observations (192 grids of 10 × 10) took 7.4 ms for the four poolings, a chain of
+    shifted maxima over the padded grid 1.0 ms. For one observation the pooling call is the
+    faster (0.25 against 0.38 ms), so it stays there."""
+    if z.shape[0] <= 8:
+        return nn.functional.max_pool2d(z, k, 1, k // 2)
+    p = k // 2
+    n, m = z.shape[-2:]
+    zp = nn.functional.pad(z, (p, p, p, p), value=float("-inf"))
+    rows = zp[..., 0:n, :]
+    for i in range(1, k):
+        rows = torch.maximum(rows, zp[..., i : i + n, :])
+    out = rows[..., 0:m]
+    for j in range(1, k):
+        out = torch.maximum(out, rows[..., j : j + m])
+    return out
+
+
 class GaitQNetwork(nn.Module):
     """The branching dueling network for :class:`~hexplan.rl.env.HexapodGaitEnv`.
 
@@ -150,8 +171,7 @@ class GaitQNetwork(nn.Module):
         rel = (grids - feet) * valid
         z = rel[:, :, 2].reshape(B * L, 1, n, n)  # empty cells count as level with the foot
         rough = [  # the height range around each cell: edges and holes nearby
-            (nn.functional.max_pool2d(z, k, 1, k // 2) + nn.functional.max_pool2d(-z, k, 1, k // 2))
-            for k in (3, 7)
+            _window_max(z, k) + _window_max(-z, k) for k in (3, 7)
         ]
         x = torch.cat(
             (

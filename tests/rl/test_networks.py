@@ -29,3 +29,19 @@ def test_branching_network_over_the_gait_state() -> None:
     V = net.value(enc(grids, tau))
     for o in out:  # one shared value: every branch averages to it
         torch.testing.assert_close(o.mean(dim=1, keepdim=True), V)
+
+
+def test_window_maxima_are_max_pooling_for_any_batch() -> None:
+    """The gait network's height ranges: max pooling for one observation, a chain of shifted
+    maxima for a batch; both give the same values (ties, steps and equal heights included)."""
+    from hexplan.rl.networks import _window_max
+
+    gen = torch.Generator().manual_seed(0)
+    for images in (6, 12, 192):
+        z = torch.randn(images, 1, 10, 10, generator=gen)
+        z[: images // 2, :, :, 5:] = 0.08  # a step: many equal maxima
+        z[0, 0, 3, 3] = -1e9
+        for k in (3, 5, 7):
+            ref = torch.nn.functional.max_pool2d(z, k, 1, k // 2)
+            assert torch.equal(_window_max(z, k), ref)
+            assert torch.equal(_window_max(-z, k), torch.nn.functional.max_pool2d(-z, k, 1, k // 2))
