@@ -8,6 +8,7 @@ slower beside another).
 
 from __future__ import annotations
 
+import os
 from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
 from typing import Any, TypeVar
@@ -43,7 +44,6 @@ def _worker_init(parent: int | None = None) -> None:
 def _exit_with(parent: int, period: float = 0.5) -> None:
     """End this worker once ``parent`` is gone: a killed ``validate`` or ``evaluate`` leaves
     no idle workers behind (Ctrl-C reaches them all; SIGTERM or SIGKILL reaches the parent only)."""
-    import os
     import threading
     import time
 
@@ -78,8 +78,6 @@ def run_all(
     from concurrent.futures import ProcessPoolExecutor, as_completed
 
     ctx = multiprocessing.get_context("spawn")
-    import os
-
     with ProcessPoolExecutor(
         max_workers=jobs, mp_context=ctx, initializer=_worker_init, initargs=(os.getpid(),)
     ) as pool:

@@ -162,7 +162,7 @@ class Lidar:
 
         No sample above the surface's highest point around it can be under ground or beside
         an edge. Each ray first goes down to the terrain's highest point, then on in stretches
-        of 8 cm, each skipped while its lowest point stays above the highest point of the
+        of 4 cm, each skipped while its lowest point stays above the highest point of the
         terrain within a cell of it (:meth:`~Terrain.max_height_in`); marching starts two
         samples before the ray sinks to that height in the first stretch that may reach the
         ground. The samples tested are the same ones, so are the hits. A ray that starts off

@@ -26,6 +26,36 @@ def _snap(value: float, resolution: float, origin: float = 0.0) -> float:
     return origin + round((value - origin) / resolution) * resolution
 
 
+def cell_corners(
+    heights: FloatArray,
+    offset: Any,
+    nx: Any,
+    ny: Any,
+    ox: Any,
+    oy: Any,
+    resolution: Any,
+    x: FloatArray,
+    y: FloatArray,
+) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray, FloatArray]:
+    """The four samples around each (x, y) in row-major heightfields stored flat from
+    ``offset`` — (h00, h10, h01, h11), the second index along y — and the point's fractions
+    (fu, fv) within its cell, clamped to each map; every grid parameter is a scalar or an array
+    broadcasting with x and y."""
+    u = np.clip((x - ox) / resolution, 0.0, nx - 1.000001)
+    v = np.clip((y - oy) / resolution, 0.0, ny - 1.000001)
+    i, j = u.astype(np.intp), v.astype(np.intp)
+    k = offset + i * ny + j
+    take = np.take  # the same values as heights[k], gathered ~2.5x faster than fancy indexing
+    return (
+        take(heights, k),
+        take(heights, k + ny),
+        take(heights, k + 1),
+        take(heights, k + ny + 1),
+        u - i,
+        v - j,
+    )
+
+
 def bilinear_flat(
     heights: FloatArray,
     offset: Any,
@@ -38,19 +68,21 @@ def bilinear_flat(
     y: FloatArray,
 ) -> FloatArray:
     """Bilinear interpolation in row-major heightfields stored flat from ``offset``, clamped to
-    each map; every grid parameter is a scalar or an array broadcasting with x and y."""
-    u = np.clip((x - ox) / resolution, 0.0, nx - 1.000001)
-    v = np.clip((y - oy) / resolution, 0.0, ny - 1.000001)
-    i, j = u.astype(np.intp), v.astype(np.intp)
-    fu, fv = u - i, v - j
-    k = offset + i * ny + j
-    h = heights
-    take = np.take  # the same values as h[k], gathered ~2.5x faster than fancy indexing
+    each map (:func:`cell_corners`)."""
+    h00, h10, h01, h11, fu, fv = cell_corners(heights, offset, nx, ny, ox, oy, resolution, x, y)
+    return _blend(h00, h10, h01, h11, fu, fv)
+
+
+def _blend(
+    h00: FloatArray,
+    h10: FloatArray,
+    h01: FloatArray,
+    h11: FloatArray,
+    fu: FloatArray,
+    fv: FloatArray,
+) -> FloatArray:
     out: FloatArray = (
-        take(h, k) * (1 - fu) * (1 - fv)
-        + take(h, k + ny) * fu * (1 - fv)
-        + take(h, k + 1) * (1 - fu) * fv
-        + take(h, k + ny + 1) * fu * fv
+        h00 * (1 - fu) * (1 - fv) + h10 * fu * (1 - fv) + h01 * (1 - fu) * fv + h11 * fu * fv
     )
     return out
 
@@ -269,18 +301,11 @@ class Terrain:
         (:meth:`cell_max_at`: beside an edge a ray may clip). One pass over the four corner
         samples instead of three (the lidar's ray march)."""
         nx, ny = self.shape
-        (x0, x1), (y0, y1) = self.x_range, self.y_range
-        inside = (x >= x0) & (x <= x1) & (y >= y0) & (y <= y1)
-        u = np.clip((x - self.origin[0]) / self.resolution, 0.0, nx - 1.000001)
-        v = np.clip((y - self.origin[1]) / self.resolution, 0.0, ny - 1.000001)
-        i, j = u.astype(np.intp), v.astype(np.intp)
-        fu, fv = u - i, v - j
-        k = i * ny + j
-        h = self.heights.reshape(-1)
-        h00, h10, h01, h11 = (np.take(h, k + d) for d in (0, ny, 1, ny + 1))
-        surface = (
-            h00 * (1 - fu) * (1 - fv) + h10 * fu * (1 - fv) + h01 * (1 - fu) * fv + h11 * fu * fv
+        inside = self.contains(x, y)
+        h00, h10, h01, h11, fu, fv = cell_corners(
+            self.heights.reshape(-1), 0, nx, ny, *self.origin, self.resolution, x, y
         )
+        surface = _blend(h00, h10, h01, h11, fu, fv)
         below = inside & (z <= surface)
         top = np.maximum(np.maximum(h00, h10), np.maximum(h01, h11))
         return inside, below, inside & ~below & (z <= top)
