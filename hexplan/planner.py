@@ -57,12 +57,14 @@ REFUSED_MARGIN = "margin below accept_margin"
 REFUSED_STALL = "stalled"
 REFUSED_REDUNDANCY = "redundancy (eq. 17)"
 REFUSED_EDGE = "foothold at an edge"
+REFUSED_LIFT = "a support leg could not lift"
 REFUSALS = (
     REFUSED_NO_STEP,
     REFUSED_MARGIN,
     REFUSED_STALL,
     REFUSED_REDUNDANCY,
     REFUSED_EDGE,
+    REFUSED_LIFT,
     "dry run",
 )
 
@@ -106,8 +108,18 @@ class GaitPlannerConfig:
             ``edge_radius`` [m] departs more than ``edge_tolerance`` [m] from a plane
             (:meth:`~hexplan.terrain.Terrain.unevenness`): a foot on a trench's or a step's
             edge slips off in physics. A slope is a plane; its foot's kink is 6 mm. The
-            classical fallback, which picks flat footholds itself, is the last resort and
-            not refused; ``edge_tolerance = inf`` turns the rule off.
+            classical fallback, which picks flat footholds itself, first searches among the
+            steps that make ``stall_progress`` without a foot at a riser's base (an edge
+            where the ground rises beside the foot: such a foot cannot lift, its lower leg
+            meets the riser), then (the last resort) among all; ``edge_tolerance = inf``
+            turns both rules off.
+        lift_height: The learned planner refuses a step (the policy's, or the tripod gait's
+            in its place) after which a support leg could not raise its foot this far [m]
+            (straight up, inverse kinematics at the landed body pose). The redundancy rule
+            looks along the direction of motion only; a leg folded against a joint limit
+            can still have room there while it can neither swing nor carry the body much
+            further, and in pybullet such a leg held the walk at a step down until the body
+            slid back. The classical fallback is not refused; 0 turns the rule off.
     """
 
     planner: PlannerName = "learned"
@@ -129,6 +141,7 @@ class GaitPlannerConfig:
     handover_on: tuple[str, ...] = (REFUSED_STALL, REFUSED_REDUNDANCY)
     edge_tolerance: float = 0.01
     edge_radius: float = 0.03
+    lift_height: float = 0.02
 
     def __post_init__(self) -> None:
         if self.planner not in ("learned", "classical", "tripod"):
@@ -143,6 +156,10 @@ class GaitPlannerConfig:
         if not (self.edge_tolerance >= 0 and self.edge_radius > 0):
             raise InvalidInputError(
                 "GaitPlannerConfig needs edge_tolerance >= 0 and edge_radius > 0 [m]"
+            )
+        if not (math.isfinite(self.lift_height) and self.lift_height >= 0):
+            raise InvalidInputError(
+                f"GaitPlannerConfig.lift_height must be a length >= 0 [m], got {self.lift_height}"
             )
         if self.stall_steps < 0 or self.handover_steps < 0:
             raise InvalidInputError("GaitPlannerConfig stall_steps and handover_steps must be >= 0")
@@ -372,16 +389,32 @@ class GaitPlanner:
         else:
             tries.append(("tripod", lambda: self._tripod(grids, state, check)))
         if self.config.fallback:
-            fallbacks = [
-                ("tripod (fallback)", lambda: self._tripod(grids, state, check)),
-                (
-                    "classical (fallback)",
-                    lambda: self.classical.plan(grids, state.feet, state.body, check=check),
-                ),
+
+            def off_edges(a: GaitAction) -> bool:  # the classical planner's search, guarded:
+                # a step that gets on without a foot at a riser's base (a foot against a
+                # riser cannot lift; standing still instead would stall the walk)
+                if not check(a):
+                    return False
+                res = results[id(a)]
+                return res.progress >= self.config.stall_progress and not self._at_edge(
+                    a, res, rising=True
+                )
+
+            def classical_with(c: Callable[[GaitAction], bool]) -> GaitAction | None:
+                return self.classical.plan(grids, state.feet, state.body, check=c)
+
+            # in the learned planner the classical fallback first searches off edges, and
+            # only then anywhere (the last resort)
+            classical: list[tuple[str, Callable[[], GaitAction | None]]] = [
+                ("classical (fallback)", lambda: classical_with(check))
             ]
+            if name == "learned" and math.isfinite(self.config.edge_tolerance):
+                classical.insert(0, ("classical (fallback)", lambda: classical_with(off_edges)))
+            tripod = ("tripod (fallback)", lambda: self._tripod(grids, state, check))
             if handing_over and self.config.handover_to == "classical":
-                fallbacks.reverse()
-            tries += fallbacks
+                tries += [*classical, tripod]
+            else:
+                tries += [tripod, *classical]
         why = ""  # why the policy's step was refused, if it was
         for who, make in tries:
             policy = who.startswith("learned")
@@ -395,16 +428,11 @@ class GaitPlanner:
                 if policy:
                     why = self._refused(f"dry run: {res.outcome.value}")
                 continue
-            if (
-                name == "learned"
-                and who != "classical (fallback)"
-                and math.isfinite(self.config.edge_tolerance)
-            ):
-                landed = res.state.feet[list(action.phase.swing_legs)]
-                rough = self.terrain.unevenness(landed[:, 0], landed[:, 1], self.config.edge_radius)
-                if (rough > self.config.edge_tolerance).any():
+            if name == "learned" and who != "classical (fallback)":
+                refusal = self._guard(action, res)
+                if refusal:
                     if policy:
-                        why = self._refused(REFUSED_EDGE)
+                        why = self._refused(refusal)
                     continue
             if policy:
                 if res.margin < self.config.accept_margin:
@@ -437,6 +465,33 @@ class GaitPlanner:
             return self.last_plan
         return None
 
+    def _guard(self, action: GaitAction, res: StepResult) -> str:
+        """Why the learned planner refuses a step that passed the dry run ('' if it does
+        not): a foot landed at an edge, or a support leg left unable to lift."""
+        cfg = self.config
+        if self._at_edge(action, res):
+            return REFUSED_EDGE
+        if cfg.lift_height > 0:
+            raised = res.state.feet + np.array([0.0, 0.0, cfg.lift_height])
+            ok = self.robot.inverse_kinematics(raised, res.state.body).reachable
+            if not ok[list(action.phase.support_legs)].all():
+                return REFUSED_LIFT
+        return ""
+
+    def _at_edge(self, action: GaitAction, res: StepResult, *, rising: bool = False) -> bool:
+        """Whether a swing foot of the step landed where the ground departs from a plane
+        (``edge_tolerance`` within ``edge_radius``); ``rising``: and rises above the foot
+        there as much (a riser's base, not a rim)."""
+        cfg = self.config
+        if not math.isfinite(cfg.edge_tolerance):
+            return False
+        landed = res.state.feet[list(action.phase.swing_legs)]
+        x, y, r = landed[:, 0], landed[:, 1], cfg.edge_radius
+        edge = self.terrain.unevenness(x, y, r) > cfg.edge_tolerance
+        if rising:
+            edge &= self.terrain.rise(x, y, r) > cfg.edge_tolerance
+        return bool(edge.any())
+
     def _refused(self, reason: str) -> str:
         self.refusals[reason] += 1
         return reason
@@ -444,7 +499,14 @@ class GaitPlanner:
     def _tripod(
         self, grids: Any, state: RobotState, check: Callable[[GaitAction], bool]
     ) -> GaitAction | None:
-        self.tripod.follow(self.last_phase)
+        first = None
+        if self.last_phase is not None and self.last_phase not in self.tripod.cycle:
+            # after a free-gait step: the tripod that swings the leg with the least room
+            # left along the heading (eq. 17), not always the first
+            h = float(state.body.rpy[2])
+            room = redundancy(self.robot, state.feet, state.body, (math.cos(h), math.sin(h), 0.0))
+            first = int(np.argmin(room))
+        self.tripod.follow(self.last_phase, first)
         a = self.tripod.plan(grids, state.feet, state.body)
         return a if a is not None and check(a) else None
 

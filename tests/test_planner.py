@@ -11,7 +11,13 @@ import pytest
 from hexplan.errors import InvalidInputError
 from hexplan.model import Hexapod
 from hexplan.model.backend import MockBackend
-from hexplan.planner import REFUSED_EDGE, REFUSED_NO_STEP, GaitPlanner, GaitPlannerConfig
+from hexplan.planner import (
+    REFUSED_EDGE,
+    REFUSED_LIFT,
+    REFUSED_NO_STEP,
+    GaitPlanner,
+    GaitPlannerConfig,
+)
 from hexplan.sim import RobotState
 from hexplan.terrain import Terrain, TerrainKind
 
@@ -144,8 +150,8 @@ def test_the_handover_can_go_to_the_classical_planner(robot: Hexapod) -> None:
     ]
 
 
-class OntoTheEdge:
-    """A policy that puts the front right foot on a step's edge, 40 mm ahead."""
+class TripodAhead:
+    """A policy stub: the first tripod's feet 40 mm ahead (onto a step's edge if one is there)."""
 
     def __init__(self, terrain: Terrain) -> None:
         self.terrain = terrain
@@ -173,7 +179,7 @@ def test_a_foothold_on_an_edge_is_refused(robot: Hexapod, tolerance: float) -> N
     x_edge = float(start.feet[0, 0]) + 0.04
     terrain = Terrain.step(0.08, start=x_edge)
     gp = GaitPlanner(robot, terrain, GaitPlannerConfig(edge_tolerance=tolerance))
-    gp._policies["step_up"] = OntoTheEdge(terrain)
+    gp._policies["step_up"] = TripodAhead(terrain)
     gp.seen = [(TerrainKind.STEP_UP, x_edge, x_edge)]
     s = gp.sim.reset(0.0)
     plan = gp.plan_step(RobotState(s.body, s.feet, s.q, 0))
@@ -185,6 +191,89 @@ def test_a_foothold_on_an_edge_is_refused(robot: Hexapod, tolerance: float) -> N
         assert (terrain.unevenness(landed[:, 0], landed[:, 1]) <= 0.01).all()
     else:
         assert plan.chosen_by == "learned:step_up" and not gp.refusals
+
+
+@pytest.mark.parametrize("lift", [0.0, 0.02, 0.4])
+def test_a_step_that_leaves_a_support_leg_unable_to_lift_is_refused(
+    robot: Hexapod, lift: float
+) -> None:
+    # the policy's tripod step 40 mm ahead on flat ground: every leg can lift 20 mm after
+    # it, none 0.4 m (the rule then refuses the tripod fallback too; the classical one walks)
+    terrain = Terrain.flat()
+    gp = GaitPlanner(robot, terrain, GaitPlannerConfig(lift_height=lift))
+    gp._policies["step_up"] = TripodAhead(terrain)
+    gp.seen = [(TerrainKind.STEP_UP, 0.1, 0.1)]
+    s = gp.sim.reset(0.0)
+    plan = gp.plan_step(RobotState(s.body, s.feet, s.q, 0))
+    assert plan is not None
+    if lift < 0.1:
+        assert plan.chosen_by == "learned:step_up" and not gp.refusals
+        raised = plan.feet[-1] + (0.0, 0.0, 0.02)  # what the rule asks of the step taken
+        assert robot.inverse_kinematics(raised, plan.body[-1]).reachable.all()
+    else:
+        assert gp.refusals == {REFUSED_LIFT: 1}
+        assert plan.chosen_by == "classical (fallback)"
+
+
+@pytest.mark.parametrize("behind", [0, 3])
+def test_after_a_free_gait_step_the_tripod_swings_the_leg_with_least_room(
+    robot: Hexapod, behind: int
+) -> None:
+    from hexplan.phase import PHASES
+    from hexplan.phase.redundancy import redundancy
+
+    gp = GaitPlanner(robot, Terrain.flat())
+    s = gp.sim.reset(0.0)
+    feet = s.feet.copy()
+    feet[behind, 0] -= 0.06  # this foot far back: the least room along +x
+    state = RobotState(s.body, feet, s.q, 0)
+    room = redundancy(robot, feet, s.body)
+    assert int(np.argmin(room)) == behind
+    grids = gp.sim.grids(state, gp.rng)
+    gp.last_phase = next(p for p in PHASES if p.swing_legs == (1, 4))
+    a = gp._tripod(grids, state, lambda _: True)
+    assert a is not None and behind in a.phase.swing_legs
+    gp.last_phase = None  # the first step: the cycle's first tripod, whatever the room
+    b = gp._tripod(grids, state, lambda _: True)
+    assert b is not None and b.phase.swing_legs == (0, 2, 4)
+
+
+class EdgeFirst:
+    """A classical-planner stub: the front right foot 40 mm ahead onto a step's edge, else
+    the rear right foot 40 mm ahead on flat ground, whichever ``check`` passes first."""
+
+    def __init__(self, terrain: Terrain) -> None:
+        self.terrain = terrain
+
+    def plan(self, grids, feet, body, check=None):  # type: ignore[no-untyped-def]
+        from hexplan.phase import PHASES
+        from hexplan.phase.action import GaitAction
+
+        for leg in (0, 2):
+            phase = next(p for p in PHASES if p.swing_legs == (leg,))
+            f = np.array(feet, dtype=float)
+            f[leg, 0] += 0.04
+            f[leg, 2] = self.terrain.height_at(f[leg, 0], f[leg, 1]) + 0.012
+            a = GaitAction.to(phase, f)
+            if check is None or check(a):
+                return a
+        return None
+
+
+@pytest.mark.parametrize("tolerance", [0.01, math.inf])
+def test_the_classical_fallback_searches_off_edges_first(robot: Hexapod, tolerance: float) -> None:
+    start = GaitPlanner(robot, Terrain.flat()).sim.reset(0.0)
+    x_edge = float(start.feet[0, 0]) + 0.04
+    terrain = Terrain.step(0.08, start=x_edge)
+    # the policy's and the tripod gait's steps refused (no leg can lift 0.4 m after them)
+    gp = GaitPlanner(robot, terrain, GaitPlannerConfig(edge_tolerance=tolerance, lift_height=0.4))
+    gp._policies["step_up"] = TripodAhead(terrain)
+    gp.classical = EdgeFirst(terrain)  # type: ignore[assignment]
+    gp.seen = [(TerrainKind.STEP_UP, x_edge, x_edge)]
+    s = gp.sim.reset(0.0)
+    plan = gp.plan_step(RobotState(s.body, s.feet, s.q, 0))
+    assert plan is not None and plan.chosen_by == "classical (fallback)"
+    assert plan.action.phase.swing_legs == ((2,) if math.isfinite(tolerance) else (0,))
 
 
 def test_a_planner_without_options_stops_cleanly(robot: Hexapod) -> None:
@@ -222,6 +311,8 @@ def test_bad_config() -> None:
         GaitPlannerConfig(handover_on=("bored",))
     with pytest.raises(InvalidInputError, match="edge_tolerance"):
         GaitPlannerConfig(edge_radius=0.0)
+    with pytest.raises(InvalidInputError, match="lift_height"):
+        GaitPlannerConfig(lift_height=math.nan)
 
 
 def test_a_scan_that_sees_nothing_keeps_the_last_estimate(robot: Hexapod) -> None:

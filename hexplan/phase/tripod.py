@@ -40,10 +40,18 @@ class TripodPlanner:
     def reset(self) -> None:
         self._k = 0
 
-    def follow(self, last: Phase | None) -> None:
-        """Continue the cycle after ``last`` (the other tripod next; the first after anything
-        that is not a tripod)."""
-        self._k = 1 if last == self.cycle[0] else 0
+    def follow(self, last: Phase | None, first_leg: int | None = None) -> None:
+        """Continue the cycle after ``last``: the other tripod next. After anything that is
+        not a tripod, the tripod that swings ``first_leg`` (e.g. the leg with the least
+        room left), or the first tripod."""
+        if last in self.cycle:
+            self._k = 1 if last == self.cycle[0] else 0
+        elif first_leg is not None:
+            if not 0 <= first_leg < 6:
+                raise InvalidInputError(f"first_leg must be a leg index 0..5, got {first_leg}")
+            self._k = 0 if first_leg in self.cycle[0].swing_legs else 1
+        else:
+            self._k = 0
 
     def plan(
         self,

@@ -191,22 +191,43 @@ class Terrain:
         """How far the ground within ``radius`` [m] of each (x, y) [m] departs from its best
         plane [m] (5 × 5 samples over the square; a plane, a slope included, gives 0, an
         edge its drop's share): (N,) for N points, +inf where the square leaves the map."""
-        xa = np.asarray(x, dtype=float).reshape(-1)
-        ya = np.asarray(y, dtype=float).reshape(-1)
-        if xa.shape != ya.shape or not (np.all(np.isfinite(xa)) and np.all(np.isfinite(ya))):
-            raise InvalidInputError("unevenness: x and y must be finite and of one length")
-        if not (math.isfinite(radius) and radius > 0):
-            raise InvalidInputError(f"unevenness: radius must be > 0 m, got {radius}")
-        o = np.linspace(-radius, radius, 5)
-        ox, oy = (g.ravel() for g in np.meshgrid(o, o, indexing="ij"))
+        ox, oy, Z = self._square(x, y, radius, "unevenness")
         A = np.column_stack((np.ones(25), ox, oy))
-        Z = self.height_at(xa[:, None] + ox, ya[:, None] + oy, outside="nan")
-        Z = np.asarray(Z, dtype=float).reshape(len(xa), 25)
         resid = Z - (Z @ np.linalg.pinv(A).T) @ A.T
         out: FloatArray = np.where(
             np.isfinite(Z).all(axis=1), np.abs(np.nan_to_num(resid)).max(axis=1), np.inf
         )
         return out
+
+    def rise(self, x: Any, y: Any, radius: float = 0.03) -> FloatArray:
+        """How far the ground within ``radius`` [m] of each (x, y) [m] rises above the ground
+        there [m] (the 5 × 5 samples of :meth:`unevenness`; 0 where nothing is higher): (N,)
+        for N points, +inf where the square leaves the map. With the unevenness it tells a
+        foot at a riser's base (the ground rises beside it) from one at a rim (it drops)."""
+        _, _, Z = self._square(x, y, radius, "rise")
+        out: FloatArray = np.where(
+            np.isfinite(Z).all(axis=1),
+            np.maximum(np.nan_to_num(Z).max(axis=1) - Z[:, 12], 0.0),
+            np.inf,
+        )
+        return out
+
+    def _square(
+        self, x: Any, y: Any, radius: float, name: str
+    ) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """(x offsets (25,), y offsets (25,), heights (N, 25)) over the 5 × 5 square of
+        half-size ``radius`` around each point (sample 12 is the point itself; NaN off the
+        map)."""
+        xa = np.asarray(x, dtype=float).reshape(-1)
+        ya = np.asarray(y, dtype=float).reshape(-1)
+        if xa.shape != ya.shape or not (np.all(np.isfinite(xa)) and np.all(np.isfinite(ya))):
+            raise InvalidInputError(f"{name}: x and y must be finite and of one length")
+        if not (math.isfinite(radius) and radius > 0):
+            raise InvalidInputError(f"{name}: radius must be > 0 m, got {radius}")
+        o = np.linspace(-radius, radius, 5)
+        ox, oy = (g.ravel() for g in np.meshgrid(o, o, indexing="ij"))
+        Z = self.height_at(xa[:, None] + ox, ya[:, None] + oy, outside="nan")
+        return ox, oy, np.asarray(Z, dtype=float).reshape(len(xa), 25)
 
     def _bilinear(self, x: FloatArray, y: FloatArray) -> FloatArray:
         """Bilinear interpolation, clamped to the map (callers handle outside points)."""

@@ -7,7 +7,7 @@ import pytest
 
 from hexplan.errors import InvalidInputError
 from hexplan.model import Hexapod
-from hexplan.phase import GAITS
+from hexplan.phase import GAITS, PHASES
 from hexplan.phase.tripod import TripodPlanner
 from hexplan.sim import QuasiStaticSimulator
 from hexplan.terrain import Terrain
@@ -39,6 +39,17 @@ def test_alternates_and_aims_ahead() -> None:
     planner.follow(None)
     first = planner.plan(grids, state.feet, state.body)
     assert first is not None and first.phase == GAITS["tripod"][0]
+    # after a free-gait phase: the tripod that swings the leg asked for
+    single = next(p for p in PHASES if p.swing_legs == (0,))
+    for leg in range(6):
+        planner.follow(single, first_leg=leg)
+        pick = planner.plan(grids, state.feet, state.body)
+        assert pick is not None and leg in pick.phase.swing_legs
+    planner.follow(GAITS["tripod"][1], first_leg=1)  # a tripod before: the cycle goes on
+    nxt = planner.plan(grids, state.feet, state.body)
+    assert nxt is not None and nxt.phase == GAITS["tripod"][0]
+    with pytest.raises(InvalidInputError, match="first_leg"):
+        planner.follow(single, first_leg=6)
 
 
 def test_walks_flat_ground_and_refuses_bad_settings() -> None:

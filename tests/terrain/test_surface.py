@@ -173,6 +173,23 @@ def test_unevenness_finds_edges_and_the_map_border() -> None:
         trench.unevenness([0.3], [0.0], radius=0.0)
 
 
+def test_rise_tells_a_risers_base_from_a_rim() -> None:
+    step = Terrain.step(0.08, start=0.6)
+    # before the riser, within 30 mm: the ground rises by the step; on top at its edge: no
+    assert step.rise([0.58, 0.62, 0.3], [0.0, 0.0, 0.0]) == pytest.approx([0.08, 0.0, 0.0])
+    down = Terrain.step(-0.08, start=0.6)
+    assert down.rise([0.58, 0.62], [0.0, 0.0]) == pytest.approx([0.0, 0.08])  # below it
+    trench = Terrain.trench(0.1, depth=0.2, start=0.6)
+    r = trench.rise([0.58, 0.72, 0.62], [0.0, 0.0, 0.0])
+    assert r[0] == 0.0 and r[1] == 0.0 and r[2] == pytest.approx(0.2)  # rims; inside it
+    slope = Terrain.slope(0.576, start=0.6, length=1.2)  # even, though it rises
+    assert slope.rise([0.9], [0.0])[0] == pytest.approx(0.03 * math.tan(0.576), rel=1e-6)
+    assert slope.unevenness([0.9], [0.0])[0] < 1e-9
+    assert trench.rise([trench.x_range[1] - 0.01], [0.0])[0] == np.inf
+    with pytest.raises(InvalidInputError, match="rise: x and y"):
+        trench.rise([0.3, 0.4], [0.0])
+
+
 @settings(max_examples=60, deadline=None)
 @given(st.integers(0, 10_000))
 def test_ground_tests_agree_with_the_separate_queries(seed: int) -> None:
