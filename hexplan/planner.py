@@ -31,7 +31,7 @@ from hexplan.model.geometry import BodyPose
 from hexplan.model.hexapod import Hexapod
 from hexplan.phase.action import GaitAction
 from hexplan.phase.free_gait import FreeGaitPlanner
-from hexplan.phase.redundancy import redundancy
+from hexplan.phase.redundancy import has_room, redundancy
 from hexplan.phase.swing import SwingConfig, swing_paths
 from hexplan.phase.tripod import TripodPlanner
 from hexplan.sim.quasistatic import (
@@ -445,14 +445,16 @@ class GaitPlanner:
                         continue  # going nowhere: let the fallbacks take this step
                 else:
                     self._stalls = 0
-                if self.config.redundancy_threshold > 0:
-                    red = redundancy(self.robot, res.state.feet, res.state.body, direction)
-                    if (
-                        min(red[i] for i in action.phase.support_legs)
-                        < self.config.redundancy_threshold
-                    ):
-                        why = self._refused(REFUSED_REDUNDANCY)
-                        continue  # eq. 17: fall back to the tripod gait
+                if self.config.redundancy_threshold > 0 and not has_room(
+                    self.robot,
+                    res.state.feet,
+                    res.state.body,
+                    action.phase.support_legs,
+                    self.config.redundancy_threshold,
+                    direction,
+                ):
+                    why = self._refused(REFUSED_REDUNDANCY)
+                    continue  # eq. 17: fall back to the tripod gait
             if who.endswith("(fallback)") and tries[0][0].startswith("learned"):
                 # the policy was asked and refused: after a stall or the redundancy rule the
                 # fallbacks keep the next steps too

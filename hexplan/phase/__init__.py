@@ -20,7 +20,7 @@ from hexplan.phase.posture import (
     build_posture_qp,
     solve_posture,
 )
-from hexplan.phase.redundancy import choose_phase, redundancy
+from hexplan.phase.redundancy import choose_phase, has_room, redundancy
 from hexplan.phase.stability import (
     energy_stability_margin,
     plane_basis,
@@ -50,6 +50,7 @@ __all__ = [
     "choose_phase",
     "compare_with_paper",
     "energy_stability_margin",
+    "has_room",
     "phase_index",
     "plane_basis",
     "redundancy",

@@ -21,7 +21,7 @@ from hexplan._validation import FloatArray
 from hexplan.model.hexapod import Hexapod
 from hexplan.phase.action import GaitAction
 from hexplan.phase.phases import GAITS, Phase
-from hexplan.phase.redundancy import redundancy
+from hexplan.phase.redundancy import has_room
 from hexplan.terrain.foothold import FootholdGrids
 
 __all__ = ["FreeGaitConfig", "FreeGaitPlanner"]
@@ -142,9 +142,13 @@ class FreeGaitPlanner:
                 for leg in phase.swing_legs:
                     i, j = action.cells[leg]  # type: ignore[misc]
                     after[leg] = grids.M[leg, :, i, j] + (0.0, 0.0, self.foot_radius)  # as landed
-                red = redundancy(self.robot, after, body, direction)
-                if phase in self.cycle and any(
-                    red[i] < self.config.redundancy_threshold for i in phase.support_legs
+                if phase in self.cycle and not has_room(
+                    self.robot,
+                    after,
+                    body,
+                    phase.support_legs,
+                    self.config.redundancy_threshold,
+                    direction,
                 ):
                     continue  # eq. 17: not enough room left for the next swing
                 if check is None or check(action):

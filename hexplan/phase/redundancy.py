@@ -20,7 +20,7 @@ from hexplan.model.geometry import BodyPose
 from hexplan.model.hexapod import Hexapod
 from hexplan.phase.phases import GAITS, Phase
 
-__all__ = ["choose_phase", "redundancy"]
+__all__ = ["choose_phase", "has_room", "redundancy"]
 
 
 def redundancy(
@@ -53,6 +53,27 @@ def redundancy(
         bad = np.flatnonzero(~ok[:, leg])
         out[leg] = steps[bad[0] - 1] if len(bad) else max_travel
     return out
+
+
+def has_room(
+    robot: Hexapod,
+    feet: Any,
+    body: BodyPose,
+    legs: Sequence[int],
+    threshold: float,
+    direction: Any = (1.0, 0.0, 0.0),
+    *,
+    max_travel: float = 0.3,  # [m]
+    resolution: float = 0.002,  # [m]
+) -> bool:
+    """Whether every leg of ``legs`` keeps at least ``threshold`` [m] of redundancy: the
+    answer of ``min(redundancy(...)[legs]) >= threshold`` from a scan that stops one sample
+    past the threshold (its samples are the first of the full scan's: a leg that leaves reach
+    within them gets the same value, one that does not has more than the threshold either
+    way), about a quarter of the cost at the planners' 20 mm."""
+    travel = min(threshold + resolution, max_travel)
+    red = redundancy(robot, feet, body, direction, max_travel=travel, resolution=resolution)
+    return all(red[i] >= threshold for i in legs)
 
 
 def choose_phase(

@@ -7,12 +7,14 @@ import math
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from hexplan.errors import InvalidInputError
 from hexplan.model import BodyPose, Hexapod
 from hexplan.phase import GAITS, Phase
 from hexplan.phase.action import GaitAction
-from hexplan.phase.redundancy import choose_phase, redundancy
+from hexplan.phase.redundancy import choose_phase, has_room, redundancy
 from hexplan.phase.swing import SwingConfig, swing_path, swing_paths
 from hexplan.terrain import Terrain
 from hexplan.terrain.batch import TerrainBatch
@@ -29,6 +31,27 @@ def test_redundancy_is_the_room_left_along_the_motion(robot: Hexapod) -> None:
     assert np.all(redundancy(robot, ahead, BODY) < 0.005)
     moved = BodyPose(position=(red[0] + 0.01, 0.0, 0.12))
     assert not robot.inverse_kinematics(feet, moved).reachable[0]
+
+
+@settings(max_examples=150, deadline=None)
+@given(
+    st.integers(0, 2**31 - 1),
+    st.sampled_from([0.0, 0.005, 0.02, 0.021, 0.05, 0.3, 0.35]),
+    st.floats(-math.pi, math.pi),
+)
+def test_has_room_answers_as_the_full_redundancy_scan(
+    robot: Hexapod, seed: int, threshold: float, heading: float
+) -> None:
+    rng = np.random.default_rng(seed)
+    feet = BODY.points_to_world(robot.neutral_feet_in_body())
+    feet[:, :2] += rng.uniform(-0.12, 0.12, (6, 2))  # near and past the workspace's limits
+    body = BodyPose(position=(*rng.uniform(-0.03, 0.03, 2), 0.12), rpy=(0.0, 0.0, heading / 4))
+    legs = tuple(int(i) for i in np.flatnonzero(rng.random(6) < 0.6)) or (0,)
+    d = (math.cos(heading), math.sin(heading), 0.0)
+    full = redundancy(robot, feet, body, d)
+    assert has_room(robot, feet, body, legs, threshold, d) == all(
+        full[i] >= threshold for i in legs
+    )
 
 
 def test_choose_phase_falls_back_to_the_tripod(robot: Hexapod) -> None:
