@@ -352,8 +352,17 @@ class GaitPlanner:
         touching = self.sim.contacts(state)
         tolerate = touching if touching.any() else None
 
+        dry_runs: dict[tuple[str, tuple[Any, ...]], StepResult] = {}
+
         def check(a: GaitAction) -> bool:
-            r = self.sim.step(state, a, grids, tolerate=tolerate)
+            # the same cells again (the classical fallback's second search, after the first
+            # found nothing off risers' bases) reuse their dry run: the step is pure
+            key = (a.phase.bits, a.cells) if a.footholds is None else None
+            r = dry_runs.get(key) if key is not None else None
+            if r is None:
+                r = self.sim.step(state, a, grids, tolerate=tolerate)
+                if key is not None:
+                    dry_runs[key] = r
             results[id(a)] = r
             return not r.outcome.failed
 
@@ -490,8 +499,8 @@ class GaitPlanner:
         landed = res.state.feet[list(action.phase.swing_legs)]
         x, y, r = landed[:, 0], landed[:, 1], cfg.edge_radius
         edge = self.terrain.unevenness(x, y, r) > cfg.edge_tolerance
-        if rising:
-            edge &= self.terrain.rise(x, y, r) > cfg.edge_tolerance
+        if rising and edge.any():  # of the feet at an edge, those where the ground rises
+            edge[edge] = self.terrain.rise(x[edge], y[edge], r) > cfg.edge_tolerance
         return bool(edge.any())
 
     def _refused(self, reason: str) -> str:
