@@ -58,6 +58,7 @@ REFUSED_STALL = "stalled"
 REFUSED_REDUNDANCY = "redundancy (eq. 17)"
 REFUSED_EDGE = "foothold at an edge"
 REFUSED_LIFT = "a support leg could not lift"
+REFUSED_PIT = "a foot in a trench"
 REFUSALS = (
     REFUSED_NO_STEP,
     REFUSED_MARGIN,
@@ -65,6 +66,7 @@ REFUSALS = (
     REFUSED_REDUNDANCY,
     REFUSED_EDGE,
     REFUSED_LIFT,
+    REFUSED_PIT,
     "dry run",
 )
 
@@ -120,6 +122,14 @@ class GaitPlannerConfig:
             can still have room there while it can neither swing nor carry the body much
             further, and in pybullet such a leg held the walk at a step down until the body
             slid back. The classical fallback is not refused; 0 turns the rule off.
+        pit_depth, pit_reach: The learned planner refuses a step (the policy's, or the tripod
+            gait's in its place) that puts a foot more than ``pit_depth`` [m] below the
+            ground on both sides of it within ``pit_reach`` [m] along the heading
+            (:meth:`~hexplan.terrain.Terrain.pit_depth`): in a trench shallow enough to reach
+            the bottom of (the mixed course's 0.10-0.15 m). Feet go on the rims, as the
+            paper has it; in pybullet a foot set in such a trench caught on its wall and the
+            lower leg then touched the rim. The classical fallback's first search keeps out
+            of trenches too, its last resort does not; ``pit_depth = inf`` turns the rule off.
     """
 
     planner: PlannerName = "learned"
@@ -142,6 +152,8 @@ class GaitPlannerConfig:
     edge_tolerance: float = 0.01
     edge_radius: float = 0.03
     lift_height: float = 0.02
+    pit_depth: float = 0.03
+    pit_reach: float = 0.12
 
     def __post_init__(self) -> None:
         if self.planner not in ("learned", "classical", "tripod"):
@@ -160,6 +172,10 @@ class GaitPlannerConfig:
         if not (math.isfinite(self.lift_height) and self.lift_height >= 0):
             raise InvalidInputError(
                 f"GaitPlannerConfig.lift_height must be a length >= 0 [m], got {self.lift_height}"
+            )
+        if not (self.pit_depth > 0 and math.isfinite(self.pit_reach) and self.pit_reach > 0):
+            raise InvalidInputError(
+                "GaitPlannerConfig needs pit_depth > 0 (inf: off) and a finite pit_reach > 0 [m]"
             )
         if self.stall_steps < 0 or self.handover_steps < 0:
             raise InvalidInputError("GaitPlannerConfig stall_steps and handover_steps must be >= 0")
@@ -401,12 +417,15 @@ class GaitPlanner:
 
             def off_edges(a: GaitAction) -> bool:  # the classical planner's search, guarded:
                 # a step that gets on without a foot at a riser's base (a foot against a
-                # riser cannot lift; standing still instead would stall the walk)
+                # riser cannot lift; standing still instead would stall the walk) or in a
+                # trench
                 if not check(a):
                     return False
                 res = results[id(a)]
-                return res.progress >= self.config.stall_progress and not self._at_edge(
-                    a, res, rising=True
+                return (
+                    res.progress >= self.config.stall_progress
+                    and not self._at_edge(a, res, rising=True)
+                    and not self._in_pit(a, res)
                 )
 
             def classical_with(c: Callable[[GaitAction], bool]) -> GaitAction | None:
@@ -417,7 +436,9 @@ class GaitPlanner:
             classical: list[tuple[str, Callable[[], GaitAction | None]]] = [
                 ("classical (fallback)", lambda: classical_with(check))
             ]
-            if name == "learned" and math.isfinite(self.config.edge_tolerance):
+            if name == "learned" and (
+                math.isfinite(self.config.edge_tolerance) or math.isfinite(self.config.pit_depth)
+            ):
                 classical.insert(0, ("classical (fallback)", lambda: classical_with(off_edges)))
             tripod = ("tripod (fallback)", lambda: self._tripod(grids, state, check))
             if handing_over and self.config.handover_to == "classical":
@@ -482,6 +503,8 @@ class GaitPlanner:
         cfg = self.config
         if self._at_edge(action, res):
             return REFUSED_EDGE
+        if self._in_pit(action, res):
+            return REFUSED_PIT
         if cfg.lift_height > 0:
             raised = res.state.feet + np.array([0.0, 0.0, cfg.lift_height])
             ok = self.robot.inverse_kinematics(raised, res.state.body).reachable
@@ -502,6 +525,19 @@ class GaitPlanner:
         if rising and edge.any():  # of the feet at an edge, those where the ground rises
             edge[edge] = self.terrain.rise(x[edge], y[edge], r) > cfg.edge_tolerance
         return bool(edge.any())
+
+    def _in_pit(self, action: GaitAction, res: StepResult) -> bool:
+        """Whether a swing foot of the step landed in a trench (``pit_depth`` below the
+        ground on both sides within ``pit_reach`` along the body's heading)."""
+        cfg = self.config
+        if not math.isfinite(cfg.pit_depth):
+            return False
+        landed = res.state.feet[list(action.phase.swing_legs)]
+        h = float(res.state.body.rpy[2])
+        depth = self.terrain.pit_depth(
+            landed[:, 0], landed[:, 1], (math.cos(h), math.sin(h)), cfg.pit_reach
+        )
+        return bool((depth > cfg.pit_depth).any())
 
     def _refused(self, reason: str) -> str:
         self.refusals[reason] += 1

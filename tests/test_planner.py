@@ -15,6 +15,7 @@ from hexplan.planner import (
     REFUSED_EDGE,
     REFUSED_LIFT,
     REFUSED_NO_STEP,
+    REFUSED_PIT,
     GaitPlanner,
     GaitPlannerConfig,
 )
@@ -238,6 +239,29 @@ def test_after_a_free_gait_step_the_tripod_swings_the_leg_with_least_room(
     assert b is not None and b.phase.swing_legs == (0, 2, 4)
 
 
+@pytest.mark.parametrize("pit", [0.03, math.inf])
+def test_a_foothold_in_a_trench_is_refused(robot: Hexapod, pit: float) -> None:
+    # a trench 0.1 m wide and 0.05 m deep around where the policy puts the front right foot:
+    # its bottom is flat there (no edge within 30 mm) and within reach
+    start = GaitPlanner(robot, Terrain.flat()).sim.reset(0.0)
+    x_mid = float(start.feet[0, 0]) + 0.04
+    terrain = Terrain.trench(0.1, depth=0.05, start=x_mid - 0.05)
+    gp = GaitPlanner(robot, terrain, GaitPlannerConfig(pit_depth=pit))
+    gp._policies["trench"] = TripodAhead(terrain)
+    gp.seen = [(TerrainKind.TRENCH, x_mid - 0.05, x_mid + 0.05)]
+    s = gp.sim.reset(0.0)
+    plan = gp.plan_step(RobotState(s.body, s.feet, s.q, 0))
+    assert plan is not None
+    landed = plan.feet[-1][list(plan.action.phase.swing_legs)]
+    depth = terrain.pit_depth(landed[:, 0], landed[:, 1])
+    if math.isfinite(pit):
+        assert gp.refusals == {REFUSED_PIT: 1}
+        assert plan.chosen_by.endswith("(fallback)") and (depth <= 0.03).all()
+    else:  # the rule off: the policy's step, its front right foot on the trench's bottom
+        assert plan.chosen_by == "learned:trench" and not gp.refusals
+        assert depth.max() == pytest.approx(0.05)
+
+
 class EdgeFirst:
     """A classical-planner stub: the front right foot 40 mm ahead onto a step's edge, else
     the rear right foot 40 mm ahead on flat ground, whichever ``check`` passes first."""
@@ -313,6 +337,10 @@ def test_bad_config() -> None:
         GaitPlannerConfig(edge_radius=0.0)
     with pytest.raises(InvalidInputError, match="lift_height"):
         GaitPlannerConfig(lift_height=math.nan)
+    with pytest.raises(InvalidInputError, match="pit_depth"):
+        GaitPlannerConfig(pit_depth=0.0)
+    with pytest.raises(InvalidInputError, match="pit_reach"):
+        GaitPlannerConfig(pit_reach=math.inf)
 
 
 def test_a_scan_that_sees_nothing_keeps_the_last_estimate(robot: Hexapod) -> None:

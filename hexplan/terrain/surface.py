@@ -212,6 +212,43 @@ class Terrain:
         )
         return out
 
+    def pit_depth(
+        self, x: Any, y: Any, direction: Any = (1.0, 0.0), reach: float = 0.12
+    ) -> FloatArray:
+        """How deep each (x, y) [m] lies below the ground on both sides of it along
+        ``direction`` (a horizontal heading) within ``reach`` [m]: the lower of the highest
+        ground ahead and the highest ground behind, less the ground there [m], 0 where one
+        side is not higher (a rim, a step's upper or lower level, a slope). A trench narrower
+        than ``reach`` reads its depth everywhere inside it. (N,) for N points; samples off the
+        map are not counted (a side entirely off the map reads as not higher)."""
+        xa = np.asarray(x, dtype=float).reshape(-1)
+        ya = np.asarray(y, dtype=float).reshape(-1)
+        if xa.shape != ya.shape or not (np.all(np.isfinite(xa)) and np.all(np.isfinite(ya))):
+            raise InvalidInputError("pit_depth: x and y must be finite and of one length")
+        if not (math.isfinite(reach) and reach > 0):
+            raise InvalidInputError(f"pit_depth: reach must be > 0 m, got {reach}")
+        d = np.asarray(direction, dtype=float).reshape(-1)[:2]
+        norm = float(np.hypot(*d)) if d.shape == (2,) and np.all(np.isfinite(d)) else 0.0
+        if norm == 0.0:
+            raise InvalidInputError(
+                f"pit_depth: direction must be a nonzero 2-D heading, got {direction}"
+            )
+        d = d / norm
+        # samples at most half the map resolution apart (or 10 mm), out to reach, both ways
+        n = max(2, math.ceil(reach / min(0.01, self.resolution / 2)))
+        s = np.concatenate(
+            (-np.linspace(reach, reach / n, n), [0.0], np.linspace(reach / n, reach, n))
+        )
+        Z = np.asarray(
+            self.height_at(xa[:, None] + s * d[0], ya[:, None] + s * d[1], outside="nan"),
+            dtype=float,
+        ).reshape(len(xa), 2 * n + 1)
+        here = Z[:, n]
+        Z = np.where(np.isnan(Z), -np.inf, Z)  # off the map: never the higher ground
+        depth = np.minimum(Z[:, :n].max(axis=1), Z[:, n + 1 :].max(axis=1)) - here
+        out: FloatArray = np.where(np.isfinite(depth), np.maximum(depth, 0.0), 0.0)
+        return out
+
     def _square(
         self, x: Any, y: Any, radius: float, name: str
     ) -> tuple[FloatArray, FloatArray, FloatArray]:

@@ -190,6 +190,34 @@ def test_rise_tells_a_risers_base_from_a_rim() -> None:
         trench.rise([0.3, 0.4], [0.0])
 
 
+def test_pit_depth_is_the_depth_of_a_trench_inside_it_only() -> None:
+    trench = Terrain.trench(0.1, depth=0.12, start=0.6)
+    x = np.array([0.3, 0.58, 0.62, 0.65, 0.68, 0.72, 0.9])
+    d = trench.pit_depth(x, np.zeros_like(x))
+    assert d[2:5] == pytest.approx([0.12] * 3)  # inside: both rims within reach
+    assert (d[[0, 1, 5, 6]] == 0.0).all()  # the rims and the ground beyond
+    # a trench wider than the reach: its middle reads 0 (one side's rim out of reach)
+    wide = Terrain.trench(0.4, depth=0.12, start=0.6)
+    assert wide.pit_depth([0.8], [0.0], reach=0.12)[0] == 0.0
+    assert wide.pit_depth([0.8], [0.0], reach=0.25)[0] == pytest.approx(0.12)
+    # along y the walls are not on either side: no pit
+    assert trench.pit_depth([0.65], [0.0], direction=(0.0, 1.0))[0] == 0.0
+    # steps up and down and slopes have no ground higher on both sides
+    for t in (
+        Terrain.step(0.08, start=0.6),
+        Terrain.step(-0.08, start=0.6),
+        Terrain.slope(0.576, start=0.6, length=0.5),
+    ):
+        assert (t.pit_depth(x, np.zeros_like(x)) < 1e-9).all()
+    assert trench.pit_depth([trench.x_range[1] + 1.0], [0.0])[0] == 0.0  # off the map
+    with pytest.raises(InvalidInputError, match="pit_depth: x and y"):
+        trench.pit_depth([np.nan], [0.0])
+    with pytest.raises(InvalidInputError, match="reach"):
+        trench.pit_depth([0.6], [0.0], reach=-1.0)
+    with pytest.raises(InvalidInputError, match="direction"):
+        trench.pit_depth([0.6], [0.0], direction=(0.0, 0.0))
+
+
 @settings(max_examples=60, deadline=None)
 @given(st.integers(0, 10_000))
 def test_ground_tests_agree_with_the_separate_queries(seed: int) -> None:
