@@ -85,14 +85,15 @@ def test_refusals_are_summed_per_terrain() -> None:
 
 @pytest.mark.parametrize(
     ("kind", "seed"),
-    # the deadlocks this round's planner rules came from (docs/validation.md): a front leg
-    # folded to its coxa limit (step down 50, step up 41) and a rear foot at the riser's
-    # base (step up 54); the previous round's planner failed all three. pybullet runs are
-    # deterministic under the pinned versions but chaotic: a change elsewhere in the planner
-    # can move these walks; look at the episode record before loosening the test
-    [("step_down", 50), ("step_up", 41), ("step_up", 54)],
+    # the failures the planner's rules came from (docs/validation.md): a front leg folded to
+    # its coxa limit (step down 50, step up 41), a rear foot at the riser's base (step up
+    # 54), a foot set on a reachable trench bottom by the tripod fallback (mixed 10); the
+    # planner before each rule failed them. pybullet runs are deterministic under the
+    # pinned versions but chaotic: a change elsewhere in the planner can move these walks;
+    # look at the episode record before loosening the test
+    [("step_down", 50), ("step_up", 41), ("step_up", 54), ("mixed", 10)],
 )
-def test_the_learned_planner_crosses_the_runs_that_deadlocked(kind: str, seed: int) -> None:
+def test_the_learned_planner_crosses_the_runs_that_failed(kind: str, seed: int) -> None:
     from hexplan.validate import run_one
 
     run = run_one(kind, seed, "learned")
