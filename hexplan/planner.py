@@ -499,7 +499,8 @@ class GaitPlanner:
 
     def _guard(self, action: GaitAction, res: StepResult) -> str:
         """Why the learned planner refuses a step that passed the dry run ('' if it does
-        not): a foot landed at an edge, or a support leg left unable to lift."""
+        not): a foot landed at an edge or in a trench, or a support leg left unable to
+        lift."""
         cfg = self.config
         if self._at_edge(action, res):
             return REFUSED_EDGE
@@ -519,7 +520,7 @@ class GaitPlanner:
         cfg = self.config
         if not math.isfinite(cfg.edge_tolerance):
             return False
-        landed = res.state.feet[list(action.phase.swing_legs)]
+        landed = self._landed(action, res)
         x, y, r = landed[:, 0], landed[:, 1], cfg.edge_radius
         edge = self.terrain.unevenness(x, y, r) > cfg.edge_tolerance
         if rising and edge.any():  # of the feet at an edge, those where the ground rises
@@ -532,12 +533,17 @@ class GaitPlanner:
         cfg = self.config
         if not math.isfinite(cfg.pit_depth):
             return False
-        landed = res.state.feet[list(action.phase.swing_legs)]
+        landed = self._landed(action, res)
         h = float(res.state.body.rpy[2])
         depth = self.terrain.pit_depth(
             landed[:, 0], landed[:, 1], (math.cos(h), math.sin(h)), cfg.pit_reach
         )
         return bool((depth > cfg.pit_depth).any())
+
+    @staticmethod
+    def _landed(action: GaitAction, res: StepResult) -> FloatArray:
+        """(L, 3) where the step's swing feet landed in the dry run [m]."""
+        return res.state.feet[list(action.phase.swing_legs)]
 
     def _refused(self, reason: str) -> str:
         self.refusals[reason] += 1

@@ -221,10 +221,7 @@ class Terrain:
         side is not higher (a rim, a step's upper or lower level, a slope). A trench narrower
         than ``reach`` reads its depth everywhere inside it. (N,) for N points; samples off the
         map are not counted (a side entirely off the map reads as not higher)."""
-        xa = np.asarray(x, dtype=float).reshape(-1)
-        ya = np.asarray(y, dtype=float).reshape(-1)
-        if xa.shape != ya.shape or not (np.all(np.isfinite(xa)) and np.all(np.isfinite(ya))):
-            raise InvalidInputError("pit_depth: x and y must be finite and of one length")
+        xa, ya = self._points(x, y, "pit_depth")
         if not (math.isfinite(reach) and reach > 0):
             raise InvalidInputError(f"pit_depth: reach must be > 0 m, got {reach}")
         d = np.asarray(direction, dtype=float).reshape(-1)[:2]
@@ -249,16 +246,22 @@ class Terrain:
         out: FloatArray = np.where(np.isfinite(depth), np.maximum(depth, 0.0), 0.0)
         return out
 
+    @staticmethod
+    def _points(x: Any, y: Any, name: str) -> tuple[FloatArray, FloatArray]:
+        """x and y as flat arrays of one length, finite (the ground queries' points)."""
+        xa = np.asarray(x, dtype=float).reshape(-1)
+        ya = np.asarray(y, dtype=float).reshape(-1)
+        if xa.shape != ya.shape or not (np.all(np.isfinite(xa)) and np.all(np.isfinite(ya))):
+            raise InvalidInputError(f"{name}: x and y must be finite and of one length")
+        return xa, ya
+
     def _square(
         self, x: Any, y: Any, radius: float, name: str
     ) -> tuple[FloatArray, FloatArray, FloatArray]:
         """(x offsets (25,), y offsets (25,), heights (N, 25)) over the 5 × 5 square of
         half-size ``radius`` around each point (sample 12 is the point itself; NaN off the
         map)."""
-        xa = np.asarray(x, dtype=float).reshape(-1)
-        ya = np.asarray(y, dtype=float).reshape(-1)
-        if xa.shape != ya.shape or not (np.all(np.isfinite(xa)) and np.all(np.isfinite(ya))):
-            raise InvalidInputError(f"{name}: x and y must be finite and of one length")
+        xa, ya = self._points(x, y, name)
         if not (math.isfinite(radius) and radius > 0):
             raise InvalidInputError(f"{name}: radius must be > 0 m, got {radius}")
         o = np.linspace(-radius, radius, 5)
