@@ -84,7 +84,9 @@ class GaitPlannerConfig:
             action below it falls back to the tripod gait.
         sim: Feasibility settings (the quasi-static simulator's dry-run step). Its swing
             shape is the one walked: here the foot comes straight down over the last
-            quarter of its swing (``SwingConfig.set_down``; training keeps the plain shape).
+            quarter of its swing (``SwingConfig.set_down``; training keeps the plain shape),
+            and the posture QP is solved by the DAQP workspace (training keeps OSQP's; both
+            solve the same QP).
         lidar: The body's lidar.
         fallback: Try the tripod gait, then the classical planner, when the chosen action
             does not pass the feasibility check.
@@ -138,7 +140,7 @@ class GaitPlannerConfig:
     redundancy_threshold: float = 0.02
     sim: QuasiStaticConfig = field(
         default_factory=lambda: QuasiStaticConfig(
-            required_margin=FALL_MARGIN, swing=SwingConfig(set_down=0.25)
+            required_margin=FALL_MARGIN, swing=SwingConfig(set_down=0.25), posture_solver="daqp"
         )
     )
     lidar: LidarConfig = field(default_factory=LidarConfig)

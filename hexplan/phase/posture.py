@@ -695,47 +695,47 @@ def solve_posture(
     )
 
 
-_INF = 1e30  # OSQP_INFTY
+_INF = 1e30  # OSQP_INFTY and DAQP_INF
+
+#: The hot-path workspaces :class:`PostureOptimizer` keeps, by name.
+HOT_PATH_SOLVERS = ("daqp", "osqp")
+
+# DAQP's exit flags (its documentation's table), as the status a result reports
+_DAQP_STATUS = {
+    1: "solved",
+    2: "solved (soft constraints)",
+    -1: "primal infeasible",
+    -2: "cycling",
+    -3: "unbounded",
+    -4: "iteration limit",
+    -5: "nonconvex",
+    -6: "initial working set overdetermined",
+}
 
 
-class PostureOptimizer:
-    """The hot path: one OSQP workspace, built once with a fixed sparsity, updated and
-    warm-started on every :meth:`solve` (never a dense ``solve_qp`` per tick)."""
+class _OsqpWorkspace:
+    """One OSQP workspace with a fixed sparsity, updated and warm-started every solve."""
 
-    def __init__(
-        self,
-        robot: Hexapod,
-        config: PostureConfig | None = None,
-        *,
-        gravity: Any = GRAVITY,
-        com_offset: Any = (0.0, 0.0, 0.0),
-    ) -> None:
+    def __init__(self, rows: int) -> None:
         import osqp
         import scipy.sparse as sp
 
-        self.robot = robot
-        self.config = config or PostureConfig()
-        self.gravity = as_float_array("gravity", gravity, (3,))
-        self.com_offset = as_float_array("com_offset", com_offset, (3,))
-        self._nominal = robot.neutral_feet_in_body(self.config.nominal_height)
         # rows: the support-polygon edges, one two-sided row per joint (lower − q0 ≤ Jq x ≤
         # upper − q0; the margin m does not enter it) and the variable bounds (identity).
         # Only these entries are structural: a sparse KKT matrix factors in half the time.
-        self._rows = MAX_EDGES + 18 + N_VARS
-        pattern = np.zeros((self._rows, N_VARS), dtype=bool)
+        pattern = np.zeros((rows, N_VARS), dtype=bool)
         pattern[:MAX_EDGES] = True
         pattern[MAX_EDGES : MAX_EDGES + 18, :6] = True
         pattern[MAX_EDGES + 18 :] = np.eye(N_VARS, dtype=bool)
         self._A_mask = pattern.T  # CSC stores column by column
-        self._A_pattern = sp.csc_matrix(pattern.astype(float))
-        self._P_pattern = sp.csc_matrix(np.triu(np.ones((N_VARS, N_VARS))))
+        self._iu = np.tril_indices(N_VARS)
         self._solver = osqp.OSQP()
         self._solver.setup(
-            self._P_pattern,
+            sp.csc_matrix(np.triu(np.ones((N_VARS, N_VARS)))),
             np.zeros(N_VARS),
-            self._A_pattern,
-            -np.inf * np.ones(self._rows),
-            np.inf * np.ones(self._rows),
+            sp.csc_matrix(pattern.astype(float)),
+            np.full(rows, -np.inf),
+            np.full(rows, np.inf),
             verbose=False,
             warm_starting=True,
             polishing=False,
@@ -749,6 +749,106 @@ class PostureOptimizer:
         # osqp 1.x keeps its extension solver here; update + solve through it skips the
         # wrapper's per-call checks (same data, same iterates)
         self._ext = getattr(self._solver, "_solver", None)
+
+    def prepare(
+        self,
+        P: FloatArray,
+        q: FloatArray,
+        A: FloatArray,
+        lo: FloatArray,
+        hi: FloatArray,
+    ) -> list[tuple[FloatArray, ...]]:
+        """Per stance, the arrays one solve takes (M stances: P (M, 7, 7), A (M, rows, 7))."""
+        Ax = np.swapaxes(A, 1, 2)[:, self._A_mask]  # the structural entries, column-major
+        Px = np.swapaxes(np.triu(P), 1, 2)[:, self._iu[0], self._iu[1]]  # upper triangle, CSC
+        # fresh arrays: OSQP 1.1's update misreads row views of a larger array (the KKT
+        # matrix then fails to factor, "not quasidefinite")
+        return [tuple(a[i].copy() for a in (q, lo, hi, Px, Ax)) for i in range(len(q))]
+
+    def solve(self, data: tuple[FloatArray, ...]) -> tuple[str, int, FloatArray]:
+        q, l, u, Px, Ax = data  # noqa: E741
+        if self._ext is not None:  # the extension object: no per-call Python wrapper
+            self._ext.update_data_vec(q=q, l=l, u=u)
+            self._ext.update_data_mat(P_x=Px, P_i=None, A_x=Ax, A_i=None)
+            self._ext.solve()
+            info, x = self._ext.info, self._ext.solution.x.copy()
+        else:
+            self._solver.update(q=q, l=l, u=u, Px=Px, Ax=Ax)
+            r = self._solver.solve(raise_error=False)
+            info, x = r.info, r.x
+        return str(info.status), int(info.iter), np.asarray(x, dtype=float)
+
+
+class _DaqpWorkspace:
+    """One DAQP workspace (its ``Model``): dense data updated in place, and every solve starts
+    from the previous solve's working set (the active constraints)."""
+
+    def __init__(self) -> None:
+        import daqp
+
+        self._model = daqp.Model()
+        self._ready = False
+
+    def prepare(
+        self,
+        P: FloatArray,
+        q: FloatArray,
+        A: FloatArray,
+        lo: FloatArray,
+        hi: FloatArray,
+    ) -> list[tuple[FloatArray, ...]]:
+        # DAQP takes the variable bounds as its first bounds, without rows of A
+        k = MAX_EDGES + 18
+        lo = np.concatenate((lo[:, k:], lo[:, :k]), axis=1)
+        hi = np.concatenate((hi[:, k:], hi[:, :k]), axis=1)
+        return [
+            (np.ascontiguousarray(P[i]), q[i].copy(), np.ascontiguousarray(A[i, :k]), hi[i], lo[i])
+            for i in range(len(q))
+        ]
+
+    def solve(self, data: tuple[FloatArray, ...]) -> tuple[str, int, FloatArray]:
+        H, f, A, hi, lo = data
+        if self._ready:
+            self._model.update(H=H, f=f, A=A, bupper=hi, blower=lo)
+        else:
+            self._model.setup(H, f, A, hi, lo)
+            self._ready = True
+        x, _, flag, info = self._model.solve()
+        status = _DAQP_STATUS.get(int(flag), f"exit flag {int(flag)}")
+        return status, int(info["iterations"]), np.asarray(x, dtype=float)
+
+
+class PostureOptimizer:
+    """The hot path: one QP workspace, built once with a fixed layout, updated and
+    warm-started on every :meth:`solve` (never a dense ``solve_qp`` per tick).
+
+    ``solver`` names the workspace: ``"daqp"`` (the default; a dual active-set method that
+    starts from the previous solve's active constraints, ~25 µs on a new stance) or ``"osqp"``
+    (ADMM, warm-started from the previous solution; ~40 µs when the stance repeats, ~150 µs
+    on a new one). Both solve the same QP to 1e-6 and agree to about 1e-5.
+    """
+
+    def __init__(
+        self,
+        robot: Hexapod,
+        config: PostureConfig | None = None,
+        *,
+        gravity: Any = GRAVITY,
+        com_offset: Any = (0.0, 0.0, 0.0),
+        solver: str = "daqp",
+    ) -> None:
+        if solver not in HOT_PATH_SOLVERS:
+            raise SolverNotFoundError("hot-path posture solver", solver, list(HOT_PATH_SOLVERS))
+        self.robot = robot
+        self.config = config or PostureConfig()
+        self.gravity = as_float_array("gravity", gravity, (3,))
+        self.com_offset = as_float_array("com_offset", com_offset, (3,))
+        self.solver = solver
+        self._nominal = robot.neutral_feet_in_body(self.config.nominal_height)
+        self._rows = MAX_EDGES + 18 + N_VARS
+        self._workspace: _OsqpWorkspace | _DaqpWorkspace = (
+            _OsqpWorkspace(self._rows) if solver == "osqp" else _DaqpWorkspace()
+        )
         self.solves = 0
 
     def solve(
@@ -805,37 +905,24 @@ class PostureOptimizer:
         A[:, :MAX_EDGES] = G[:, :MAX_EDGES]
         A[:, MAX_EDGES : MAX_EDGES + 18] = Gj[:, :, 0]
         A[:, MAX_EDGES + 18 :] = np.eye(N_VARS)
-        Ax = np.swapaxes(A, 1, 2)[:, self._A_mask]  # the structural entries, column-major
         lower = np.concatenate((np.full((M, MAX_EDGES), -np.inf), -hj[..., 1], lin["lb"]), axis=1)
         upper = np.concatenate((h[:, :MAX_EDGES], hj[..., 0], lin["ub"]), axis=1)
-        # OSQP's own infinity, as its update() would clip
+        # the solvers' own infinity, as their updates would clip
         l = np.maximum(lower, -_INF)  # noqa: E741
         u = np.minimum(upper, _INF)
-        iu = np.tril_indices(N_VARS)
-        Px = np.swapaxes(np.triu(lin["P"]), 1, 2)[:, iu[0], iu[1]]  # upper triangle, CSC order
+        data = self._workspace.prepare(lin["P"], lin["q"], A, l, u)
         poses: list[BodyPose | None] = []
         times, extras, reasons = [], [], []
         for i in range(M):
-            # fresh arrays: OSQP 1.1's update misreads row views of a larger array (the
-            # KKT matrix then fails to factor, "not quasidefinite")
-            qi, li, ui, Pi, Ai = (a[i].copy() for a in (lin["q"], l, u, Px, Ax))
             t2 = time.perf_counter()
-            if self._ext is not None:  # the extension object: no per-call Python wrapper
-                self._ext.update_data_vec(q=qi, l=li, u=ui)
-                self._ext.update_data_mat(P_x=Pi, P_i=None, A_x=Ai, A_i=None)
-                self._ext.solve()
-                info, x = self._ext.info, self._ext.solution.x.copy()
-            else:
-                self._solver.update(q=qi, l=li, u=ui, Px=Pi, Ax=Ai)
-                r = self._solver.solve(raise_error=False)
-                info, x = r.info, r.x
+            status, iterations, x = self._workspace.solve(data[i])
             t3 = time.perf_counter()
             self.solves += 1
-            ok = info.status == "solved"
+            ok = status == "solved"
             poses.append(apply_step(bodies[i], x) if ok else None)
             times.append(t3 - t2)
-            extras.append({"status": info.status, "iterations": info.iter, "x": x})
-            reasons.append("" if ok else f"OSQP: {info.status}")
+            extras.append({"status": status, "iterations": iterations, "x": x})
+            reasons.append("" if ok else f"{self.solver.upper()}: {status}")
         results = _finish_batch(
             self.robot,
             f,
@@ -844,7 +931,7 @@ class PostureOptimizer:
             poses,
             self.gravity,
             self.com_offset,
-            "osqp-warm",
+            f"{self.solver}-warm",
             times,
             self.config.required_margin,
             extras,

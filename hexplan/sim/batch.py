@@ -489,5 +489,7 @@ class BatchQuasiStaticSimulator:
 
     def _posture_optimizer(self) -> PostureOptimizer:
         if self._posture is None:
-            self._posture = PostureOptimizer(self.robot, PostureConfig(required_margin=0.0))
+            self._posture = PostureOptimizer(
+                self.robot, PostureConfig(required_margin=0.0), solver=self.config.posture_solver
+            )
         return self._posture

@@ -137,6 +137,10 @@ class QuasiStaticConfig:
         posture: ``"when_needed"`` runs the posture optimizer only when the plain body motion
             leaves less than ``posture_margin``; ``"always"``; ``"never"``.
         posture_margin: See ``posture`` [m].
+        posture_solver: The posture optimizer's QP workspace
+            (:class:`~hexplan.phase.posture.PostureOptimizer`): ``"osqp"``, which trained the
+            shipped policies (so training reproduces them), or ``"daqp"``, the same QP solved
+            ~6× faster by an active-set method (the planner's choice).
         collision: How the lower legs are checked against the terrain: ``"segment"`` (eq. 18,
             no set-up cost), ``"fcl"`` (capsules, a BVH per terrain) or ``"none"`` (no leg
             check at all). With either check the coxa and the thigh are checked too, as
@@ -154,6 +158,7 @@ class QuasiStaticConfig:
     required_margin: float = 0.0
     posture: Literal["when_needed", "always", "never"] = "when_needed"
     posture_margin: float = 0.015
+    posture_solver: Literal["osqp", "daqp"] = "osqp"
     collision: Literal["segment", "fcl", "none"] = "segment"
     leg_clearance: float = 0.0
     swing: SwingConfig = field(default_factory=SwingConfig)
@@ -161,6 +166,11 @@ class QuasiStaticConfig:
     max_pitch: float = math.radians(35)
 
     def __post_init__(self) -> None:
+        if self.posture_solver not in ("osqp", "daqp"):
+            raise InvalidInputError(
+                f"QuasiStaticConfig.posture_solver must be 'osqp' or 'daqp', "
+                f"got {self.posture_solver!r}"
+            )
         if not (math.isfinite(self.leg_clearance) and self.leg_clearance >= 0):
             raise InvalidInputError(
                 f"QuasiStaticConfig.leg_clearance must be >= 0 m, got {self.leg_clearance}"

@@ -19,6 +19,7 @@ from hexplan.phase import (
     build_posture_qp,
     solve_posture,
 )
+from hexplan.phase.posture import _OsqpWorkspace
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "benchmarks"))
 from posture import random_stances
@@ -67,8 +68,9 @@ def test_qp_and_ipopt_agree_and_the_margin_never_drops(robot: Hexapod) -> None:
     assert len(gaps) >= 20 and max(gaps) < 0.005
 
 
-def test_warm_optimizer_matches_the_qp(robot: Hexapod) -> None:
-    opt = PostureOptimizer(robot)
+@pytest.mark.parametrize("solver", ["daqp", "osqp"])
+def test_warm_optimizer_matches_the_qp(robot: Hexapod, solver: str) -> None:
+    opt = PostureOptimizer(robot, solver=solver)
     for feet, sup, body in random_stances(robot, 10, seed=4):
         warm = opt.solve(feet, sup, body)
         cold = solve_posture(robot, feet, sup, body, solver="osqp")
@@ -80,9 +82,10 @@ def test_warm_optimizer_matches_the_qp(robot: Hexapod) -> None:
 def test_the_extension_path_takes_the_same_iterates_as_the_wrapper(robot: Hexapod) -> None:
     """The hot path calls osqp 1.x's extension solver directly; the public update/solve
     wrapper, given the same data, gives the same solutions bit for bit."""
-    fast, plain = PostureOptimizer(robot), PostureOptimizer(robot)
-    assert fast._ext is not None
-    plain._ext = None
+    fast, plain = PostureOptimizer(robot, solver="osqp"), PostureOptimizer(robot, solver="osqp")
+    assert isinstance(fast._workspace, _OsqpWorkspace) and fast._workspace._ext is not None
+    assert isinstance(plain._workspace, _OsqpWorkspace)
+    plain._workspace._ext = None
     for feet, sup, body in random_stances(robot, 12, seed=8):
         a, b = fast.solve(feet, sup, body), plain.solve(feet, sup, body)
         assert a.extras["iterations"] == b.extras["iterations"]
@@ -90,16 +93,40 @@ def test_the_extension_path_takes_the_same_iterates_as_the_wrapper(robot: Hexapo
         assert a.pose.position.tolist() == b.pose.position.tolist()
 
 
-def test_solve_batch_is_each_stance_alone(robot: Hexapod) -> None:
+def test_the_two_workspaces_solve_the_same_qp(robot: Hexapod) -> None:
+    """DAQP (active set, the default) and OSQP (ADMM), each warm from stance to stance, find
+    the same postures: the same stances feasible, margins and poses within their tolerances."""
+    daqp, osqp = PostureOptimizer(robot), PostureOptimizer(robot, solver="osqp")
+    assert daqp.solver == "daqp"
+    found, after_miss, missed = 0, 0, False
+    for feet, sup, body in random_stances(robot, 60, seed=11):
+        a, b = daqp.solve(feet, sup, body), osqp.solve(feet, sup, body)
+        assert a.found == b.found and a.extras["status"] == b.extras["status"]
+        assert a.solver == "daqp-warm" and b.solver == "osqp-warm"
+        assert a.margin == pytest.approx(b.margin, abs=1e-5)
+        np.testing.assert_allclose(a.pose.position, b.pose.position, atol=5e-5)
+        np.testing.assert_allclose(a.pose.rotation, b.pose.rotation, atol=5e-5)
+        found += a.found
+        after_miss += a.found and missed
+        missed = not a.found
+    # some stances are infeasible, and the one after is still solved: the working set an
+    # infeasible solve leaves behind is only a start
+    assert 45 <= found < 60 and after_miss >= 1
+    with pytest.raises(SolverNotFoundError, match="'daqp', 'osqp'"):
+        PostureOptimizer(robot, solver="quadprog")
+
+
+@pytest.mark.parametrize("solver", ["daqp", "osqp"])
+def test_solve_batch_is_each_stance_alone(robot: Hexapod, solver: str) -> None:
     stances = random_stances(robot, 12, seed=6)
     feet = np.array([f for f, _, _ in stances])
     sup = np.array([s for _, s, _ in stances])
     bodies = [b for _, _, b in stances]
     cfg = PostureConfig(required_margin=0.0)  # every stance feasible
-    many = PostureOptimizer(robot, cfg).solve_batch(feet, sup, bodies)
+    many = PostureOptimizer(robot, cfg, solver=solver).solve_batch(feet, sup, bodies)
     for k, (f, s, b) in enumerate(stances):
         # a fresh workspace per stance: the batch's warm starts change the iterates, not the optimum
-        one = PostureOptimizer(robot, cfg).solve(f, s, b)
+        one = PostureOptimizer(robot, cfg, solver=solver).solve(f, s, b)
         assert many[k].found == one.found
         assert many[k].margin == pytest.approx(one.margin, abs=1e-5)
         assert many[k].margin >= many[k].margin_before - 1e-12

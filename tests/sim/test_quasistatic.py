@@ -148,3 +148,30 @@ def test_legs_already_on_the_terrain_are_tolerated_while_they_stand(robot: Hexap
     assert res.reason == "legs [5] touch the terrain at swing sample 1"
     none = QuasiStaticSimulator(robot, sim.terrain, QuasiStaticConfig(collision="none"))
     assert not none.contacts(s).any()
+
+
+def test_either_posture_workspace_walks_the_same(robot: Hexapod) -> None:
+    """The posture QP solved by DAQP (the planner's) or OSQP (training's): on a slope, with
+    the optimizer run every step, the same outcomes and the same bodies to 0.1 mm."""
+    terrain = Terrain.slope(math.radians(25), start=0.05, length=2.0)
+    states = []
+    for solver in ("osqp", "daqp"):
+        sim = QuasiStaticSimulator(
+            robot, terrain, QuasiStaticConfig(posture="always", posture_solver=solver)
+        )
+        s, walk = sim.reset(0.0), []
+        for k in range(8):
+            ph = GAITS["tripod"][k % 2]
+            feet = s.feet.copy()
+            feet[list(ph.swing_legs), 0] += 0.05
+            feet[:, 2] = terrain.height_at(feet[:, 0], feet[:, 1]) + sim.foot_radius
+            res = sim.step(s, GaitAction.to(ph, feet))
+            walk.append((res.outcome, res.margin, res.state.body.position.copy()))
+            s = res.state
+        states.append(walk)
+    for (o1, m1, p1), (o2, m2, p2) in zip(*states, strict=True):
+        assert o1 is o2 is Outcome.OK
+        assert m1 == pytest.approx(m2, abs=1e-4)
+        np.testing.assert_allclose(p1, p2, atol=1e-4)
+    with pytest.raises(InvalidInputError, match="posture_solver"):
+        QuasiStaticConfig(posture_solver="quadprog")  # type: ignore[arg-type]
