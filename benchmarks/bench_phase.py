@@ -34,29 +34,33 @@ def main() -> None:
         "µs",
         reference="a twentieth of the 1 ms planning cycle",
     )
-    opt = PostureOptimizer(robot)
-    opt.solve(feet, sup, body)
-    solve_only = float(np.median([opt.solve(feet, sup, body).solve_time for _ in range(100)]))
-    report("posture QP, warm OSQP workspace: update + solve", solve_only * 1e6, 50, "µs")
-    # the same workspace on a new stance every call (random phases and feet, as benchmarks/
-    # posture.py draws them): the warm start helps less and ADMM takes ~130 iterations
+    # the hot path's two workspaces: DAQP (active set, the default) and OSQP (ADMM)
     from posture import random_stances
 
-    varied = PostureOptimizer(robot)
-    runs = [varied.solve(f, s, b) for f, s, b in random_stances(robot, 300)]
+    stances = random_stances(robot, 300)
+    for solver in ("daqp", "osqp"):
+        opt = PostureOptimizer(robot, solver=solver)
+        opt.solve(feet, sup, body)
+        same = float(np.median([opt.solve(feet, sup, body).solve_time for _ in range(100)]))
+        report(f"posture QP, warm {solver.upper()}: update + solve", same * 1e6, 50, "µs")
+        # the same workspace on a new stance every call (random phases and feet, as
+        # benchmarks/posture.py draws them): the warm start helps less
+        varied = PostureOptimizer(robot, solver=solver)
+        runs = [varied.solve(f, s, b) for f, s, b in stances]
+        report(
+            "  the same, a new stance each call (median)",
+            float(np.median([r.solve_time for r in runs])) * 1e6,
+            50,
+            "µs",
+        )
+        print(
+            f"{'  its iterations, median':<52} "
+            f"{np.median([r.extras.get('iterations', 0) for r in runs]):>12,.0f}",
+            flush=True,
+        )
+    opt = PostureOptimizer(robot)
     report(
-        "posture QP, warm OSQP workspace, a new stance each call (median)",
-        float(np.median([r.solve_time for r in runs])) * 1e6,
-        50,
-        "µs",
-    )
-    print(
-        f"{'  its OSQP iterations, median':<52} "
-        f"{np.median([r.extras.get('iterations', 0) for r in runs]):>12,.0f}",
-        flush=True,
-    )
-    report(
-        "posture QP, PostureOptimizer.solve (+ linearization, exact check)",
+        "PostureOptimizer.solve (+ linearization, check)",
         per_call_us(lambda: opt.solve(feet, sup, body), repeat=3),
         50,
         "µs",

@@ -50,18 +50,24 @@ def main() -> None:
     warnings.simplefilter("ignore")
     robot = Hexapod()
     stances = random_stances(robot, n)
-    before, after, found = [], [], 0
-    for feet, sup, body in stances:
-        r = solve_posture(robot, feet, sup, body, solver="osqp")
-        before.append(r.margin_before)
-        after.append(r.margin)
-        found += r.found
-    b, a = np.array(before), np.array(after)
-    print(
-        f"{n} random feasible stances (3–6 supports): margin before {b.mean() * 1e3:.1f} mm mean, "
-        f"after {a.mean() * 1e3:.1f} mm mean; raised on {np.mean(a > b + 1e-6) * 100:.1f}%, "
-        f"lowered on {np.sum(a < b - 1e-12)}; required margin met on {found}/{n}"
-    )
+    hot = PostureOptimizer(robot)  # the planner's: one warm DAQP workspace for all stances
+    for name, solve in (
+        ("OSQP via qpsolvers", lambda f, s, b: solve_posture(robot, f, s, b, solver="osqp")),
+        ("the warm DAQP workspace", hot.solve),
+    ):
+        before, after, found = [], [], 0
+        for feet, sup, body in stances:
+            r = solve(feet, sup, body)
+            before.append(r.margin_before)
+            after.append(r.margin)
+            found += r.found
+        b, a = np.array(before), np.array(after)
+        print(
+            f"{n} random feasible stances (3–6 supports), {name}: margin before "
+            f"{b.mean() * 1e3:.1f} mm mean, after {a.mean() * 1e3:.1f} mm mean; raised on "
+            f"{np.mean(a > b + 1e-6) * 100:.1f}%, lowered on {np.sum(a < b - 1e-12)}; required "
+            f"margin met on {found}/{n}"
+        )
     gaps = []
     for feet, sup, body in stances[: max(n // 10, 1)]:
         q = solve_posture(robot, feet, sup, body, solver="osqp")
@@ -77,7 +83,7 @@ def main() -> None:
     feet, sup, body = stances[0]
     opt.solve(feet, sup, body)
     solve_only = float(np.median([opt.solve(feet, sup, body).solve_time for _ in range(200)]))
-    report("posture QP, warm-started OSQP solve only", solve_only * 1e6, 50, "µs")
+    report("posture QP, warm-started DAQP solve only", solve_only * 1e6, 50, "µs")
     report(
         "posture QP, warm-started, update + solve (whole call)",
         per_call_us(lambda: opt.solve(feet, sup, body)),

@@ -11,7 +11,11 @@ body near its nominal height and the feet near their nominal places in the body 
 ``build_posture_qp`` returns that QP as a plain ``qpsolvers.Problem``. ``solve_posture`` solves
 it by back-end name (``"osqp"``, ``"daqp"``, any qpsolvers solver) or solves the same problem
 with exact kinematics as an NLP (``"ipopt"``, CasADi). :class:`PostureOptimizer` is the hot
-path: one OSQP workspace, built once, updated and warm-started every call.
+path: one QP workspace, built once, updated and warm-started every call — DAQP's (a dual
+active-set method, the default) or OSQP's (ADMM). On this small, nearly linear problem (the
+margin enters the cost linearly) ADMM needs ~120 iterations for a new stance whatever its
+settings, ~150 µs; the active set starts from the previous solve's active constraints and
+needs ~4, ~25-40 µs.
 """
 
 from __future__ import annotations
@@ -102,8 +106,8 @@ class PostureResult:
         margin_before: Exact margin at the input pose [m].
         q: (6, 3) joint angles at ``pose`` with the stance feet where they are [rad].
         solver: Back-end name.
-        solve_time: Wall time of the solver's calls [s] (the warm OSQP workspace: its update
-            and solve); ``build_time`` of building the problem.
+        solve_time: Wall time of the solver's calls [s] (a warm workspace: its update and
+            solve); ``build_time`` of building the problem.
         reason: Why not found (empty when found).
         extras: Back-end detail (status, iterations, objective).
     """
@@ -913,7 +917,16 @@ class PostureOptimizer:
         data = self._workspace.prepare(lin["P"], lin["q"], A, l, u)
         poses: list[BodyPose | None] = []
         times, extras, reasons = [], [], []
+        polygon = lin["edges"] > 0
         for i in range(M):
+            if not polygon[i]:  # no polygon to keep the centre of mass in: nothing to solve
+                poses.append(None)
+                times.append(0.0)
+                extras.append({"status": "no support polygon", "iterations": 0})
+                reasons.append(
+                    "the stance feet lie on one line (seen along gravity): no support polygon"
+                )
+                continue
             t2 = time.perf_counter()
             status, iterations, x = self._workspace.solve(data[i])
             t3 = time.perf_counter()

@@ -165,3 +165,22 @@ def test_ground_clearance_lifts_the_body(robot: Hexapod, stance) -> None:  # typ
     low = BodyPose(position=(0.0, 0.0, 0.12))
     res = solve_posture(robot, feet, sup, low, ground_height=0.09)
     assert res.pose.position[2] >= 0.09 + 0.02 + robot.geometry.body_height / 2 - 1e-4
+
+
+@pytest.mark.parametrize("solver", ["daqp", "osqp"])
+def test_the_hot_path_reports_what_it_cannot_do(robot: Hexapod, stance, solver: str) -> None:  # type: ignore[no-untyped-def]
+    feet, sup = stance
+    opt = PostureOptimizer(robot, PostureConfig(required_margin=0.25), solver=solver)
+    res = opt.solve(feet, sup, BODY)
+    assert not res.found and res.reason == f"{solver.upper()}: primal infeasible"
+    assert res.pose == BODY and res.margin == res.margin_before
+    # three supports in a line: no polygon, no margin to raise; the input pose comes back
+    line = feet.copy()
+    line[[0, 1, 2], 0] = 0.05
+    line[[0, 1, 2], 1] = [-0.2, 0.0, 0.2]
+    three = np.array([True, True, True, False, False, False])
+    res = PostureOptimizer(robot, solver=solver).solve(line, three, BODY)
+    assert not res.found and res.pose == BODY and "no support polygon" in res.reason
+    assert res.margin < 0
+    with pytest.raises(InvalidInputError, match="finite"):
+        opt.solve(np.full((6, 3), np.nan), sup, BODY)
