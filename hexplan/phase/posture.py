@@ -25,7 +25,7 @@ import time
 import warnings
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
-from typing import Any, Protocol
+from typing import Any, NamedTuple, Protocol
 
 import numpy as np
 from numpy.typing import NDArray
@@ -717,6 +717,17 @@ _DAQP_STATUS = {
 }
 
 
+class _Stacked(NamedTuple):
+    """M stances' QPs in the hot path's fixed layout: P (M, 7, 7), q (M, 7), A (M, rows, 7)
+    (the edges, one two-sided row per joint, the variable bounds) and its bounds (M, rows)."""
+
+    P: FloatArray
+    q: FloatArray
+    A: FloatArray
+    lo: FloatArray
+    hi: FloatArray
+
+
 class _OsqpWorkspace:
     """One OSQP workspace with a fixed sparsity, updated and warm-started every solve."""
 
@@ -754,15 +765,9 @@ class _OsqpWorkspace:
         # wrapper's per-call checks (same data, same iterates)
         self._ext = getattr(self._solver, "_solver", None)
 
-    def prepare(
-        self,
-        P: FloatArray,
-        q: FloatArray,
-        A: FloatArray,
-        lo: FloatArray,
-        hi: FloatArray,
-    ) -> list[tuple[FloatArray, ...]]:
-        """Per stance, the arrays one solve takes (M stances: P (M, 7, 7), A (M, rows, 7))."""
+    def prepare(self, qp: _Stacked) -> list[tuple[FloatArray, ...]]:
+        """Per stance, the arrays one solve takes."""
+        P, q, A, lo, hi = qp
         Ax = np.swapaxes(A, 1, 2)[:, self._A_mask]  # the structural entries, column-major
         Px = np.swapaxes(np.triu(P), 1, 2)[:, self._iu[0], self._iu[1]]  # upper triangle, CSC
         # fresh arrays: OSQP 1.1's update misreads row views of a larger array (the KKT
@@ -793,15 +798,10 @@ class _DaqpWorkspace:
         self._model = daqp.Model()
         self._ready = False
 
-    def prepare(
-        self,
-        P: FloatArray,
-        q: FloatArray,
-        A: FloatArray,
-        lo: FloatArray,
-        hi: FloatArray,
-    ) -> list[tuple[FloatArray, ...]]:
-        # DAQP takes the variable bounds as its first bounds, without rows of A
+    def prepare(self, qp: _Stacked) -> list[tuple[FloatArray, ...]]:
+        """Per stance, the arrays one solve takes: DAQP takes the variable bounds as its
+        first bounds, without rows of A."""
+        P, q, A, lo, hi = qp
         k = MAX_EDGES + 18
         lo = np.concatenate((lo[:, k:], lo[:, :k]), axis=1)
         hi = np.concatenate((hi[:, k:], hi[:, :k]), axis=1)
@@ -914,7 +914,7 @@ class PostureOptimizer:
         # the solvers' own infinity, as their updates would clip
         l = np.maximum(lower, -_INF)  # noqa: E741
         u = np.minimum(upper, _INF)
-        data = self._workspace.prepare(lin["P"], lin["q"], A, l, u)
+        data = self._workspace.prepare(_Stacked(lin["P"], lin["q"], A, l, u))
         poses: list[BodyPose | None] = []
         times, extras, reasons = [], [], []
         polygon = lin["edges"] > 0
