@@ -23,6 +23,7 @@ from dataclasses import dataclass, field, replace
 from typing import Any, Literal
 
 import numpy as np
+from numpy.typing import NDArray
 
 from hexplan._validation import FloatArray
 from hexplan.errors import InvalidInputError
@@ -59,6 +60,7 @@ REFUSED_REDUNDANCY = "redundancy (eq. 17)"
 REFUSED_EDGE = "foothold at an edge"
 REFUSED_LIFT = "a support leg could not lift"
 REFUSED_PIT = "a foot in a trench"
+REFUSED_HANG = "a support foot hangs"
 REFUSALS = (
     REFUSED_NO_STEP,
     REFUSED_MARGIN,
@@ -67,6 +69,7 @@ REFUSALS = (
     REFUSED_EDGE,
     REFUSED_LIFT,
     REFUSED_PIT,
+    REFUSED_HANG,
     "dry run",
 )
 
@@ -132,6 +135,15 @@ class GaitPlannerConfig:
             paper has it; in pybullet a foot set in such a trench caught on its wall and the
             lower leg then touched the rim. The classical fallback's first search keeps out
             of trenches too, its last resort does not; ``pit_depth = inf`` turns the rule off.
+        hang_height: A measured foot more than this [m] above the highest ground within its
+            radius (its sphere's bottom above the ground) hangs: it carries nothing. The
+            learned planner refuses a step (the policy's, or the tripod gait's in its place)
+            that keeps such a foot as a support, and the classical fallback's first search
+            swings it too; its last resort does not. In pybullet a rear foot set on a
+            trench's far rim slid back over the trench and hung there, still planned as a
+            support, until its leg touched. 0.1 m lies above the steps' 80 mm: at 25 mm the
+            rule also fired on feet reaching down a step, and two step-down runs of 100 then
+            ended with no feasible step. ``hang_height = inf`` turns the rule off.
     """
 
     planner: PlannerName = "learned"
@@ -156,6 +168,7 @@ class GaitPlannerConfig:
     lift_height: float = 0.02
     pit_depth: float = 0.03
     pit_reach: float = 0.12
+    hang_height: float = 0.10
 
     def __post_init__(self) -> None:
         if self.planner not in ("learned", "classical", "tripod"):
@@ -178,6 +191,10 @@ class GaitPlannerConfig:
         if not (self.pit_depth > 0 and math.isfinite(self.pit_reach) and self.pit_reach > 0):
             raise InvalidInputError(
                 "GaitPlannerConfig needs pit_depth > 0 (inf: off) and a finite pit_reach > 0 [m]"
+            )
+        if not self.hang_height > 0:
+            raise InvalidInputError(
+                f"GaitPlannerConfig.hang_height must be > 0 m (inf: off), got {self.hang_height}"
             )
         if self.stall_steps < 0 or self.handover_steps < 0:
             raise InvalidInputError("GaitPlannerConfig stall_steps and handover_steps must be >= 0")
@@ -304,6 +321,7 @@ class GaitPlanner:
         self.seen: list[tuple[TerrainKind, float, float]] = []  # (kind, x start, x end) [m]
         self._stalls = 0
         self._handover = 0  # steps left to the fallbacks before the policy is asked again
+        self._hanging = np.zeros(6, dtype=bool)  # the measured feet that hang (this cycle)
         self.refusals: Counter[str] = Counter()  # why the policy's steps were refused
 
     def policy(self, kind: str) -> Any:
@@ -369,6 +387,7 @@ class GaitPlanner:
         # not held against every step, or no step would pass and the walk would end here
         touching = self.sim.contacts(state)
         tolerate = touching if touching.any() else None
+        self._hanging = self._hangs(state.feet)
 
         dry_runs: dict[tuple[str, tuple[Any, ...]], StepResult] = {}
 
@@ -420,8 +439,8 @@ class GaitPlanner:
             def off_edges(a: GaitAction) -> bool:  # the classical planner's search, guarded:
                 # a step that gets on without a foot at a riser's base (a foot against a
                 # riser cannot lift; standing still instead would stall the walk) or in a
-                # trench
-                if not check(a):
+                # trench, and swings every hanging foot
+                if self._holds_hanging(a) or not check(a):
                     return False
                 res = results[id(a)]
                 return (
@@ -439,7 +458,9 @@ class GaitPlanner:
                 ("classical (fallback)", lambda: classical_with(check))
             ]
             if name == "learned" and (
-                math.isfinite(self.config.edge_tolerance) or math.isfinite(self.config.pit_depth)
+                math.isfinite(self.config.edge_tolerance)
+                or math.isfinite(self.config.pit_depth)
+                or math.isfinite(self.config.hang_height)
             ):
                 classical.insert(0, ("classical (fallback)", lambda: classical_with(off_edges)))
             tripod = ("tripod (fallback)", lambda: self._tripod(grids, state, check))
@@ -501,9 +522,11 @@ class GaitPlanner:
 
     def _guard(self, action: GaitAction, res: StepResult) -> str:
         """Why the learned planner refuses a step that passed the dry run ('' if it does
-        not): a foot landed at an edge or in a trench, or a support leg left unable to
-        lift."""
+        not): a hanging foot kept as a support, a foot landed at an edge or in a trench, or
+        a support leg left unable to lift."""
         cfg = self.config
+        if self._holds_hanging(action):
+            return REFUSED_HANG
         if self._at_edge(action, res):
             return REFUSED_EDGE
         if self._in_pit(action, res):
@@ -541,6 +564,27 @@ class GaitPlanner:
             landed[:, 0], landed[:, 1], (math.cos(h), math.sin(h)), cfg.pit_reach
         )
         return bool((depth > cfg.pit_depth).any())
+
+    def _hangs(self, feet: FloatArray) -> NDArray[np.bool_]:
+        """(6,) which measured feet hang: their sphere's bottom more than ``hang_height``
+        above the highest ground within the foot's radius (a foot resting on a corner does
+        not)."""
+        if not math.isfinite(self.config.hang_height):
+            return np.zeros(6, dtype=bool)
+        r = self.sim.foot_radius
+        # the heightfield's own samples within the foot's square (the pyramid's bound would
+        # reach the rim beside a foot hanging over a narrow trench), and the ground under it
+        _, _, H, inside = self.terrain.batch().samples_in_boxes(
+            np.zeros(6, dtype=np.intp), feet[:, :2] - r, feet[:, :2] + r
+        )
+        under = self.terrain.height_at(feet[:, 0], feet[:, 1], outside="nan")
+        ground = np.fmax(np.where(inside, H, -np.inf).max(axis=(1, 2)), under)
+        hangs: NDArray[np.bool_] = feet[:, 2] - r - ground > self.config.hang_height
+        return hangs
+
+    def _holds_hanging(self, action: GaitAction) -> bool:
+        """Whether the step keeps a hanging foot (of this cycle's state) as a support."""
+        return bool((self._hanging & np.asarray(action.phase.support)).any())
 
     @staticmethod
     def _landed(action: GaitAction, res: StepResult) -> FloatArray:

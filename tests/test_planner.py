@@ -389,3 +389,42 @@ def test_a_leg_already_on_the_terrain_does_not_end_the_walk(robot: Hexapod) -> N
     assert 5 in plan.action.phase.support_legs  # swinging it would not clear the post
     clear = GaitPlanner(robot, Terrain.flat(), GaitPlannerConfig(planner="tripod"))
     assert clear.plan_step(RobotState(s.body, s.feet, s.q, 0)).tolerated == ()  # type: ignore[union-attr]
+
+
+@pytest.mark.parametrize("hang", [0.025, math.inf])
+def test_a_hanging_foot_is_swung_not_stood_on(robot: Hexapod, hang: float) -> None:
+    """A measured foot 50 mm above the ground carries nothing: with ``hang_height`` below
+    that the learned planner's tripod step that keeps it as a support is refused, and the
+    other tripod swings it; with the rule off the first tripod keeps standing on it."""
+    gp = GaitPlanner(robot, Terrain.flat(), GaitPlannerConfig(hang_height=hang))
+    s = gp.sim.reset(0.0)
+    first = gp.plan_step(RobotState(s.body, s.feet, s.q, 0))
+    assert first is not None and first.chosen_by == "tripod"
+    leg = first.action.phase.support_legs[0]
+    feet = s.feet.copy()
+    feet[leg, 2] += 0.05
+    gp = GaitPlanner(robot, Terrain.flat(), GaitPlannerConfig(hang_height=hang))
+    plan = gp.plan_step(RobotState(s.body, feet, s.q, 0))
+    assert plan is not None
+    if math.isfinite(hang):
+        assert leg in plan.action.phase.swing_legs
+        assert gp._hanging.tolist() == [k == leg for k in range(6)]
+    else:
+        assert plan.action.phase == first.action.phase and not gp._hanging.any()
+    with pytest.raises(InvalidInputError, match="hang_height"):
+        GaitPlannerConfig(hang_height=0.0)
+
+
+def test_which_feet_hang(robot: Hexapod) -> None:
+    """Over a narrow trench at the rims' height a foot hangs; on a rim's corner, or on the
+    ground, it does not."""
+    terrain = Terrain.trench(0.05, depth=0.24, start=0.305)
+    gp = GaitPlanner(robot, terrain)
+    feet = gp.sim.reset(0.0).feet.copy()
+    r = gp.sim.foot_radius
+    feet[3] = (0.33, feet[3, 1], r)  # over the trench's middle, level with the rims
+    feet[4] = (0.30, feet[4, 1], r)  # its sphere on the near rim's corner
+    feet[5] = (feet[5, 0], feet[5, 1], r + 0.09)  # 90 mm up: within the default 0.1 m
+    assert gp._hangs(feet).tolist() == [False, False, False, True, False, False]
+    feet[5, 2] = r + 0.11
+    assert gp._hangs(feet).tolist() == [False, False, False, True, False, True]
