@@ -387,7 +387,9 @@ class GaitPlanner:
         # not held against every step, or no step would pass and the walk would end here
         touching = self.sim.contacts(state)
         tolerate = touching if touching.any() else None
-        self._hanging = self._hangs(state.feet)
+        # only the learned planner's guards read it
+        learned = self.config.planner == "learned"
+        self._hanging = self._hangs(state.feet) if learned else np.zeros(6, dtype=bool)
 
         dry_runs: dict[tuple[str, tuple[Any, ...]], StepResult] = {}
 
@@ -577,9 +579,12 @@ class GaitPlanner:
         _, _, H, inside = self.terrain.batch().samples_in_boxes(
             np.zeros(6, dtype=np.intp), feet[:, :2] - r, feet[:, :2] + r
         )
+        top = np.where(inside, H, -np.inf).max(axis=(1, 2))
+        top[~inside.any(axis=(1, 2))] = np.nan  # off the map: unknown ground, not hanging
         under = self.terrain.height_at(feet[:, 0], feet[:, 1], outside="nan")
-        ground = np.fmax(np.where(inside, H, -np.inf).max(axis=(1, 2)), under)
-        hangs: NDArray[np.bool_] = feet[:, 2] - r - ground > self.config.hang_height
+        ground = np.fmax(top, under)
+        with np.errstate(invalid="ignore"):
+            hangs: NDArray[np.bool_] = feet[:, 2] - r - ground > self.config.hang_height
         return hangs
 
     def _holds_hanging(self, action: GaitAction) -> bool:

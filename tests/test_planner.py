@@ -428,3 +428,5 @@ def test_which_feet_hang(robot: Hexapod) -> None:
     assert gp._hangs(feet).tolist() == [False, False, False, True, False, False]
     feet[5, 2] = r + 0.11
     assert gp._hangs(feet).tolist() == [False, False, False, True, False, True]
+    feet[5, :2] = (5.0, 5.0)  # off the map: the ground is unknown there, not far below
+    assert gp._hangs(feet).tolist() == [False, False, False, True, False, False]

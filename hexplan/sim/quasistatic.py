@@ -31,6 +31,7 @@ from hexplan.errors import InvalidInputError
 from hexplan.model.geometry import BodyPose
 from hexplan.model.hexapod import NOMINAL_BODY_HEIGHT, Hexapod
 from hexplan.phase.action import GaitAction
+from hexplan.phase.posture import HOT_PATH_SOLVERS
 from hexplan.phase.swing import SwingConfig
 from hexplan.terrain.foothold import FootholdGridBuilder, FootholdGrids
 from hexplan.terrain.surface import Terrain
@@ -166,9 +167,9 @@ class QuasiStaticConfig:
     max_pitch: float = math.radians(35)
 
     def __post_init__(self) -> None:
-        if self.posture_solver not in ("osqp", "daqp"):
+        if self.posture_solver not in HOT_PATH_SOLVERS:
             raise InvalidInputError(
-                f"QuasiStaticConfig.posture_solver must be 'osqp' or 'daqp', "
+                f"QuasiStaticConfig.posture_solver must be one of {HOT_PATH_SOLVERS}, "
                 f"got {self.posture_solver!r}"
             )
         if not (math.isfinite(self.leg_clearance) and self.leg_clearance >= 0):
