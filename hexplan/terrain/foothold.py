@@ -29,7 +29,22 @@ from hexplan.terrain.features import TerrainFeature, TerrainKind
 from hexplan.terrain.lidar import EmptyPointCloudError, PointCloud
 from hexplan.terrain.surface import Terrain
 
-__all__ = ["FootholdGridBuilder", "FootholdGridConfig", "FootholdGrids", "leg_reach_square"]
+__all__ = [
+    "GRID_CHUNK",
+    "FootholdGridBuilder",
+    "FootholdGridConfig",
+    "FootholdGrids",
+    "leg_reach_square",
+]
+
+#: Bodies per pass of :meth:`FootholdGridBuilder.from_terrains`. Each pass's temporaries (some
+#: 300 kB per array) stay in the caches and the allocator's free lists; one pass over 128
+#: bodies' 307,200 samples took 2-3x longer (fresh pages for every temporary).
+GRID_CHUNK = 16
+
+
+def _chunks(n: int) -> list[slice]:
+    return [slice(a, min(a + GRID_CHUNK, n)) for a in range(0, n, GRID_CHUNK)]
 
 
 @dataclass(frozen=True, slots=True, eq=False)
@@ -192,8 +207,12 @@ class FootholdGridBuilder:
                 terrain.batch(), body.position[None], np.array([yaw]), rng
             )
             return FootholdGrids(M[0], valid[0], centers[0], yaw, self.side)
-        x, y, z, _ = self._sample(
-            terrain.batch(), body.position[None], np.array([body.rpy[2]]), rng
+        x, y, z = self._points(
+            terrain.batch(),
+            body.position[None],
+            np.array([body.rpy[2]]),
+            self._fractions(1, rng),
+            np.zeros(1, dtype=np.intp),
         )
         pts = np.stack((x[0], y[0], z[0]), -1).reshape(-1, 3)
         pts = pts[np.isfinite(pts[:, 2])]
@@ -212,12 +231,33 @@ class FootholdGridBuilder:
         """:meth:`from_terrain` for N bodies at once: positions (N, 3) [m] and headings (N,)
         [rad], body i on terrain ``env[i]`` (default i) → (M (N, 6, 3, n, n), valid
         (N, 6, n, n), centres (N, 6, 3)). A body whose squares lie entirely off its map gets no
-        valid cell."""
-        x, y, z, frac = self._sample(terrains, position, yaw, rng, env)
-        # each sample's leg and cell are known: the paper's rule directly on (N, 6, n, n, k)
-        known = np.isfinite(z)
-        if len(position) == 1 and not known.any():
+        valid cell.
+
+        The bodies are taken :data:`GRID_CHUNK` at a time (the random draws are made for all
+        of them first, in the same order, so the grids do not depend on the chunking).
+        """
+        N = len(yaw)
+        e = np.arange(N) if env is None else np.asarray(env, dtype=np.intp)
+        frac = self._fractions(N, rng)
+        shape = frac.shape[:-1]
+        x, y, z = np.empty(shape), np.empty(shape), np.empty(shape)
+        for s in _chunks(N):
+            x[s], y[s], z[s] = self._points(terrains, position[s], yaw[s], frac[s], e[s])
+        if N == 1 and not np.isfinite(z).any():
             raise EmptyPointCloudError("the foothold squares lie entirely off the terrain map")
+        tie = rng.random(shape)
+        n = self.config.cells
+        M, valid = np.empty((N, 6, 3, n, n)), np.empty((N, 6, n, n), dtype=bool)
+        for s in _chunks(N):
+            M[s], valid[s] = self._pick(x[s], y[s], z[s], frac[s], tie[s])
+        return M, valid, self.centers_batch(position, yaw)
+
+    def _pick(
+        self, x: FloatArray, y: FloatArray, z: FloatArray, frac: FloatArray, tie: FloatArray
+    ) -> tuple[FloatArray, NDArray[np.bool_]]:
+        """The paper's rule on each cell's samples (..., n, n, k): the lowest elevation spread,
+        then the closest to the cell centre, then ``tie`` (uniform [0, 1)); (M, valid)."""
+        known = np.isfinite(z)
         zk = np.where(known, z, np.inf)
         srt = np.sort(zk, axis=-1)
         cnt = known.sum(axis=-1)
@@ -229,14 +269,13 @@ class FootholdGridBuilder:
         dist = np.hypot(frac[..., 0] - 0.5, frac[..., 1] - 0.5) * c
         dist_q = np.floor(dist / cfg.distance_quantum)
         span = float(np.floor(0.71 * c / cfg.distance_quantum) + 1)
-        key = np.where(known, spread_q * span + dist_q + rng.random(z.shape), np.inf)
+        key = np.where(known, spread_q * span + dist_q + tie, np.inf)
         pick = np.argmin(key, axis=-1)[..., None]
         M = np.stack(
             [np.take_along_axis(v, pick, axis=-1)[..., 0] for v in (x, y, z)], axis=2
         )  # (N, 6, 3, n, n)
         valid = cnt > 0
-        M = np.where(valid[:, :, None], M, 0.0)
-        return M, valid, self.centers_batch(position, yaw)
+        return np.where(valid[:, :, None], M, 0.0), valid
 
     def centers_batch(self, position: FloatArray, yaw: FloatArray) -> FloatArray:
         """(N, 6, 3) nominal footholds for N bodies (heading-aligned, level)."""
@@ -248,32 +287,35 @@ class FootholdGridBuilder:
         out[..., 2] = position[:, None, 2] + nb[:, 2]
         return out
 
-    def _sample(
+    def _fractions(self, N: int, rng: np.random.Generator) -> FloatArray:
+        """Where ``samples_per_cell`` random points fall within every cell of N bodies'
+        squares: (N, 6, n, n, k, 2) fractions along and across the heading, off the borders."""
+        n, k, b = self.config.cells, self.config.samples_per_cell, self.config.border
+        frac: FloatArray = rng.uniform(b, 1 - b, size=(N, 6, n, n, k, 2))
+        return frac
+
+    def _points(
         self,
         terrains: TerrainBatch,
         position: FloatArray,
         yaw: FloatArray,
-        rng: np.random.Generator,
-        env: NDArray[np.intp] | None = None,
-    ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
-        """``samples_per_cell`` random points per cell of every square: x, y, z (N, 6, n, n, k)
-        [m] (z NaN off the map) and their fractions within the cell (N, 6, n, n, k, 2)."""
-        n, k = self.config.cells, self.config.samples_per_cell
+        frac: FloatArray,
+        env: NDArray[np.intp],
+    ) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """The points at ``frac`` (:meth:`_fractions`) in every cell of the squares: x, y, z
+        (N, 6, n, n, k) [m], z NaN off the map."""
+        n = self.config.cells
         c = self.side / n
-        b = self.config.border
-        N = len(yaw)
         centers = self.centers_batch(position, yaw)
         i, j = np.meshgrid(np.arange(n), np.arange(n), indexing="ij")
-        frac = rng.uniform(b, 1 - b, size=(N, 6, n, n, k, 2))
         a = (i[:, :, None] + frac[..., 0]) * c - self.side / 2
         bb = (j[:, :, None] + frac[..., 1]) * c - self.side / 2
         cy = np.cos(yaw)[:, None, None, None, None]
         sy = np.sin(yaw)[:, None, None, None, None]
         x = centers[:, :, 0, None, None, None] + cy * a - sy * bb
         y = centers[:, :, 1, None, None, None] + sy * a + cy * bb
-        e = np.arange(N) if env is None else np.asarray(env, dtype=np.intp)
-        z = terrains.height_at(e[:, None, None, None, None], x, y)
-        return x, y, z, frac
+        z = terrains.height_at(env[:, None, None, None, None], x, y)
+        return x, y, z
 
     def from_elevation_map(
         self,

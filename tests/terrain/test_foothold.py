@@ -17,8 +17,10 @@ from hexplan.terrain import (
     Terrain,
     TerrainFeature,
     TerrainKind,
+    foothold,
     leg_reach_square,
 )
+from hexplan.terrain.batch import TerrainBatch
 
 BODY = BodyPose(position=(0.0, 0.0, 0.12))
 
@@ -116,6 +118,36 @@ def test_from_accumulated_scans(robot: Hexapod, builder: FootholdGridBuilder) ->
     g = builder.from_elevation_map(emap, BODY, np.random.default_rng(0))
     assert g.valid[[0, 5]].mean() > 0.9  # the front legs' squares were scanned
     assert np.abs(g.M[:, 2][g.valid]).max() < 0.01
+
+
+@pytest.mark.parametrize("chunk", [1, 3, 64])
+def test_batched_grids_do_not_depend_on_the_chunking(
+    builder: FootholdGridBuilder, monkeypatch: pytest.MonkeyPatch, chunk: int
+) -> None:
+    terrains = TerrainBatch([Terrain.trench(0.08, depth=0.2, start=0.3), Terrain.step(0.06)])
+    rng = np.random.default_rng(3)
+    N = 7
+    pos = np.column_stack((rng.uniform(-0.2, 0.5, N), rng.uniform(-0.1, 0.1, N), np.full(N, 0.12)))
+    yaw = rng.uniform(-0.5, 0.5, N)
+    pos[2, 0] = -1.0  # at the map's edge: its rear squares lie off it
+    env = np.arange(N) % 2
+    ref = builder.from_terrains(terrains, pos, yaw, np.random.default_rng(9), env)
+    monkeypatch.setattr(foothold, "GRID_CHUNK", chunk)
+    got = builder.from_terrains(terrains, pos, yaw, np.random.default_rng(9), env)
+    for a, b in zip(ref, got, strict=True):
+        np.testing.assert_array_equal(a, b)
+    assert ref[1][2].mean() < 0.8 and ref[1][[0, 1, 3]].all()  # off the map: no candidate
+    # one body alone: the batch's rule and draws, through from_terrain
+    one = builder.from_terrain(
+        terrains.terrains[1],
+        BodyPose(position=pos[1], rpy=(0, 0, yaw[1])),
+        np.random.default_rng(4),
+    )
+    M, valid, _ = builder.from_terrains(
+        terrains, pos[1:2], yaw[1:2], np.random.default_rng(4), env[1:2]
+    )
+    np.testing.assert_array_equal(one.M, M[0])
+    np.testing.assert_array_equal(one.valid, valid[0])
 
 
 def test_bad_input(builder: FootholdGridBuilder) -> None:
