@@ -24,6 +24,7 @@ import math
 from collections import deque
 from dataclasses import dataclass
 from enum import Enum
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -43,6 +44,18 @@ __all__ = [
     "TerrainKind",
     "walk_and_recognize",
 ]
+
+
+def _median(values: Any) -> float:
+    """``float(np.median(values))`` of a small 1-D array, bit for bit (the two middle values'
+    mean for an even count, as numpy computes it), without numpy's overhead: the recognizer
+    takes several medians of a few points per scan, and ``np.median`` costs ~30 µs each."""
+    v = np.asarray(values, dtype=float).ravel()
+    if len(v) == 0 or np.isnan(v).any():
+        return math.nan
+    s: list[float] = sorted(v.tolist())
+    m = len(s) // 2
+    return s[m] if len(s) % 2 else (s[m - 1] + s[m]) / 2
 
 
 class TerrainKind(Enum):
@@ -190,6 +203,9 @@ class TerrainFeatureExtractor:
         self._points: deque[FloatArray] = deque(maxlen=self.config.scans)
         self._channels: deque[NDArray[np.intp]] = deque(maxlen=self.config.scans)
         self._origins: deque[FloatArray] = deque(maxlen=self.config.scans)
+        # per point of each scan: its range and its ray's unit direction (world), which do
+        # not depend on the pose the estimate is taken relative to
+        self._rays: deque[tuple[FloatArray, FloatArray]] = deque(maxlen=self.config.scans)
         self._poses: deque[BodyPose] = deque(maxlen=self.config.scans)
 
     @property
@@ -202,6 +218,7 @@ class TerrainFeatureExtractor:
         self._points.clear()
         self._channels.clear()
         self._origins.clear()
+        self._rays.clear()
         self._poses.clear()
 
     def update(self, cloud: PointCloud, body: BodyPose) -> TerrainFeature | None:
@@ -216,9 +233,14 @@ class TerrainFeatureExtractor:
             raise InvalidInputError(f"update() takes a BodyPose, got {type(body).__name__}")
         cloud.require_points("TerrainFeatureExtractor.update")
         band = np.abs(cloud.points[:, 1]) <= self.config.band
-        self._points.append(cloud.to_world(body)[band])
+        pts = cloud.to_world(body)[band]
+        org = body.points_to_world(cloud.origin)
+        ray = pts - org
+        rng = np.linalg.norm(ray, axis=1)
+        self._points.append(pts)
         self._channels.append(cloud.channels[band])
-        self._origins.append(body.points_to_world(cloud.origin))
+        self._origins.append(org)
+        self._rays.append((rng, ray / np.maximum(rng, 1e-12)[:, None]))
         self._poses.append(body)
         if len(self._points) < self.config.min_scans:
             return None
@@ -233,14 +255,15 @@ class TerrainFeatureExtractor:
         head = np.array([math.cos(yaw), math.sin(yaw)])
         scans = []
         lo, hi = self.config.window
-        for pts, chan, org in zip(self._points, self._channels, self._origins, strict=True):
+        for pts, chan, org, (ranges, dirs) in zip(
+            self._points, self._channels, self._origins, self._rays, strict=True
+        ):
             u = (pts[:, :2] - ref.position[:2]) @ head
             keep = (u >= lo) & (u <= hi)
-            order = np.argsort(u[keep])
-            p = pts[keep][order]
-            ray = p - org
-            rng = np.linalg.norm(ray, axis=1)
-            d = ray / np.maximum(rng, 1e-12)[:, None]
+            sel = np.flatnonzero(keep)[np.argsort(u[keep])]
+            p = pts[sel]
+            rng = ranges[sel]
+            d = dirs[sel]
             scans.append(
                 _Scan(
                     u=(p[:, :2] - ref.position[:2]) @ head,
@@ -250,7 +273,7 @@ class TerrainFeatureExtractor:
                     ranges=rng,
                     ray_u=d[:, :2] @ head,
                     ray_z=d[:, 2],
-                    channels=chan[keep][order],
+                    channels=chan[sel],
                 )
             )
         return self._classify(scans)
@@ -274,7 +297,7 @@ class TerrainFeatureExtractor:
             return None
         g, a = np.polyfit(bu[near], bz[near], 1)
         if abs(math.atan(g)) < 2.0 * c.slope_threshold:  # level: no extrapolated gradient error
-            g, a = 0.0, float(np.median(bz[near]))
+            g, a = 0.0, _median(bz[near])
         res = bz - (a + g * bu)
         # departures in order: a shadow (gap) or a deviation lasting `persistence` bins; the
         # first that reads as a feature wins
@@ -317,7 +340,7 @@ class TerrainFeatureExtractor:
             after = s.u[s.u >= u_b - 1e-9]
             if len(before) < 4 or len(after) == 0:
                 continue
-            spacing = float(np.median(np.diff(before[-5:])))
+            spacing = _median(np.diff(before[-5:]))
             votes.append(after[0] - before[-1] > max(self.config.gap_threshold, 2.0 * spacing))
         return len(votes) > 0 and 2 * sum(votes) > len(votes)
 
@@ -366,12 +389,12 @@ class TerrainFeatureExtractor:
                 if len(far):
                     # the far rim: the nearest level returns past the shadow; their median
                     # resists the range noise that drags a plain minimum toward the sensor
-                    B_k.append(float(np.median(np.sort(far)[:5])))
+                    B_k.append(_median(np.sort(far)[:5]))
         if not A_k:
             return None
         A = float(np.min(A_k))  # the tightest bound over the K scans
         if back is not None and B_k:
-            B = float(np.median(B_k))
+            B = _median(B_k)
             return self._feature(
                 TerrainKind.TRENCH, width=B - A, depth=depth, distance=A, scans=n_scans
             )
@@ -385,7 +408,7 @@ class TerrainFeatureExtractor:
                 # ground keeps falling past the shadow: a downhill slope seen over its top edge
                 angle = self._refine_along_rays(math.atan(grad + g), gap_end, gap_end + 0.25, scans)
                 return self._feature(TerrainKind.SLOPE, angle=angle, distance=A, scans=n_scans)
-        H = float(np.median(low))
+        H = _median(low)
         if H > -c.jump_threshold:
             return None
         return self._feature(TerrainKind.STEP_DOWN, height=H, distance=A, scans=n_scans)
@@ -411,7 +434,7 @@ class TerrainFeatureExtractor:
         if near_top.sum() < 5 and ((bu >= u0) & (bu <= u0 + 0.12)).sum() < 5:
             return None
         far = rr[(u >= u0 + c.riser_length) & (u <= u0 + 0.12)]
-        r_far = float(np.median(far)) if len(far) else float(res[-1])
+        r_far = _median(far) if len(far) else float(res[-1])
         r_riser = rr[(u >= u0) & (u <= u0 + c.riser_length)]
         abrupt = len(r_riser) > 0 and np.max(np.abs(r_riser)) >= 0.75 * abs(r_far)
         # a level top: the points past the riser are flat relative to the reference
@@ -422,7 +445,7 @@ class TerrainFeatureExtractor:
             top_pts = rr[near_top]
             H = float(np.mean(top_pts))  # eq. 1–2: heights above the ground, averaged
             riser = (rr > 0.25 * H) & (rr < 0.75 * H) & (u < u0 + c.riser_length + 0.02)
-            edge = float(np.median(u[riser])) if riser.sum() >= 3 else float(u0)
+            edge = _median(u[riser]) if riser.sum() >= 3 else float(u0)
             if H < c.jump_threshold:
                 return None
             return self._feature(TerrainKind.STEP_UP, height=H, distance=edge, scans=n_scans)
@@ -490,7 +513,7 @@ class TerrainFeatureExtractor:
             return angle
         m = math.tan(angle)
         pu, pz = Uo + r * du, Zo + r * dz
-        a = float(np.median(pz - m * pu))
+        a = _median(pz - m * pu)
         # keep the rays whose predicted hit on the first-guess plane lies in the span: choosing
         # by the measured (noisy) u would keep the points pushed toward a steeper line
         t0 = (a + m * Uo - Zo) / (dz - m * du)
