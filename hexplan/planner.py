@@ -384,9 +384,8 @@ class GaitPlanner:
         grids = self.sim.grids(state, self.rng)
         results: dict[int, StepResult] = {}
         # legs the check finds on the terrain already (a measured state: slip, servo lag) are
-        # not held against every step, or no step would pass and the walk would end here
-        touching = self.sim.contacts(state)
-        tolerate = touching if touching.any() else None
+        # not held against every step, or no step would pass and the walk would end here:
+        # each dry run tolerates those its own check finds at its start (StepResult.touching)
         # only the learned planner's guards read it
         learned = self.config.planner == "learned"
         self._hanging = self._hangs(state.feet) if learned else np.zeros(6, dtype=bool)
@@ -399,7 +398,7 @@ class GaitPlanner:
             key = (a.phase.bits, a.cells) if a.footholds is None else None
             r = dry_runs.get(key) if key is not None else None
             if r is None:
-                r = self.sim.step(state, a, grids, tolerate=tolerate)
+                r = self.sim.step(state, a, grids, tolerate="start")
                 if key is not None:
                     dry_runs[key] = r
             results[id(a)] = r
@@ -478,7 +477,7 @@ class GaitPlanner:
                 if policy:
                     why = self._refused(REFUSED_NO_STEP)
                 continue
-            res = results.get(id(action)) or self.sim.step(state, action, grids, tolerate=tolerate)
+            res = results.get(id(action)) or self.sim.step(state, action, grids, tolerate="start")
             if res.outcome.failed:
                 if policy:
                     why = self._refused(f"dry run: {res.outcome.value}")
@@ -517,7 +516,7 @@ class GaitPlanner:
                     self._handover = self.config.handover_steps
             self.last_phase = action.phase
             self.last_plan = self._trajectory(
-                state, action, res, who, tuple(int(i) for i in np.flatnonzero(touching))
+                state, action, res, who, tuple(int(i) for i in np.flatnonzero(res.touching))
             )
             return self.last_plan
         return None

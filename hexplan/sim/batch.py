@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -102,6 +102,8 @@ class BatchStepResult:
         progress: (N,) body travel along +x [m] (0 where the step failed).
         planned_position, planned_rpy: (N, 3) where each body was to end, also when it failed.
         reasons: Per robot, why its step failed ("" when it did not).
+        touching: (N, 6) the legs the collision check found on the terrain at the step's
+            start (before any tolerance; all False where the step failed before that check).
     """
 
     state: BatchState
@@ -111,6 +113,7 @@ class BatchStepResult:
     planned_position: FloatArray
     planned_rpy: FloatArray
     reasons: list[str]
+    touching: NDArray[np.bool_] = field(default_factory=lambda: np.zeros((0, 6), dtype=bool))
 
     @property
     def failed(self) -> NDArray[np.bool_]:
@@ -234,8 +237,10 @@ class BatchQuasiStaticSimulator:
             target_x: (N,) or scalar; a body reaching it is REACHED (default: the config's).
             tolerate: (N, 6) legs whose touching the terrain in ``state`` already
                 (:meth:`contacts`) is not held against the step: their start, and while
-                they stand, are not checked. A planner stepping from a measured state
-                gives it; nothing is tolerated by default.
+                they stand, are not checked. ``"start"``: the legs the step's own check finds
+                on the terrain at its first sample, where the robots stand in ``state`` (the
+                same legs as :meth:`contacts`, without a check of its own). A planner
+                stepping from a measured state gives it; nothing is tolerated by default.
         """
         cfg = self.config
         N = len(state)
@@ -247,6 +252,10 @@ class BatchQuasiStaticSimulator:
             np.asarray(cfg.target_x if target_x is None else target_x, dtype=float), (N,)
         )
         swing = ~S
+        from_start = isinstance(tolerate, str)
+        if from_start and tolerate != "start":
+            raise InvalidInputError(f"tolerate takes legs (N, 6) or 'start', got {tolerate!r}")
+        touching = np.zeros((N, 6), dtype=bool)
         env = np.arange(N)
         code = np.full(N, _CODE[Outcome.OK])
         reasons = [""] * N
@@ -373,8 +382,13 @@ class BatchQuasiStaticSimulator:
                 hits = self._leg_hits(
                     idx[keep], q_samples[keep], P[keep], R[keep], rp[keep]
                 )  # (K, n, 6)
+                touching[idx[keep]] = hits[:, 0]
                 if tolerate is not None:
-                    tol = np.asarray(tolerate, dtype=bool).reshape(N, 6)[idx[keep]]
+                    tol = (
+                        hits[:, 0].copy()
+                        if from_start
+                        else np.asarray(tolerate, dtype=bool).reshape(N, 6)[idx[keep]]
+                    )
                     hits[:, 0] &= ~tol
                     hits &= ~(tol & S[idx[keep]])[:, None]
                 hit_any = np.zeros(N, dtype=bool)
@@ -428,7 +442,7 @@ class BatchQuasiStaticSimulator:
             code[idx] = np.where(
                 B_pos[idx, 0] >= tx[idx], _CODE[Outcome.REACHED], _CODE[Outcome.OK]
             )
-        return BatchStepResult(new, code, margin, progress, B_pos, B_rpy, reasons)
+        return BatchStepResult(new, code, margin, progress, B_pos, B_rpy, reasons, touching)
 
     def contacts(self, state: BatchState) -> NDArray[np.bool_]:
         """(N, 6) which legs touch the terrain (any link but the foot, by the configured

@@ -86,6 +86,9 @@ class StepResult:
         margin: Least static stability margin during the step [m].
         progress: Body travel along +x [m].
         reason: Detail when the step failed.
+        body_path: The body's poses along the step (start, middle, end).
+        touching: (6,) the legs the collision check found on the terrain at the step's start
+            (all False where the step failed before that check).
     """
 
     state: RobotState
@@ -95,6 +98,7 @@ class StepResult:
     reason: str = ""
     body_path: tuple[BodyPose, ...] = field(default_factory=tuple)
     action: GaitAction | None = None
+    touching: NDArray[np.bool_] = field(default_factory=lambda: np.zeros(6, dtype=bool))
 
 
 class StepPlanner(Protocol):
@@ -249,7 +253,9 @@ class QuasiStaticSimulator:
     ) -> StepResult:
         """Carry out one gait step; the state is unchanged when it fails (the batched
         simulator's step for one robot; ``tolerate``: (6,) legs already touching the terrain
-        in ``state`` (:meth:`contacts`), not held against the step while they stand)."""
+        in ``state`` (:meth:`contacts`), not held against the step while they stand, or
+        ``"start"``: those the step's own check finds there, reported in
+        :attr:`StepResult.touching`)."""
         from hexplan.sim.batch import BatchState
 
         resolved = self.resolve(state, action, grids)
@@ -259,7 +265,11 @@ class QuasiStaticSimulator:
             BatchState.from_states([state]),
             np.array(action.phase.support)[None],
             resolved[None],
-            tolerate=None if tolerate is None else np.asarray(tolerate, dtype=bool)[None],
+            tolerate=(
+                tolerate
+                if tolerate is None or isinstance(tolerate, str)
+                else np.asarray(tolerate, dtype=bool)[None]
+            ),
         )
         A = state.body
         B = BodyPose(position=r.planned_position[0], rpy=r.planned_rpy[0])
@@ -275,6 +285,7 @@ class QuasiStaticSimulator:
             float(r.progress[0]),
             reason=r.reasons[0],
             body_path=(A, mid, B),
+            touching=r.touching[0],
         )
 
     def contacts(self, state: RobotState) -> NDArray[np.bool_]:

@@ -148,6 +148,15 @@ def test_legs_already_on_the_terrain_are_tolerated_while_they_stand(robot: Hexap
     assert res.reason == "legs [5] touch the terrain at swing sample 1"
     none = QuasiStaticSimulator(robot, sim.terrain, QuasiStaticConfig(collision="none"))
     assert not none.contacts(s).any()
+    # "start": the step finds the same legs itself (what the planner's dry runs use)
+    for phase in (stand, swing):
+        given = sim.step(s, forward(s, phase, 0.04), tolerate=touching)
+        found = sim.step(s, forward(s, phase, 0.04), tolerate="start")
+        assert (found.outcome, found.reason) == (given.outcome, given.reason)
+        assert found.touching.tolist() == touching.tolist() == given.touching.tolist()
+    assert not sim.step(s, forward(s, stand, 0.04)).touching[:5].any()
+    with pytest.raises(InvalidInputError, match="'start'"):
+        sim.step(s, forward(s, stand, 0.04), tolerate="begin")
 
 
 def test_either_posture_workspace_walks_the_same(robot: Hexapod) -> None:
