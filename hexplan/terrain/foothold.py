@@ -43,6 +43,20 @@ __all__ = [
 GRID_CHUNK = 16
 
 
+def _sorted_columns(v: FloatArray) -> list[FloatArray]:
+    """The last axis of ``v`` (..., k) sorted, as k arrays (...,) smallest first: odd-even
+    transposition sort, k rounds of elementwise minima and maxima (exact; no NaN)."""
+    cols = [v[..., i] for i in range(v.shape[-1])]
+    k = len(cols)
+    for r in range(k):
+        for i in range(r % 2, k - 1, 2):
+            cols[i], cols[i + 1] = (
+                np.minimum(cols[i], cols[i + 1]),
+                np.maximum(cols[i], cols[i + 1]),
+            )
+    return cols
+
+
 def _chunks(n: int) -> list[slice]:
     return [slice(a, min(a + GRID_CHUNK, n)) for a in range(0, n, GRID_CHUNK)]
 
@@ -259,9 +273,10 @@ class FootholdGridBuilder:
         then the closest to the cell centre, then ``tie`` (uniform [0, 1)); (M, valid)."""
         known = np.isfinite(z)
         zk = np.where(known, z, np.inf)
-        srt = np.sort(zk, axis=-1)
         cnt = known.sum(axis=-1)
-        med = np.take_along_axis(srt, (cnt // 2)[..., None], axis=-1)  # upper median
+        # the upper median of each cell's known heights (the unknown sort last, as inf); a
+        # sorting network over the k columns, not np.sort on 600 rows of k per body
+        med = np.choose(cnt // 2, _sorted_columns(zk)[: zk.shape[-1] // 2 + 1])[..., None]
         cfg = self.config
         c = self.side / cfg.cells
         with np.errstate(invalid="ignore"):  # inf − inf where a whole cell is off the map
@@ -270,10 +285,9 @@ class FootholdGridBuilder:
         dist_q = np.floor(dist / cfg.distance_quantum)
         span = float(np.floor(0.71 * c / cfg.distance_quantum) + 1)
         key = np.where(known, spread_q * span + dist_q + tie, np.inf)
-        pick = np.argmin(key, axis=-1)[..., None]
-        M = np.stack(
-            [np.take_along_axis(v, pick, axis=-1)[..., 0] for v in (x, y, z)], axis=2
-        )  # (N, 6, 3, n, n)
+        pick = np.argmin(key, axis=-1)
+        at = pick + np.arange(0, key.size, key.shape[-1]).reshape(pick.shape)  # flat indices
+        M = np.stack([v.reshape(-1)[at] for v in (x, y, z)], axis=2)  # (N, 6, 3, n, n)
         valid = cnt > 0
         return np.where(valid[:, :, None], M, 0.0), valid
 
@@ -307,9 +321,12 @@ class FootholdGridBuilder:
         n = self.config.cells
         c = self.side / n
         centers = self.centers_batch(position, yaw)
-        i, j = np.meshgrid(np.arange(n), np.arange(n), indexing="ij")
-        a = (i[:, :, None] + frac[..., 0]) * c - self.side / 2
-        bb = (j[:, :, None] + frac[..., 1]) * c - self.side / 2
+        # each sample's cell indices, as (n, n, k) arrays like the samples (a broadcast
+        # along k would leave numpy inner loops of k elements)
+        k = frac.shape[-2]
+        i, j = (np.repeat(g[..., None], k, axis=-1) for g in np.indices((n, n), dtype=float))
+        a = (i + frac[..., 0]) * c - self.side / 2
+        bb = (j + frac[..., 1]) * c - self.side / 2
         cy = np.cos(yaw)[:, None, None, None, None]
         sy = np.sin(yaw)[:, None, None, None, None]
         x = centers[:, :, 0, None, None, None] + cy * a - sy * bb

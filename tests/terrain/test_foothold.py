@@ -4,6 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from hypothesis.extra.numpy import arrays
 
 from hexplan.errors import NonFiniteError
 from hexplan.model import BodyPose, Hexapod
@@ -166,3 +169,17 @@ def test_bad_input(builder: FootholdGridBuilder) -> None:
 
 def builder_robot() -> Hexapod:
     return Hexapod()
+
+
+@settings(max_examples=200, deadline=None)
+@given(
+    arrays(
+        np.float64,
+        st.tuples(st.integers(1, 5), st.integers(1, 9)),
+        elements=st.one_of(st.floats(-1.0, 1.0), st.just(np.inf)),
+    )
+)
+def test_the_cells_sorting_network_sorts(v: np.ndarray) -> None:
+    """The grids' per-cell sort (odd-even transposition, any samples_per_cell) is np.sort."""
+    got = np.stack(foothold._sorted_columns(v), axis=-1)
+    np.testing.assert_array_equal(got, np.sort(v, axis=-1))
