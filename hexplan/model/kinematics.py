@@ -50,6 +50,14 @@ class LegKinematics:
     upper: FloatArray  # (6, 3) [rad]
     _legs: tuple[tuple[float, ...], ...]
     _fk: tuple[tuple[float, float, float, float, float, float, float], ...]
+    # the batched inverse's constants, computed once (the same values it computed per call)
+    _cos_yaw: FloatArray
+    _sin_yaw: FloatArray
+    _ff: FloatArray  # femur²
+    _tt: FloatArray  # tibia²
+    _ft2: FloatArray  # 2 · femur · tibia
+    _lower_tol: FloatArray  # limits widened by _TOL, per joint column
+    _upper_tol: FloatArray
 
     @classmethod
     def from_geometry(cls, geometry: HexapodGeometry) -> LegKinematics:
@@ -68,7 +76,23 @@ class LegKinematics:
             for i in range(6)
         )
         fk = tuple((leg[0], leg[3], leg[4], leg[5], leg[6], leg[7], leg[8]) for leg in legs)
-        return cls(mounts, yaws, lengths, lower, upper, legs, fk)
+        f, t = lengths[:, 1], lengths[:, 2]
+        return cls(
+            mounts,
+            yaws,
+            lengths,
+            lower,
+            upper,
+            legs,
+            fk,
+            np.cos(yaws),
+            np.sin(yaws),
+            f * f,
+            t * t,
+            2.0 * f * t,
+            lower - _TOL,
+            upper + _TOL,
+        )
 
     # ---------------------------------------------------------------- one configuration
     def foot_positions(self, q: FloatArray) -> FloatArray:
@@ -208,7 +232,7 @@ class LegKinematics:
         """
         c, f, t = self.lengths[:, 0], self.lengths[:, 1], self.lengths[:, 2]
         d = feet - self.mounts
-        cpsi, spsi = np.cos(self.yaws), np.sin(self.yaws)
+        cpsi, spsi = self._cos_yaw, self._sin_yaw
         lx = cpsi * d[..., 0] + spsi * d[..., 1]
         ly = cpsi * d[..., 1] - spsi * d[..., 0]
         y = -d[..., 2]
@@ -221,7 +245,7 @@ class LegKinematics:
         for flip in (False, True):
             qc = np.where(q0 > 0.0, q0 - np.pi, q0 + np.pi) if flip else q0
             x = -rho - c if flip else rho - c
-            D = (x * x + y * y - f * f - t * t) / (2.0 * f * t)
+            D = (x * x + y * y - self._ff - self._tt) / self._ft2
             reach = np.where(D > 1.0, ReachStatus.TOO_FAR, 0)
             reach = np.where(D < -1.0, ReachStatus.TOO_CLOSE, reach).astype(np.int8)
             q2 = np.arccos(np.clip(D, -1.0, 1.0))
@@ -246,7 +270,7 @@ class LegKinematics:
     def _first_violation(self, q: FloatArray) -> StatusArray:
         out = np.zeros(q.shape[:-1], dtype=np.int8)
         for j in (2, 1, 0):  # lowest joint index wins, as in the scalar path
-            bad = (q[..., j] < self.lower[:, j] - _TOL) | (q[..., j] > self.upper[:, j] + _TOL)
+            bad = (q[..., j] < self._lower_tol[:, j]) | (q[..., j] > self._upper_tol[:, j])
             out[bad] = _LIMIT_STATUS[j]
         return out
 
