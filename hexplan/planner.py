@@ -636,12 +636,14 @@ class GaitPlanner:
         swing_cfg = replace(cfg.sim.swing, samples=max(cfg.sim.swing.samples, 9))
         legs = list(action.phase.swing_legs)
         if legs:
-            _, pts = swing_paths(
-                state.feet[legs],
-                res.state.feet[legs],
-                lambda x, y: self.terrain.height_at(x, y, outside="nan"),
-                swing_cfg,
-            )  # (L, S, 3)
+            pts = res.swing_paths[legs]  # (L, S, 3): the dry run's, when it has the shape
+            if swing_cfg != cfg.sim.swing or not np.isfinite(pts).all():
+                _, pts = swing_paths(
+                    state.feet[legs],
+                    res.state.feet[legs],
+                    lambda x, y: self.terrain.height_at(x, y, outside="nan"),
+                    swing_cfg,
+                )
             s = np.linspace(0.0, 1.0, pts.shape[1])
             for i, leg in enumerate(legs):
                 feet[:, leg] = np.column_stack([np.interp(ts, s, pts[i, :, d]) for d in range(3)])

@@ -41,8 +41,15 @@ class Kinematic:
         return self.start if p is None else (p.body[-1], p.feet[-1])
 
 
-def test_one_cycle_gives_a_joint_trajectory_that_reaches_the_plan(robot: Hexapod) -> None:
-    gp = GaitPlanner(robot, Terrain.flat(), GaitPlannerConfig(planner="tripod"))
+@pytest.mark.parametrize("samples", [9, 5])
+def test_one_cycle_gives_a_joint_trajectory_that_reaches_the_plan(
+    robot: Hexapod, samples: int
+) -> None:
+    """With the dry run's swing shape (9 samples) the trajectory follows the dry run's own
+    swing paths; with fewer it draws its own, at 9."""
+    sim = GaitPlannerConfig().sim
+    sim = replace(sim, swing=replace(sim.swing, samples=samples))
+    gp = GaitPlanner(robot, Terrain.flat(), GaitPlannerConfig(planner="tripod", sim=sim))
     s = gp.sim.reset(0.0)
     plan = gp.plan_step(RobotState(s.body, s.feet, s.q))
     assert plan is not None and plan.chosen_by == "tripod"

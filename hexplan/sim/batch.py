@@ -104,6 +104,8 @@ class BatchStepResult:
         reasons: Per robot, why its step failed ("" when it did not).
         touching: (N, 6) the legs the collision check found on the terrain at the step's
             start (before any tolerance; all False where the step failed before that check).
+        swing_paths: (N, 6, S, 3) the swing feet's paths in the world [m] (the config's
+            swing shape; NaN for the stance legs and where the step failed before them).
     """
 
     state: BatchState
@@ -114,6 +116,7 @@ class BatchStepResult:
     planned_rpy: FloatArray
     reasons: list[str]
     touching: NDArray[np.bool_] = field(default_factory=lambda: np.zeros((0, 6), dtype=bool))
+    swing_paths: FloatArray = field(default_factory=lambda: np.zeros((0, 6, 0, 3)))
 
     @property
     def failed(self) -> NDArray[np.bool_]:
@@ -256,6 +259,7 @@ class BatchQuasiStaticSimulator:
         if from_start and tolerate != "start":
             raise InvalidInputError(f"tolerate takes legs (N, 6) or 'start', got {tolerate!r}")
         touching = np.zeros((N, 6), dtype=bool)
+        swing_out = np.full((N, 6, len(self._ts), 3), np.nan)
         env = np.arange(N)
         code = np.full(N, _CODE[Outcome.OK])
         reasons = [""] * N
@@ -359,6 +363,7 @@ class BatchQuasiStaticSimulator:
                     cfg.swing,
                 )
                 feet_k[si, :, sl] = paths
+                swing_out[e_sw, sl] = paths
             in_body = (feet_k - P[:, :, None]) @ R
             sol = self.robot.inverse_kinematics_batch(in_body.reshape(-1, 6, 3))
             reach = sol.reachable.reshape(len(idx), n, 6)
@@ -442,7 +447,9 @@ class BatchQuasiStaticSimulator:
             code[idx] = np.where(
                 B_pos[idx, 0] >= tx[idx], _CODE[Outcome.REACHED], _CODE[Outcome.OK]
             )
-        return BatchStepResult(new, code, margin, progress, B_pos, B_rpy, reasons, touching)
+        return BatchStepResult(
+            new, code, margin, progress, B_pos, B_rpy, reasons, touching, swing_out
+        )
 
     def contacts(self, state: BatchState) -> NDArray[np.bool_]:
         """(N, 6) which legs touch the terrain (any link but the foot, by the configured

@@ -89,6 +89,8 @@ class StepResult:
         body_path: The body's poses along the step (start, middle, end).
         touching: (6,) the legs the collision check found on the terrain at the step's start
             (all False where the step failed before that check).
+        swing_paths: (6, S, 3) the swing feet's paths in the world [m] (the config's swing
+            shape; NaN for the stance legs, and all NaN where the step failed before them).
     """
 
     state: RobotState
@@ -99,6 +101,7 @@ class StepResult:
     body_path: tuple[BodyPose, ...] = field(default_factory=tuple)
     action: GaitAction | None = None
     touching: NDArray[np.bool_] = field(default_factory=lambda: np.zeros(6, dtype=bool))
+    swing_paths: FloatArray = field(default_factory=lambda: np.full((6, 0, 3), np.nan))
 
 
 class StepPlanner(Protocol):
@@ -286,6 +289,7 @@ class QuasiStaticSimulator:
             reason=r.reasons[0],
             body_path=(A, mid, B),
             touching=r.touching[0],
+            swing_paths=r.swing_paths[0],
         )
 
     def contacts(self, state: RobotState) -> NDArray[np.bool_]:

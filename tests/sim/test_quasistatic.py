@@ -11,6 +11,7 @@ from hexplan.errors import InvalidInputError
 from hexplan.model import Hexapod
 from hexplan.phase import GAITS, Phase
 from hexplan.phase.action import GaitAction
+from hexplan.phase.swing import SwingConfig, swing_paths
 from hexplan.sim import Outcome, QuasiStaticConfig, QuasiStaticSimulator
 from hexplan.terrain import Segment, Terrain
 
@@ -184,3 +185,24 @@ def test_either_posture_workspace_walks_the_same(robot: Hexapod) -> None:
         np.testing.assert_allclose(p1, p2, atol=1e-4)
     with pytest.raises(InvalidInputError, match="posture_solver"):
         QuasiStaticConfig(posture_solver="quadprog")  # type: ignore[arg-type]
+
+
+def test_a_step_reports_its_swing_paths(robot: Hexapod) -> None:
+    """StepResult.swing_paths: the swing feet's paths the step checked (what the planner's
+    joint trajectory then follows), NaN for the stance legs and for a step refused early."""
+    terrain = Terrain.slope(math.radians(15), start=0.1)
+    sim = QuasiStaticSimulator(robot, terrain, QuasiStaticConfig(swing=SwingConfig(set_down=0.25)))
+    s = sim.reset(0.0)
+    res = sim.step(s, forward(s, GAITS["tripod"][0], 0.05))
+    assert res.outcome is Outcome.OK
+    legs = list(GAITS["tripod"][0].swing_legs)
+    _, want = swing_paths(
+        s.feet[legs],
+        res.state.feet[legs],
+        lambda x, y: terrain.height_at(x, y, outside="nan"),
+        sim.config.swing,
+    )
+    np.testing.assert_array_equal(res.swing_paths[legs], want)
+    assert np.isnan(res.swing_paths[list(GAITS["tripod"][0].support_legs)]).all()
+    far = sim.step(s, forward(s, GAITS["tripod"][0], 0.5))  # refused before the swing
+    assert far.outcome.failed and np.isnan(far.swing_paths).all()
