@@ -19,6 +19,7 @@ import numpy as np
 import torch
 from numpy.typing import NDArray
 
+from hexplan._parallel import one_torch_thread
 from hexplan.errors import InvalidInputError
 from hexplan.model.geometry import BodyPose
 from hexplan.phase.action import GaitAction
@@ -95,18 +96,22 @@ class GaitPolicy:
 
     # ------------------------------------------------------------------ acting
     def q_values(self, obs: Any) -> list[NDArray[np.float64]]:
-        """Each branch's Q-values for one observation (phase first, then each leg's cells)."""
-        with torch.no_grad():
+        """Each branch's Q-values for one observation (phase first, then each leg's cells).
+
+        The network runs on one torch thread, as in training and validation: its round-off
+        would otherwise depend on the process's thread count (the Q-values differed on each of
+        200 observations, 1 thread against 2), and with it a near tie between two actions."""
+        with torch.no_grad(), one_torch_thread():
             x = torch.as_tensor(np.asarray(obs, dtype=np.float32).reshape(1, -1))
             return [q[0].numpy().astype(np.float64) for q in self.network(x)]
 
     def _ranked(self, obs: Any, mask: NDArray[np.bool_]) -> tuple[list[int], list[int]]:
         """Allowed phases best first (by the joint Q of each with its best cells), and each
-        leg's best allowed cell."""
+        leg's best allowed cell (on one torch thread, as :meth:`q_values`)."""
         masks = [
             torch.as_tensor(m)[None] for m in np.split(np.asarray(mask, dtype=bool), self._splits)
         ]
-        with torch.no_grad():
+        with torch.no_grad(), one_torch_thread():
             x = torch.as_tensor(np.asarray(obs, dtype=np.float32).reshape(1, -1))
             scores, best = joint_scores(list(self.network(x)), masks, self._table)
         sc = scores[0].numpy()

@@ -67,3 +67,24 @@ def test_missing_and_bad_policies(tmp_path: Path) -> None:
     (tmp_path / "config.json").write_text('{"config": {"network": "mlp"}}')
     with pytest.raises(InvalidInputError, match="not a gait policy"):
         GaitPolicy.load(tmp_path)
+
+
+def test_the_policy_computes_the_same_on_any_torch_thread_count() -> None:
+    """Its network runs on one torch thread whatever the process has set (training and
+    validation ran on one): the Q-values, and so the greedy actions, do not depend on it."""
+    import torch
+
+    pol = load_policy("slope")
+    env = HexapodGaitEnv("slope", seed=3)
+    obs, _ = env.reset(seed=3)
+    before = torch.get_num_threads()
+    try:
+        out = []
+        for threads in (2, 1):
+            torch.set_num_threads(threads)
+            out.append(pol.q_values(obs))
+            assert torch.get_num_threads() == threads  # left as the caller set it
+    finally:
+        torch.set_num_threads(before)
+    for a, b in zip(*out, strict=True):
+        np.testing.assert_array_equal(a, b)
