@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -54,6 +55,20 @@ def cell_corners(
         u - i,
         v - j,
     )
+
+
+@functools.lru_cache(maxsize=16)
+def _square_offsets(radius: float) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+    """The 5 × 5 square of :meth:`Terrain.unevenness`: x and y offsets (25,) [m], and its
+    best-plane fit, linear in the heights (heights @ fit @ A_T is the plane's value at each
+    sample); once per radius, read-only."""
+    o = np.linspace(-radius, radius, 5)
+    ox, oy = (g.ravel() for g in np.meshgrid(o, o, indexing="ij"))
+    A = np.column_stack((np.ones(25), ox, oy))
+    out = (ox, oy, np.linalg.pinv(A).T, A.T)
+    for a in out:
+        a.flags.writeable = False
+    return out
 
 
 def bilinear_flat(
@@ -191,9 +206,9 @@ class Terrain:
         """How far the ground within ``radius`` [m] of each (x, y) [m] departs from its best
         plane [m] (5 × 5 samples over the square; a plane, a slope included, gives 0, an
         edge its drop's share): (N,) for N points, +inf where the square leaves the map."""
-        ox, oy, Z = self._square(x, y, radius, "unevenness")
-        A = np.column_stack((np.ones(25), ox, oy))
-        resid = Z - (Z @ np.linalg.pinv(A).T) @ A.T
+        _, _, Z = self._square(x, y, radius, "unevenness")
+        _, _, fit, A_T = _square_offsets(float(radius))
+        resid = Z - (Z @ fit) @ A_T
         out: FloatArray = np.where(
             np.isfinite(Z).all(axis=1), np.abs(np.nan_to_num(resid)).max(axis=1), np.inf
         )
@@ -264,8 +279,7 @@ class Terrain:
         xa, ya = self._points(x, y, name)
         if not (math.isfinite(radius) and radius > 0):
             raise InvalidInputError(f"{name}: radius must be > 0 m, got {radius}")
-        o = np.linspace(-radius, radius, 5)
-        ox, oy = (g.ravel() for g in np.meshgrid(o, o, indexing="ij"))
+        ox, oy, _, _ = _square_offsets(float(radius))
         Z = self.height_at(xa[:, None] + ox, ya[:, None] + oy, outside="nan")
         return ox, oy, np.asarray(Z, dtype=float).reshape(len(xa), 25)
 
