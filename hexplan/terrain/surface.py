@@ -65,7 +65,8 @@ def _square_offsets(radius: float) -> tuple[FloatArray, FloatArray, FloatArray, 
     o = np.linspace(-radius, radius, 5)
     ox, oy = (g.ravel() for g in np.meshgrid(o, o, indexing="ij"))
     A = np.column_stack((np.ones(25), ox, oy))
-    out = (ox, oy, np.linalg.pinv(A).T, A.T)
+    fit = np.asarray(np.linalg.pinv(A).T, dtype=float)
+    out = (ox, oy, fit, A.T)
     for a in out:
         a.flags.writeable = False
     return out
