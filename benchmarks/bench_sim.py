@@ -81,6 +81,24 @@ def main() -> None:
     assert step is not None and not sim_planner.sim.step(st, step, grids).outcome.failed
     us = per_call_us(lambda: sim_planner.sim.step(st, step, grids), repeat=3)
     print(f"{'  of which: one dry-run step (feasibility)':<52} {us / 1e3:>12,.2f} ms")
+    # where the slope policy's cycle goes (its parts, one at a time)
+    cloud = learned.lidar.scan(learned.terrain, st.body)
+    g = learned.sim.grids(st, np.random.default_rng(0))
+    pol = learned.policy("slope")
+    action = pol.plan(g, st.feet, st.body)
+    assert action is not None
+    res = learned.sim.step(st, action, g, tolerate="start")
+    parts = {
+        "feature update (8 scans pooled)": lambda: learned.perceive(st.body, cloud),
+        "foothold grids": lambda: learned.sim.grids(st, np.random.default_rng(0)),
+        "policy: observation, mask, network": lambda: pol.plan(g, st.feet, st.body),
+        "dry-run step": lambda: learned.sim.step(st, action, g, tolerate="start"),
+        "the learned planner's rules (edge, trench, lift)": lambda: learned._guard(action, res),
+        "joint trajectory": lambda: learned._trajectory(st, action, res, "learned:slope"),
+    }
+    print("the slope policy's cycle, part by part:")
+    for name, fn in parts.items():
+        print(f"{'  ' + name:<52} {per_call_us(fn, repeat=3) / 1e3:>12,.2f} ms", flush=True)
     dump()
 
 
