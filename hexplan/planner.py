@@ -98,6 +98,11 @@ class GaitPlannerConfig:
         stall_progress, stall_steps: A learned action that moves the body less than
             ``stall_progress`` [m] after ``stall_steps`` such steps in a row gives way to the
             fallbacks (a greedy policy can settle on a step that goes nowhere).
+        stall_window: A learned action also gives way when the policy chose the last
+            ``stall_window`` steps and the measured body went less than ``stall_progress``
+            [m] forward over them (0: off). Each of those steps can plan progress while the
+            body rocks in place: in pybullet the slope policy's middle-legs step did so for
+            up to eight steps, while a standing rear foot crept back over a trench's rim.
         handover_steps: Once a fallback has walked in the policy's place, the fallbacks keep
             this many more steps before the policy is asked again. Handing back and forth
             every step mixes two gaits' foot sequences: on the 33° slope in pybullet the
@@ -160,6 +165,7 @@ class GaitPlannerConfig:
     accept_margin: float = 0.03
     stall_progress: float = 0.003
     stall_steps: int = 2
+    stall_window: int = 2
     handover_steps: int = 6
     handover_to: Literal["tripod", "classical"] = "tripod"
     handover_on: tuple[str, ...] = (REFUSED_STALL, REFUSED_REDUNDANCY)
@@ -196,8 +202,10 @@ class GaitPlannerConfig:
             raise InvalidInputError(
                 f"GaitPlannerConfig.hang_height must be > 0 m (inf: off), got {self.hang_height}"
             )
-        if self.stall_steps < 0 or self.handover_steps < 0:
-            raise InvalidInputError("GaitPlannerConfig stall_steps and handover_steps must be >= 0")
+        if self.stall_steps < 0 or self.handover_steps < 0 or self.stall_window < 0:
+            raise InvalidInputError(
+                "GaitPlannerConfig stall_steps, stall_window and handover_steps must be >= 0"
+            )
         if not (self.step_time > 0 and 0 < self.control_period <= self.step_time):
             raise InvalidInputError(
                 "GaitPlannerConfig needs step_time > 0 and 0 < control_period <= step_time"
@@ -320,6 +328,8 @@ class GaitPlanner:
         self.last_plan: StepPlan | None = None
         self.seen: list[tuple[TerrainKind, float, float]] = []  # (kind, x start, x end) [m]
         self._stalls = 0
+        # per planned step: the measured body x it started from, and whether the policy chose it
+        self._trail: list[tuple[float, bool]] = []
         self._handover = 0  # steps left to the fallbacks before the policy is asked again
         self._hanging = np.zeros(6, dtype=bool)  # the measured feet that hang (this cycle)
         self.refusals: Counter[str] = Counter()  # why the policy's steps were refused
@@ -499,6 +509,9 @@ class GaitPlanner:
                         continue  # going nowhere: let the fallbacks take this step
                 else:
                     self._stalls = 0
+                if self._rocking(float(state.body.position[0])):
+                    why = self._refused(REFUSED_STALL)
+                    continue  # planned forward, measured in place: the fallbacks take over
                 if self.config.redundancy_threshold > 0 and not has_room(
                     self.robot,
                     res.state.feet,
@@ -515,11 +528,21 @@ class GaitPlanner:
                 if why.split(":")[0] in self.config.handover_on:
                     self._handover = self.config.handover_steps
             self.last_phase = action.phase
+            self._trail = [*self._trail[-31:], (float(state.body.position[0]), policy)]
             self.last_plan = self._trajectory(
                 state, action, res, who, tuple(int(i) for i in np.flatnonzero(res.touching))
             )
             return self.last_plan
         return None
+
+    def _rocking(self, x: float) -> bool:
+        """Whether the policy chose each of the last ``stall_window`` steps and the measured
+        body (now at ``x`` [m]) went less than ``stall_progress`` forward over them."""
+        w = self.config.stall_window
+        if w == 0 or len(self._trail) < w:
+            return False
+        last = self._trail[-w:]
+        return all(p for _, p in last) and x - last[0][0] < self.config.stall_progress
 
     def _guard(self, action: GaitAction, res: StepResult) -> str:
         """Why the learned planner refuses a step that passed the dry run ('' if it does
@@ -693,6 +716,7 @@ class GaitPlanner:
         self.target_x = target_x
         body_now = pose or (lambda: observe()[0])
         self.refusals = Counter()
+        self._trail = []
         ep = Episode(refusals=self.refusals)
         t = 0.0
         body, feet = observe()

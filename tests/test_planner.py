@@ -11,11 +11,13 @@ import pytest
 from hexplan.errors import InvalidInputError
 from hexplan.model import Hexapod
 from hexplan.model.backend import MockBackend
+from hexplan.phase.tripod import TripodPlanner
 from hexplan.planner import (
     REFUSED_EDGE,
     REFUSED_LIFT,
     REFUSED_NO_STEP,
     REFUSED_PIT,
+    REFUSED_STALL,
     GaitPlanner,
     GaitPlannerConfig,
 )
@@ -338,6 +340,8 @@ def test_bad_config() -> None:
         GaitPlannerConfig(step_time=0.1, control_period=0.5)
     with pytest.raises(InvalidInputError, match="handover_steps"):
         GaitPlannerConfig(handover_steps=-1)
+    with pytest.raises(InvalidInputError, match="stall_window"):
+        GaitPlannerConfig(stall_window=-1)
     with pytest.raises(InvalidInputError, match="unknown refusals"):
         GaitPlannerConfig(handover_on=("bored",))
     with pytest.raises(InvalidInputError, match="edge_tolerance"):
@@ -437,3 +441,42 @@ def test_which_feet_hang(robot: Hexapod) -> None:
     assert gp._hangs(feet).tolist() == [False, False, False, True, False, True]
     feet[5, :2] = (5.0, 5.0)  # off the map: the ground is unknown there, not far below
     assert gp._hangs(feet).tolist() == [False, False, False, True, False, False]
+
+
+class Forward:
+    """A policy that always plans the tripod gait's next step (forward, feasible)."""
+
+    def __init__(self) -> None:
+        self.tripod = TripodPlanner()
+        self.target_x: float | None = None
+        self.last_phase = None
+
+    def plan(self, grids, feet, body, check=None):  # type: ignore[no-untyped-def]
+        a = self.tripod.plan(grids, feet, body)
+        return a if a is not None and (check is None or check(a)) else None
+
+
+@pytest.mark.parametrize(("window", "moves"), [(2, False), (0, False), (2, True)])
+def test_a_policy_that_plans_forward_but_stays_in_place_gives_way(
+    robot: Hexapod, window: int, moves: bool
+) -> None:
+    """Every step plans progress; when the measured body does not follow (it rocks in place,
+    as the slope policy's did in pybullet), the policy's third step is refused as a stall and
+    the fallbacks take over. Off (window 0), or with the body following, the policy walks."""
+    gp = GaitPlanner(robot, Terrain.flat(), GaitPlannerConfig(stall_window=window))
+    gp._policies["slope"] = Forward()
+    gp.seen = [(TerrainKind.SLOPE, 0.0, 0.0)]
+    loop = Kinematic(gp)
+    start = loop.observe()
+    who = []
+    for n in range(5):
+        body, feet = loop.observe() if moves else start
+        plan = gp.plan_step(RobotState(body, feet, robot.neutral_configuration(), n))
+        assert plan is not None and plan.dry_run.progress > gp.config.stall_progress
+        who.append(plan.chosen_by)
+    if window and not moves:
+        assert who[:2] == ["learned:slope"] * 2
+        assert all(w.endswith("(fallback)") for w in who[2:])  # refused, then handed over
+        assert gp.refusals == {REFUSED_STALL: 1}
+    else:
+        assert who == ["learned:slope"] * 5 and not gp.refusals
