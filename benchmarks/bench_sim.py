@@ -54,8 +54,10 @@ def main() -> None:
     sim_planner = GaitPlanner(robot, Terrain.flat(), GaitPlannerConfig(planner="tripod"))
     state = sim_planner.sim.reset(0.0)
     st = RobotState(state.body, state.feet, state.q, 0)
+    # the same measured state every call: the stall-window rule (a policy planning forward
+    # while the body stays in place) would hand the repeated cycle to the fallbacks
     learned = GaitPlanner(
-        robot, Terrain.slope(0.3, start=0.3), GaitPlannerConfig(planner="learned")
+        robot, Terrain.slope(0.3, start=0.3), GaitPlannerConfig(planner="learned", stall_window=0)
     )
     for _ in range(4):  # recognize the slope first
         learned.perceive(st.body)
