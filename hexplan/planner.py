@@ -17,7 +17,7 @@ trajectory is sent one control period at a time, and the episode record keeps th
 from __future__ import annotations
 
 import math
-from collections import Counter
+from collections import Counter, deque
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 from typing import Any, Literal
@@ -328,8 +328,9 @@ class GaitPlanner:
         self.last_plan: StepPlan | None = None
         self.seen: list[tuple[TerrainKind, float, float]] = []  # (kind, x start, x end) [m]
         self._stalls = 0
-        # per planned step: the measured body x it started from, and whether the policy chose it
-        self._trail: list[tuple[float, bool]] = []
+        # the last stall_window planned steps: the measured body x each started from, and
+        # whether the policy chose it
+        self._trail: deque[tuple[float, bool]] = deque(maxlen=self.config.stall_window)
         self._handover = 0  # steps left to the fallbacks before the policy is asked again
         self._hanging = np.zeros(6, dtype=bool)  # the measured feet that hang (this cycle)
         self.refusals: Counter[str] = Counter()  # why the policy's steps were refused
@@ -396,7 +397,8 @@ class GaitPlanner:
         # legs the check finds on the terrain already (a measured state: slip, servo lag) are
         # not held against every step, or no step would pass and the walk would end here:
         # each dry run tolerates those its own check finds at its start (StepResult.touching)
-        # only the learned planner's guards read it
+
+        # which measured feet hang: only the learned planner's guards read it
         learned = self.config.planner == "learned"
         self._hanging = self._hangs(state.feet) if learned else np.zeros(6, dtype=bool)
 
@@ -528,7 +530,7 @@ class GaitPlanner:
                 if why.split(":")[0] in self.config.handover_on:
                     self._handover = self.config.handover_steps
             self.last_phase = action.phase
-            self._trail = [*self._trail[-31:], (float(state.body.position[0]), policy)]
+            self._trail.append((float(state.body.position[0]), policy))
             self.last_plan = self._trajectory(
                 state, action, res, who, tuple(int(i) for i in np.flatnonzero(res.touching))
             )
@@ -541,8 +543,7 @@ class GaitPlanner:
         w = self.config.stall_window
         if w == 0 or len(self._trail) < w:
             return False
-        last = self._trail[-w:]
-        return all(p for _, p in last) and x - last[0][0] < self.config.stall_progress
+        return all(p for _, p in self._trail) and x - self._trail[0][0] < self.config.stall_progress
 
     def _guard(self, action: GaitAction, res: StepResult) -> str:
         """Why the learned planner refuses a step that passed the dry run ('' if it does
@@ -716,7 +717,7 @@ class GaitPlanner:
         self.target_x = target_x
         body_now = pose or (lambda: observe()[0])
         self.refusals = Counter()
-        self._trail = []
+        self._trail.clear()
         ep = Episode(refusals=self.refusals)
         t = 0.0
         body, feet = observe()

@@ -173,6 +173,12 @@ class FootholdGridBuilder:
             )
         self.side = float(self.config.side) if self.config.side else leg_reach_square(robot, height)
         self.nominal_in_body = robot.neutral_feet_in_body(height)
+        # each sample's cell indices (n, n, k), shaped like the samples (a broadcast along k
+        # would leave numpy inner loops of k elements)
+        n, k = self.config.cells, self.config.samples_per_cell
+        self._cell_ij = tuple(
+            np.repeat(g[..., None], k, axis=-1) for g in np.indices((n, n), dtype=float)
+        )
 
     def centers(self, body: BodyPose) -> FloatArray:
         """(6, 3) nominal footholds in the world for a body pose (heading-aligned, level)."""
@@ -321,10 +327,7 @@ class FootholdGridBuilder:
         n = self.config.cells
         c = self.side / n
         centers = self.centers_batch(position, yaw)
-        # each sample's cell indices, as (n, n, k) arrays like the samples (a broadcast
-        # along k would leave numpy inner loops of k elements)
-        k = frac.shape[-2]
-        i, j = (np.repeat(g[..., None], k, axis=-1) for g in np.indices((n, n), dtype=float))
+        i, j = self._cell_ij
         a = (i + frac[..., 0]) * c - self.side / 2
         bb = (j + frac[..., 1]) * c - self.side / 2
         cy = np.cos(yaw)[:, None, None, None, None]

@@ -207,7 +207,7 @@ class Terrain:
         """How far the ground within ``radius`` [m] of each (x, y) [m] departs from its best
         plane [m] (5 × 5 samples over the square; a plane, a slope included, gives 0, an
         edge its drop's share): (N,) for N points, +inf where the square leaves the map."""
-        _, _, Z = self._square(x, y, radius, "unevenness")
+        Z = self._square(x, y, radius, "unevenness")
         _, _, fit, A_T = _square_offsets(float(radius))
         resid = Z - (Z @ fit) @ A_T
         out: FloatArray = np.where(
@@ -220,7 +220,7 @@ class Terrain:
         there [m] (the 5 × 5 samples of :meth:`unevenness`; 0 where nothing is higher): (N,)
         for N points, +inf where the square leaves the map. With the unevenness it tells a
         foot at a riser's base (the ground rises beside it) from one at a rim (it drops)."""
-        _, _, Z = self._square(x, y, radius, "rise")
+        Z = self._square(x, y, radius, "rise")
         out: FloatArray = np.where(
             np.isfinite(Z).all(axis=1),
             np.maximum(np.nan_to_num(Z).max(axis=1) - Z[:, 12], 0.0),
@@ -271,18 +271,15 @@ class Terrain:
             raise InvalidInputError(f"{name}: x and y must be finite and of one length")
         return xa, ya
 
-    def _square(
-        self, x: Any, y: Any, radius: float, name: str
-    ) -> tuple[FloatArray, FloatArray, FloatArray]:
-        """(x offsets (25,), y offsets (25,), heights (N, 25)) over the 5 × 5 square of
-        half-size ``radius`` around each point (sample 12 is the point itself; NaN off the
-        map)."""
+    def _square(self, x: Any, y: Any, radius: float, name: str) -> FloatArray:
+        """(N, 25) heights over the 5 × 5 square of half-size ``radius`` around each point
+        (:func:`_square_offsets`; sample 12 is the point itself; NaN off the map)."""
         xa, ya = self._points(x, y, name)
         if not (math.isfinite(radius) and radius > 0):
             raise InvalidInputError(f"{name}: radius must be > 0 m, got {radius}")
         ox, oy, _, _ = _square_offsets(float(radius))
         Z = self.height_at(xa[:, None] + ox, ya[:, None] + oy, outside="nan")
-        return ox, oy, np.asarray(Z, dtype=float).reshape(len(xa), 25)
+        return np.asarray(Z, dtype=float).reshape(len(xa), 25)
 
     def _bilinear(self, x: FloatArray, y: FloatArray) -> FloatArray:
         """Bilinear interpolation, clamped to the map (callers handle outside points)."""
