@@ -4,6 +4,7 @@ for validation), one 240 Hz physics step, and the GaitPlanner's cycle (≤ 1 ms,
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 
 import numpy as np
 from _harness import dump, per_call_us, report
@@ -23,30 +24,48 @@ def main() -> None:
     world.send(q)
     step_us = per_call_us(world.client.stepSimulation, repeat=3)
     report("pybullet: one 240 Hz step, 18-DOF on a heightfield", step_us, 330, "µs")
-    # the whole closed loop, walking: planning, control, physics, observation
+    # the whole closed loop, walking: planning, control, physics, observation. The best of
+    # three walks (as the other figures take the best of their repeats: this machine's speed
+    # drifts by tens of per cent within a minute), with the physics steps' share timed apart:
+    # the closed loop's ceiling is physics alone
     for planner in ("tripod", "classical"):
-        world.close()
-        world = PyBulletWorld(robot, terrain)
-        world.send(q)
-        world.step(0.3)
-        gp = GaitPlanner(robot, terrain, GaitPlannerConfig(planner=planner))  # type: ignore[arg-type]
-        t0 = time.perf_counter()
-        ep = gp.run(
-            PyBulletBackend(world),
-            world.observe,
-            0.9,
-            max_steps=40,
-            fell=world.fallen,
-            pose=world.body_pose,
-        )
-        wall = time.perf_counter() - t0
+        best = (0.0, 0.0)
+        for _ in range(3):
+            world.close()
+            world = PyBulletWorld(robot, terrain)
+            world.send(q)
+            world.step(0.3)
+            physics = [0.0]
+            raw_step = world._step_simulation
+
+            def timed_step(
+                raw_step: Callable[[], object] = raw_step, physics: list[float] = physics
+            ) -> None:
+                t = time.perf_counter()
+                raw_step()
+                physics[0] += time.perf_counter() - t
+
+            world._step_simulation = timed_step  # type: ignore[method-assign]
+            gp = GaitPlanner(robot, terrain, GaitPlannerConfig(planner=planner))  # type: ignore[arg-type]
+            t0 = time.perf_counter()
+            ep = gp.run(
+                PyBulletBackend(world),
+                world.observe,
+                0.9,
+                max_steps=40,
+                fell=world.fallen,
+                pose=world.body_pose,
+            )
+            wall = time.perf_counter() - t0
+            best = max(best, (ep.t[-1] / wall, ep.t[-1] / physics[0]))
         report(
             f"closed-loop walk in pybullet ({planner}), x real time",
-            ep.t[-1] / wall,
+            best[0],
             10,
             "×",
             higher_is_better=True,
         )
+        print(f"{'  its physics steps alone':<52} {best[1]:>12,.2f} ×", flush=True)
     world.close()
     # one planning cycle on flat ground and on the slope. DESIGN.md's cycle (features + grids
     # + policy + feasibility + QP + IK) starts from a point cloud: the lidar's scan is the

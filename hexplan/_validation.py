@@ -12,6 +12,9 @@ from hexplan.errors import InvalidInputError, NonFiniteError, ShapeError
 FloatArray = NDArray[np.float64]
 StatusArray = NDArray[np.int8]
 
+# the ufunc's own reduce: ndarray.all's Python wrapper costs as much again on small arrays
+_all = np.logical_and.reduce
+
 
 def _shape_text(shape: tuple[int | None, ...]) -> str:
     parts = ["N" if s is None else str(s) for s in shape]
@@ -38,7 +41,7 @@ def as_float_array(
         raise ShapeError(
             f"{name} must have shape {_shape_text(shape)}, got shape {_shape_text(arr.shape)}"
         )
-    if finite and not np.isfinite(arr).all():
+    if finite and not _all(np.isfinite(arr), axis=None):
         bad = np.argwhere(~np.isfinite(arr))
         where = tuple(int(i) for i in bad[0]) if arr.ndim else ()
         raise NonFiniteError(

@@ -21,6 +21,7 @@ __all__ = [
     "rotation_from_rpy",
     "rotations_from_rpy",
     "rpy_from_rotation",
+    "rpy_from_rows",
 ]
 
 #: Leg order used everywhere (axis 0 of per-leg arrays); legs 0, 2, 4 and 1, 3, 5 are the tripods.
@@ -255,10 +256,18 @@ def rotations_from_rpy(rpy: Any) -> FloatArray:
 
 def rpy_from_rotation(R: FloatArray) -> FloatArray:
     """Inverse of :func:`rotation_from_rpy` (pitch in [-π/2, π/2]) [rad]."""
-    pitch = math.atan2(-R[2, 0], math.hypot(R[0, 0], R[1, 0]))
+    return np.array(rpy_from_rows(R[0, 0], R[0, 1], R[1, 0], R[1, 1], R[2, 0], R[2, 1], R[2, 2]))
+
+
+def rpy_from_rows(
+    r00: float, r01: float, r10: float, r11: float, r20: float, r21: float, r22: float
+) -> tuple[float, float, float]:
+    """:func:`rpy_from_rotation` from the seven entries of R it reads (R[i, j] as rij), for
+    callers that hold the matrix as numbers (a simulator's row-major list) [rad]."""
+    pitch = math.atan2(-r20, math.hypot(r00, r10))
     if abs(math.cos(pitch)) < 1e-12:  # gimbal lock: put everything in yaw
-        return np.array([0.0, pitch, math.atan2(-R[0, 1], R[1, 1])])
-    return np.array([math.atan2(R[2, 1], R[2, 2]), pitch, math.atan2(R[1, 0], R[0, 0])])
+        return 0.0, pitch, math.atan2(-r01, r11)
+    return math.atan2(r21, r22), pitch, math.atan2(r10, r00)
 
 
 @dataclass(frozen=True, slots=True, eq=False, init=False)

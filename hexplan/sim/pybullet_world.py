@@ -26,7 +26,7 @@ from numpy.typing import NDArray
 from hexplan._validation import FloatArray, as_float_array
 from hexplan.errors import InvalidInputError
 from hexplan.model.backend import JointState
-from hexplan.model.geometry import BodyPose, rpy_from_rotation
+from hexplan.model.geometry import BodyPose, rpy_from_rows
 from hexplan.model.hexapod import Hexapod
 from hexplan.terrain.collision import default_foot_exclusion
 from hexplan.terrain.surface import Terrain
@@ -157,11 +157,16 @@ class PyBulletWorld:
         self.time = 0.0
         self._joint_list = [int(j) for j in self.joint_ids.ravel()]
         self._targets = self.q0.copy()  # the goal sent
-        self._setpoint = self.q0.copy()  # where the servos' speed-limited profile is now
-        # the physics loop's two calls, bound once (the client wrapper builds a partial per
-        # attribute access)
+        # the goal and where the servos' speed-limited profile is now, as lists of the 18
+        # joints: the physics loop steps them with Python floats, not numpy calls on 18 numbers
+        self._goal: list[float] = self._targets.ravel().tolist()
+        self._setpoint: list[float] = list(self._goal)
+        # the calls made every physics step or control period, bound once (the client
+        # wrapper builds a partial per attribute access)
         self._step_simulation = self.client.stepSimulation
         self._set_motors = self.client.setJointMotorControlArray
+        self._base_pose = self.client.getBasePositionAndOrientation
+        self._matrix = self.client.getMatrixFromQuaternion
         self._forces = [self.config.servo.torque] * 18  # the motor settings, as lists, once
         self._gains = [self.config.position_gain] * 18
         self.send(self.q0)
@@ -204,18 +209,23 @@ class PyBulletWorld:
         qa = as_float_array("q", q, (6, 3), finite=False)
         qa = np.where(np.isfinite(qa), qa, self._targets)
         self._targets = self.robot.clamp_to_limits(qa)
+        self._goal = self._targets.ravel().tolist()
 
     def _command(self, dt: float) -> None:
         """Move the position set-point toward the goal at the servo speed (a servo's profile)
         and hand it to pybullet's motors (one call for the 18 joints)."""
         step = self.config.servo.speed * dt
-        move = np.minimum(np.maximum(self._targets - self._setpoint, -step), step)
-        self._setpoint = self._setpoint + move
+        # each joint's move clipped to ±step, in Python floats: numpy's
+        # minimum(maximum(move, -step), step) to the bit (the goal has no NaN)
+        self._setpoint = [
+            s + (step if (d := g - s) > step else -step if d < -step else d)
+            for s, g in zip(self._setpoint, self._goal, strict=True)
+        ]
         self._set_motors(
             self.body_id,
             self._joint_list,
             self.pb.POSITION_CONTROL,
-            targetPositions=self._setpoint.ravel().tolist(),
+            targetPositions=self._setpoint,
             forces=self._forces,
             positionGains=self._gains,
         )
@@ -238,9 +248,14 @@ class PyBulletWorld:
         return np.array([s[3] for s in states]).reshape(6, 3)
 
     def body_pose(self) -> BodyPose:
-        pos, quat = self.client.getBasePositionAndOrientation(self.body_id)
-        R = np.array(self.client.getMatrixFromQuaternion(quat)).reshape(3, 3)
-        return BodyPose(position=pos, rpy=rpy_from_rotation(R))
+        pos, quat = self._base_pose(self.body_id)
+        return BodyPose(position=pos, rpy=self._rpy(quat))
+
+    def _rpy(self, quat: Any) -> tuple[float, float, float]:
+        """Roll, pitch, yaw [rad] of a pybullet quaternion (its row-major matrix's
+        :func:`~hexplan.model.geometry.rpy_from_rotation`)."""
+        m = self._matrix(quat)
+        return rpy_from_rows(m[0], m[1], m[3], m[4], m[6], m[7], m[8])
 
     def foot_positions(self) -> FloatArray:
         """(6, 3) foot centres in the world [m], as pybullet has them."""
@@ -310,7 +325,7 @@ class PyBulletWorld:
             return "the body touched the ground"
         if legs.any():
             return f"legs {[int(i) for i in np.flatnonzero(legs)]} touched the ground"
-        rpy = self.body_pose().rpy
+        rpy = self._rpy(self._base_pose(self.body_id)[1])
         if max(abs(rpy[0]), abs(rpy[1])) > max_tilt:
             return f"the body tilted to {np.degrees(max(abs(rpy[0]), abs(rpy[1]))):.0f}°"
         return ""

@@ -12,6 +12,7 @@ from hypothesis import strategies as st
 
 from hexplan.errors import GeometryError, NonFiniteError, ShapeError
 from hexplan.model import LEG_NAMES, BodyPose, HexapodGeometry, LegGeometry
+from hexplan.model.geometry import rotation_from_rpy, rpy_from_rotation, rpy_from_rows
 
 angles = st.floats(-3.0, 3.0, allow_nan=False)
 
@@ -87,6 +88,16 @@ def test_rotation_matches_pinocchio_rpy(r: float, p: float, y: float) -> None:
     back = BodyPose.from_transform(pose.transform)
     np.testing.assert_allclose(back.rotation, pose.rotation, atol=1e-9)
     np.testing.assert_allclose(np.asarray(pose.se3().homogeneous), pose.transform, atol=1e-12)
+
+
+@settings(max_examples=200, deadline=None)
+@given(angles, st.floats(-1.5, 1.5), angles)
+def test_rpy_from_a_row_major_matrix_inverts_the_rotation(r: float, p: float, y: float) -> None:
+    R = rotation_from_rpy((r, p, y))
+    m = R.ravel().tolist()  # as a simulator hands it over (pybullet's getMatrixFromQuaternion)
+    rows = rpy_from_rows(m[0], m[1], m[3], m[4], m[6], m[7], m[8])
+    assert np.array_equal(np.array(rows), rpy_from_rotation(R))
+    np.testing.assert_allclose(rows, (r, p, y), atol=1e-9)
 
 
 def test_body_pose_point_transforms_invert() -> None:
