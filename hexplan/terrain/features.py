@@ -20,6 +20,7 @@ reach, the widest gap one swing can cross, and the configured maximum slope.
 
 from __future__ import annotations
 
+import functools
 import math
 from collections import deque
 from dataclasses import dataclass
@@ -189,6 +190,24 @@ class _Scan:
     channels: NDArray[np.intp]  # (N,) lidar channel of each point
 
 
+class _Scans(list[_Scan]):
+    """The scans pooled for one estimate, with every point's ray data concatenated once
+    (the slope refit selects points from all of them, several times per estimate)."""
+
+    @functools.cached_property
+    def rays(self) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray, FloatArray]:
+        """Per point of all the scans, in order: u, the sensor's u and z, range, ray_u, ray_z."""
+        n = [len(s.u) for s in self]
+        return (
+            np.concatenate([s.u for s in self]),
+            np.repeat([s.origin_u for s in self], n),
+            np.repeat([s.origin_z for s in self], n),
+            np.concatenate([s.ranges for s in self]),
+            np.concatenate([s.ray_u for s in self]),
+            np.concatenate([s.ray_z for s in self]),
+        )
+
+
 class TerrainFeatureExtractor:
     """Recognizes the terrain ahead from the last K scans; call :meth:`update` once per scan."""
 
@@ -253,7 +272,7 @@ class TerrainFeatureExtractor:
         ref = body or self._poses[-1]
         yaw = float(ref.rpy[2])
         head = np.array([math.cos(yaw), math.sin(yaw)])
-        scans = []
+        scans = _Scans()
         lo, hi = self.config.window
         for pts, chan, org, (ranges, dirs) in zip(
             self._points, self._channels, self._origins, self._rays, strict=True
@@ -500,15 +519,9 @@ class TerrainFeatureExtractor:
     @staticmethod
     def _refine_along_rays(angle: float, u_lo: float, u_hi: float, scans: list[_Scan]) -> float:
         """Fit z = a + m·u to ranges along rays over [u_lo, u_hi]; return atan(m)."""
-        U, Z, R, DU, DZ = [], [], [], [], []
-        for s in scans:
-            sel = (s.u >= u_lo - 0.03) & (s.u <= u_hi + 0.03)
-            U.append(np.full(sel.sum(), s.origin_u))
-            Z.append(np.full(sel.sum(), s.origin_z))
-            R.append(s.ranges[sel])
-            DU.append(s.ray_u[sel])
-            DZ.append(s.ray_z[sel])
-        Uo, Zo, r, du, dz = (np.concatenate(v) for v in (U, Z, R, DU, DZ))
+        u, *rays = scans.rays if isinstance(scans, _Scans) else _Scans(scans).rays
+        sel = (u >= u_lo - 0.03) & (u <= u_hi + 0.03)
+        Uo, Zo, r, du, dz = (v[sel] for v in rays)
         if len(r) < 6:
             return angle
         m = math.tan(angle)
