@@ -149,7 +149,10 @@ class TerrainBatch:
         level where it spans at most 2×2 blocks, so the bound is tight to within a block.
         Boxes reaching off the map are clamped to it.
         """
-        e = np.broadcast_to(np.asarray(env, dtype=np.intp), lo.shape[:-1])
+        # one terrain for every box (a scalar env): its parameters as scalars, not gathered
+        # per box
+        one = np.ndim(env) == 0
+        e: Any = int(env) if one else np.broadcast_to(np.asarray(env, dtype=np.intp), lo.shape[:-1])
         res, ox, oy = self.res[e], self.ox[e], self.oy[e]
         nx1, ny1 = self.nx[e] - 1, self.ny[e] - 1
         i0 = np.clip(np.floor((lo[..., 0] - ox) / res).astype(np.intp), 0, nx1)
@@ -166,7 +169,7 @@ class TerrainBatch:
         for lv in np.unique(k):
             m = k == lv
             flat, off, nyk = self._levels[int(lv)]
-            em = e[m]
+            em = e if one else e[m]
             base, stride = off[em], nyk[em]
             a0, a1 = (i0[m] >> lv) * stride, (i1[m] >> lv) * stride
             b0, b1 = j0[m] >> lv, j1[m] >> lv

@@ -44,7 +44,10 @@ def cell_corners(
     broadcasting with x and y."""
     u = np.clip((x - ox) / resolution, 0.0, nx - 1.000001)
     v = np.clip((y - oy) / resolution, 0.0, ny - 1.000001)
-    i, j = u.astype(np.intp), v.astype(np.intp)
+    # the cells' indices as floats first: u, v >= 0, so floor(u) is float(int(u)) exactly, and
+    # u - floor(u) the fraction without a float-minus-int ufunc (which casts through buffers)
+    fi, fj = np.floor(u), np.floor(v)
+    i, j = fi.astype(np.intp), fj.astype(np.intp)
     k = offset + i * ny + j
     take = np.take  # the same values as heights[k], gathered ~2.5x faster than fancy indexing
     return (
@@ -52,8 +55,8 @@ def cell_corners(
         take(heights, k + ny),
         take(heights, k + 1),
         take(heights, k + ny + 1),
-        u - i,
-        v - j,
+        u - fi,
+        v - fj,
     )
 
 
