@@ -161,6 +161,7 @@ class PyBulletWorld:
         # joints: the physics loop steps them with Python floats, not numpy calls on 18 numbers
         self._goal: list[float] = self._targets.ravel().tolist()
         self._setpoint: list[float] = list(self._goal)
+        self._commanded = False  # whether pybullet's motors have been given the set-point
         # the calls made every physics step or control period, bound once (the client
         # wrapper builds a partial per attribute access)
         self._step_simulation = self.client.stepSimulation
@@ -213,14 +214,21 @@ class PyBulletWorld:
 
     def _command(self, dt: float) -> None:
         """Move the position set-point toward the goal at the servo speed (a servo's profile)
-        and hand it to pybullet's motors (one call for the 18 joints)."""
+        and hand it to pybullet's motors (one call for the 18 joints), while it moves: once it
+        has reached the goal the motors keep their targets until the next ``send``."""
         step = self.config.servo.speed * dt
         # each joint's move clipped to ±step, in Python floats: numpy's
         # minimum(maximum(move, -step), step) to the bit (the goal has no NaN)
-        self._setpoint = [
+        setpoint = [
             s + (step if (d := g - s) > step else -step if d < -step else d)
             for s, g in zip(self._setpoint, self._goal, strict=True)
         ]
+        if setpoint == self._setpoint and self._commanded:
+            # the servos have reached the goal: pybullet's motors hold the targets they have
+            # (setting the same ones again changes nothing), so the call is skipped
+            return
+        self._setpoint = setpoint
+        self._commanded = True
         self._set_motors(
             self.body_id,
             self._joint_list,

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import math
 from typing import Any
 
@@ -63,6 +64,33 @@ def test_targets_are_clamped_nan_holds_and_speed_is_limited(robot: Hexapod) -> N
         assert moved <= cfg.servo.speed * 0.1 * 1.1 + 0.02  # no faster than the servo
         with pytest.raises(InvalidInputError):
             w.send(np.zeros((6, 2)))
+
+
+def test_the_motors_are_set_while_the_set_point_moves_and_held_after(robot: Hexapod) -> None:
+    with PyBulletWorld(robot, Terrain.flat()) as w:
+        sent: list[list[float]] = []
+        raw = w._set_motors
+
+        def record(*args: object, **kw: list[float]) -> None:
+            sent.append(list(kw["targetPositions"]))
+            raw(*args, **kw)
+
+        w._set_motors = record
+        goal = robot.neutral_configuration().copy()
+        goal[0, 1] += 0.2  # several physics steps away at the servo's speed
+        w.send(goal)
+        w.step(0.2)  # 48 physics steps: the set-point gets there and stays
+        step = w.config.servo.speed * w.config.time_step
+        moves = [b[1] - a[1] for a, b in itertools.pairwise(sent)]
+        assert 1 < len(sent) < 48
+        assert all(0 < m <= step + 1e-12 for m in moves)
+        np.testing.assert_allclose(sent[-1], goal.ravel(), atol=1e-12)  # the goal reached
+        n = len(sent)
+        w.step(0.1)
+        assert len(sent) == n  # held: the motors keep the targets they have
+        w.send(robot.neutral_configuration())
+        w.step(0.05)
+        assert len(sent) > n and sent[-1][1] < goal[0, 1]  # a new goal moves them again
 
 
 def test_backend_protocol_and_render(robot: Hexapod) -> None:
