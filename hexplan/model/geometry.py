@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -291,6 +292,24 @@ class BodyPose:
         s(self, "position", as_float_array("BodyPose.position", position, (3,)))
         s(self, "rpy", as_float_array("BodyPose.rpy", rpy, (3,)))
         s(self, "rotation", _ro(rotation_from_rpy(self.rpy)))
+
+    @classmethod
+    def from_numbers(cls, position: Sequence[float], rpy: Sequence[float]) -> BodyPose:
+        """The pose of three position and three angle numbers (a simulator's or an
+        estimator's reading): the constructor's pose, checked more cheaply (finite numbers;
+        anything else gets the constructor's checks and errors)."""
+        if (
+            len(position) != 3
+            or len(rpy) != 3
+            or not all(isinstance(v, float) and math.isfinite(v) for v in (*position, *rpy))
+        ):
+            return cls(position, rpy)
+        pose = object.__new__(cls)
+        s = object.__setattr__
+        s(pose, "position", _ro(np.array(position, dtype=np.float64)))
+        s(pose, "rpy", _ro(np.array(rpy, dtype=np.float64)))
+        s(pose, "rotation", _ro(rotation_from_rpy(pose.rpy)))
+        return pose
 
     @classmethod
     def sequence(cls, positions: ArrayLike, rpy: ArrayLike) -> tuple[BodyPose, ...]:

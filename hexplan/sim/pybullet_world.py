@@ -257,7 +257,7 @@ class PyBulletWorld:
 
     def body_pose(self) -> BodyPose:
         pos, quat = self._base_pose(self.body_id)
-        return BodyPose(position=pos, rpy=self._rpy(quat))
+        return BodyPose.from_numbers(pos, self._rpy(quat))
 
     def _rpy(self, quat: Any) -> tuple[float, float, float]:
         """Roll, pitch, yaw [rad] of a pybullet quaternion (its row-major matrix's

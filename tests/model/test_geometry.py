@@ -110,6 +110,25 @@ def test_body_pose_point_transforms_invert() -> None:
         pose.position[0] = 0.0
 
 
+@settings(max_examples=100, deadline=None)
+@given(st.lists(st.floats(-5.0, 5.0), min_size=3, max_size=3), angles, st.floats(-1.5, 1.5), angles)
+def test_a_pose_from_numbers_is_the_constructors(
+    p: list[float], r: float, pi: float, y: float
+) -> None:
+    a, b = BodyPose(p, (r, pi, y)), BodyPose.from_numbers(tuple(p), (r, pi, y))
+    for name in ("position", "rpy", "rotation"):
+        assert np.array_equal(getattr(a, name), getattr(b, name))
+        assert not getattr(b, name).flags.writeable
+
+
+def test_a_pose_from_bad_numbers_gets_the_constructors_errors() -> None:
+    with pytest.raises(NonFiniteError, match=r"BodyPose\.position must be finite"):
+        BodyPose.from_numbers((0.0, float("nan"), 0.0), (0.0, 0.0, 0.0))
+    with pytest.raises(ShapeError, match=r"BodyPose\.rpy must have shape \(3,\)"):
+        BodyPose.from_numbers((0.0, 0.0, 0.0), (0.0, 0.0))
+    assert BodyPose.from_numbers((1, 2, 3), (0, 0, 0)) == BodyPose((1.0, 2.0, 3.0))  # ints too
+
+
 def test_body_pose_rejects_bad_input() -> None:
     with pytest.raises(
         ShapeError, match=r"BodyPose\.position must have shape \(3,\), got shape \(4,\)"
