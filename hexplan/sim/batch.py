@@ -156,6 +156,10 @@ class BatchQuasiStaticSimulator:
         self._fcl: dict[int, LegTerrainCollision] = {}
         n = max(int(self.config.swing.samples), 5)
         self._ts = np.linspace(0.0, 1.0, n)
+        # the sample at t = 1/2 when there is one exactly: the stance legs' halfway check
+        # reads its IK from the swing samples' (else it has its own)
+        mid = int(np.argmin(np.abs(self._ts - 0.5)))
+        self._halfway: int | None = mid if self._ts[mid] == 0.5 and n > 2 else None
 
     def __len__(self) -> int:
         return len(self.terrains)
@@ -319,31 +323,9 @@ class BatchQuasiStaticSimulator:
                 f"{tuple(int(k) for k in np.flatnonzero(swing[i]))} swing"
             ),
         )
-        # the stance legs' reach at both ends and halfway
-        idx = np.flatnonzero(live)
-        if len(idx):
-            t3 = np.array([0.0, 0.5, 1.0])
-            P3 = A_pos[idx, None] + t3[:, None] * (B_pos - A_pos)[idx, None]
-            R3 = rotations_from_rpy(A_rpy[idx, None] + t3[:, None] * (B_rpy - A_rpy)[idx, None])
-            feet3 = (state.feet[idx, None] - P3[:, :, None]) @ R3
-            st3 = self.robot.inverse_kinematics_batch(feet3.reshape(-1, 6, 3)).status
-            st3 = st3.reshape(len(idx), 3, 6)
-            bad3 = np.zeros((N, 6), dtype=bool)
-            first = np.zeros((N, 6), dtype=np.int8)
-            for k in (2, 1, 0):  # the first pose where a stance leg fails names the reason
-                hit = (st3[:, k] != 0) & S[idx]
-                rows = hit.any(axis=1)
-                bad3[idx[rows]] = hit[rows]
-                first[idx[rows]] = st3[rows, k]
-            live = fail(
-                np.asarray(bad3.any(axis=1)),
-                Outcome.OUT_OF_REACH,
-                lambda i: (
-                    f"stance legs {[int(k) for k in np.flatnonzero(bad3[i])]}: "
-                    f"{[ReachStatus(int(first[i, k])).name.lower() for k in np.flatnonzero(bad3[i])]}"
-                ),
-            )
-        # the swing paths: every leg's reach and its links against the terrain, per sample
+        # the swing paths: every leg's reach and its links against the terrain, per sample;
+        # the stance legs' reach at both ends and halfway is checked first, from the same
+        # samples where the sample times hold 0, 1/2 and 1 (the same poses, so the same IK)
         idx = np.flatnonzero(live)
         q_samples: FloatArray | None = None
         if len(idx):
@@ -366,8 +348,37 @@ class BatchQuasiStaticSimulator:
                 swing_out[e_sw, sl] = paths
             in_body = (feet_k - P[:, :, None]) @ R
             sol = self.robot.inverse_kinematics_batch(in_body.reshape(-1, 6, 3))
-            reach = sol.reachable.reshape(len(idx), n, 6)
-            q_samples = sol.q.reshape(len(idx), n, 6, 3)
+            if self._halfway is not None:
+                st3 = sol.status.reshape(len(idx), n, 6)[:, [0, self._halfway, n - 1]]
+            else:
+                t3 = np.array([0.0, 0.5, 1.0])
+                P3 = A_pos[idx, None] + t3[:, None] * (B_pos - A_pos)[idx, None]
+                R3 = rotations_from_rpy(A_rpy[idx, None] + t3[:, None] * (B_rpy - A_rpy)[idx, None])
+                feet3 = (state.feet[idx, None] - P3[:, :, None]) @ R3
+                st3 = self.robot.inverse_kinematics_batch(feet3.reshape(-1, 6, 3)).status
+                st3 = st3.reshape(len(idx), 3, 6)
+            bad3 = np.zeros((N, 6), dtype=bool)
+            first = np.zeros((N, 6), dtype=np.int8)
+            for k in (2, 1, 0):  # the first pose where a stance leg fails names the reason
+                hit = (st3[:, k] != 0) & S[idx]
+                rows = hit.any(axis=1)
+                bad3[idx[rows]] = hit[rows]
+                first[idx[rows]] = st3[rows, k]
+            live = fail(
+                np.asarray(bad3.any(axis=1)),
+                Outcome.OUT_OF_REACH,
+                lambda i: (
+                    f"stance legs {[int(k) for k in np.flatnonzero(bad3[i])]}: "
+                    f"{[ReachStatus(int(first[i, k])).name.lower() for k in np.flatnonzero(bad3[i])]}"
+                ),
+            )
+            # on with the robots whose stance legs reach (the others' paths are not reported)
+            out = ~live[idx]
+            swing_out[idx[out]] = np.nan
+            kept = ~out
+            idx, P, rp, R = idx[kept], P[kept], rp[kept], R[kept]
+            reach = sol.reachable.reshape(-1, n, 6)[kept]
+            q_samples = sol.q.reshape(-1, n, 6, 3)[kept]
             unreach = np.zeros(N, dtype=bool)
             unreach[idx] = ~reach.all(axis=(1, 2))
             where_k = {

@@ -11,6 +11,7 @@ from hexplan.errors import InvalidInputError
 from hexplan.model import Hexapod
 from hexplan.phase import GAITS, PHASES
 from hexplan.phase.action import GaitAction
+from hexplan.phase.swing import SwingConfig
 from hexplan.sim import Outcome, QuasiStaticConfig, QuasiStaticSimulator
 from hexplan.sim.batch import OUTCOMES, BatchQuasiStaticSimulator, BatchState
 from hexplan.sim.scenarios import SCENARIO_KINDS, sample_scenario
@@ -73,6 +74,45 @@ def test_every_robot_steps_as_the_single_robot_simulator(robot: Hexapod, collisi
         np.testing.assert_array_equal(res.state.feet[res.failed], state.feet[res.failed])
         state = state.replace_rows(~res.failed, res.state)
     assert Outcome.OK in seen and Outcome.FELL in seen  # both sides exercised
+
+
+def test_the_stance_reach_check_is_the_same_with_or_without_a_halfway_sample(
+    robot: Hexapod,
+) -> None:
+    """The stance legs' reach at the step's start, middle and end reads the swing samples' IK
+    where the samples hold t = 1/2 (9 samples), and has its own where they do not (10): the
+    same steps are refused for the same stance legs."""
+    terrains = [sample_scenario(SCENARIO_KINDS[i % 6], 40 + i).terrain for i in range(12)]
+    sims = {
+        n: BatchQuasiStaticSimulator(
+            robot, terrains, QuasiStaticConfig(swing=SwingConfig(samples=n))
+        )
+        for n in (9, 10)
+    }
+    singles = [QuasiStaticSimulator(robot, t) for t in terrains]
+    rng = np.random.default_rng(3)
+    state = sims[9].reset(0.0)
+    stance = 0
+    for _ in range(30):  # random steps from stretched stances: many refused for stance reach
+        S, F, _ = _random_actions(singles, state, rng)
+        shifted = state.replace_rows(
+            np.ones(len(state), dtype=bool),
+            BatchState(
+                state.position + rng.normal(0.0, 0.03, (len(state), 3)) * (1, 1, 0),
+                state.rpy,
+                state.feet,
+                state.q,
+                state.steps,
+            ),
+        )
+        r9, r10 = (sims[n].step(shifted, S, F) for n in (9, 10))
+        for i, why in enumerate(r9.reasons):
+            if why.startswith("stance legs") or r10.reasons[i].startswith("stance legs"):
+                stance += 1
+                assert r10.reasons[i] == why and r9.outcome[i] == r10.outcome[i]
+                assert np.isnan(r9.swing_paths[i]).all() and not r9.touching[i].any()
+        state = state.replace_rows(~r9.failed, r9.state)
+    assert stance > 0
 
 
 def test_reached_and_invalid_footholds(robot: Hexapod) -> None:
