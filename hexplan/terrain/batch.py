@@ -32,7 +32,14 @@ def pyramid(heights: FloatArray) -> list[FloatArray]:
         nx, ny = (h.shape[0] + 1) // 2, (h.shape[1] + 1) // 2
         pad = np.full((2 * nx, 2 * ny), -np.inf)
         pad[: h.shape[0], : h.shape[1]] = h
-        levels.append(pad.reshape(nx, 2, ny, 2).max(axis=(1, 3)))
+        # each block's maximum from its four strided corners (exact, so the same values as
+        # a max over the blocks' axes, whose reduction runs one 2-element loop per block)
+        levels.append(
+            np.maximum(
+                np.maximum(pad[0::2, 0::2], pad[1::2, 0::2]),
+                np.maximum(pad[0::2, 1::2], pad[1::2, 1::2]),
+            )
+        )
     return levels
 
 

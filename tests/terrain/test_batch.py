@@ -4,11 +4,13 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from hexplan.errors import InvalidInputError
 from hexplan.model import BodyPose, Hexapod
 from hexplan.terrain import Terrain
-from hexplan.terrain.batch import TerrainBatch
+from hexplan.terrain.batch import TerrainBatch, pyramid
 from hexplan.terrain.collision import segment_collision, segment_collision_batch
 
 TERRAINS = (
@@ -110,3 +112,18 @@ def test_replace_puts_a_new_terrain_in_its_slot_and_shared_batches_stay_put() ->
         batch.replace(0, Terrain(np.zeros((5, 5))))
     with pytest.raises(InvalidInputError, match="shared"):
         a.batch().replace(0, b)  # a terrain's own batch is read-only
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.integers(1, 37), st.integers(1, 23), st.integers(0, 2**32 - 1))
+def test_each_pyramid_level_holds_the_maxima_of_its_blocks(nx: int, ny: int, seed: int) -> None:
+    h = np.random.default_rng(seed).normal(size=(nx, ny))
+    levels = pyramid(h)
+    assert levels[0] is h and min(levels[-1].shape) == 1
+    for k, level in enumerate(levels[1:], start=1):
+        b = 2**k  # a sample of level k covers b × b samples of the field (fewer at its edges)
+        want = [
+            [h[i * b : (i + 1) * b, j * b : (j + 1) * b].max() for j in range(level.shape[1])]
+            for i in range(level.shape[0])
+        ]
+        np.testing.assert_array_equal(level, want)
