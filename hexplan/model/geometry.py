@@ -304,11 +304,16 @@ class BodyPose:
             or not all(isinstance(v, float) and math.isfinite(v) for v in (*position, *rpy))
         ):
             return cls(position, rpy)
+        return cls._of(np.array(position, dtype=np.float64), np.array(rpy, dtype=np.float64))
+
+    @classmethod
+    def _of(cls, position: FloatArray, rpy: FloatArray) -> BodyPose:
+        """The pose of checked (3,) float arrays of its own (made read-only here)."""
         pose = object.__new__(cls)
         s = object.__setattr__
-        s(pose, "position", _ro(np.array(position, dtype=np.float64)))
-        s(pose, "rpy", _ro(np.array(rpy, dtype=np.float64)))
-        s(pose, "rotation", _ro(rotation_from_rpy(pose.rpy)))
+        s(pose, "position", _ro(position))
+        s(pose, "rpy", _ro(rpy))
+        s(pose, "rotation", _ro(rotation_from_rpy(rpy)))
         return pose
 
     @classmethod
@@ -319,15 +324,7 @@ class BodyPose:
         A = as_float_array("BodyPose.sequence rpy", rpy, (None, 3))
         if len(P) != len(A):
             raise ShapeError(f"BodyPose.sequence: {len(P)} positions but {len(A)} rpy rows")
-        out = []
-        s = object.__setattr__
-        for p, a in zip(P, A, strict=True):
-            pose = object.__new__(cls)
-            s(pose, "position", _ro(p.copy()))
-            s(pose, "rpy", _ro(a.copy()))
-            s(pose, "rotation", _ro(rotation_from_rpy(a)))
-            out.append(pose)
-        return tuple(out)
+        return tuple(cls._of(p.copy(), a.copy()) for p, a in zip(P, A, strict=True))
 
     @classmethod
     def identity(cls) -> BodyPose:

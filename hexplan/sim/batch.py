@@ -159,7 +159,7 @@ class BatchQuasiStaticSimulator:
         # the sample at t = 1/2 when there is one exactly: the stance legs' halfway check
         # reads its IK from the swing samples' (else it has its own)
         mid = int(np.argmin(np.abs(self._ts - 0.5)))
-        self._halfway: int | None = mid if self._ts[mid] == 0.5 and n > 2 else None
+        self._halfway: int | None = mid if self._ts[mid] == 0.5 else None
 
     def __len__(self) -> int:
         return len(self.terrains)

@@ -298,7 +298,7 @@ class TerrainFeatureExtractor:
         return self._classify(scans)
 
     # ------------------------------------------------------------------ the recognizer
-    def _classify(self, scans: list[_Scan]) -> TerrainFeature | None:
+    def _classify(self, scans: _Scans) -> TerrainFeature | None:
         c = self.config
         n_scans = len(scans)
         u = np.concatenate([s.u for s in scans])
@@ -347,7 +347,7 @@ class TerrainFeatureExtractor:
                 return self._feature(TerrainKind.SLOPE, angle=ang, distance=0.0, scans=n_scans)
         return self._feature(TerrainKind.FLAT, scans=n_scans)
 
-    def _is_shadow(self, scans: list[_Scan], u_a: float, u_b: float) -> bool:
+    def _is_shadow(self, scans: _Scans, u_a: float, u_b: float) -> bool:
         """Whether the hole (u_a, u_b) in the pooled data is a shadow, not sparse rays.
 
         In each scan that sees past it, the hole must be wider than twice that scan's own ray
@@ -365,7 +365,7 @@ class TerrainFeatureExtractor:
 
     def _drop(
         self,
-        scans: list[_Scan],
+        scans: _Scans,
         bu: FloatArray,
         res: FloatArray,
         k: int,
@@ -434,7 +434,7 @@ class TerrainFeatureExtractor:
 
     def _rise(
         self,
-        scans: list[_Scan],
+        scans: _Scans,
         u: FloatArray,
         z: FloatArray,
         bu: FloatArray,
@@ -483,7 +483,7 @@ class TerrainFeatureExtractor:
             return None
         return self._feature(TerrainKind.SLOPE, angle=angle, distance=float(start), scans=n_scans)
 
-    def _slope_angle(self, bu: FloatArray, bz: FloatArray, scans: list[_Scan]) -> float:
+    def _slope_angle(self, bu: FloatArray, bz: FloatArray, scans: _Scans) -> float:
         """Eq. 4–5 on the profile resampled every ``slope_spacing`` metres, then refined.
 
         Eq. 4 keeps the triples j, k, l that lie on one plane and eq. 5 averages their
@@ -517,9 +517,9 @@ class TerrainFeatureExtractor:
         return self._refine_along_rays(eq5, span[0], span[1], scans)
 
     @staticmethod
-    def _refine_along_rays(angle: float, u_lo: float, u_hi: float, scans: list[_Scan]) -> float:
+    def _refine_along_rays(angle: float, u_lo: float, u_hi: float, scans: _Scans) -> float:
         """Fit z = a + m·u to ranges along rays over [u_lo, u_hi]; return atan(m)."""
-        u, *rays = scans.rays if isinstance(scans, _Scans) else _Scans(scans).rays
+        u, *rays = scans.rays
         sel = (u >= u_lo - 0.03) & (u <= u_hi + 0.03)
         Uo, Zo, r, du, dz = (v[sel] for v in rays)
         if len(r) < 6:
