@@ -8,6 +8,8 @@ STAMP  := $(VENV)/.installed
 
 KINDS      := flat slope trench step_up step_down mixed
 POLICY_DIR := hexplan/rl/policies
+# training and evaluation take one CPU code path on every x86-64 machine (hexplan/pinned.py)
+PINNED     := $(BIN)/python -m hexplan.pinned
 
 $(STAMP): pyproject.toml constraints.txt
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -41,18 +43,18 @@ bench: $(STAMP)
 	$(BIN)/python benchmarks/run_all.py
 
 ## retrain the shipped gait policies: flat first, then the others from it, two at a time
-## (each run is seeded and single-threaded)
+## (each run is seeded, single-threaded and pinned: the same bytes on any x86-64 machine)
 policies: $(STAMP)
 	$(MAKE) policy-flat
 	$(MAKE) -j2 $(addprefix policy-,$(filter-out flat,$(KINDS)))
 	$(BIN)/python -m hexplan.rl.train --summary $(POLICY_DIR) > docs/training/summary.md
 
 policy-%: $(STAMP)
-	$(BIN)/python -m hexplan.rl.train --terrain $* --out $(POLICY_DIR) --figures docs/training
+	$(PINNED) $(BIN)/python -m hexplan.rl.train --terrain $* --out $(POLICY_DIR) --figures docs/training
 
 ## the learned policies beside the classical and tripod planners on 100 unseen terrains per kind
 evaluate: $(STAMP)
-	$(BIN)/python -m hexplan.rl.evaluate --episodes 100 --jobs 2 --out docs/policy_evaluation.md
+	$(PINNED) $(BIN)/python -m hexplan.rl.evaluate --episodes 100 --jobs 2 --out docs/policy_evaluation.md
 
 clean:
 	rm -rf $(VENV) .pytest_cache .mypy_cache .ruff_cache

@@ -9,12 +9,22 @@ state τ and the target (eq. 12–13) with an MLP.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
+from contextlib import contextmanager
+from typing import Any
 
 import torch
 from torch import nn
 
-__all__ = ["BranchingDuelingQNetwork", "DuelingQNetwork", "GaitEncoder", "GaitQNetwork", "mlp"]
+__all__ = [
+    "BranchingDuelingQNetwork",
+    "DuelingQNetwork",
+    "GaitEncoder",
+    "GaitQNetwork",
+    "aten_convolutions",
+    "conv2d_aten",
+    "mlp",
+]
 
 
 def mlp(
@@ -101,6 +111,35 @@ class BranchingDuelingQNetwork(nn.Module):
         ]
 
 
+@contextmanager
+def aten_convolutions() -> Iterator[None]:
+    """Within it, torch's CPU convolutions, forward and backward, take ATen's own path (an
+    unfold and an MKL product) instead of oneDNN's.
+
+    oneDNN's kernels are picked per CPU and round differently from one machine to the next;
+    ATen's path and MKL are held to one code path on every x86-64 machine by
+    :mod:`hexplan.pinned`. Training runs inside it (:func:`~hexplan.rl.train.train_policy`),
+    so a run repeats to the byte across machines (``make policies``); it is as fast here.
+    The switch is torch's process-wide oneDNN flag: a convolution in another thread meanwhile
+    takes ATen's path too (the same values, to rounding)."""
+    mkldnn: Any = torch.backends.mkldnn  # (its flags are typed as descriptors)
+    before = bool(mkldnn.enabled)
+    mkldnn.enabled = False
+    try:
+        yield
+    finally:
+        mkldnn.enabled = before
+
+
+def conv2d_aten(layer: nn.Conv2d, x: torch.Tensor) -> torch.Tensor:
+    """``layer(x)`` inside :func:`aten_convolutions`: the gait network's convolutions, so that
+    its greedy actions (the planner, the evaluation) come from the code path it was trained
+    with."""
+    with aten_convolutions():
+        out: torch.Tensor = layer(x)
+    return out
+
+
 def _window_max(z: torch.Tensor, k: int) -> torch.Tensor:
     """``max_pool2d(z, k, stride 1, padding k // 2)``, the same values (a maximum is exact).
 
@@ -185,8 +224,8 @@ class GaitQNetwork(nn.Module):
         eye: torch.Tensor = self.eye  # type: ignore[assignment]
         ctx_in = torch.cat((tau[:, None, :].expand(B, L, self.tau_dim), eye.expand(B, L, L)), -1)
         ctx = self.context(ctx_in).reshape(B * L, -1, 1, 1)
-        h = torch.relu(self.conv(x) + ctx)
-        cell_adv = self.cell_head(h).reshape(B, L, n * n)
+        h = torch.relu(conv2d_aten(self.conv, x) + ctx)
+        cell_adv = conv2d_aten(self.cell_head, h).reshape(B, L, n * n)
         pooled = torch.cat((h.mean(dim=(2, 3)), h.amax(dim=(2, 3))), dim=-1).reshape(B, -1)
         z = self.trunk(torch.cat((pooled, self.tau(tau)), dim=-1))
         V = self.value(z)

@@ -28,8 +28,10 @@ import numpy as np
 import torch
 
 from hexplan.errors import InvalidInputError
+from hexplan.pinned import unpinned
 from hexplan.rl.dqn import DQNAgent, DQNConfig, TrainingLog
 from hexplan.rl.env import GaitEnvConfig, HexapodGaitEnv
+from hexplan.rl.networks import aten_convolutions
 from hexplan.sim.scenarios import SCENARIO_KINDS, sample_scenario
 
 __all__ = [
@@ -289,8 +291,9 @@ def train_policy(
             validate(step)
             next_check[0] += VALIDATION_INTERVAL
 
-    log = agent.learn(n, progress=progress, callback=on_episode)
-    validate(agent.steps)
+    with aten_convolutions():  # one code path on every machine (hexplan.pinned)
+        log = agent.learn(n, progress=progress, callback=on_episode)
+        validate(agent.steps)
     if best["state"] is not None:
         agent.q.load_state_dict(best["state"])
     rows = _rows(log)
@@ -388,6 +391,15 @@ def main(argv: list[str] | None = None) -> int:
     kinds = list(SCENARIO_KINDS) if args.all else (args.terrain or [])
     if not kinds:
         ap.error("give --terrain KIND (repeatable) or --all")
+    loose = unpinned()
+    if loose:
+        print(
+            f"[train] note: {', '.join(loose)} not pinned: this run repeats on this machine but "
+            "may part from the shipped policies' bytes elsewhere; `python -m hexplan.pinned "
+            "hexplan train ...` pins them (make policies does)",
+            file=sys.stderr,
+            flush=True,
+        )
     summary = []
     for kind in kinds:
         print(f"[train] {kind}", file=sys.stderr, flush=True)
