@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import pytest
 import torch
 
 from hexplan.rl import BranchingDuelingQNetwork, DuelingQNetwork, GaitEncoder
@@ -45,3 +46,18 @@ def test_window_maxima_are_max_pooling_for_any_batch() -> None:
             ref = torch.nn.functional.max_pool2d(z, k, 1, k // 2)
             assert torch.equal(_window_max(z, k), ref)
             assert torch.equal(_window_max(-z, k), torch.nn.functional.max_pool2d(-z, k, 1, k // 2))
+
+
+def test_convolutions_on_atens_path_are_the_layers_and_restore_the_flag() -> None:
+    from hexplan.rl.networks import aten_convolutions, conv2d_aten
+
+    torch.manual_seed(0)
+    for k, c in ((3, 9), (1, 16)):
+        layer = torch.nn.Conv2d(c, 4, k, padding=k // 2)
+        x = torch.randn(12, c, 10, 10)
+        torch.testing.assert_close(conv2d_aten(layer, x), layer(x))
+    before = torch.backends.mkldnn.enabled
+    with pytest.raises(RuntimeError, match="inside"), aten_convolutions():
+        assert not torch.backends.mkldnn.enabled
+        raise RuntimeError("inside")
+    assert torch.backends.mkldnn.enabled == before

@@ -88,22 +88,46 @@ def test_bad_requests(tmp_path: Path) -> None:
 
 
 @pytest.mark.slow
-def test_the_shipped_flat_run_repeats_in_this_environment() -> None:
-    """``make policies`` reproduces the shipped weights only where the environment computes
-    what it computed (the versions in constraints.txt): the first 30 episodes of a fresh flat
-    run, DQN updates included, are the shipped ``training.csv`` line for line."""
-    from hexplan.rl import DQNAgent
-    from hexplan.rl.policy import policy_path
-    from hexplan.rl.train import TRAIN_STEPS, _rows
+def test_make_policies_repeats_the_shipped_flat_policy(tmp_path: Path) -> None:
+    """``make policies``'s flat run, pinned (hexplan.pinned) as the Makefile runs it, gives
+    the shipped ``training.csv`` and ``weights.pt`` byte for byte (the versions in
+    constraints.txt; any x86-64 machine with AVX2). About 4 minutes."""
+    import subprocess
+    import sys
 
-    shipped = list(csv.DictReader(open(policy_path("flat") / "training.csv")))
-    meta = json.loads((policy_path("flat") / "config.json").read_text())
-    assert meta["init"] is None and meta["steps"] == TRAIN_STEPS["flat"]
-    torch.set_num_threads(1)
-    env = HexapodGaitEnv("flat", seed=meta["seed"])
-    agent = DQNAgent(env, GAIT_DQN, seed=meta["seed"])
-    log = agent.learn(TRAIN_STEPS["flat"], callback=lambda _, lg: len(lg.returns) >= 30)
-    fresh = [{k: str(v) for k, v in row.items()} for row in _rows(log)]
-    assert len(fresh) == 30
-    for k, (a, b) in enumerate(zip(fresh, shipped, strict=False)):
+    from hexplan.rl.policy import policy_path
+
+    train = [sys.executable, "-m", "hexplan.rl.train", "--terrain", "flat", "--out", str(tmp_path)]
+    subprocess.run(
+        [sys.executable, "-m", "hexplan.pinned", *train],
+        check=True,
+        capture_output=True,
+    )
+    shipped = policy_path("flat")
+    fresh = list(csv.DictReader(open(tmp_path / "flat" / "training.csv")))
+    for k, (a, b) in enumerate(
+        zip(fresh, csv.DictReader(open(shipped / "training.csv")), strict=True)
+    ):
         assert a == b, f"episode {k} differs from the shipped training.csv"
+    assert (tmp_path / "flat" / "weights.pt").read_bytes() == (shipped / "weights.pt").read_bytes()
+
+
+def test_an_unpinned_training_run_says_so(
+    monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    import hexplan.rl.train as train
+    from hexplan.pinned import PINNED_ENVIRONMENT
+
+    def stop(*_: object, **__: object) -> None:
+        raise KeyboardInterrupt  # no training wanted, only the note before it
+
+    monkeypatch.setattr(train, "train_policy", stop)
+    monkeypatch.delenv("MKL_CBWR", raising=False)
+    with pytest.raises(KeyboardInterrupt):
+        main(["--terrain", "flat", "--out", "unused"])
+    assert "MKL_CBWR" in capsys.readouterr().err
+    for k, v in PINNED_ENVIRONMENT.items():
+        monkeypatch.setenv(k, v)
+    with pytest.raises(KeyboardInterrupt):
+        main(["--terrain", "flat", "--out", "unused"])
+    assert "not pinned" not in capsys.readouterr().err
