@@ -22,7 +22,7 @@ import os
 import sys
 from collections.abc import Mapping, Sequence
 
-__all__ = ["PINNED_ENVIRONMENT", "main", "pinned_environment", "unpinned"]
+__all__ = ["PINNED_ENVIRONMENT", "main", "note_if_unpinned", "pinned_environment", "unpinned"]
 
 #: The variables and their values (each library's documented switch).
 PINNED_ENVIRONMENT: dict[str, str] = {
@@ -41,6 +41,22 @@ def unpinned(environ: Mapping[str, str] | None = None) -> list[str]:
     not set to their pinned value."""
     env = os.environ if environ is None else environ
     return [k for k, v in PINNED_ENVIRONMENT.items() if env.get(k) != v]
+
+
+def note_if_unpinned(program: str, what: str) -> bool:
+    """Print a note to stderr when this process is not pinned; returns whether it was.
+
+    ``program`` names the command (``"hexplan train"``), ``what`` what may differ elsewhere.
+    """
+    loose = unpinned()
+    if loose:
+        print(
+            f"[{program.split()[-1]}] note: {', '.join(loose)} not pinned: {what} may differ on "
+            f"another CPU; `python -m hexplan.pinned {program} ...` pins them",
+            file=sys.stderr,
+            flush=True,
+        )
+    return not loose
 
 
 def pinned_environment(environ: Mapping[str, str] | None = None) -> dict[str, str]:

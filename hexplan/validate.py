@@ -25,6 +25,7 @@ import numpy as np
 from hexplan._parallel import run_all
 from hexplan.demo import run_demo
 from hexplan.errors import InvalidInputError
+from hexplan.pinned import note_if_unpinned
 from hexplan.planner import PlannerName
 from hexplan.sim.scenarios import ScenarioLimits, sample_scenario
 from hexplan.terrain.surface import Terrain
@@ -186,6 +187,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--out", default=None, help="write the Markdown table here")
     ap.add_argument("--jobs", type=int, default=1, help="runs in parallel processes")
     args = ap.parse_args(argv)
+    if "learned" in (args.planner or PLANNERS):
+        note_if_unpinned("hexplan validate", "the learned planner's runs")
     t0 = time.time()
     runs = validate(
         tuple(args.terrain or VALIDATION_TERRAINS),

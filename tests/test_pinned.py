@@ -61,3 +61,19 @@ def test_usage_and_a_missing_command(capsys: pytest.CaptureFixture[str]) -> None
     assert main(["--help"]) == 0
     assert main(["/nonexistent/hexplan-no-such-command"]) == 127
     assert "cannot run '/nonexistent/hexplan-no-such-command'" in capsys.readouterr().err
+
+
+def test_the_note_names_the_loose_variables_and_the_command(
+    monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from hexplan.pinned import note_if_unpinned
+
+    for k, v in PINNED_ENVIRONMENT.items():
+        monkeypatch.setenv(k, v)
+    assert note_if_unpinned("hexplan validate", "the runs")
+    assert capsys.readouterr().err == ""
+    monkeypatch.delenv("ATEN_CPU_CAPABILITY")
+    assert not note_if_unpinned("hexplan validate", "the runs")
+    err = capsys.readouterr().err
+    assert err.startswith("[validate] note: ATEN_CPU_CAPABILITY not pinned: the runs may differ")
+    assert "python -m hexplan.pinned hexplan validate" in err

@@ -32,6 +32,7 @@ from hexplan.errors import InvalidInputError
 from hexplan.model.hexapod import Hexapod
 from hexplan.phase.free_gait import FreeGaitPlanner
 from hexplan.phase.tripod import TripodPlanner
+from hexplan.pinned import note_if_unpinned
 from hexplan.rl.env import GaitEnvConfig, HexapodGaitEnv
 from hexplan.rl.policy import GaitPolicy, load_policy
 from hexplan.sim.quasistatic import QuasiStaticSimulator, StepPlanner
@@ -245,6 +246,8 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     kinds = tuple(args.terrain or SCENARIO_KINDS)
     planners = tuple(args.planner or PLANNERS)
+    if any(p.startswith("learned") for p in planners):
+        note_if_unpinned("hexplan evaluate", "the policies' walks (make evaluate pins them)")
     t0 = time.time()
     res = evaluate(kinds, args.episodes, args.seed, planners, jobs=args.jobs)
     table = markdown_table(res)

@@ -28,7 +28,7 @@ import numpy as np
 import torch
 
 from hexplan.errors import InvalidInputError
-from hexplan.pinned import unpinned
+from hexplan.pinned import note_if_unpinned
 from hexplan.rl.dqn import DQNAgent, DQNConfig, TrainingLog
 from hexplan.rl.env import GaitEnvConfig, HexapodGaitEnv
 from hexplan.rl.networks import aten_convolutions
@@ -391,15 +391,9 @@ def main(argv: list[str] | None = None) -> int:
     kinds = list(SCENARIO_KINDS) if args.all else (args.terrain or [])
     if not kinds:
         ap.error("give --terrain KIND (repeatable) or --all")
-    loose = unpinned()
-    if loose:
-        print(
-            f"[train] note: {', '.join(loose)} not pinned: this run repeats on this machine but "
-            "may part from the shipped policies' bytes elsewhere; `python -m hexplan.pinned "
-            "hexplan train ...` pins them (make policies does)",
-            file=sys.stderr,
-            flush=True,
-        )
+    note_if_unpinned(
+        "hexplan train", "the weights (make policies pins them, as the shipped ones were)"
+    )
     summary = []
     for kind in kinds:
         print(f"[train] {kind}", file=sys.stderr, flush=True)
