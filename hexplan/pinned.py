@@ -4,9 +4,9 @@ numpy, torch and MKL choose their kernels by the CPU they run on (AVX2, AVX-512,
 Intel core), and the kernels round differently: a training run that repeats itself to the
 byte on one machine parts from the same run on another within a few dozen episodes. Each
 variable below makes its library take one code path wherever it runs (on x86-64 with AVX2 and
-FMA, which Intel's cores since 2013 and AMD's since 2015 have). ``make policies`` and ``make evaluate`` run under
-them, and the training code keeps the network's convolutions off oneDNN (whose kernels are
-chosen per CPU too; see :mod:`hexplan.rl.networks`).
+FMA, which Intel's cores since 2013 and AMD's since 2015 have). ``make policies`` and
+``make evaluate`` run under them, and the training code keeps the network's convolutions off
+oneDNN (whose kernels are chosen per CPU too; see :mod:`hexplan.rl.networks`).
 
 Run any command under them::
 
