@@ -32,7 +32,11 @@ from hexplan.phase.stability import GRAVITY, stability_margins
 from hexplan.phase.swing import swing_paths
 from hexplan.sim.quasistatic import Outcome, QuasiStaticConfig, RobotState
 from hexplan.terrain.batch import TerrainBatch
-from hexplan.terrain.collision import LegTerrainCollision, leg_collision_batch
+from hexplan.terrain.collision import (
+    LegTerrainCollision,
+    leg_collision_batch,
+    leg_penetration_batch,
+)
 from hexplan.terrain.surface import Terrain
 
 __all__ = ["OUTCOMES", "BatchQuasiStaticSimulator", "BatchState", "BatchStepResult"]
@@ -243,8 +247,10 @@ class BatchQuasiStaticSimulator:
                 ignored; NaN where a swing leg has none: an invalid action).
             target_x: (N,) or scalar; a body reaching it is REACHED (default: the config's).
             tolerate: (N, 6) legs whose touching the terrain in ``state`` already
-                (:meth:`contacts`) is not held against the step: their start, and while
-                they stand, are not checked. ``"start"``: the legs the step's own check finds
+                (:meth:`contacts`) is not held against the step: their start is not
+                checked, and while they stand they may stay on the terrain but not press
+                more than the config's ``touch_deepening`` deeper into it (a swing leg is
+                checked from its lift on). ``"start"``: the legs the step's own check finds
                 on the terrain at its first sample, where the robots stand in ``state`` (the
                 same legs as :meth:`contacts`, without a check of its own). A planner
                 stepping from a measured state gives it; nothing is tolerated by default.
@@ -406,7 +412,11 @@ class BatchQuasiStaticSimulator:
                         else np.asarray(tolerate, dtype=bool).reshape(N, 6)[idx[keep]]
                     )
                     hits[:, 0] &= ~tol
-                    hits &= ~(tol & S[idx[keep]])[:, None]
+                    held = tol & S[idx[keep]]  # tolerated and standing: may not go deeper
+                    if held.any():
+                        hits = self._deepening(
+                            idx[keep], q_samples[keep], P[keep], R[keep], hits, held
+                        )
                 hit_any = np.zeros(N, dtype=bool)
                 hit_any[idx[keep]] = hits.any(axis=(1, 2))
                 first_k = {
@@ -491,12 +501,7 @@ class BatchQuasiStaticSimulator:
         K, n = q.shape[:2]
         if K == 0:
             return np.zeros((0, n, 6), dtype=bool)
-        jp = self.robot.joint_positions_batch(q.reshape(-1, 6, 3)).reshape(K, n, 6, 4, 3)
-        # one (24, 3) @ (3, 3) product per sample (faster than broadcasting over the legs)
-        world = (
-            jp.reshape(K * n, 24, 3) @ np.swapaxes(R, -1, -2).reshape(K * n, 3, 3)
-            + P.reshape(K * n, 1, 3)
-        ).reshape(-1, 6, 4, 3)
+        world = self._joints_in_world(q, P, R)
         e = np.repeat(env, n)
         fcl = self.config.collision == "fcl"
         # the coxa and the thigh as capsules; the lower leg by eq. 18 or by FCL
@@ -518,6 +523,43 @@ class BatchQuasiStaticSimulator:
                     pose = BodyPose(position=P[j, k], rpy=rpy[j, k])
                     hits[j, k] |= check.check(q[j, k], pose, distance=False).colliding
         return hits
+
+    def _joints_in_world(self, q: FloatArray, P: FloatArray, R: FloatArray) -> FloatArray:
+        """(K·n, 6, 4, 3) every leg's joints in the world [m] at joint angles q (K, n, 6, 3)
+        with the body at P (K, n, 3) turned by R (K, n, 3, 3)."""
+        K, n = q.shape[:2]
+        jp = self.robot.joint_positions_batch(q.reshape(-1, 6, 3)).reshape(K * n, 24, 3)
+        # one (24, 3) @ (3, 3) product per sample (faster than broadcasting over the legs)
+        world = jp @ np.swapaxes(R, -1, -2).reshape(K * n, 3, 3) + P.reshape(K * n, 1, 3)
+        return world.reshape(-1, 6, 4, 3)
+
+    def _deepening(
+        self,
+        env: NDArray[np.intp],
+        q: FloatArray,
+        P: FloatArray,
+        R: FloatArray,
+        hits: NDArray[np.bool_],
+        held: NDArray[np.bool_],
+    ) -> NDArray[np.bool_]:
+        """``hits`` (K, n, 6) with the ``held`` (K, 6) legs' touches kept only at the samples
+        where the leg is deeper in the terrain than at the step's start by more than the
+        configured ``touch_deepening``."""
+        limit = self.config.touch_deepening
+        out = hits & ~held[:, None]
+        pressed = hits & held[:, None]
+        rows = np.flatnonzero(pressed.any(axis=(1, 2)))
+        if not len(rows) or math.isinf(limit):
+            return out
+        depth = leg_penetration_batch(
+            self.robot,
+            self.terrains,
+            np.repeat(env[rows], q.shape[1]),
+            self._joints_in_world(q[rows], P[rows], R[rows]),
+            clearance=self.config.leg_clearance,
+        ).reshape(len(rows), q.shape[1], 6)
+        out[rows] |= pressed[rows] & (depth > depth[:, :1] + limit)
+        return out
 
     def _posture_optimizer(self) -> PostureOptimizer:
         if self._posture is None:

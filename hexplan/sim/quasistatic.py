@@ -157,6 +157,12 @@ class QuasiStaticConfig:
         leg_clearance: Gap every leg link must keep to the terrain in the collision check
             [m] (added to the link radii; the lower legs' FCL check takes none). 0 for
             training; a planner's dry run asks for a reserve against tracking error.
+        touch_deepening: How much deeper a tolerated leg that stands (``tolerate`` in
+            :meth:`QuasiStaticSimulator.step`) may press into the terrain during the step
+            than at its start [m], by the height-sample depth
+            (:func:`~hexplan.terrain.collision.leg_penetration_batch`, with either collision
+            check). A leg found on the terrain at the start may stay there, but the body's
+            advance may not drive it further in. ``inf``: tolerated however deep it goes.
         swing: Swing path shape.
         target_x: The body reaching this x [m] ends the run (REACHED).
         max_pitch: Largest body pitch and roll when following the terrain [rad].
@@ -169,6 +175,7 @@ class QuasiStaticConfig:
     posture_solver: Literal["osqp", "daqp"] = "osqp"
     collision: Literal["segment", "fcl", "none"] = "segment"
     leg_clearance: float = 0.0
+    touch_deepening: float = 0.001
     swing: SwingConfig = field(default_factory=SwingConfig)
     target_x: float = math.inf
     max_pitch: float = math.radians(35)
@@ -182,6 +189,10 @@ class QuasiStaticConfig:
         if not (math.isfinite(self.leg_clearance) and self.leg_clearance >= 0):
             raise InvalidInputError(
                 f"QuasiStaticConfig.leg_clearance must be >= 0 m, got {self.leg_clearance}"
+            )
+        if not self.touch_deepening >= 0:  # NaN fails too; inf is allowed
+            raise InvalidInputError(
+                f"QuasiStaticConfig.touch_deepening must be >= 0 m, got {self.touch_deepening}"
             )
 
 

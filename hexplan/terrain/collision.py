@@ -11,6 +11,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
@@ -27,6 +28,8 @@ __all__ = [
     "CollisionReport",
     "LegTerrainCollision",
     "default_foot_exclusion",
+    "leg_collision_batch",
+    "leg_penetration_batch",
     "segment_collision",
     "segment_collision_batch",
 ]
@@ -281,12 +284,28 @@ def _shortened(a: FloatArray, b: FloatArray, exclusion: float) -> FloatArray:
     return out
 
 
-def _segment_hits(
+class _NearSamples(NamedTuple):
+    """The height samples in the boxes of the capsules a broad phase cannot clear."""
+
+    rows: NDArray[np.intp]  # (C,) the capsules' rows and columns in the batch
+    cols: NDArray[np.intp]
+    inside: NDArray[np.bool_]  # (C, W, W) which window entries are samples of the box
+    X: FloatArray  # (C, W, W) the samples' coordinates and heights [m]
+    Y: FloatArray
+    H: FloatArray
+    a: FloatArray  # (C, 3) the capsules' ends
+    b: FloatArray
+    s: FloatArray  # (C, W, W) where along a→b each sample's nearest point over the ground is
+    z: FloatArray  # (C, W, W) the segment's height there [m]
+    radius: FloatArray  # (C,)
+
+
+def _segment_candidates(
     terrains: TerrainBatch, env: NDArray[np.intp], a: FloatArray, b: FloatArray, r: FloatArray
-) -> NDArray[np.bool_]:
-    """(B, L) whether terrain rises into the capsules a→b (B, L, 3) of radii r (L,) [m]: every
-    height sample in the capsule's box against the segment's height at the nearest point of
-    its ground projection, less the radius."""
+) -> tuple[NDArray[np.bool_], _NearSamples | None]:
+    """((B, L) whether the broad phase leaves the capsules a→b (B, L, 3) of radii r (L,) [m]
+    in: the highest terrain in the capsule's box above the segment's lower end less the
+    radius; the height samples in those capsules' boxes, None when there are none)."""
     lo = np.minimum(a[..., :2], b[..., :2]) - r[:, None]
     hi = np.maximum(a[..., :2], b[..., :2]) + r[:, None]
     e = np.broadcast_to(np.asarray(env, dtype=np.intp)[:, None], a.shape[:2])
@@ -294,9 +313,9 @@ def _segment_hits(
     bound = terrains.max_height_in(e, lo, hi)
     out: NDArray[np.bool_] = np.asarray(bound > np.minimum(a[..., 2], b[..., 2]) - r)
     if not out.any():
-        return out
+        return out, None
     ci, cl = np.nonzero(out)
-    A, Bq, R = a[ci, cl], b[ci, cl], r[cl]
+    A, Bq = a[ci, cl], b[ci, cl]
     X, Y, H, inside = terrains.samples_in_boxes(e[ci, cl], lo[ci, cl], hi[ci, cl])
     D = Bq[:, :2] - A[:, :2]
     dd = np.einsum("ij,ij->i", D, D)
@@ -306,7 +325,83 @@ def _segment_hits(
     ]
     s = np.where(dd[:, None, None] > 1e-12, np.clip(s / safe, 0.0, 1.0), 0.0)
     z_seg = A[:, 2, None, None] + s * (Bq[:, 2] - A[:, 2])[:, None, None]
-    out[ci, cl] = np.any(inside & (H > z_seg - R[:, None, None]), axis=(1, 2))
+    return out, _NearSamples(ci, cl, inside, X, Y, H, A, Bq, s, z_seg, r[cl])
+
+
+def _segment_hits(
+    terrains: TerrainBatch, env: NDArray[np.intp], a: FloatArray, b: FloatArray, r: FloatArray
+) -> NDArray[np.bool_]:
+    """(B, L) whether terrain rises into the capsules a→b (B, L, 3) of radii r (L,) [m]: every
+    height sample in the capsule's box against the segment's height at the nearest point of
+    its ground projection, less the radius."""
+    out, near = _segment_candidates(terrains, env, a, b, r)
+    if near is not None:
+        floor = near.z - near.radius[:, None, None]
+        out[near.rows, near.cols] = np.any(near.inside & (near.H > floor), axis=(1, 2))
+    return out
+
+
+def _segment_depths(
+    terrains: TerrainBatch, env: NDArray[np.intp], a: FloatArray, b: FloatArray, r: FloatArray
+) -> FloatArray:
+    """(B, L) how far the terrain reaches into the capsules a→b (B, L, 3) of radii r (L,) [m]
+    (negative: the gap): the radius less the smallest distance from a height sample's column
+    (the terrain under the sample's height) to the segment's point nearest the sample over
+    the ground. It measures sideways as well as down: a leg beside a riser comes deeper as it
+    nears it. -inf where the broad phase clears the capsule."""
+    out, near = _segment_candidates(terrains, env, a, b, r)
+    depth = np.full(out.shape, -np.inf)
+    if near is not None:
+        A, Bq, s = near.a, near.b, near.s
+        px = A[:, 0, None, None] + s * (Bq[:, 0] - A[:, 0])[:, None, None]
+        py = A[:, 1, None, None] + s * (Bq[:, 1] - A[:, 1])[:, None, None]
+        above = np.maximum(near.z - near.H, 0.0)  # the segment over the column's top
+        gap = np.sqrt((near.X - px) ** 2 + (near.Y - py) ** 2 + above**2)
+        depth[near.rows, near.cols] = np.where(
+            near.inside, near.radius[:, None, None] - gap, -np.inf
+        ).max(axis=(1, 2))
+    return depth
+
+
+def _leg_capsules(
+    robot: Hexapod,
+    terrains: TerrainBatch,
+    env: NDArray[np.intp],
+    joints: FloatArray,
+    links: Sequence[int],
+    clearance: float,
+) -> list[tuple[int, NDArray[np.intp], FloatArray, FloatArray, FloatArray]]:
+    """The chosen links of every leg in :func:`leg_collision_batch`'s rows as groups of
+    capsules: (links in the group, the rows to test them in, ends a and b (R, 6·links, 3),
+    radii (6·links,)). The coxa and the thigh are tested only in the rows where one box over
+    all the hips and thighs does not clear them (most stand well clear)."""
+    legs = robot.geometry.legs
+    names = ("coxa_radius", "femur_radius", "tibia_radius")
+    excl = default_foot_exclusion(robot)
+    B = len(joints)
+    groups: list[tuple[list[int], NDArray[np.intp]]] = []  # links, the rows to test them in
+    upper = [k for k in links if k < 2]
+    if upper:
+        pts = joints[:, :, min(upper) : max(upper) + 2, :].reshape(B, -1, 3)
+        rad = max(getattr(leg, names[k]) for leg in legs for k in upper) + clearance
+        lo, hi = pts[..., :2].min(axis=1) - rad, pts[..., :2].max(axis=1) + rad
+        bound = terrains.max_height_in(env, lo, hi)
+        groups.append((upper, np.flatnonzero(bound > pts[..., 2].min(axis=1) - rad)))
+    if 2 in links:
+        groups.append(([2], np.arange(B)))
+    out = []
+    for ks, rows in groups:
+        if not len(rows):
+            continue
+        jr = joints[rows]
+        # every chosen link of every leg as one (R, 6·links) batch of capsules
+        a = np.concatenate([jr[..., k, :] for k in ks], axis=1)
+        b = np.concatenate(
+            [_shortened(jr[..., k, :], jr[..., k + 1, :], excl if k == 2 else 0.0) for k in ks],
+            axis=1,
+        )
+        r = np.concatenate([[getattr(leg, names[k]) + clearance for leg in legs] for k in ks])
+        out.append((len(ks), rows, a, b, r))
     return out
 
 
@@ -333,32 +428,33 @@ def leg_collision_batch(
     """
     j = np.asarray(joints, dtype=float)
     e = np.asarray(env, dtype=np.intp)
-    legs = robot.geometry.legs
-    names = ("coxa_radius", "femur_radius", "tibia_radius")
-    excl = default_foot_exclusion(robot)
-    B = len(j)
-    groups: list[tuple[list[int], NDArray[np.intp]]] = []  # links, the rows to test them in
-    upper = [k for k in links if k < 2]
-    if upper:  # one box over all the hips and thighs first: most stand well clear
-        pts = j[:, :, min(upper) : max(upper) + 2, :].reshape(B, -1, 3)
-        rad = max(getattr(leg, names[k]) for leg in legs for k in upper) + clearance
-        lo, hi = pts[..., :2].min(axis=1) - rad, pts[..., :2].max(axis=1) + rad
-        bound = terrains.max_height_in(e, lo, hi)
-        groups.append((upper, np.flatnonzero(bound > pts[..., 2].min(axis=1) - rad)))
-    if 2 in links:
-        groups.append(([2], np.arange(B)))
-    out = np.zeros((B, 6), dtype=bool)
-    for ks, rows in groups:
-        if not len(rows):
-            continue
-        jr = j[rows]
-        # every chosen link of every leg as one (R, 6·links) batch of capsules
-        a = np.concatenate([jr[..., k, :] for k in ks], axis=1)
-        b = np.concatenate(
-            [_shortened(jr[..., k, :], jr[..., k + 1, :], excl if k == 2 else 0.0) for k in ks],
-            axis=1,
-        )
-        r = np.concatenate([[getattr(leg, names[k]) + clearance for leg in legs] for k in ks])
+    out = np.zeros((len(j), 6), dtype=bool)
+    for n, rows, a, b, r in _leg_capsules(robot, terrains, e, j, links, clearance):
         hits = _segment_hits(terrains, e[rows], a, b, r)
-        out[rows] |= hits.reshape(len(rows), len(ks), 6).any(axis=1)
+        out[rows] |= hits.reshape(len(rows), n, 6).any(axis=1)
+    return out
+
+
+def leg_penetration_batch(
+    robot: Hexapod,
+    terrains: TerrainBatch,
+    env: NDArray[np.intp],
+    joints: FloatArray,
+    *,
+    links: Sequence[int] = (0, 1, 2),
+    clearance: float = 0.0,
+) -> FloatArray:
+    """(B, 6) how far the terrain reaches into each leg [m] (negative: the leg's gap to it),
+    over the chosen links of :func:`leg_collision_batch` (the same arguments): each link's
+    radius and the clearance less the distance from the nearest height sample's column to
+    the link (:func:`_segment_depths`). Finer than that check, which counts any sample in a
+    link's box that rises above the link less its radius: a leg that check finds touching may
+    have a gap here. Sideways counts as well as down, so a lower leg beside a riser goes
+    deeper as it nears it. -inf where the broad phase clears every link."""
+    j = np.asarray(joints, dtype=float)
+    e = np.asarray(env, dtype=np.intp)
+    out = np.full((len(j), 6), -np.inf)
+    for n, rows, a, b, r in _leg_capsules(robot, terrains, e, j, links, clearance):
+        depth = _segment_depths(terrains, e[rows], a, b, r)
+        out[rows] = np.maximum(out[rows], depth.reshape(len(rows), n, 6).max(axis=1))
     return out

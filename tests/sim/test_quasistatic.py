@@ -13,6 +13,7 @@ from hexplan.phase import GAITS, Phase
 from hexplan.phase.action import GaitAction
 from hexplan.phase.swing import SwingConfig, swing_paths
 from hexplan.sim import Outcome, QuasiStaticConfig, QuasiStaticSimulator
+from hexplan.sim.batch import OUTCOMES, BatchQuasiStaticSimulator
 from hexplan.terrain import Segment, Terrain
 
 
@@ -158,6 +159,48 @@ def test_legs_already_on_the_terrain_are_tolerated_while_they_stand(robot: Hexap
     assert not sim.step(s, forward(s, stand, 0.04)).touching[:5].any()
     with pytest.raises(InvalidInputError, match="'start'"):
         sim.step(s, forward(s, stand, 0.04), tolerate="begin")
+
+
+def test_a_tolerated_leg_may_not_be_driven_further_in(robot: Hexapod) -> None:
+    """A tall post 2 mm into the front right lower leg at the start, ahead of it: standing,
+    the leg is tolerated while the body steps back (the knee moves away from the post), but
+    a step forward drives the knee into it, and the dry run refuses that step (unless
+    ``touch_deepening`` is inf, which tolerates the leg however deep it goes)."""
+    s0 = QuasiStaticSimulator(robot, Terrain.flat()).reset(0.0)
+    knee, foot = s0.body.points_to_world(robot.joint_positions_in_body(s0.q))[0, 2:4]
+    mid = (knee + foot) / 2
+    x = mid[0] + robot.geometry.legs[0].tibia_radius - 0.002
+    h = np.zeros((81, 81))
+    h[round((x + 0.4) / 0.01), round((mid[1] + 0.4) / 0.01)] = 0.2
+    terrain = Terrain(h, resolution=0.01, origin=(-0.4, -0.4))
+    stand = next(p for p in GAITS["tripod"] if 0 in p.support_legs)
+    for deepening, ahead in ((0.001, Outcome.COLLIDED), (math.inf, Outcome.OK)):
+        sim = QuasiStaticSimulator(robot, terrain, QuasiStaticConfig(touch_deepening=deepening))
+        s = sim.reset(0.0)
+        assert sim.contacts(s).tolist() == [True] + [False] * 5
+        back = sim.step(s, forward(s, stand, -0.04), tolerate="start")
+        assert back.outcome is Outcome.OK and back.state.body.position[0] < -0.015
+        res = sim.step(s, forward(s, stand, 0.04), tolerate="start")
+        assert res.outcome is ahead
+        if ahead is Outcome.COLLIDED:
+            assert res.reason.startswith("legs [0] touch the terrain at swing sample")
+    # in one batch, each robot by its own start: forward on flat ground, back and forward
+    # at the post
+    batch = BatchQuasiStaticSimulator(robot, [Terrain.flat(), terrain, terrain])
+    state = batch.reset(0.0)
+    one = state.robot_state(0)
+    moves = [forward(one, stand, dx) for dx in (0.04, -0.04, 0.04)]
+    res = batch.step(
+        state,
+        np.tile(stand.support, (3, 1)),
+        np.stack([m.footholds for m in moves]),
+        tolerate="start",
+    )
+    assert [OUTCOMES[c] for c in res.outcome] == [Outcome.OK, Outcome.OK, Outcome.COLLIDED]
+    assert res.touching[:, 0].tolist() == [False, True, True]
+    for bad in (-0.001, math.nan):
+        with pytest.raises(InvalidInputError, match="touch_deepening"):
+            QuasiStaticConfig(touch_deepening=bad)
 
 
 def test_either_posture_workspace_walks_the_same(robot: Hexapod) -> None:

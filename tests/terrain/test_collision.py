@@ -7,6 +7,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from hexplan.errors import InvalidInputError, NonFiniteError
 from hexplan.model import BodyPose, Hexapod
@@ -124,3 +126,62 @@ def test_the_hips_and_thighs_are_checked_as_capsules(
     assert not segment_collision(robot, t, robot.neutral_configuration(), BODY).any()
     # a clearance reserve makes the low post count too
     assert leg_collision_batch(robot, t.batch(), env, jp[None], clearance=0.015)[0, 5]
+
+
+def _wall(x0: float) -> Terrain:
+    """Flat ground with a 0.2 m wall from x = ``x0`` on."""
+    h = np.zeros((81, 81))
+    h[round((x0 + 0.4) / 0.01) :, :] = 0.2
+    return Terrain(h, resolution=0.01, origin=(-0.4, -0.4))
+
+
+def test_a_leg_nearing_a_wall_goes_deeper_into_it(robot: Hexapod) -> None:
+    """leg_penetration_batch measures sideways: the body moved millimetre by millimetre
+    towards a wall ahead of the front legs, their depth is negative (the gap to the ground
+    below them) until leg_collision_batch finds them touching, and from then on grows by
+    about the distance moved."""
+    from hexplan.terrain.collision import leg_collision_batch, leg_penetration_batch
+
+    t = _wall(0.30)
+    jp = robot.joint_positions_in_body(robot.neutral_configuration())  # (6, 4, 3)
+    shifts = np.linspace(0.05, 0.08, 31)
+    world = np.stack([BodyPose(position=(dx, 0.0, 0.12)).points_to_world(jp) for dx in shifts])
+    env = np.zeros(len(shifts), dtype=np.intp)
+    depth = leg_penetration_batch(robot, t.batch(), env, world)
+    hits = leg_collision_batch(robot, t.batch(), env, world)
+    assert not ((depth > 0) & ~hits).any()
+    for leg in (0, 5):
+        touch = hits[:, leg]
+        assert 0 < touch.argmax() < 20 and touch[touch.argmax() :].all()
+        assert (depth[~touch, leg] < 0).all()
+        grow = np.diff(depth[touch, leg])
+        assert (grow > 0.0005).all() and (grow < 0.0011).all()
+    # the legs behind are far from it: nothing of theirs is near the wall
+    assert not hits[:, 1:5].any()
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    dx=st.floats(-0.1, 0.1),
+    dz=st.floats(-0.1, 0.05),
+    q=st.lists(st.floats(-0.6, 0.6), min_size=18, max_size=18),
+)
+def test_depth_above_zero_only_where_the_check_touches(
+    robot: Hexapod, dx: float, dz: float, q: list[float]
+) -> None:
+    """The depth is finer than the touch check (a sample's column against the link, not
+    every sample in the link's box): wherever it finds the terrain inside a leg, so does the
+    check."""
+    from hexplan.terrain.collision import leg_collision_batch, leg_penetration_batch
+
+    t = Terrain.step(0.08, start=0.2)
+    cfg = robot.neutral_configuration() + np.reshape(q, (6, 3))
+    world = BodyPose(position=(dx, 0.0, 0.12 + dz)).points_to_world(
+        robot.joint_positions_in_body(cfg)
+    )[None]
+    env = np.zeros(1, dtype=np.intp)
+    for links in ((0, 1, 2), (2,)):
+        depth = leg_penetration_batch(robot, t.batch(), env, world, links=links)
+        hits = leg_collision_batch(robot, t.batch(), env, world, links=links)
+        assert not ((depth > 0) & ~hits).any()
+        assert (hits | ~np.isfinite(depth) | (depth <= 0)).all()
