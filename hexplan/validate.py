@@ -175,6 +175,19 @@ def markdown(runs: list[ValidationRun]) -> str:
     return "\n".join(lines) + "\n"
 
 
+def command(args: argparse.Namespace) -> str:
+    """The ``hexplan validate`` command line that gives the runs of ``args`` (what a table's
+    heading quotes: every option that picks the runs, in the parser's order)."""
+    words = ["hexplan validate"]
+    words += [f"--terrain {t}" for t in args.terrain or ()]
+    words += [f"--planner {p}" for p in args.planner or ()]
+    words.append(f"--seeds {args.seeds}")
+    if args.first_seed:
+        words.append(f"--first-seed {args.first_seed}")
+    words.append(f"--jobs {args.jobs}")
+    return " ".join(words)
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(
         prog="hexplan validate",
@@ -206,7 +219,7 @@ def main(argv: list[str] | None = None) -> int:
         Path(args.out).parent.mkdir(parents=True, exist_ok=True)
         Path(args.out).write_text(
             "# Validation in pybullet\n\n"
-            f"`hexplan validate --seeds {args.seeds} --jobs {args.jobs}`: {len(runs)} runs in "
+            f"`{command(args)}`: {len(runs)} runs in "
             f"{wall:.0f} s, {sim / wall:.1f}× real time over all runs.\n\n" + table
         )
     return 0

@@ -73,6 +73,22 @@ def test_parallel_runs_are_the_serial_ones() -> None:
         validate(("step_up",), jobs=0)
 
 
+def test_the_table_quotes_the_command_that_gave_its_runs() -> None:
+    import argparse
+
+    from hexplan.validate import command
+
+    args = argparse.Namespace(
+        terrain=["mixed"], planner=["classical", "tripod"], seeds=20, first_seed=80, jobs=2
+    )
+    assert command(args) == (
+        "hexplan validate --terrain mixed --planner classical --planner tripod --seeds 20 "
+        "--first-seed 80 --jobs 2"
+    )
+    plain = argparse.Namespace(terrain=None, planner=None, seeds=100, first_seed=0, jobs=1)
+    assert command(plain) == "hexplan validate --seeds 100 --jobs 1"
+
+
 def test_refusals_are_summed_per_terrain() -> None:
     runs = [
         ValidationRun("slope", "learned", 0, True, 0.05, 30.0, "reached", 0.5, {"stalled": 2}),
@@ -91,7 +107,9 @@ def test_refusals_are_summed_per_terrain() -> None:
     # planner before each rule failed them. pybullet runs are deterministic under the
     # pinned versions but chaotic: a change elsewhere in the planner can move these walks;
     # look at the episode record before loosening the test
-    [("step_down", 50), ("step_up", 41), ("step_up", 54), ("mixed", 10)],
+    # step up 30: a rear lower leg found on the riser at a step's start was tolerated while
+    # the body's advance carried it into the riser (QuasiStaticConfig.touch_deepening)
+    [("step_down", 50), ("step_up", 41), ("step_up", 54), ("step_up", 30), ("mixed", 10)],
 )
 def test_the_learned_planner_crosses_the_runs_that_failed(kind: str, seed: int) -> None:
     from hexplan.validate import run_one
