@@ -156,13 +156,17 @@ def markdown(runs: list[ValidationRun]) -> str:
                 f"| {kind} | {name} | {len(ok)}/{len(rs)} = {100 * len(ok) / len(rs):.0f}% "
                 f"| {worst} | {t} | {own:.0f}% |"
             )
-    fails = Counter(
-        (r.terrain, r.planner, r.reason.split(" at x")[0]) for r in runs if not r.success
-    )
+    fails: dict[tuple[str, str, str], list[int]] = {}
+    for r in runs:
+        if not r.success:
+            fails.setdefault((r.terrain, r.planner, r.reason.split(" at x")[0]), []).append(r.seed)
     if fails:
-        lines += ["", "Why runs failed:", ""]
-        for (kind, name, why), n in sorted(fails.items(), key=lambda kv: -kv[1]):
-            lines.append(f"- {kind}, {name}: {n} × {why}")
+        lines += ["", "Why runs failed (and on which seeds):", ""]
+        for (kind, name, why), seeds in sorted(fails.items(), key=lambda kv: -len(kv[1])):
+            which = ", ".join(str(s) for s in sorted(seeds))
+            lines.append(
+                f"- {kind}, {name}: {len(seeds)} × {why} (seed{'s' * (len(seeds) > 1)} {which})"
+            )
     refused: dict[tuple[str, str], Counter[str]] = {}
     for r in runs:
         if r.refusals:

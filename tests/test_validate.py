@@ -57,7 +57,9 @@ def test_table_and_reasons() -> None:
     t = markdown(runs)
     assert "| trench | learned | 1/2 = 50% | 40.0 mm | 20.0 s | 40% |" in t
     assert "| trench | tripod | 1/1 = 100% | 70.0 mm | 22.0 s | 100% |" in t
-    assert "- trench, learned: 1 × legs [5] touched the ground" in t
+    assert "- trench, learned: 1 × legs [5] touched the ground (seed 1)" in t
+    twice = [*runs, ValidationRun("trench", "learned", 7, False, 0.03, 8.0, runs[1].reason)]
+    assert "- trench, learned: 2 × legs [5] touched the ground (seeds 1, 7)" in markdown(twice)
 
 
 def test_parallel_runs_are_the_serial_ones() -> None:
