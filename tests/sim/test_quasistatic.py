@@ -161,11 +161,13 @@ def test_legs_already_on_the_terrain_are_tolerated_while_they_stand(robot: Hexap
         sim.step(s, forward(s, stand, 0.04), tolerate="begin")
 
 
-def test_a_tolerated_leg_may_not_be_driven_further_in(robot: Hexapod) -> None:
+@pytest.mark.parametrize("collision", ["segment", "fcl"])
+def test_a_tolerated_leg_may_not_be_driven_further_in(robot: Hexapod, collision: str) -> None:
     """A tall post 2 mm into the front right lower leg at the start, ahead of it: standing,
     the leg is tolerated while the body steps back (the knee moves away from the post), but
     a step forward drives the knee into it, and the dry run refuses that step (unless
-    ``touch_deepening`` is inf, which tolerates the leg however deep it goes)."""
+    ``touch_deepening`` is inf, which tolerates the leg however deep it goes). The depth is
+    the height samples' with either check of the lower legs."""
     s0 = QuasiStaticSimulator(robot, Terrain.flat()).reset(0.0)
     knee, foot = s0.body.points_to_world(robot.joint_positions_in_body(s0.q))[0, 2:4]
     mid = (knee + foot) / 2
@@ -175,7 +177,8 @@ def test_a_tolerated_leg_may_not_be_driven_further_in(robot: Hexapod) -> None:
     terrain = Terrain(h, resolution=0.01, origin=(-0.4, -0.4))
     stand = next(p for p in GAITS["tripod"] if 0 in p.support_legs)
     for deepening, ahead in ((0.001, Outcome.COLLIDED), (math.inf, Outcome.OK)):
-        sim = QuasiStaticSimulator(robot, terrain, QuasiStaticConfig(touch_deepening=deepening))
+        cfg = QuasiStaticConfig(collision=collision, touch_deepening=deepening)  # type: ignore[arg-type]
+        sim = QuasiStaticSimulator(robot, terrain, cfg)
         s = sim.reset(0.0)
         assert sim.contacts(s).tolist() == [True] + [False] * 5
         back = sim.step(s, forward(s, stand, -0.04), tolerate="start")
