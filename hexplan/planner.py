@@ -762,4 +762,5 @@ class GaitPlanner:
                 ep.events.append((t, ep.reason))
                 return ep
         ep.reason = f"step limit ({max_steps}) at x = {body.position[0]:.2f} m"
+        ep.events.append((t, ep.reason))
         return ep

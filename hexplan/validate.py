@@ -23,10 +23,10 @@ from pathlib import Path
 import numpy as np
 
 from hexplan._parallel import run_all
-from hexplan.demo import run_demo
+from hexplan.demo import plot_episode, run_demo
 from hexplan.errors import InvalidInputError
 from hexplan.pinned import note_if_unpinned
-from hexplan.planner import PlannerName
+from hexplan.planner import Episode, PlannerName
 from hexplan.sim.scenarios import ScenarioLimits, sample_scenario
 from hexplan.terrain.surface import Terrain
 
@@ -71,9 +71,16 @@ def scenario(kind: str, seed: int) -> tuple[Terrain, float]:
 
 
 def run_one(
-    kind: str, seed: int, planner: PlannerName, max_steps: int = MAX_STEPS
+    kind: str,
+    seed: int,
+    planner: PlannerName,
+    max_steps: int = MAX_STEPS,
+    failures: str | Path | None = None,
 ) -> ValidationRun:
-    """One validation run: ``planner`` on ``kind``'s terrain of ``seed``, in pybullet."""
+    """One validation run: ``planner`` on ``kind``'s terrain of ``seed``, in pybullet. When
+    it fails and ``failures`` names a folder, its episode record goes there:
+    ``KIND_PLANNER_seedN.png`` (the demo's figure) and ``KIND_PLANNER_seedN.txt`` (every
+    event with its time: who chose each step, tolerated legs, the ending)."""
     terrain, target = scenario(kind, seed)
     res = run_demo(
         kind,
@@ -86,6 +93,13 @@ def run_one(
         max_steps=max_steps,
     )
     ep = res.episode
+    if failures is not None and not ep.success:
+        d = Path(failures)
+        d.mkdir(parents=True, exist_ok=True)
+        stem = d / f"{kind}_{planner}_seed{seed}"
+        title = f"{kind} seed {seed}, {planner} planner"  # the figure adds how it ended
+        plot_episode(ep, terrain, stem.with_suffix(".png"), title)
+        stem.with_suffix(".txt").write_text(f"{title}: {ep.reason}\n\n{episode_log(ep)}")
     who = [w for _, w in ep.phases]
     own = sum(w.startswith(planner) for w in who) / len(who) if who else 0.0
     return ValidationRun(
@@ -101,6 +115,22 @@ def run_one(
     )
 
 
+def episode_log(ep: Episode) -> str:
+    """An episode record as text: every gait step (where the body began it, its phase, who
+    chose it, its planned margin), then every event with its time."""
+    lines = []
+    for k, ((bits, who), i) in enumerate(zip(ep.phases, ep.step_index, strict=True)):
+        margin = f"{ep.margin[i] * 1e3:6.1f} mm" if i < len(ep.margin) else "   –"
+        x = ep.body[i].position[0]
+        lines.append(f"step {k:3d}  x = {x:6.3f} m  {bits}  margin {margin}  {who}")
+    lines.append("")
+    lines += [f"{t:8.2f} s  {text}" for t, text in ep.events]
+    if ep.refusals:
+        refused = ", ".join(f"{n} × {why}" for why, n in ep.refusals.most_common())
+        lines += ["", f"the policy's steps refused: {refused}"]
+    return "\n".join(lines) + "\n"
+
+
 def validate(
     terrains: tuple[str, ...] = VALIDATION_TERRAINS,
     seeds: int = 20,
@@ -110,11 +140,13 @@ def validate(
     *,
     jobs: int = 1,
     max_steps: int = MAX_STEPS,
+    failures: str | Path | None = None,
 ) -> list[ValidationRun]:
     """Every planner on every terrain for ``seeds`` seeds, in pybullet (DIRECT), in ``jobs``
-    processes (each run is independent and seeded: the same runs for any ``jobs``)."""
+    processes (each run is independent and seeded: the same runs for any ``jobs``); the
+    failed runs' records into the folder ``failures`` (:func:`run_one`)."""
     tasks = [
-        (kind, s, name, max_steps)
+        (kind, s, name, max_steps, failures)
         for kind in terrains
         for s in range(first_seed, first_seed + seeds)
         for name in planners
@@ -203,6 +235,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--first-seed", type=int, default=0)
     ap.add_argument("--out", default=None, help="write the Markdown table here")
     ap.add_argument("--jobs", type=int, default=1, help="runs in parallel processes")
+    ap.add_argument(
+        "--failures",
+        default=None,
+        help="write each failed run's figure and event log into this folder",
+    )
     args = ap.parse_args(argv)
     if "learned" in (args.planner or PLANNERS):
         note_if_unpinned("hexplan validate", "the learned planner's runs")
@@ -213,6 +250,7 @@ def main(argv: list[str] | None = None) -> int:
         tuple(args.planner or PLANNERS),
         args.first_seed,
         jobs=args.jobs,
+        failures=args.failures,
     )
     table = markdown(runs)
     wall = time.time() - t0

@@ -91,6 +91,23 @@ def test_the_table_quotes_the_command_that_gave_its_runs() -> None:
     assert command(plain) == "hexplan validate --seeds 100 --jobs 1"
 
 
+def test_failed_runs_leave_their_record(tmp_path: Path) -> None:
+    """``--failures DIR``: a failed run's figure and event log, and nothing for a crossing."""
+    from hexplan.validate import validate
+
+    (run,) = validate(("step_up",), 1, ("tripod",), progress=False, max_steps=2, failures=tmp_path)
+    assert not run.success
+    assert sorted(p.name for p in tmp_path.iterdir()) == [
+        "step_up_tripod_seed0.png",
+        "step_up_tripod_seed0.txt",
+    ]
+    log = (tmp_path / "step_up_tripod_seed0.txt").read_text().splitlines()
+    assert log[0] == f"step_up seed 0, tripod planner: {run.reason}"
+    assert log[2].startswith("step   0  x = ") and log[3].startswith("step   1  x = ")
+    assert log[2].endswith("tripod") and " margin " in log[2]
+    assert log[-1].endswith(run.reason)  # the events, the ending last
+
+
 def test_refusals_are_summed_per_terrain() -> None:
     runs = [
         ValidationRun("slope", "learned", 0, True, 0.05, 30.0, "reached", 0.5, {"stalled": 2}),
