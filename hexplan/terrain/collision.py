@@ -372,8 +372,8 @@ def _leg_capsules(
     clearance: float,
 ) -> list[tuple[int, NDArray[np.intp], FloatArray, FloatArray, FloatArray]]:
     """The chosen links of every leg in :func:`leg_collision_batch`'s rows as groups of
-    capsules: (links in the group, the rows to test them in, ends a and b (R, 6·links, 3),
-    radii (6·links,)). The coxa and the thigh are tested only in the rows where one box over
+    capsules: (how many links the group holds, the rows to test them in, ends a and b
+    (R, 6·links, 3), radii (6·links,)). The coxa and the thigh are tested only in the rows where one box over
     all the hips and thighs does not clear them (most stand well clear)."""
     legs = robot.geometry.legs
     names = ("coxa_radius", "femur_radius", "tibia_radius")
@@ -446,11 +446,13 @@ def leg_penetration_batch(
 ) -> FloatArray:
     """(B, 6) how far the terrain reaches into each leg [m] (negative: the leg's gap to it),
     over the chosen links of :func:`leg_collision_batch` (the same arguments): each link's
-    radius and the clearance less the distance from the nearest height sample's column to
-    the link (:func:`_segment_depths`). Finer than that check, which counts any sample in a
-    link's box that rises above the link less its radius: a leg that check finds touching may
-    have a gap here. Sideways counts as well as down, so a lower leg beside a riser goes
-    deeper as it nears it. -inf where the broad phase clears every link."""
+    radius and the clearance less the distance from the nearest height sample's column (the
+    terrain under the sample) to the link. Finer than that check, which counts any sample in
+    a link's box that rises above the link less its radius: a leg that check finds touching
+    may have a gap here, and a depth above zero is always a touch there. Sideways counts as
+    well as down, so a lower leg beside a riser goes deeper as it nears it. A link's depth is
+    at most its radius and the clearance (a column through its axis): how far past a column
+    a link has gone is not measured. -inf where the broad phase clears every link."""
     j = np.asarray(joints, dtype=float)
     e = np.asarray(env, dtype=np.intp)
     out = np.full((len(j), 6), -np.inf)
