@@ -28,7 +28,7 @@ from hexplan.errors import InvalidInputError
 from hexplan.model.backend import JointState
 from hexplan.model.geometry import BodyPose, rpy_from_rows
 from hexplan.model.hexapod import Hexapod
-from hexplan.terrain.collision import default_foot_exclusion
+from hexplan.terrain.collision import LINKS, default_foot_exclusion
 from hexplan.terrain.surface import Terrain
 
 __all__ = ["PyBulletBackend", "PyBulletConfig", "PyBulletWorld", "ServoLimits"]
@@ -143,8 +143,11 @@ class PyBulletWorld:
         self.joint_ids = np.array([[names[n] for n in leg.joints] for leg in robot.legs])
         self.foot_links = [links[leg.foot] for leg in robot.legs]
         self._tip = default_foot_exclusion(robot) + max(g.foot_radius for g in robot.geometry.legs)
-        self._leg_of_link = {
-            int(j): i for i in range(6) for j in (*self.joint_ids[i], self.foot_links[i])
+        # every leg link: (its leg, which link: 0 coxa, 1 femur, 2 tibia, 3 the foot)
+        self._link_of = {
+            int(j): (i, k)
+            for i in range(6)
+            for k, j in enumerate((*self.joint_ids[i], self.foot_links[i]))
         }
         for j in range(-1, c.getNumJoints(self.body_id)):
             c.changeDynamics(self.body_id, j, lateralFriction=cfg.friction)
@@ -299,25 +302,32 @@ class PyBulletWorld:
             if pt[8] <= d
         ]
 
-    def _contacts(self) -> tuple[bool, NDArray[np.bool_]]:
-        """(the body touches the ground, (6,) legs touching other than with their feet), from
-        one contact query."""
-        out = np.zeros(6, dtype=bool)
+    def _leg_touches(self) -> tuple[bool, set[tuple[int, int]]]:
+        """(the body touches the ground, every (leg, link) touching it other than a foot:
+        link 0 the coxa, 1 the femur, 2 the tibia), from one contact query."""
+        touches: set[tuple[int, int]] = set()
         body = False
-        feet = set(self.foot_links)
         foot_pos = None
         for pt in self._touches():
             link = int(pt[3])
             if link < 0:
                 body = True
                 continue
-            if link in feet:
+            leg, k = self._link_of[link]
+            if k == 3:
                 continue
-            leg = self._leg_of_link[link]
-            if link == int(self.joint_ids[leg, 2]):  # the tibia: near the foot is the foot
+            if k == 2:  # the tibia: near the foot is the foot
                 foot_pos = self.foot_positions() if foot_pos is None else foot_pos
                 if np.linalg.norm(np.asarray(pt[5]) - foot_pos[leg]) <= self._tip:
                     continue
+            touches.add((leg, k))
+        return body, touches
+
+    def _contacts(self) -> tuple[bool, NDArray[np.bool_]]:
+        """(the body touches the ground, (6,) legs touching other than with their feet)."""
+        body, touches = self._leg_touches()
+        out = np.zeros(6, dtype=bool)
+        for leg, _ in touches:
             out[leg] = True
         return body, out
 
@@ -327,12 +337,18 @@ class PyBulletWorld:
 
     def fallen(self, max_tilt: float = 0.8) -> str:
         """Why the robot has failed, or '': the body on the ground, a leg other than its foot
-        on the ground, or the body tilted past ``max_tilt`` [rad]."""
-        body, legs = self._contacts()
+        on the ground (which legs, and each one's links: ``"legs [0, 5] touched the ground
+        (0: tibia; 5: coxa, femur)"``), or the body tilted past ``max_tilt`` [rad]."""
+        body, touches = self._leg_touches()
         if body:
             return "the body touched the ground"
-        if legs.any():
-            return f"legs {[int(i) for i in np.flatnonzero(legs)]} touched the ground"
+        if touches:
+            legs = sorted({leg for leg, _ in touches})
+            which = "; ".join(
+                f"{leg}: " + ", ".join(LINKS[k] for k in sorted(k for i, k in touches if i == leg))
+                for leg in legs
+            )
+            return f"legs {legs} touched the ground ({which})"
         rpy = self._rpy(self._base_pose(self.body_id)[1])
         if max(abs(rpy[0]), abs(rpy[1])) > max_tilt:
             return f"the body tilted to {np.degrees(max(abs(rpy[0]), abs(rpy[1]))):.0f}°"

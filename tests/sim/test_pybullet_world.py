@@ -115,10 +115,12 @@ def test_bad_config() -> None:
 
 
 class _NearMiss:
-    """The world's client with one extra contact point on a leg's coxa, ``gap`` apart."""
+    """The world's client with an extra contact point on each of ``links`` (a link index or
+    several), ``gap`` apart, at (0.1, 0.1, 0) m: far from every foot."""
 
-    def __init__(self, client: Any, body: int, link: int, gap: float) -> None:
-        self._client, self._body, self._link, self._gap = client, body, link, gap
+    def __init__(self, client: Any, body: int, links: int | list[int], gap: float) -> None:
+        self._client, self._body, self._gap = client, body, gap
+        self._links = [links] if isinstance(links, int) else links
 
     def __getattr__(self, name: str) -> Any:
         return getattr(self._client, name)
@@ -127,8 +129,11 @@ class _NearMiss:
         pts = tuple(self._client.getContactPoints(*args, **kwargs))
         if "linkIndexA" in kwargs:
             return pts
-        fake = (0, self._body, args[1], self._link, -1, (0.1, 0.1, 0.0), (0.1, 0.1, 0.0))
-        return (*pts, (*fake, (0.0, 0.0, 1.0), self._gap, 0.0))
+        fake = [
+            (0, self._body, args[1], link, -1, (0.1, 0.1, 0.0), (0.1, 0.1, 0.0))
+            for link in self._links
+        ]
+        return (*pts, *((*f, (0.0, 0.0, 1.0), self._gap, 0.0) for f in fake))
 
 
 def test_a_contact_point_short_of_touching_is_not_a_touch(robot: Hexapod) -> None:
@@ -141,7 +146,10 @@ def test_a_contact_point_short_of_touching_is_not_a_touch(robot: Hexapod) -> Non
         assert not w.leg_contacts().any() and w.fallen() == ""
         w.client = _NearMiss(real, w.body_id, coxa, -1e-4)  # into the ground
         assert w.leg_contacts().tolist() == [False, False, True, False, False, False]
-        assert w.fallen() == "legs [2] touched the ground"
+        assert w.fallen() == "legs [2] touched the ground (2: coxa)"
+        links = [int(w.joint_ids[5, 1]), int(w.joint_ids[0, 2]), int(w.joint_ids[5, 0])]
+        w.client = _NearMiss(real, w.body_id, links, -1e-4)
+        assert w.fallen() == "legs [0, 5] touched the ground (0: tibia; 5: coxa, femur)"
         w.client = real
     loose = PyBulletConfig(touch_distance=0.002)
     with PyBulletWorld(robot, Terrain.flat(), loose) as w:
