@@ -343,12 +343,11 @@ class PyBulletWorld:
         if body:
             return "the body touched the ground"
         if touches:
-            legs = sorted({leg for leg, _ in touches})
-            which = "; ".join(
-                f"{leg}: " + ", ".join(LINKS[k] for k in sorted(k for i, k in touches if i == leg))
-                for leg in legs
-            )
-            return f"legs {legs} touched the ground ({which})"
+            links: dict[int, list[str]] = {}
+            for leg, k in sorted(touches):
+                links.setdefault(leg, []).append(LINKS[k])
+            which = "; ".join(f"{leg}: {', '.join(names)}" for leg, names in links.items())
+            return f"legs {list(links)} touched the ground ({which})"
         rpy = self._rpy(self._base_pose(self.body_id)[1])
         if max(abs(rpy[0]), abs(rpy[1])) > max_tilt:
             return f"the body tilted to {np.degrees(max(abs(rpy[0]), abs(rpy[1]))):.0f}°"
