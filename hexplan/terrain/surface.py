@@ -218,17 +218,27 @@ class Terrain:
         )
         return out
 
-    def rise(self, x: Any, y: Any, radius: float = 0.03) -> FloatArray:
+    def rise(self, x: Any, y: Any, radius: float = 0.03, *, ahead: Any | None = None) -> FloatArray:
         """How far the ground within ``radius`` [m] of each (x, y) [m] rises above the ground
         there [m] (the 5 × 5 samples of :meth:`unevenness`; 0 where nothing is higher): (N,)
         for N points, +inf where the square leaves the map. With the unevenness it tells a
-        foot at a riser's base (the ground rises beside it) from one at a rim (it drops)."""
+        foot at a riser's base (the ground rises beside it) from one at a rim (it drops).
+
+        ``ahead`` (a horizontal heading, e.g. the body's) counts only the samples ahead of
+        the point along it: a riser in front of a foot, not the one behind a foot set down
+        a step."""
         Z = self._square(x, y, radius, "rise")
-        out: FloatArray = np.where(
-            np.isfinite(Z).all(axis=1),
-            np.maximum(np.nan_to_num(Z).max(axis=1) - Z[:, 12], 0.0),
-            np.inf,
-        )
+        known = np.isfinite(Z).all(axis=1)
+        Zc = np.nan_to_num(Z)
+        if ahead is not None:
+            d = np.asarray(ahead, dtype=float).reshape(-1)[:2]
+            if d.shape != (2,) or not np.all(np.isfinite(d)) or not d.any():
+                raise InvalidInputError(f"rise: ahead must be a nonzero 2-D heading, got {ahead}")
+            ox, oy, _, _ = _square_offsets(float(radius))
+            front = ox * d[0] + oy * d[1] > 0.0
+            front[12] = True  # the point itself: nothing ahead rises, 0
+            Zc = np.where(front, Zc, -np.inf)
+        out: FloatArray = np.where(known, np.maximum(Zc.max(axis=1) - Z[:, 12], 0.0), np.inf)
         return out
 
     def pit_depth(

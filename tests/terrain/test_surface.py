@@ -190,6 +190,31 @@ def test_rise_tells_a_risers_base_from_a_rim() -> None:
         trench.rise([0.3, 0.4], [0.0])
 
 
+def test_rise_ahead_counts_only_the_ground_in_front() -> None:
+    step = Terrain.step(0.08, start=0.6)
+    down = Terrain.step(-0.08, start=0.6)
+    x, y = [0.58, 0.62], [0.0, 0.0]
+    # walking +x: the riser before a foot at a step's base counts, the one behind a foot set
+    # down a step does not; walking back (-x) the other way round
+    assert step.rise(x, y, ahead=(1.0, 0.0)) == pytest.approx([0.08, 0.0])
+    assert down.rise(x, y, ahead=(1.0, 0.0)) == pytest.approx([0.0, 0.0])
+    assert down.rise(x, y, ahead=(-1.0, 0.0)) == pytest.approx([0.0, 0.08])
+    # a heading askew still sees the riser in front (its length does not matter)
+    yaw = 0.4
+    d = (3 * math.cos(yaw), 3 * math.sin(yaw))
+    assert step.rise([0.58], [0.0], ahead=d)[0] == pytest.approx(0.08)
+    # a slope rises ahead of a foot walking up it, not of one walking down
+    slope = Terrain.slope(0.576, start=0.6, length=1.2)
+    assert slope.rise([0.9], [0.0], ahead=(1.0, 0.0))[0] == pytest.approx(
+        0.03 * math.tan(0.576), rel=1e-6
+    )
+    assert slope.rise([0.9], [0.0], ahead=(-1.0, 0.0))[0] == 0.0
+    assert step.rise([step.x_range[1] - 0.01], [0.0], ahead=(1.0, 0.0))[0] == np.inf
+    for bad in ((0.0, 0.0), (np.nan, 1.0), (1.0,)):
+        with pytest.raises(InvalidInputError, match="ahead"):
+            step.rise([0.58], [0.0], ahead=bad)
+
+
 def test_pit_depth_is_the_depth_of_a_trench_inside_it_only() -> None:
     trench = Terrain.trench(0.1, depth=0.12, start=0.6)
     x = np.array([0.3, 0.58, 0.62, 0.65, 0.68, 0.72, 0.9])
