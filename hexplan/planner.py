@@ -120,11 +120,20 @@ class GaitPlannerConfig:
             ``edge_radius`` [m] departs more than ``edge_tolerance`` [m] from a plane
             (:meth:`~hexplan.terrain.Terrain.unevenness`): a foot on a trench's or a step's
             edge slips off in physics. A slope is a plane; its foot's kink is 6 mm. The
-            classical fallback, which picks flat footholds itself, first searches among the
+            classical planner's search (``planner="classical"``, and the learned planner's
+            classical fallback), which picks flat footholds itself, first searches among the
             steps that make ``stall_progress`` without a foot at a riser's base (an edge
             where the ground rises beside the foot: such a foot cannot lift, its lower leg
             meets the riser), then (the last resort) among all; ``edge_tolerance = inf``
             turns both rules off.
+        riser_behind: Whether that first search counts a riser behind a foot too (a foot
+            set down a step has its riser behind it), or only one in front of it along the
+            body's heading. None: the learned planner's fallback counts it, the classical
+            planner does not. In pybullet (seeds 0–99) the classical planner counting it
+            ended 4 step downs of 100 at the edge with no feasible step or a lower leg
+            touching (it walks every step, each front foot's set-down included), and the
+            learned planner's fallback not counting it let a front lower leg touch a
+            drop's lip on 3 mixed courses of 100.
         lift_height: The learned planner refuses a step (the policy's, or the tripod gait's
             in its place) after which a support leg could not raise its foot this far [m]
             (straight up, inverse kinematics at the landed body pose). The redundancy rule
@@ -138,12 +147,12 @@ class GaitPlannerConfig:
             (:meth:`~hexplan.terrain.Terrain.pit_depth`): in a trench shallow enough to reach
             the bottom of (the mixed course's 0.10-0.15 m). Feet go on the rims, as the
             paper has it; in pybullet a foot set in such a trench caught on its wall and the
-            lower leg then touched the rim. The classical fallback's first search keeps out
+            lower leg then touched the rim. The classical planner's first search keeps out
             of trenches too, its last resort does not; ``pit_depth = inf`` turns the rule off.
         hang_height: A measured foot more than this [m] above the highest ground within its
             radius (its sphere's bottom above the ground) hangs: it carries nothing. The
             learned planner refuses a step (the policy's, or the tripod gait's in its place)
-            that keeps such a foot as a support, and the classical fallback's first search
+            that keeps such a foot as a support, and the classical planner's first search
             swings it too; its last resort does not. In pybullet a rear foot set on a
             trench's far rim slid back over the trench and hung there, still planned as a
             support, until its leg touched. 0.1 m lies above the steps' 80 mm: at 25 mm the
@@ -171,6 +180,7 @@ class GaitPlannerConfig:
     handover_on: tuple[str, ...] = (REFUSED_STALL, REFUSED_REDUNDANCY)
     edge_tolerance: float = 0.01
     edge_radius: float = 0.03
+    riser_behind: bool | None = None
     lift_height: float = 0.02
     pit_depth: float = 0.03
     pit_reach: float = 0.12
@@ -185,6 +195,11 @@ class GaitPlannerConfig:
         if unknown:
             raise InvalidInputError(
                 f"GaitPlannerConfig.handover_on: unknown refusals {unknown}; expected of {REFUSALS}"
+            )
+        if self.riser_behind not in (None, True, False):
+            raise InvalidInputError(
+                f"GaitPlannerConfig.riser_behind must be None, True or False, got "
+                f"{self.riser_behind!r}"
             )
         if not (self.edge_tolerance >= 0 and self.edge_radius > 0):
             raise InvalidInputError(
@@ -398,14 +413,16 @@ class GaitPlanner:
         # not held against every step, or no step would pass and the walk would end here:
         # each dry run tolerates those its own check finds at its start (StepResult.touching)
 
-        # which measured feet hang: only the learned planner's guards read it
+        # which measured feet hang: only the guards (the learned and the classical planner's)
+        # read it
         learned = self.config.planner == "learned"
-        self._hanging = self._hangs(state.feet) if learned else np.zeros(6, dtype=bool)
+        guarded = learned or self.config.planner == "classical"
+        self._hanging = self._hangs(state.feet) if guarded else np.zeros(6, dtype=bool)
 
         dry_runs: dict[tuple[str, tuple[Any, ...]], StepResult] = {}
 
         def check(a: GaitAction) -> bool:
-            # the same cells again (the classical fallback's second search, after the first
+            # the same cells again (the classical search's second pass, after the first
             # found nothing off risers' bases) reuse their dry run: the step is pure
             key = (a.phase.bits, a.cells) if a.footholds is None else None
             r = dry_runs.get(key) if key is not None else None
@@ -415,6 +432,33 @@ class GaitPlanner:
                     dry_runs[key] = r
             results[id(a)] = r
             return not r.outcome.failed
+
+        behind = self.config.riser_behind
+        ahead_only = not (learned if behind is None else behind)
+
+        def off_edges(a: GaitAction) -> bool:  # the classical planner's search, guarded: a
+            # step that gets on without a foot at a riser's base (a foot against a riser cannot
+            # lift; standing still instead would stall the walk) or in a trench, and swings
+            # every hanging foot
+            if self._holds_hanging(a) or not check(a):
+                return False
+            res = results[id(a)]
+            return (
+                res.progress >= self.config.stall_progress
+                and not self._at_edge(a, res, rising=True, ahead=ahead_only)
+                and not self._in_pit(a, res)
+            )
+
+        def classical_with(c: Callable[[GaitAction], bool]) -> GaitAction | None:
+            return self.classical.plan(grids, state.feet, state.body, check=c)
+
+        # the classical planner's search (its own, or the learned planner's fallback) first
+        # keeps off edges, and only then goes anywhere (the last resort)
+        guards_on = (
+            math.isfinite(self.config.edge_tolerance)
+            or math.isfinite(self.config.pit_depth)
+            or math.isfinite(self.config.hang_height)
+        )
 
         heading = float(state.body.rpy[2])
         direction = (math.cos(heading), math.sin(heading), 0.0)
@@ -439,42 +483,16 @@ class GaitPlanner:
             else:
                 tries.append(("tripod", lambda: self._tripod(grids, state, check)))
         elif name == "classical":
-            tries.append(
-                (
-                    "classical",
-                    lambda: self.classical.plan(grids, state.feet, state.body, check=check),
-                )
-            )
+            if guards_on:
+                tries.append(("classical", lambda: classical_with(off_edges)))
+            tries.append(("classical", lambda: classical_with(check)))
         else:
             tries.append(("tripod", lambda: self._tripod(grids, state, check)))
         if self.config.fallback:
-
-            def off_edges(a: GaitAction) -> bool:  # the classical planner's search, guarded:
-                # a step that gets on without a foot at a riser's base (a foot against a
-                # riser cannot lift; standing still instead would stall the walk) or in a
-                # trench, and swings every hanging foot
-                if self._holds_hanging(a) or not check(a):
-                    return False
-                res = results[id(a)]
-                return (
-                    res.progress >= self.config.stall_progress
-                    and not self._at_edge(a, res, rising=True)
-                    and not self._in_pit(a, res)
-                )
-
-            def classical_with(c: Callable[[GaitAction], bool]) -> GaitAction | None:
-                return self.classical.plan(grids, state.feet, state.body, check=c)
-
-            # in the learned planner the classical fallback first searches off edges, and
-            # only then anywhere (the last resort)
             classical: list[tuple[str, Callable[[], GaitAction | None]]] = [
                 ("classical (fallback)", lambda: classical_with(check))
             ]
-            if name == "learned" and (
-                math.isfinite(self.config.edge_tolerance)
-                or math.isfinite(self.config.pit_depth)
-                or math.isfinite(self.config.hang_height)
-            ):
+            if name == "learned" and guards_on:
                 classical.insert(0, ("classical (fallback)", lambda: classical_with(off_edges)))
             tripod = ("tripod (fallback)", lambda: self._tripod(grids, state, check))
             if handing_over and self.config.handover_to == "classical":
@@ -563,10 +581,13 @@ class GaitPlanner:
                 return REFUSED_LIFT
         return ""
 
-    def _at_edge(self, action: GaitAction, res: StepResult, *, rising: bool = False) -> bool:
+    def _at_edge(
+        self, action: GaitAction, res: StepResult, *, rising: bool = False, ahead: bool = False
+    ) -> bool:
         """Whether a swing foot of the step landed where the ground departs from a plane
         (``edge_tolerance`` within ``edge_radius``); ``rising``: and rises above the foot
-        there as much (a riser's base, not a rim)."""
+        there as much (a riser's base, not a rim); ``ahead``: rises in front of the foot,
+        along the body's heading (not only behind a foot set down a step)."""
         cfg = self.config
         if not math.isfinite(cfg.edge_tolerance):
             return False
@@ -574,7 +595,10 @@ class GaitPlanner:
         x, y, r = landed[:, 0], landed[:, 1], cfg.edge_radius
         edge = self.terrain.unevenness(x, y, r) > cfg.edge_tolerance
         if rising and edge.any():  # of the feet at an edge, those where the ground rises
-            edge[edge] = self.terrain.rise(x[edge], y[edge], r) > cfg.edge_tolerance
+            yaw = float(res.state.body.rpy[2])
+            front = (math.cos(yaw), math.sin(yaw)) if ahead else None
+            rise = self.terrain.rise(x[edge], y[edge], r, ahead=front)
+            edge[edge] = rise > cfg.edge_tolerance
         return bool(edge.any())
 
     def _in_pit(self, action: GaitAction, res: StepResult) -> bool:

@@ -309,6 +309,77 @@ def test_the_classical_fallback_searches_off_edges_first(robot: Hexapod, toleran
     assert plan.action.phase.swing_legs == ((2,) if math.isfinite(tolerance) else (0,))
 
 
+@pytest.mark.parametrize("tolerance", [0.01, math.inf])
+def test_the_classical_planner_searches_off_edges_first(robot: Hexapod, tolerance: float) -> None:
+    start = GaitPlanner(robot, Terrain.flat()).sim.reset(0.0)
+    x_edge = float(start.feet[0, 0]) + 0.04
+    terrain = Terrain.step(0.08, start=x_edge)
+    gp = GaitPlanner(
+        robot, terrain, GaitPlannerConfig(planner="classical", edge_tolerance=tolerance)
+    )
+    gp.classical = EdgeFirst(terrain)  # type: ignore[assignment]
+    s = gp.sim.reset(0.0)
+    plan = gp.plan_step(RobotState(s.body, s.feet, s.q, 0))
+    # its own step either way (not a fallback's); the foot on the edge only when unguarded
+    assert plan is not None and plan.chosen_by == "classical"
+    assert plan.action.phase.swing_legs == ((2,) if math.isfinite(tolerance) else (0,))
+
+
+class Offers:
+    """A classical-planner stub: single-leg steps, each ``(leg, dx)`` moving that foot ``dx``
+    [m] ahead onto the ground, the first that ``check`` passes."""
+
+    def __init__(self, terrain: Terrain, steps: list[tuple[int, float]]) -> None:
+        self.terrain, self.steps = terrain, steps
+
+    def plan(self, grids, feet, body, check=None):  # type: ignore[no-untyped-def]
+        from hexplan.phase import PHASES
+        from hexplan.phase.action import GaitAction
+
+        for leg, dx in self.steps:
+            phase = next(p for p in PHASES if p.swing_legs == (leg,))
+            f = np.array(feet, dtype=float)
+            f[leg, 0] += dx
+            f[leg, 2] = self.terrain.height_at(f[leg, 0], f[leg, 1]) + 0.012
+            a = GaitAction.to(phase, f)
+            if check is None or check(a):
+                return a
+        return None
+
+
+@pytest.mark.parametrize("behind", [None, False, True])
+def test_the_classical_planner_may_set_a_foot_down_beside_a_risers_foot(
+    robot: Hexapod, behind: bool | None
+) -> None:
+    # the front right foot 40 mm ahead lands 30 mm past a step down's edge, where the ground
+    # rises behind it; the other offer, the rear right foot set down where it stands, gets
+    # nowhere and is the last resort's pick. The classical planner's guarded search counts
+    # only a riser in front of a foot (riser_behind None or False), so it takes the step down
+    start = GaitPlanner(robot, Terrain.flat()).sim.reset(0.0)
+    x_edge = float(start.feet[0, 0]) + 0.01
+    terrain = Terrain.step(-0.08, start=x_edge)
+    offers = [(2, 0.0), (0, 0.04)]
+    gp = GaitPlanner(robot, terrain, GaitPlannerConfig(planner="classical", riser_behind=behind))
+    gp.classical = Offers(terrain, offers)  # type: ignore[assignment]
+    s = gp.sim.reset(0.0)
+    plan = gp.plan_step(RobotState(s.body, s.feet, s.q, 0))
+    assert plan is not None and plan.chosen_by == "classical"
+    assert plan.action.phase.swing_legs == ((2,) if behind else (0,))
+    foot = s.feet[0] + [0.04, 0.0, 0.0]
+    assert terrain.height_at(foot[0], foot[1]) < -0.05  # down the step, at its edge
+    assert terrain.unevenness([foot[0]], [foot[1]])[0] > gp.config.edge_tolerance
+    assert terrain.rise([foot[0]], [foot[1]])[0] > gp.config.edge_tolerance
+    assert terrain.rise([foot[0]], [foot[1]], ahead=(1.0, 0.0))[0] == 0.0
+    # with every guard off there is only the last resort: the first offer that passes
+    off = GaitPlannerConfig(
+        planner="classical", edge_tolerance=math.inf, pit_depth=math.inf, hang_height=math.inf
+    )
+    gu = GaitPlanner(robot, terrain, off)
+    gu.classical = Offers(terrain, offers)  # type: ignore[assignment]
+    plan = gu.plan_step(RobotState(s.body, s.feet, s.q, 0))
+    assert plan is not None and plan.action.phase.swing_legs == (2,)
+
+
 def test_a_planner_without_options_stops_cleanly(robot: Hexapod) -> None:
     # a trench far too wide, no fallback: the tripod gait has nowhere to step
     terrain = Terrain.trench(0.6, depth=0.5, start=0.25)
@@ -346,6 +417,8 @@ def test_bad_config() -> None:
         GaitPlannerConfig(handover_on=("bored",))
     with pytest.raises(InvalidInputError, match="edge_tolerance"):
         GaitPlannerConfig(edge_radius=0.0)
+    with pytest.raises(InvalidInputError, match="riser_behind"):
+        GaitPlannerConfig(riser_behind="yes")  # type: ignore[arg-type]
     with pytest.raises(InvalidInputError, match="lift_height"):
         GaitPlannerConfig(lift_height=math.nan)
     with pytest.raises(InvalidInputError, match="pit_depth"):
