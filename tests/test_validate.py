@@ -136,3 +136,18 @@ def test_the_learned_planner_crosses_the_runs_that_failed(kind: str, seed: int) 
     run = run_one(kind, seed, "learned")
     assert run.success, run.reason
     assert run.min_margin > 0
+
+
+@pytest.mark.parametrize(
+    ("kind", "seed"),
+    # the classical planner's search off risers' bases (docs/validation.md): without it a
+    # lower leg touched on mixed 2 and 4; counting the riser behind a foot set down a step
+    # too, it ended step down 5 at the edge with no feasible step. Chaotic as the runs above
+    [("mixed", 2), ("mixed", 4), ("step_down", 5)],
+)
+def test_the_classical_planner_crosses_the_runs_that_failed(kind: str, seed: int) -> None:
+    from hexplan.validate import run_one
+
+    run = run_one(kind, seed, "classical")
+    assert run.success, run.reason
+    assert run.min_margin > 0
