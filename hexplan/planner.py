@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import math
 from collections import Counter, deque
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field, replace
 from typing import Any, Literal
 
@@ -298,6 +298,20 @@ class Episode:
         return float(self.body[-1].position[0] - self.body[0].position[0]) if self.body else 0.0
 
 
+def _tally(results: Iterable[StepResult]) -> tuple[str, ...]:
+    """How distinct dry runs ended, the most common first: ``"50 × out_of_reach (legs
+    [0])"``; those that passed but were not taken (a rule refused them) as ``"passed the
+    dry run"``."""
+    seen = {id(r): r for r in results}.values()
+    ends = Counter(
+        "passed the dry run"
+        if not r.outcome.failed
+        else (f"{r.outcome.value} ({r.reason})" if r.reason else r.outcome.value)
+        for r in seen
+    )
+    return tuple(f"{n} × {what}" for what, n in ends.most_common())
+
+
 _POLICY_OF = {
     TerrainKind.SLOPE: "slope",
     TerrainKind.TRENCH: "trench",
@@ -341,6 +355,10 @@ class GaitPlanner:
         self.last_phase: Any = None
         self.target_x: float | None = None
         self.last_plan: StepPlan | None = None
+        #: When :meth:`plan_step` found no step: how its dry runs ended, worst first
+        #: ("50 × out_of_reach (legs [0])", and "passed the dry run" for those the rules
+        #: refused)
+        self.infeasible: tuple[str, ...] = ()
         self.seen: list[tuple[TerrainKind, float, float]] = []  # (kind, x start, x end) [m]
         self._stalls = 0
         # the last stall_window planned steps: the measured body x each started from, and
@@ -404,7 +422,9 @@ class GaitPlanner:
     def plan_step(self, state: RobotState, cloud: PointCloud | None = None) -> StepPlan | None:
         """Plan the next gait step from ``state`` (measured body and feet) and the lidar scan
         at its pose (``cloud``; None: the simulated lidar scans the terrain); None when no
-        planner finds a feasible step."""
+        planner finds a feasible step (:attr:`infeasible` then says how the dry runs
+        ended)."""
+        self.infeasible = ()
         self.perceive(state.body, cloud)
         self._remember(state.body)
         grids = self.sim.grids(state, self.rng)
@@ -553,6 +573,7 @@ class GaitPlanner:
                 state, action, res, who, tuple(int(i) for i in np.flatnonzero(res.touching))
             )
             return self.last_plan
+        self.infeasible = _tally(results.values())
         return None
 
     def _rocking(self, x: float) -> bool:
@@ -753,6 +774,9 @@ class GaitPlanner:
             plan = self.plan_step(state)
             if plan is None:
                 ep.reason = f"no feasible step at x = {body.position[0]:.2f} m"
+                if self.infeasible:
+                    tried = ", ".join(self.infeasible)
+                    ep.events.append((t, f"step {n}: the candidates' dry runs: {tried}"))
                 ep.events.append((t, ep.reason))
                 return ep
             if plan.chosen_by.endswith("(fallback)"):

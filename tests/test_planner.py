@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import re
 from dataclasses import replace
 
 import numpy as np
@@ -389,6 +390,29 @@ def test_a_planner_without_options_stops_cleanly(robot: Hexapod) -> None:
     ep = gp.run(backend, loop.observe, 2.0, max_steps=40)
     assert not ep.success and "no feasible step" in ep.reason
     assert ep.events and ep.events[-1][1] == ep.reason
+    # the event before says how the candidates' dry runs ended, as the planner kept it
+    assert gp.infeasible and all(re.fullmatch(r"\d+ × \S.*", t) for t in gp.infeasible)
+    assert ep.events[-2][1].endswith("the candidates' dry runs: " + ", ".join(gp.infeasible))
+    counts = [int(t.split(" × ")[0]) for t in gp.infeasible]
+    assert counts == sorted(counts, reverse=True)
+
+
+def test_the_tally_of_a_cycle_without_a_step(robot: Hexapod) -> None:
+    from hexplan.planner import _tally
+    from hexplan.sim.quasistatic import Outcome, StepResult
+
+    state = GaitPlanner(robot, Terrain.flat()).sim.reset(0.0)
+    reach = StepResult(state, Outcome.OUT_OF_REACH, 0.0, reason="legs [0]")
+    fell = StepResult(state, Outcome.FELL, -0.01)
+    passed = StepResult(state, Outcome.OK, 0.05)
+    # a dry run reused for several candidates (the same cells) counts once
+    results = [reach, StepResult(state, Outcome.OUT_OF_REACH, 0.0, reason="legs [0]"), fell]
+    assert _tally([*results, reach, passed]) == (
+        "2 × out_of_reach (legs [0])",
+        "1 × fell",
+        "1 × passed the dry run",
+    )
+    assert _tally([]) == ()
 
 
 def test_walks_in_pybullet(robot: Hexapod) -> None:
