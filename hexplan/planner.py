@@ -43,6 +43,7 @@ from hexplan.sim.quasistatic import (
     StepResult,
 )
 from hexplan.terrain.features import TerrainFeature, TerrainFeatureExtractor, TerrainKind
+from hexplan.terrain.foothold import FootholdGrids
 from hexplan.terrain.lidar import Lidar, LidarConfig, PointCloud
 from hexplan.terrain.surface import Terrain
 
@@ -158,6 +159,12 @@ class GaitPlannerConfig:
             support, until its leg touched. 0.1 m lies above the steps' 80 mm: at 25 mm the
             rule also fired on feet reaching down a step, and two step-down runs of 100 then
             ended with no feasible step. ``hang_height = inf`` turns the rule off.
+        limit_slack: When no step is feasible from the measured state and a leg's measured
+            joints lie past their limits by at most this [rad] (servo compliance; in
+            pybullet a coxa stood 7e-5 rad past), the cycle is planned once more with that
+            leg at its limits, its foot where they put it. Measured past a limit, the foot
+            is out of inverse kinematics' reach: no step can lift it, and the three runs of
+            seeds 0–99 that ended with no feasible step ended so. 0 turns it off.
     """
 
     planner: PlannerName = "learned"
@@ -185,6 +192,7 @@ class GaitPlannerConfig:
     pit_depth: float = 0.03
     pit_reach: float = 0.12
     hang_height: float = 0.10
+    limit_slack: float = 0.01
 
     def __post_init__(self) -> None:
         if self.planner not in ("learned", "classical", "tripod"):
@@ -217,6 +225,10 @@ class GaitPlannerConfig:
             raise InvalidInputError(
                 f"GaitPlannerConfig.hang_height must be > 0 m (inf: off), got {self.hang_height}"
             )
+        if not (math.isfinite(self.limit_slack) and self.limit_slack >= 0):
+            raise InvalidInputError(
+                f"GaitPlannerConfig.limit_slack must be an angle >= 0 [rad], got {self.limit_slack}"
+            )
         if self.stall_steps < 0 or self.handover_steps < 0 or self.stall_window < 0:
             raise InvalidInputError(
                 "GaitPlannerConfig stall_steps, stall_window and handover_steps must be >= 0"
@@ -244,6 +256,8 @@ class StepPlan:
         dry_run: The quasi-static step that accepted it.
         tolerated: Legs the feasibility check found on the terrain before the step (from
             the measured state), not held against it while they stand.
+        at_limits: Legs measured a hair past their joint limits, planned from the limits
+            (:attr:`GaitPlannerConfig.limit_slack`; no step was feasible otherwise).
     """
 
     action: GaitAction
@@ -256,6 +270,7 @@ class StepPlan:
     q: FloatArray
     dry_run: StepResult
     tolerated: tuple[int, ...] = ()
+    at_limits: tuple[int, ...] = ()
 
 
 @dataclass(slots=True)
@@ -428,6 +443,42 @@ class GaitPlanner:
         self.perceive(state.body, cloud)
         self._remember(state.body)
         grids = self.sim.grids(state, self.rng)
+        plan = self._plan(state, grids)
+        if plan is None:
+            # a measured joint a hair past its limit (servo compliance) puts its foot out of
+            # inverse kinematics' reach: no step can lift it, and as a support it cannot
+            # carry the body on. Planned again from the foot at the limit, if that helps
+            held = self._at_limits(state)
+            if held is not None:
+                tried = self.infeasible
+                plan = self._plan(held, grids)
+                if plan is None:
+                    self.infeasible = tried
+                else:
+                    self.infeasible = ()
+                    moved = np.flatnonzero((held.q != np.asarray(state.q)).any(axis=1))
+                    plan = self.last_plan = replace(plan, at_limits=tuple(int(k) for k in moved))
+        return plan
+
+    def _at_limits(self, state: RobotState) -> RobotState | None:
+        """``state`` with each leg whose measured joints lie past their limits by at most
+        ``limit_slack`` moved to them (its foot where the limited joints put it); None when
+        no leg is so (or one is further past)."""
+        slack = self.config.limit_slack
+        lo, hi = self.robot.lower, self.robot.upper
+        q = np.asarray(state.q, dtype=float)
+        past = np.maximum(lo - q, q - hi).max(axis=1)  # (6,) how far past, per leg [rad]
+        legs = past > 0
+        if not legs.any() or past.max() > slack:
+            return None
+        inside = 1e-9  # within the limits, not on them (FK to IK round-trips to ~1e-12)
+        q_in = np.where(legs[:, None], np.clip(q, lo + inside, hi - inside), q)
+        feet = np.array(state.feet, dtype=float)
+        feet[legs] = self.robot.foot_positions(q_in, state.body)[legs]
+        return replace(state, feet=feet, q=q_in)
+
+    def _plan(self, state: RobotState, grids: FootholdGrids) -> StepPlan | None:
+        """The planning cycle after perception: the tries in order, from ``grids``."""
         results: dict[int, StepResult] = {}
         # legs the check finds on the terrain already (a measured state: slip, servo lag) are
         # not held against every step, or no step would pass and the walk would end here:
@@ -784,6 +835,10 @@ class GaitPlanner:
             if plan.tolerated:
                 ep.events.append(
                     (t, f"step {n}: legs {list(plan.tolerated)} start on the terrain (tolerated)")
+                )
+            if plan.at_limits:
+                ep.events.append(
+                    (t, f"step {n}: legs {list(plan.at_limits)} planned from their joint limits")
                 )
             ep.step_index.append(len(ep.body) - 1)
             ep.phases.append((plan.action.phase.bits, plan.chosen_by))

@@ -415,6 +415,37 @@ def test_the_tally_of_a_cycle_without_a_step(robot: Hexapod) -> None:
     assert _tally([]) == ()
 
 
+def test_a_leg_measured_a_hair_past_its_limit_is_planned_from_the_limit(robot: Hexapod) -> None:
+    # the front right coxa measured 7e-5 rad past its lower limit (as pybullet's servo left
+    # it on trench seed 40): its foot is out of reach, so no step can lift it or stand on it
+    def measured(gp: GaitPlanner, past: float) -> RobotState:
+        s = gp.sim.reset(0.0)
+        q = np.array(s.q, dtype=float)
+        q[0, 0] = robot.lower[0, 0] - past
+        return RobotState(s.body, robot.foot_positions(q, s.body), q, 0)
+
+    strict = GaitPlanner(robot, Terrain.flat(), GaitPlannerConfig(limit_slack=0.0))
+    assert strict.plan_step(measured(strict, 7e-5)) is None
+    assert any("legs [0] at swing sample 0: unreachable" in t for t in strict.infeasible)
+    assert any("stance legs [0]: ['coxa_limit']" in t for t in strict.infeasible)
+
+    gp = GaitPlanner(robot, Terrain.flat())
+    state = measured(gp, 7e-5)
+    plan = gp.plan_step(state)
+    assert plan is not None and plan.at_limits == (0,) and gp.infeasible == ()
+    assert (plan.q >= robot.lower - 1e-12).all() and (plan.q <= robot.upper + 1e-12).all()
+    assert gp.last_plan is plan
+    # planned from the foot at the limit, a hair from the measured one; the other legs keep
+    # their measured feet
+    held = gp._at_limits(state)
+    assert held is not None and robot.lower[0, 0] < held.q[0, 0] < robot.lower[0, 0] + 1e-8
+    assert 0 < np.linalg.norm(held.feet[0] - state.feet[0]) < 1e-4
+    assert np.array_equal(held.feet[1:], state.feet[1:])
+    # further past than limit_slack, or within the limits: nothing to move
+    assert gp._at_limits(measured(gp, 0.05)) is None
+    assert gp._at_limits(gp.sim.reset(0.0)) is None
+
+
 def test_walks_in_pybullet(robot: Hexapod) -> None:
     from hexplan.sim.pybullet_world import PyBulletBackend, PyBulletWorld
 
@@ -443,6 +474,9 @@ def test_bad_config() -> None:
         GaitPlannerConfig(edge_radius=0.0)
     with pytest.raises(InvalidInputError, match="riser_behind"):
         GaitPlannerConfig(riser_behind="yes")  # type: ignore[arg-type]
+    for slack in (-0.01, math.nan, math.inf):
+        with pytest.raises(InvalidInputError, match="limit_slack"):
+            GaitPlannerConfig(limit_slack=slack)
     with pytest.raises(InvalidInputError, match="lift_height"):
         GaitPlannerConfig(lift_height=math.nan)
     with pytest.raises(InvalidInputError, match="pit_depth"):

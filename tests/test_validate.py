@@ -127,8 +127,16 @@ def test_refusals_are_summed_per_terrain() -> None:
     # pinned versions but chaotic: a change elsewhere in the planner can move these walks;
     # look at the episode record before loosening the test
     # step up 30: a rear lower leg found on the riser at a step's start was tolerated while
-    # the body's advance carried it into the riser (QuasiStaticConfig.touch_deepening)
-    [("step_down", 50), ("step_up", 41), ("step_up", 54), ("step_up", 30), ("mixed", 10)],
+    # the body's advance carried it into the riser (QuasiStaticConfig.touch_deepening);
+    # mixed 11: the front right coxa measured past its limit (GaitPlannerConfig.limit_slack)
+    [
+        ("step_down", 50),
+        ("step_up", 41),
+        ("step_up", 54),
+        ("step_up", 30),
+        ("mixed", 10),
+        ("mixed", 11),
+    ],
 )
 def test_the_learned_planner_crosses_the_runs_that_failed(kind: str, seed: int) -> None:
     from hexplan.validate import run_one
@@ -142,8 +150,10 @@ def test_the_learned_planner_crosses_the_runs_that_failed(kind: str, seed: int) 
     ("kind", "seed"),
     # the classical planner's search off risers' bases (docs/validation.md): without it a
     # lower leg touched on mixed 2 and 4; counting the riser behind a foot set down a step
-    # too, it ended step down 5 at the edge with no feasible step. Chaotic as the runs above
-    [("mixed", 2), ("mixed", 4), ("step_down", 5)],
+    # too, it ended step down 5 at the edge with no feasible step; on step up 5 and trench
+    # 40 the front right coxa stood past its limit (GaitPlannerConfig.limit_slack). Chaotic
+    # as the runs above
+    [("mixed", 2), ("mixed", 4), ("step_down", 5), ("step_up", 5), ("trench", 40)],
 )
 def test_the_classical_planner_crosses_the_runs_that_failed(kind: str, seed: int) -> None:
     from hexplan.validate import run_one
