@@ -443,14 +443,19 @@ class GaitPlanner:
         self.perceive(state.body, cloud)
         self._remember(state.body)
         grids = self.sim.grids(state, self.rng)
+        before = (self._stalls, self._handover, self.refusals.copy())
         plan = self._plan(state, grids)
         if plan is None:
             # a measured joint a hair past its limit (servo compliance) puts its foot out of
             # inverse kinematics' reach: no step can lift it, and as a support it cannot
-            # carry the body on. Planned again from the foot at the limit, if that helps
+            # carry the body on. Planned again from the foot at the limit, if that helps, as
+            # if the first time (the first attempt's stall, handover and refusal counts undone)
             held = self._at_limits(state)
             if held is not None:
                 tried = self.infeasible
+                self._stalls, self._handover = before[0], before[1]
+                self.refusals.clear()
+                self.refusals.update(before[2])
                 plan = self._plan(held, grids)
                 if plan is None:
                     self.infeasible = tried
