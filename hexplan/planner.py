@@ -443,32 +443,32 @@ class GaitPlanner:
         self.perceive(state.body, cloud)
         self._remember(state.body)
         grids = self.sim.grids(state, self.rng)
-        before = (self._stalls, self._handover, self.refusals.copy())
+        stalls, handover, refusals = self._stalls, self._handover, self.refusals.copy()
         plan = self._plan(state, grids)
         if plan is None:
             # a measured joint a hair past its limit (servo compliance) puts its foot out of
             # inverse kinematics' reach: no step can lift it, and as a support it cannot
             # carry the body on. Planned again from the foot at the limit, if that helps, as
             # if the first time (the first attempt's stall, handover and refusal counts undone)
-            held = self._at_limits(state)
-            if held is not None:
+            at_limits = self._at_limits(state)
+            if at_limits is not None:
+                held, legs = at_limits
                 tried = self.infeasible
-                self._stalls, self._handover = before[0], before[1]
+                self._stalls, self._handover = stalls, handover
                 self.refusals.clear()
-                self.refusals.update(before[2])
+                self.refusals.update(refusals)
                 plan = self._plan(held, grids)
                 if plan is None:
                     self.infeasible = tried
                 else:
                     self.infeasible = ()
-                    moved = np.flatnonzero((held.q != np.asarray(state.q)).any(axis=1))
-                    plan = self.last_plan = replace(plan, at_limits=tuple(int(k) for k in moved))
+                    plan = self.last_plan = replace(plan, at_limits=legs)
         return plan
 
-    def _at_limits(self, state: RobotState) -> RobotState | None:
+    def _at_limits(self, state: RobotState) -> tuple[RobotState, tuple[int, ...]] | None:
         """``state`` with each leg whose measured joints lie past their limits by at most
-        ``limit_slack`` moved to them (its foot where the limited joints put it); None when
-        no leg is so (or one is further past)."""
+        ``limit_slack`` moved to them (its foot where the limited joints put it), and those
+        legs; None when no leg is so (or one is further past)."""
         slack = self.config.limit_slack
         lo, hi = self.robot.lower, self.robot.upper
         q = np.asarray(state.q, dtype=float)
@@ -480,7 +480,7 @@ class GaitPlanner:
         q_in = np.where(legs[:, None], np.clip(q, lo + inside, hi - inside), q)
         feet = np.array(state.feet, dtype=float)
         feet[legs] = self.robot.foot_positions(q_in, state.body)[legs]
-        return replace(state, feet=feet, q=q_in)
+        return replace(state, feet=feet, q=q_in), tuple(int(k) for k in np.flatnonzero(legs))
 
     def _plan(self, state: RobotState, grids: FootholdGrids) -> StepPlan | None:
         """The planning cycle after perception: the tries in order, from ``grids``."""

@@ -437,8 +437,10 @@ def test_a_leg_measured_a_hair_past_its_limit_is_planned_from_the_limit(robot: H
     assert gp.last_plan is plan
     # planned from the foot at the limit, a hair from the measured one; the other legs keep
     # their measured feet
-    held = gp._at_limits(state)
-    assert held is not None and robot.lower[0, 0] < held.q[0, 0] < robot.lower[0, 0] + 1e-8
+    at_limits = gp._at_limits(state)
+    assert at_limits is not None and at_limits[1] == (0,)
+    held = at_limits[0]
+    assert robot.lower[0, 0] < held.q[0, 0] < robot.lower[0, 0] + 1e-8
     assert 0 < np.linalg.norm(held.feet[0] - state.feet[0]) < 1e-4
     assert np.array_equal(held.feet[1:], state.feet[1:])
     # further past than limit_slack, or within the limits: nothing to move

@@ -231,9 +231,7 @@ class Terrain:
         known = np.isfinite(Z).all(axis=1)
         Zc = np.nan_to_num(Z)
         if ahead is not None:
-            d = np.asarray(ahead, dtype=float).reshape(-1)[:2]
-            if d.shape != (2,) or not np.all(np.isfinite(d)) or not d.any():
-                raise InvalidInputError(f"rise: ahead must be a nonzero 2-D heading, got {ahead}")
+            d = self._heading(ahead, "rise: ahead")
             ox, oy, _, _ = _square_offsets(float(radius))
             front = ox * d[0] + oy * d[1] > 0.0
             front[12] = True  # the point itself: nothing ahead rises, 0
@@ -253,13 +251,7 @@ class Terrain:
         xa, ya = self._points(x, y, "pit_depth")
         if not (math.isfinite(reach) and reach > 0):
             raise InvalidInputError(f"pit_depth: reach must be > 0 m, got {reach}")
-        d = np.asarray(direction, dtype=float).reshape(-1)[:2]
-        norm = float(np.hypot(*d)) if d.shape == (2,) and np.all(np.isfinite(d)) else 0.0
-        if norm == 0.0:
-            raise InvalidInputError(
-                f"pit_depth: direction must be a nonzero 2-D heading, got {direction}"
-            )
-        d = d / norm
+        d = self._heading(direction, "pit_depth: direction")
         # samples at most half the map resolution apart (or 10 mm), out to reach, both ways
         n = max(2, math.ceil(reach / min(0.01, self.resolution / 2)))
         s = np.concatenate(
@@ -274,6 +266,17 @@ class Terrain:
         depth = np.minimum(Z[:, :n].max(axis=1), Z[:, n + 1 :].max(axis=1)) - here
         out: FloatArray = np.where(np.isfinite(depth), np.maximum(depth, 0.0), 0.0)
         return out
+
+    @staticmethod
+    def _heading(direction: Any, what: str) -> FloatArray:
+        """(2,) the unit vector of a horizontal heading (its first two entries); raises,
+        naming ``what``, unless they are finite and not both zero."""
+        d = np.asarray(direction, dtype=float).reshape(-1)[:2]
+        norm = float(np.hypot(*d)) if d.shape == (2,) and np.all(np.isfinite(d)) else 0.0
+        if norm == 0.0:
+            raise InvalidInputError(f"{what} must be a nonzero 2-D heading, got {direction}")
+        unit: FloatArray = d / norm
+        return unit
 
     @staticmethod
     def _points(x: Any, y: Any, name: str) -> tuple[FloatArray, FloatArray]:
