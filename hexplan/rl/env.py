@@ -34,8 +34,11 @@ tries). Episodes end on reaching the target, a fall, a collision or an impossibl
 truncate after a step budget; a foothold out of reach costs the penalty and leaves the robot
 where it was (the step is refused, as the planner's reach check refuses it; the issue's list
 of endings leaves it out). Ending the episode there instead was tried and learned worse in
-short runs (0 of 20 trench walks after 8,000 steps against 12 of 20 after 16,000 this way),
-though a greedy policy that repeats a refused step now runs out of steps. At the end ``info["success"]`` is True when
+short runs (0 of 20 trench walks after 8,000 steps against 12 of 20 after 16,000 this way).
+A refused step leaves the observation as it was, so a greedy policy that takes it again is
+refused again until the step budget runs out; :meth:`GaitPolicy.act
+<hexplan.rl.policy.GaitPolicy.act>` leaves the refused cells out instead. At the end
+``info["success"]`` is True when
 the target was reached with the margin above zero throughout and no collision.
 """
 

@@ -1,8 +1,9 @@
 """Greedy evaluation of the learned policies beside the classical planner and the tripod gait.
 
 Planners: ``learned`` — the shipped policy alone, greedy, one action per step in the
-environment (a refused step leaves the robot where it was, so a policy that repeats one
-runs out of steps); ``learned+check`` — the same policy as the GaitPlanner uses it: its
+environment (:meth:`~hexplan.rl.policy.GaitPolicy.act`: after a refused step, which leaves
+the robot where it was, it leaves the refused cells out rather than repeat the step);
+``learned+check`` — the same policy as the GaitPlanner uses it: its
 phases tried best first (each with its greedy cells) against the simulator's dry-run step
 (reach, margin, collision), the first that passes taken (§2.3's feasibility step);
 ``classical`` — :class:`~hexplan.phase.FreeGaitPlanner`; ``tripod`` — the plain tripod gait.

@@ -9,6 +9,7 @@ import pytest
 
 from hexplan.errors import InvalidInputError
 from hexplan.model import Hexapod
+from hexplan.phase.phases import PHASES
 from hexplan.rl import HexapodGaitEnv, load_policy, shipped_policies
 from hexplan.rl.policy import GaitPolicy
 from hexplan.sim import QuasiStaticConfig, QuasiStaticSimulator
@@ -37,6 +38,64 @@ def test_shipped_policy_acts_within_the_mask(kind: str) -> None:
         obs, _, term, trunc, info = env.step(a)
         if term or trunc:
             break
+
+
+def _cells(a: np.ndarray) -> dict[int, int]:
+    """The swing legs' cells of an environment action."""
+    return {leg: int(a[1 + leg]) for leg in PHASES[int(a[0])].swing_legs}
+
+
+def test_act_does_not_repeat_a_refused_step() -> None:
+    policy = load_policy("flat")
+    env = HexapodGaitEnv("flat")
+    obs, info = env.reset(seed=3)
+    first = policy.act(obs, info)
+    assert _cells(first)  # a step that swings legs
+    refused = {**info, "outcome": "out_of_reach"}  # the observation as it was: a refusal
+    banned: set[tuple[int, int]] = set(_cells(first).items())
+    for _ in range(3):  # each refusal in the same observation leaves out more cells
+        a = policy.act(obs, refused)
+        m = info["action_mask"]
+        assert m[a[0]] and all(m[40 + 100 * leg + a[1 + leg]] for leg in range(6))
+        assert not banned & set(_cells(a).items())
+        banned |= set(_cells(a).items())
+    # forgotten at any other step, and at a refusal in another observation
+    assert np.array_equal(policy.act(obs, {**info, "outcome": "ok"}), first)
+    policy.act(obs, refused)
+    assert np.array_equal(
+        policy.act(obs + 1e-3, refused), load_policy("flat").act(obs + 1e-3, info)
+    )
+
+
+def test_act_forgets_refusals_that_would_leave_no_phase() -> None:
+    policy = load_policy("flat")
+    env = HexapodGaitEnv("flat")
+    obs, info = env.reset(seed=3)
+    a = policy.act(obs, info)
+    only = np.zeros_like(info["action_mask"])  # one phase, one cell per leg: no alternative
+    only[a[0]] = True
+    for leg in range(6):
+        only[40 + 100 * leg + a[1 + leg]] = True
+    narrow = {**info, "action_mask": only}
+    assert np.array_equal(policy.act(obs, narrow), a)
+    assert np.array_equal(policy.act(obs, {**narrow, "outcome": "out_of_reach"}), a)
+    with pytest.raises(InvalidInputError, match="allows no phase"):
+        policy.act(obs, {**info, "action_mask": np.zeros_like(only)})
+
+
+def test_a_policy_that_repeated_a_refused_step_now_walks_on() -> None:
+    """Flat ground from seed 3,000,002: taking its greedy step again after each refusal, the
+    flat policy was refused 21 times and ran out of steps; it now crosses."""
+    policy = load_policy("flat")
+    env = HexapodGaitEnv("flat")
+    sc = sample_scenario("flat", 3_000_002)
+    obs, info = env.reset(seed=sc.seed, options={"scenario": sc})
+    refusals, done = 0, False
+    while not done:
+        obs, _, term, trunc, info = env.step(policy.act(obs, info))
+        refusals += info["outcome"] == "out_of_reach"
+        done = term or trunc
+    assert info["success"] and refusals >= 1
 
 
 def test_the_trench_policy_walks_trenches_with_the_simulators_check() -> None:
