@@ -132,6 +132,7 @@ class GaitPolicy:
         refusals in that observation and are forgotten at any other step or a reset. Without
         this a greedy policy takes the refused step again at every step until the episode's
         budget runs out. If the cells left out would leave no phase, they are forgotten.
+        The memory is the policy object's: give each environment a policy of its own.
         """
         x = np.asarray(obs, dtype=np.float32)
         mask = np.asarray(info["action_mask"], dtype=bool)
