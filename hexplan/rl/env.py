@@ -37,7 +37,8 @@ of endings leaves it out). Ending the episode there instead was tried and learne
 short runs (0 of 20 trench walks after 8,000 steps against 12 of 20 after 16,000 this way).
 A refused step leaves the observation as it was, so a greedy policy that takes it again is
 refused again until the step budget runs out; :meth:`GaitPolicy.act
-<hexplan.rl.policy.GaitPolicy.act>` leaves the refused cells out instead. At the end
+<hexplan.rl.policy.GaitPolicy.act>` leaves the refused cells out instead
+(:class:`RefusalMemory`). At the end
 ``info["success"]`` is True when
 the target was reached with the margin above zero throughout and no collision.
 """
@@ -74,6 +75,7 @@ __all__ = [
     "GaitEnvConfig",
     "HexapodGaitEnv",
     "ObservationLayout",
+    "RefusalMemory",
     "RewardConfig",
     "action_mask",
     "action_masks",
@@ -263,6 +265,58 @@ def action_masks(
     cells = np.where(has[..., None], v, True)  # a leg with no candidate: any cell (unused)
     out: NDArray[np.bool_] = np.concatenate((phases, cells.reshape(N, -1)), axis=1)
     return out
+
+
+class RefusalMemory:
+    """Keeps a greedy agent from taking a refused step again.
+
+    A step whose foothold is out of reach is refused and leaves the robot, its grids and so
+    the observation as they were, so a greedy choice would make it again at every step until
+    the episode's budget runs out. Before each choice :meth:`mask` narrows
+    ``info["action_mask"]``: when ``info["outcome"]`` is ``"out_of_reach"`` and the
+    observation is the one the last choice (:meth:`chose`) was made in, the cells that choice
+    gave its swing legs are left out. They stay out over further refusals in that observation
+    and are forgotten at any other step or a reset, or when they would leave no phase whose
+    swing legs all have a cell. One memory serves one environment.
+    """
+
+    def __init__(self, layout: ObservationLayout | None = None) -> None:
+        self.layout = layout or ObservationLayout()
+        self._banned = np.zeros(int(sum(self.layout.branches)), dtype=bool)
+        self._last: tuple[NDArray[np.float32], NDArray[np.int64]] | None = None
+
+    def mask(self, obs: Any, info: dict[str, Any]) -> NDArray[np.bool_]:
+        """The action mask to choose from in ``obs``: ``info["action_mask"]`` less the cells
+        refused in it."""
+        x = np.asarray(obs, dtype=np.float32)
+        full = np.asarray(info["action_mask"], dtype=bool)
+        last = self._last
+        if (
+            last is not None
+            and info.get("outcome") == "out_of_reach"
+            and np.array_equal(last[0], x)
+        ):
+            lay = self.layout
+            for leg in PHASES[int(last[1][0])].swing_legs:
+                self._banned[lay.branches[0] + lay.cells**2 * leg + int(last[1][1 + leg])] = True
+        else:
+            self._banned[:] = False
+        if not self._banned.any():
+            return full
+        narrowed = full & ~self._banned
+        n = self.layout.branches[0]
+        has = narrowed[n:].reshape(self.layout.legs, -1).any(axis=1)
+        if not (narrowed[:n] & ~(_SWING & ~has).any(axis=1)).any():
+            self._banned[:] = False
+            return full
+        return narrowed
+
+    def chose(self, obs: Any, action: Any) -> None:
+        """Record the action chosen in ``obs`` (phase index, then a cell per leg)."""
+        self._last = (
+            np.array(obs, dtype=np.float32),
+            np.asarray(action, dtype=np.int64).reshape(-1).copy(),
+        )
 
 
 def action_to_gait(action: Any, cells: int = GRID_CELLS) -> GaitAction:

@@ -23,11 +23,12 @@ from hexplan._parallel import one_torch_thread
 from hexplan.errors import InvalidInputError
 from hexplan.model.geometry import BodyPose
 from hexplan.phase.action import GaitAction
-from hexplan.phase.phases import PHASES, Phase
+from hexplan.phase.phases import Phase
 from hexplan.rl.dqn import joint_scores
 from hexplan.rl.env import (
     N_PHASES,
     ObservationLayout,
+    RefusalMemory,
     action_mask,
     action_to_gait,
     active_branches,
@@ -74,10 +75,7 @@ class GaitPolicy:
         self.target_x: float | None = None
         self.last_phase: Phase | None = None
         self.required_margin = FALL_MARGIN  # as the training environment's mask [m]
-        # act()'s memory: its last observation and action, and the cells left out after
-        # refusals in that observation
-        self._last_act: tuple[NDArray[np.float32], NDArray[np.int64]] | None = None
-        self._banned = np.zeros(int(sum(self.layout.branches)), dtype=bool)
+        self._refusals = RefusalMemory(self.layout)  # act()'s memory of refused steps
 
     @classmethod
     def load(cls, path: str | Path, kind: str = "") -> GaitPolicy:
@@ -125,41 +123,19 @@ class GaitPolicy:
     def act(self, obs: Any, info: dict[str, Any]) -> NDArray[np.int64]:
         """The greedy environment action, honouring ``info["action_mask"]``.
 
-        A step the environment refused is not repeated. When ``info["outcome"]`` is
-        ``"out_of_reach"`` and the observation is the one the last action was chosen in (a
-        refused step leaves the robot, its grids and so the observation as they were), the
-        cells that action gave its swing legs are left out. They stay out over further
-        refusals in that observation and are forgotten at any other step or a reset. Without
-        this a greedy policy takes the refused step again at every step until the episode's
-        budget runs out. If the cells left out would leave no phase, they are forgotten.
-        The memory is the policy object's: give each environment a policy of its own.
+        A step the environment refused is not repeated (:class:`~hexplan.rl.env.RefusalMemory`:
+        after an out-of-reach refusal the cells that step gave its swing legs are left out
+        while the observation stays the same). Without this a greedy policy takes the refused
+        step again at every step until the episode's budget runs out. The memory is the policy
+        object's: give each environment a policy of its own.
         """
         x = np.asarray(obs, dtype=np.float32)
-        mask = np.asarray(info["action_mask"], dtype=bool)
-        last = self._last_act
-        if (
-            last is not None
-            and info.get("outcome") == "out_of_reach"
-            and np.array_equal(last[0], x)
-        ):
-            self._ban(last[1])
-        else:
-            self._banned[:] = False
-        phases, cells = self._ranked(x, mask & ~self._banned)
-        if not phases and self._banned.any():
-            self._banned[:] = False
-            phases, cells = self._ranked(x, mask)
+        phases, cells = self._ranked(x, self._refusals.mask(x, info))
         if not phases:
             raise InvalidInputError('info["action_mask"] allows no phase')
         action = np.array([phases[0], *cells], dtype=np.int64)
-        self._last_act = (x.copy(), action)
+        self._refusals.chose(x, action)
         return action
-
-    def _ban(self, action: NDArray[np.int64]) -> None:
-        """Leave out the cells ``action`` gave its swing legs (act's memory of a refusal)."""
-        lay = self.layout
-        for leg in PHASES[int(action[0])].swing_legs:
-            self._banned[lay.branches[0] + lay.cells**2 * leg + int(action[1 + leg])] = True
 
     def reset(self, target_x: float | None = None) -> None:
         """Start a walk toward ``target_x`` [m] (ahead along x)."""

@@ -16,6 +16,7 @@ from hexplan.rl.env import (
     GaitEnvConfig,
     HexapodGaitEnv,
     ObservationLayout,
+    RefusalMemory,
     action_to_gait,
     gait_to_action,
 )
@@ -190,3 +191,28 @@ def test_standing_still_earns_no_margin_bonus(env: HexapodGaitEnv) -> None:
     assert info["outcome"] == "ok" and not term
     assert abs(info["progress"]) < env.config.reward.margin_min_progress
     assert r == pytest.approx(env.config.reward.progress * info["progress"])
+
+
+def test_refusal_memory_leaves_out_refused_cells_until_the_robot_moves() -> None:
+    obs = np.zeros(10, dtype=np.float32)
+    full = np.ones(640, dtype=bool)
+    k = next(i for i, p in enumerate(PHASES) if len(p.swing_legs) == 3)
+    action = np.array([k, 11, 22, 33, 44, 55, 66])
+    swing_cells = [40 + 100 * leg + int(action[1 + leg]) for leg in PHASES[k].swing_legs]
+    memory = RefusalMemory()
+    assert memory.mask(obs, {"action_mask": full}).all()  # nothing chosen yet
+    memory.chose(obs, action)
+    m = memory.mask(obs, {"action_mask": full, "outcome": "out_of_reach"})
+    assert not m[swing_cells].any() and m.sum() == 640 - 3  # the stance legs' cells stay
+    memory.chose(obs, action)  # chosen again (say): the same cells, still out
+    assert memory.mask(obs, {"action_mask": full, "outcome": "out_of_reach"}).sum() == 637
+    # forgotten after a step taken, and after a refusal in another observation
+    assert memory.mask(obs, {"action_mask": full, "outcome": "ok"}).all()
+    memory.chose(obs, action)
+    assert memory.mask(obs + 1, {"action_mask": full, "outcome": "out_of_reach"}).all()
+    # and when the cells left out would leave no phase with a cell for every swing leg
+    only = np.zeros(640, dtype=bool)
+    only[k] = True
+    only[swing_cells] = True
+    memory.chose(obs, action)
+    assert np.array_equal(memory.mask(obs, {"action_mask": only, "outcome": "out_of_reach"}), only)
