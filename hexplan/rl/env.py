@@ -248,6 +248,12 @@ def action_mask(
     return mask
 
 
+def _swing_legs_have_cells(has: NDArray[np.bool_]) -> NDArray[np.bool_]:
+    """(..., 40) which phases' swing legs all have a candidate, from (..., 6) which legs do."""
+    out: NDArray[np.bool_] = np.asarray(~(_SWING & ~has[..., None, :]).any(axis=-1))
+    return out
+
+
 def action_masks(
     valid: NDArray[np.bool_], feet: FloatArray, com: FloatArray, required_margin: float = 0.0
 ) -> NDArray[np.bool_]:
@@ -256,7 +262,7 @@ def action_masks(
     N = len(valid)
     v = valid.reshape(N, 6, -1)
     has: NDArray[np.bool_] = np.asarray(v.any(axis=2))  # (N, 6)
-    reachable: NDArray[np.bool_] = np.asarray(~(_SWING[None] & ~has[:, None]).any(axis=2))
+    reachable = _swing_legs_have_cells(has)
     margins = stability_margins(com[:, None], feet[:, None], _SUPPORTS[None], GRAVITY)
     phases: NDArray[np.bool_] = np.asarray(reachable & (margins >= required_margin))
     none: NDArray[np.bool_] = np.asarray(~phases.any(axis=1))
@@ -305,18 +311,15 @@ class RefusalMemory:
             return full
         narrowed = full & ~self._banned
         n = self.layout.branches[0]
-        has = narrowed[n:].reshape(self.layout.legs, -1).any(axis=1)
-        if not (narrowed[:n] & ~(_SWING & ~has).any(axis=1)).any():
+        has = np.asarray(narrowed[n:].reshape(self.layout.legs, -1).any(axis=1))
+        if not (narrowed[:n] & _swing_legs_have_cells(has)).any():
             self._banned[:] = False
             return full
         return narrowed
 
     def chose(self, obs: Any, action: Any) -> None:
         """Record the action chosen in ``obs`` (phase index, then a cell per leg)."""
-        self._last = (
-            np.array(obs, dtype=np.float32),
-            np.asarray(action, dtype=np.int64).reshape(-1).copy(),
-        )
+        self._last = (np.array(obs, dtype=np.float32), np.array(action, dtype=np.int64).ravel())
 
 
 def action_to_gait(action: Any, cells: int = GRID_CELLS) -> GaitAction:
