@@ -36,6 +36,7 @@ from hexplan.sim.scenarios import SCENARIO_KINDS, sample_scenario
 
 __all__ = [
     "GAIT_DQN",
+    "TRAIN_SEED",
     "TRAIN_STEPS",
     "TrainingResult",
     "converged_at",
@@ -70,6 +71,14 @@ TRAIN_STEPS: dict[str, int] = {
     "step_down": 24_000,
     "mixed": 24_000,  # the hardest course: at 16,000 its best validation was 0 of 10
 }
+
+#: The seed of each shipped run (0 where a kind is not listed). DQN's outcome rides on the
+#: seed: the step up trained with seeds 0-3 (the same settings) kept checkpoints whose 30
+#: validation walks were 20, 26, 23 and 13 robust, and whose policies alone crossed 72, 80, 84
+#: and 65 of the 100 evaluation step ups. Seed 1 validated best and is the one shipped; the
+#: choice is validation's, as a run's checkpoint is. (The trench's seeds 0-2 validated 29, 13
+#: and 19 robust, so seed 0 stays.)
+TRAIN_SEED: dict[str, int] = {"step_up": 1}
 
 #: Kinds whose training starts from the flat-ground policy's weights (transfer: the flat
 #: policy already walks; the others learn their terrain from there, as the paper's per-terrain
@@ -205,7 +214,7 @@ def train_policy(
     kind: str,
     *,
     steps: int | None = None,
-    seed: int = 0,
+    seed: int | None = None,
     out: str | Path | None = None,
     config: DQNConfig | None = None,
     env_config: GaitEnvConfig | None = None,
@@ -218,7 +227,8 @@ def train_policy(
     Args:
         kind: Terrain kind.
         steps: Environment steps (default :data:`TRAIN_STEPS`).
-        seed: Seeds torch, the terrains, exploration and replay.
+        seed: Seeds torch, the terrains, exploration and replay (default the kind's
+            :data:`TRAIN_SEED`, else 0).
         out: Directory for the checkpoint, CSV and PNG.
         config: DQN settings (default :data:`GAIT_DQN`).
         env_config: Environment settings.
@@ -232,6 +242,8 @@ def train_policy(
     n = int(steps if steps is not None else TRAIN_STEPS[kind])
     if n < 1:
         raise InvalidInputError(f"steps must be >= 1, got {n}")
+    if seed is None:
+        seed = TRAIN_SEED.get(kind, 0)
     torch.set_num_threads(1)  # reproducible, and faster for these small networks
     env = HexapodGaitEnv(kind, seed=seed, config=env_config)
     cfg = config or GAIT_DQN
@@ -342,8 +354,8 @@ def train_policy(
 def training_table(policies: str | Path) -> str:
     """Markdown: per shipped policy, its training run (from each ``config.json``)."""
     lines = [
-        "| terrain | started from | steps | episodes | converged (episode / step) | kept weights of step | their validation | wall time |",
-        "|---|---|---|---|---|---|---|---|",
+        "| terrain | started from | seed | steps | episodes | converged (episode / step) | kept weights of step | their validation | wall time |",
+        "|---|---|---|---|---|---|---|---|---|",
     ]
     for kind in SCENARIO_KINDS:
         f = Path(policies) / kind / "config.json"
@@ -364,7 +376,7 @@ def training_table(policies: str | Path) -> str:
         )
         init = Path(m["init"]).name if m.get("init") else "scratch"
         lines.append(
-            f"| {kind} | {init} | {m['steps']:,} | {m['episodes']} | {conv} | "
+            f"| {kind} | {init} | {m.get('seed', 0)} | {m['steps']:,} | {m['episodes']} | {conv} | "
             f"{m.get('best_step', 0):,} | {best} | {m['wall_time_s'] / 60:.1f} min |"
         )
     return "\n".join(lines) + "\n"
@@ -377,7 +389,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--terrain", choices=SCENARIO_KINDS, action="append")
     ap.add_argument("--all", action="store_true", help="every terrain kind")
     ap.add_argument("--steps", type=int, default=None, help="environment steps (default per kind)")
-    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument(
+        "--seed", type=int, default=None, help="default: the kind's TRAIN_SEED (0 for most)"
+    )
     ap.add_argument("--out", default="policies", help="directory; one subdirectory per kind")
     ap.add_argument("--figures", default=None, help="put the training curves here as KIND.png")
     ap.add_argument(

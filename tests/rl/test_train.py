@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 import torch
 
+import hexplan.rl.train as train_module
 from hexplan.errors import InvalidInputError
 from hexplan.rl import GaitPolicy, HexapodGaitEnv
 from hexplan.rl.train import GAIT_DQN, VALIDATION_EPISODES, converged_at, main, train_policy
@@ -41,6 +42,13 @@ def test_a_run_writes_checkpoint_log_and_figure(run: tuple[Path, object]) -> Non
     assert meta["validation"] == [[step, wins, robust]]
 
 
+def test_the_training_table_names_each_runs_seed(run: tuple[Path, object]) -> None:
+    out, (_, result) = run  # type: ignore[misc]
+    header, _, row = train_module.training_table(out.parent).splitlines()
+    assert header.split(" | ")[:4] == ["| terrain", "started from", "seed", "steps"]
+    assert row.startswith(f"| flat | scratch | 3 | 150 | {result.episodes} | ")
+
+
 def test_validation_counts_robust_walks_at_the_planners_accept_margin() -> None:
     from hexplan.planner import GaitPlannerConfig
     from hexplan.rl.train import VALIDATION_RESERVE
@@ -48,9 +56,14 @@ def test_validation_counts_robust_walks_at_the_planners_accept_margin() -> None:
     assert GaitPlannerConfig().accept_margin == VALIDATION_RESERVE
 
 
-def test_same_seed_same_weights(run: tuple[Path, object], tmp_path: Path) -> None:
+def test_same_seed_same_weights(
+    run: tuple[Path, object], tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
     out, _ = run
-    train_policy("flat", steps=150, seed=3, out=tmp_path / "again", config=TINY, progress=False)
+    # no seed given: the kind's TRAIN_SEED, as make policies trains the step up with seed 1
+    monkeypatch.setitem(train_module.TRAIN_SEED, "flat", 3)
+    train_policy("flat", steps=150, out=tmp_path / "again", config=TINY, progress=False)
+    assert json.loads((tmp_path / "again" / "config.json").read_text())["seed"] == 3
     a = torch.load(out / "weights.pt", weights_only=True)
     b = torch.load(tmp_path / "again" / "weights.pt", weights_only=True)
     for k in a:
