@@ -73,12 +73,11 @@ TRAIN_STEPS: dict[str, int] = {
 }
 
 #: The seed of each shipped run (0 where a kind is not listed). DQN's outcome rides on the
-#: seed: the step up trained with seeds 0-3 (the same settings) kept checkpoints whose 30
-#: validation walks were 20, 26, 23 and 13 robust, and whose policies alone crossed 72, 80, 84
-#: and 65 of the 100 evaluation step ups. Seed 1 validated best and is the one shipped; the
-#: choice is validation's, as a run's checkpoint is. (The trench's seeds 0-2 validated 29, 13
-#: and 19 robust, so seed 0 stays.)
-TRAIN_SEED: dict[str, int] = {"step_up": 1}
+#: seed, so some kinds were trained with several (the same settings) and the run whose kept
+#: checkpoint validated best ships: the choice is validation's, as a run's checkpoint is. The
+#: step up's seeds 0-3 kept 20, 26, 23 and 13 robust walks of 30, the mixed course's seeds
+#: 0-2 6, 17 and 16, the trench's seeds 0-2 29, 13 and 19 (docs/learning.md).
+TRAIN_SEED: dict[str, int] = {"step_up": 1, "mixed": 1}
 
 #: Kinds whose training starts from the flat-ground policy's weights (transfer: the flat
 #: policy already walks; the others learn their terrain from there, as the paper's per-terrain
