@@ -422,14 +422,18 @@ class GaitPlanner:
 
     def _kind(self, body: BodyPose) -> str | None:
         """The policy for where the body is: a remembered feature from 0.3 m before it to
-        0.35 m past its end (the rear legs' reach; on a slope, while the body is pitched or
-        within 0.5 m of its foot); None for the tripod gait."""
+        0.35 m past its end (the rear legs' reach; on a slope, within 0.5 m of its foot or while
+        the body is pitched and has reached no other feature since); None for the tripod gait."""
         x = float(body.position[0])
         best: tuple[float, str] | None = None
         for kind, a, b in self.seen:
             end = b + 0.35
             if kind is TerrainKind.SLOPE:
-                end = max(a + 0.5, x + 0.01) if abs(float(body.rpy[1])) > 0.035 else a + 0.5
+                # still on it while pitched, unless another feature has been reached since:
+                # a body pitched at a later step is not on this slope
+                later = any(a < a2 <= x for _, a2, _ in self.seen)
+                pitched = abs(float(body.rpy[1])) > 0.035 and not later
+                end = max(a + 0.5, x + 0.01) if pitched else a + 0.5
             if a - 0.3 <= x <= end and (best is None or abs(a - x) < best[0]):
                 best = (abs(a - x), _POLICY_OF[kind])
         return best[1] if best else None

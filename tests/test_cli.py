@@ -6,6 +6,7 @@ import json
 import subprocess
 import sys
 from pathlib import Path
+from typing import Any
 
 import pytest
 
@@ -51,26 +52,37 @@ def test_hw_stand_example_runs_on_the_emulator() -> None:
     assert summary["success"] and summary["emulated"]
 
 
-def test_slope_demo_crosses_in_pybullet_and_writes_its_figure_and_gif(tmp_path: Path) -> None:
-    out = subprocess.run(
-        [
-            sys.executable,
-            str(ROOT / "examples" / "slope_demo.py"),
-            "--planner",
-            "classical",
-            "--out",
-            str(tmp_path),
-        ],
+def run_demo_script(name: str, out: Path, *args: str) -> dict[str, Any]:
+    """``examples/NAME_demo.py --out OUT ARGS`` in a fresh process; its JSON summary (the
+    demo exits 0 only when the robot crossed)."""
+    done = subprocess.run(
+        [sys.executable, str(ROOT / "examples" / f"{name}_demo.py"), "--out", str(out), *args],
         capture_output=True,
         text=True,
         timeout=300,
     )
-    assert out.returncode == 0, out.stderr[-2000:]
-    summary = json.loads(out.stdout.strip().splitlines()[-1])
+    assert done.returncode == 0, done.stderr[-2000:]
+    summary: dict[str, Any] = json.loads(done.stdout.strip().splitlines()[-1])
+    return summary
+
+
+def test_slope_demo_crosses_in_pybullet_and_writes_its_figure_and_gif(tmp_path: Path) -> None:
+    summary = run_demo_script("slope", tmp_path, "--planner", "classical")
     assert summary["success"] and summary["min_margin"] > 0
     assert summary["max_tilt_deg"] > 30  # it climbed the 33° slope
     assert (tmp_path / "slope.png").stat().st_size > 10_000
     assert (tmp_path / "slope.gif").stat().st_size > 10_000
+
+
+def test_course_demo_crosses_every_feature_with_the_learned_planner(tmp_path: Path) -> None:
+    """The course demo's default: slope, trench, step up and step down in one run, policies
+    switched as each is recognized (until commit c2bb326 it failed at the step down: the
+    slope passed 1.9 m before was still taken to be underfoot while the body pitched)."""
+    summary = run_demo_script("course", tmp_path)
+    assert summary["success"] and summary["min_margin"] > 0
+    used = set(summary["chosen_by"])
+    assert {"learned:slope", "learned:step_up"} <= used
+    assert (tmp_path / "course.png").stat().st_size > 10_000
 
 
 def test_train_and_evaluate_commands_parse(capsys: pytest.CaptureFixture[str]) -> None:

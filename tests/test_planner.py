@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from hexplan.errors import InvalidInputError
-from hexplan.model import Hexapod
+from hexplan.model import BodyPose, Hexapod
 from hexplan.model.backend import MockBackend
 from hexplan.phase.tripod import TripodPlanner
 from hexplan.planner import (
@@ -91,6 +91,21 @@ def test_kinematic_loop_reaches_the_target_and_records_it(robot: Hexapod) -> Non
     assert [k for k, _, _ in gp.seen] == [TerrainKind.STEP_UP]
     assert gp.seen[0][1] == pytest.approx(0.5, abs=0.02)  # where it is
     assert gp._kind(ep.body[-1]) is None  # passed it: the tripod gait again
+
+
+def test_a_slope_passed_long_ago_is_not_where_a_later_pitch_is(robot: Hexapod) -> None:
+    """While pitched the body is taken to be on the slope it passed, however far it went:
+    unless another feature has been reached since (the course demo: tipping over a step
+    down 1.9 m on, the slope policy walked it, its steps were refused and a leg touched)."""
+    gp = GaitPlanner(robot, Terrain.flat(), GaitPlannerConfig(planner="classical"))
+    pitched = BodyPose(position=(2.48, 0.0, 0.15), rpy=(0.0, 0.12, 0.0))
+    level = BodyPose(position=(2.48, 0.0, 0.15), rpy=(0.0, 0.0, 0.0))
+    gp.seen = [(TerrainKind.SLOPE, 0.6, 0.6)]
+    assert gp._kind(pitched) == "slope" and gp._kind(level) is None
+    gp.seen.append((TerrainKind.STEP_UP, 2.09, 2.09))
+    assert gp._kind(pitched) is None  # past the step up's zone: the tripod gait
+    on_slope = BodyPose(position=(1.0, 0.0, 0.25), rpy=(0.0, -0.26, 0.0))
+    assert gp._kind(on_slope) == "slope"  # the step up lies ahead: still on the slope
 
 
 class Refusing:
