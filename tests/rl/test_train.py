@@ -11,10 +11,17 @@ import numpy as np
 import pytest
 import torch
 
-import hexplan.rl.train as train_module
 from hexplan.errors import InvalidInputError
 from hexplan.rl import GaitPolicy, HexapodGaitEnv
-from hexplan.rl.train import GAIT_DQN, VALIDATION_EPISODES, converged_at, main, train_policy
+from hexplan.rl.train import (
+    GAIT_DQN,
+    TRAIN_SEED,
+    VALIDATION_EPISODES,
+    converged_at,
+    main,
+    train_policy,
+    training_table,
+)
 
 TINY = replace(GAIT_DQN, learning_starts=40, batch_size=8, buffer_size=500, train_freq=2)
 
@@ -44,7 +51,7 @@ def test_a_run_writes_checkpoint_log_and_figure(run: tuple[Path, object]) -> Non
 
 def test_the_training_table_names_each_runs_seed(run: tuple[Path, object]) -> None:
     out, (_, result) = run  # type: ignore[misc]
-    header, _, row = train_module.training_table(out.parent).splitlines()
+    header, _, row = training_table(out.parent).splitlines()
     assert header.split(" | ")[:4] == ["| terrain", "started from", "seed", "steps"]
     assert row.startswith(f"| flat | scratch | 3 | 150 | {result.episodes} | ")
 
@@ -61,7 +68,7 @@ def test_same_seed_same_weights(
 ) -> None:
     out, _ = run
     # no seed given: the kind's TRAIN_SEED, as make policies trains the step up with seed 1
-    monkeypatch.setitem(train_module.TRAIN_SEED, "flat", 3)
+    monkeypatch.setitem(TRAIN_SEED, "flat", 3)
     train_policy("flat", steps=150, out=tmp_path / "again", config=TINY, progress=False)
     assert json.loads((tmp_path / "again" / "config.json").read_text())["seed"] == 3
     a = torch.load(out / "weights.pt", weights_only=True)
