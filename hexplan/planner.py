@@ -335,7 +335,16 @@ _POLICY_OF = {
 }
 
 
-RELIABLE_RANGE = (0.28, 0.8)  # where the recognizer's estimates are trusted [m ahead]
+#: Where the recognizer's estimates are trusted [m ahead]. Nearer, a step shows too few points
+#: beyond its edge and can read as a slope: the course demo's step down read as a slope from
+#: 0.29 m, that slope was remembered, and its policy's refused steps left a creeping fallback
+#: whose leg touched (the near bound was 0.28 m until then).
+RELIABLE_RANGE = (0.32, 0.8)
+SLOPE_ZONE = (
+    0.5  # a remembered slope's zone reaches this far past its foot (more while pitched) [m]
+)
+#: Inside a remembered feature's zone a new feature is recorded only this far beyond its far edge [m]
+BEYOND_ZONE = 0.2
 
 
 class GaitPlanner:
@@ -405,27 +414,43 @@ class GaitPlanner:
     def _remember(self, body: BodyPose) -> None:
         """Keep what the lidar recognized where it lies (world x), from scans at a reliable
         range: nearer than ~0.3 m a step shows too few points beyond its edge and reads as a
-        slope, so features are recorded while they are still ahead and remembered after."""
+        slope, so features are recorded while they are still ahead and remembered after.
+
+        A reading within 0.12 m of a remembered feature's start is that feature: the newer,
+        nearer estimate replaces it, and a slope read from afar becomes the step a nearer
+        reading shows (never the other way: a step or trench stays what it was). While the body is in a remembered feature's zone
+        its own edges and pitch mislead the scans, so a new feature is recorded there only
+        when it lies more than 0.2 m beyond that feature's far edge (a trench's far rim, a
+        step's edge, 0.5 m up a slope): the next feature of a course (a slope 0.45 m past a
+        trench, a step down 0.5 m past a step up) was otherwise never remembered."""
         f = self.feature
         if f is None or f.kind is TerrainKind.FLAT or not f.traversable:
             return
         if not RELIABLE_RANGE[0] <= f.distance <= RELIABLE_RANGE[1]:
             return
-        x0 = float(body.position[0]) + f.distance
+        x = float(body.position[0])
+        x0 = x + f.distance
         extent = f.width if f.kind is TerrainKind.TRENCH else 0.0
         for k, (kind, a, _) in enumerate(self.seen):
-            if kind is f.kind and abs(a - x0) < 0.12:
-                self.seen[k] = (kind, x0, x0 + extent)  # the newer, nearer estimate
+            if abs(a - x0) < 0.12:  # a feature already remembered
+                if kind is f.kind or kind is TerrainKind.SLOPE:
+                    self.seen[k] = (f.kind, x0, x0 + extent)  # the newer, nearer estimate
                 return
-        if self._kind(body) is None:  # on a feature, its own edges and pitch mislead the scans
-            self.seen.append((f.kind, x0, x0 + extent))
+        zone = self._zone(body)
+        if zone is not None:
+            kind, a, b = zone
+            far = a + SLOPE_ZONE if kind is TerrainKind.SLOPE else b
+            if x0 <= max(far, x) + BEYOND_ZONE:
+                return
+        self.seen.append((f.kind, x0, x0 + extent))
 
-    def _kind(self, body: BodyPose) -> str | None:
-        """The policy for where the body is: a remembered feature from 0.3 m before it to
-        0.35 m past its end (the rear legs' reach; on a slope, within 0.5 m of its foot or while
-        the body is pitched and has reached no other feature since); None for the tripod gait."""
+    def _zone(self, body: BodyPose) -> tuple[TerrainKind, float, float] | None:
+        """The remembered feature whose zone the body is in (the nearest start where zones
+        overlap): from 0.3 m before it to 0.35 m past its end (the rear legs' reach; on a
+        slope, within 0.5 m of its foot or while the body is pitched and has reached no other
+        feature since); None off every zone."""
         x = float(body.position[0])
-        best: tuple[float, str] | None = None
+        best: tuple[float, tuple[TerrainKind, float, float]] | None = None
         for kind, a, b in self.seen:
             end = b + 0.35
             if kind is TerrainKind.SLOPE:
@@ -433,10 +458,16 @@ class GaitPlanner:
                 # a body pitched at a later step is not on this slope
                 later = any(a < a2 <= x for _, a2, _ in self.seen)
                 pitched = abs(float(body.rpy[1])) > 0.035 and not later
-                end = max(a + 0.5, x + 0.01) if pitched else a + 0.5
+                end = max(a + SLOPE_ZONE, x + 0.01) if pitched else a + SLOPE_ZONE
             if a - 0.3 <= x <= end and (best is None or abs(a - x) < best[0]):
-                best = (abs(a - x), _POLICY_OF[kind])
+                best = (abs(a - x), (kind, a, b))
         return best[1] if best else None
+
+    def _kind(self, body: BodyPose) -> str | None:
+        """The policy for where the body is: that of the remembered feature whose zone it is
+        in (:meth:`_zone`); None for the tripod gait."""
+        zone = self._zone(body)
+        return _POLICY_OF[zone[0]] if zone is not None else None
 
     def plan_step(self, state: RobotState, cloud: PointCloud | None = None) -> StepPlan | None:
         """Plan the next gait step from ``state`` (measured body and feet) and the lidar scan

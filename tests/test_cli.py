@@ -77,11 +77,13 @@ def test_slope_demo_crosses_in_pybullet_and_writes_its_figure_and_gif(tmp_path: 
 def test_course_demo_crosses_every_feature_with_the_learned_planner(tmp_path: Path) -> None:
     """The course demo's default: slope, trench, step up and step down in one run, policies
     switched as each is recognized (until commit c2bb326 it failed at the step down: the
-    slope passed 1.9 m before was still taken to be underfoot while the body pitched)."""
+    slope passed 1.9 m before was still taken to be underfoot while the body pitched; until
+    the planner recorded features seen from inside another's zone, the trench and the step
+    down went unremembered and the fallbacks walked them)."""
     summary = run_demo_script("course", tmp_path)
     assert summary["success"] and summary["min_margin"] > 0
     used = set(summary["chosen_by"])
-    assert {"learned:slope", "learned:step_up"} <= used
+    assert {"learned:slope", "learned:trench", "learned:step_up", "learned:step_down"} <= used
     assert (tmp_path / "course.png").stat().st_size > 10_000
 
 

@@ -108,6 +108,51 @@ def test_a_slope_passed_long_ago_is_not_where_a_later_pitch_is(robot: Hexapod) -
     assert gp._kind(on_slope) == "slope"  # the step up lies ahead: still on the slope
 
 
+def test_a_feature_read_too_near_is_not_remembered(robot: Hexapod) -> None:
+    """Nearer than RELIABLE_RANGE's bound a step can read as a slope (the course demo's step
+    down did, from 0.29 m): such a reading is not recorded; from farther it is."""
+    from hexplan.planner import RELIABLE_RANGE
+    from hexplan.terrain.features import TerrainFeature
+
+    gp = GaitPlanner(robot, Terrain.flat(), GaitPlannerConfig(planner="classical"))
+    body = BodyPose(position=(2.45, 0.0, 0.15), rpy=(0.0, 0.0, 0.0))
+    assert RELIABLE_RANGE[0] > 0.29
+    gp.feature = TerrainFeature(TerrainKind.SLOPE, True, angle=0.2, distance=0.29)
+    gp._remember(body)
+    assert gp.seen == []
+    gp.feature = TerrainFeature(TerrainKind.STEP_DOWN, True, height=-0.06, distance=0.35)
+    gp._remember(body)
+    assert gp.seen == [(TerrainKind.STEP_DOWN, pytest.approx(2.8), pytest.approx(2.8))]
+
+
+def test_the_next_feature_is_remembered_from_inside_a_zone(robot: Hexapod) -> None:
+    """Inside a remembered feature's zone a new one is recorded only beyond that feature's
+    far edge (mixed course 8: a slope 0.45 m past a trench was never remembered, and the
+    tripod gait walked it); a slope read from afar becomes the step read nearer, and a step
+    stays a step."""
+    from hexplan.terrain.features import TerrainFeature
+
+    gp = GaitPlanner(robot, Terrain.flat(), GaitPlannerConfig(planner="classical"))
+    trench = (TerrainKind.TRENCH, 0.57, 0.63)
+    gp.seen = [trench]
+    body = BodyPose(position=(0.3, 0.0, 0.15), rpy=(0.0, 0.0, 0.0))
+    assert gp._kind(body) == "trench"
+    gp.feature = TerrainFeature(TerrainKind.STEP_UP, True, height=0.05, distance=0.4)
+    gp._remember(body)  # at 0.7 m: the trench's own far side, not 0.2 m beyond its rim
+    assert gp.seen == [trench]
+    gp.feature = TerrainFeature(TerrainKind.SLOPE, True, angle=0.35, distance=0.77)
+    gp._remember(body)  # at 1.07 m: the next feature
+    assert gp.seen == [trench, (TerrainKind.SLOPE, pytest.approx(1.07), pytest.approx(1.07))]
+    far = BodyPose(position=(1.6, 0.0, 0.15), rpy=(0.0, 0.0, 0.0))
+    gp.seen = [(TerrainKind.SLOPE, 2.05, 2.05)]
+    gp.feature = TerrainFeature(TerrainKind.STEP_UP, True, height=0.06, distance=0.49)
+    gp._remember(far)
+    assert gp.seen == [(TerrainKind.STEP_UP, pytest.approx(2.09), pytest.approx(2.09))]
+    gp.feature = TerrainFeature(TerrainKind.SLOPE, True, angle=0.2, distance=0.45)
+    gp._remember(far)
+    assert gp.seen == [(TerrainKind.STEP_UP, pytest.approx(2.09), pytest.approx(2.09))]
+
+
 class Refusing:
     """A policy whose every step the feasibility check refuses."""
 
