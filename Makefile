@@ -43,7 +43,8 @@ bench: $(STAMP)
 	$(BIN)/python benchmarks/run_all.py
 
 ## retrain the shipped gait policies: flat first, then the others from it, two at a time
-## (each run is seeded, single-threaded and pinned: the same bytes on any x86-64 machine)
+## (each run is seeded, single-threaded and pinned: the same bytes on any x86-64 machine;
+## the kinds with several TRAIN_SEEDS train one network per seed, an ensemble; about an hour)
 policies: $(STAMP)
 	$(MAKE) policy-flat
 	$(MAKE) -j2 $(addprefix policy-,$(filter-out flat,$(KINDS)))

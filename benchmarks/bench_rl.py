@@ -1,6 +1,6 @@
 """Gait-learning benchmarks: environment steps per second (DESIGN.md: ≥ 5,000 gait steps / s),
 one environment and the vectorized one, where a step's time goes, and the DQN update and
-greedy-action costs.
+greedy-action costs (the agent's network, and the shipped policies: one network, an ensemble).
 
 ``python benchmarks/bench_rl.py [--envs N]`` (default 128 sub-environments).
 """
@@ -13,7 +13,7 @@ import numpy as np
 import torch
 from _harness import dump, per_call_us, report
 
-from hexplan.rl import DQNAgent, HexapodGaitEnv, HexapodGaitVectorEnv
+from hexplan.rl import DQNAgent, HexapodGaitEnv, HexapodGaitVectorEnv, load_policy
 from hexplan.rl.env import action_mask, gait_observation
 from hexplan.rl.train import GAIT_DQN
 
@@ -71,6 +71,19 @@ def main() -> None:
         "µs",
         reference="the planning cycle's 1 ms",
     )
+    # the shipped policies' greedy choice (GaitPolicy: phases ranked, best cells): one
+    # network (the slope's) and a three-network ensemble (the step up's)
+    for kind in ("slope", "step_up"):
+        policy = load_policy(kind)
+        members = len(getattr(policy.network, "networks", [policy.network]))
+        mask = info["action_mask"]
+        report(
+            f"greedy choice, shipped {kind} policy ({members} network{'s' * (members > 1)})",
+            per_call_us(lambda p=policy, m=mask: p._ranked(obs, m), repeat=3),
+            1_000,
+            "µs",
+            reference="the planning cycle's 1 ms",
+        )
     upd = per_call_us(agent._update, repeat=3, min_time=1.0) / 1e3
     print(
         f"{'DQN update (batch 32, double, joint targets)':<52} {upd:>12,.1f} ms   "

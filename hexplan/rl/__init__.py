@@ -22,6 +22,7 @@ from hexplan.rl.networks import (
     BranchingDuelingQNetwork,
     DuelingQNetwork,
     GaitEncoder,
+    GaitQEnsemble,
     GaitQNetwork,
     mlp,
 )
@@ -39,6 +40,7 @@ __all__ = [
     "GaitEncoder",
     "GaitEnvConfig",
     "GaitPolicy",
+    "GaitQEnsemble",
     "GaitQNetwork",
     "HexapodGaitEnv",
     "HexapodGaitVectorEnv",

@@ -16,10 +16,13 @@ from typing import Any
 import torch
 from torch import nn
 
+from hexplan.errors import InvalidInputError
+
 __all__ = [
     "BranchingDuelingQNetwork",
     "DuelingQNetwork",
     "GaitEncoder",
+    "GaitQEnsemble",
     "GaitQNetwork",
     "aten_convolutions",
     "conv2d_aten",
@@ -200,6 +203,11 @@ class GaitQNetwork(nn.Module):
         self.register_buffer("eye", torch.eye(legs), persistent=False)
 
     def forward(self, obs: torch.Tensor) -> list[torch.Tensor]:
+        return self.heads(*self.inputs(obs))
+
+    def inputs(self, obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """The per-leg input images (B·legs, 9, n, n) and τ (B, tau_dim) of observations
+        (B, size): they hold no weights, so an ensemble computes them once for all members."""
         B, L, n = obs.shape[0], self.legs, self.cells
         g_end = L * 3 * n * n
         v_end = g_end + L * n * n
@@ -221,6 +229,11 @@ class GaitQNetwork(nn.Module):
             ),
             dim=1,
         )
+        return x, tau
+
+    def heads(self, x: torch.Tensor, tau: torch.Tensor) -> list[torch.Tensor]:
+        """The branches' Q-values from :meth:`inputs`: phase first, then each leg's cells."""
+        B, L, n = tau.shape[0], self.legs, self.cells
         eye: torch.Tensor = self.eye  # type: ignore[assignment]
         ctx_in = torch.cat((tau[:, None, :].expand(B, L, self.tau_dim), eye.expand(B, L, L)), -1)
         ctx = self.context(ctx_in).reshape(B * L, -1, 1, 1)
@@ -233,3 +246,42 @@ class GaitQNetwork(nn.Module):
         out = [V + A_phase - A_phase.mean(dim=-1, keepdim=True)]
         out += [V + A - A.mean(dim=-1, keepdim=True) for A in cell_adv.unbind(dim=1)]
         return out
+
+
+class GaitQEnsemble(nn.Module):
+    """Several :class:`GaitQNetwork` of one layout (trained with different seeds), read as one:
+    each branch's output is the members' mean.
+
+    The joint Q-value is linear in the branch outputs (:func:`~hexplan.rl.dqn.joint_q`), so
+    the ensemble's joint Q of every action is the mean of the members' joint Q: the greedy
+    action is the one the members value best on average. One DQN run's greedy policy varies
+    a lot from seed to seed (docs/learning.md); the mean of a few runs' Q-functions varies
+    less. (Anschel et al., "Averaged-DQN", 2017, average Q-networks the same way: one run's
+    past ones, and independent ones as Ensemble-DQN.)
+
+    Args:
+        members: The networks (one or more, of the same legs, cells, τ size and phases).
+    """
+
+    def __init__(self, members: Sequence[GaitQNetwork]) -> None:
+        super().__init__()
+        if not members:
+            raise InvalidInputError("GaitQEnsemble needs at least one member network")
+        shapes = {(m.legs, m.cells, m.tau_dim, m.phase_head.out_features) for m in members}
+        if len(shapes) > 1:
+            raise InvalidInputError(
+                f"GaitQEnsemble members must share one layout (legs, cells, tau, phases), "
+                f"got {sorted(shapes)}"
+            )
+        self.members = nn.ModuleList(members)
+
+    @property
+    def networks(self) -> list[GaitQNetwork]:
+        """The member networks, in order."""
+        return [m for m in self.members if isinstance(m, GaitQNetwork)]
+
+    def forward(self, obs: torch.Tensor) -> list[torch.Tensor]:
+        nets = self.networks
+        x, tau = nets[0].inputs(obs)  # the same for every member: computed once
+        outs = [m.heads(x, tau) for m in nets]
+        return [torch.stack(branch).mean(dim=0) for branch in zip(*outs, strict=True)]

@@ -1,7 +1,9 @@
 """Trained gait policies: load the shipped one for a terrain kind and use it.
 
-``load_policy(kind)`` reads ``hexplan/rl/policies/<kind>/`` (weights + config JSON, written by
-:func:`hexplan.rl.train.train_policy`, reproduced by ``make policies``). A :class:`GaitPolicy`
+``load_policy(kind)`` reads ``hexplan/rl/policies/<kind>/``: one checkpoint (weights + config
+JSON, written by :func:`hexplan.rl.train.train_policy`) or an ensemble of several, trained with
+different seeds (``ensemble.json`` naming the member checkpoints' subdirectories, written by
+:func:`hexplan.rl.train.train_ensemble`); ``make policies`` reproduces them. A :class:`GaitPolicy`
 acts on environment observations (``act(obs, info)``) and plans on foothold grids like the
 classical planners (``plan(grids, feet, body, check=...)``), so the quasi-static simulator's
 ``walk`` and the GaitPlanner drive it the same way.
@@ -34,12 +36,15 @@ from hexplan.rl.env import (
     active_branches,
     gait_observation,
 )
-from hexplan.rl.networks import GaitQNetwork
+from hexplan.rl.networks import GaitQEnsemble, GaitQNetwork
 from hexplan.sim.quasistatic import FALL_MARGIN
 from hexplan.sim.scenarios import SCENARIO_KINDS
 from hexplan.terrain.foothold import FootholdGrids
 
-__all__ = ["GaitPolicy", "load_policy", "policy_path", "shipped_policies"]
+__all__ = ["ENSEMBLE_FILE", "GaitPolicy", "load_policy", "policy_path", "shipped_policies"]
+
+#: The file that makes a policy directory an ensemble: ``{"kind": ..., "members": [subdirs]}``.
+ENSEMBLE_FILE = "ensemble.json"
 
 
 def policy_path(kind: str) -> Path:
@@ -49,21 +54,50 @@ def policy_path(kind: str) -> Path:
     return Path(str(resources.files("hexplan.rl") / "policies" / kind))
 
 
+def _is_policy(path: Path) -> bool:
+    return (path / "weights.pt").is_file() or (path / ENSEMBLE_FILE).is_file()
+
+
 def shipped_policies() -> list[str]:
     """The terrain kinds that have a shipped policy."""
-    return [k for k in SCENARIO_KINDS if (policy_path(k) / "weights.pt").is_file()]
+    return [k for k in SCENARIO_KINDS if _is_policy(policy_path(k))]
+
+
+def _load_network(p: Path) -> tuple[GaitQNetwork, dict[str, Any]]:
+    """One gait-network checkpoint directory: the network and its metadata."""
+    if not (p / "weights.pt").is_file() or not (p / "config.json").is_file():
+        raise InvalidInputError(
+            f"{str(p)!r} is not a gait policy checkpoint (weights.pt + config.json, "
+            f"or {ENSEMBLE_FILE} naming member checkpoints)"
+        )
+    meta: dict[str, Any] = json.loads((p / "config.json").read_text())
+    cfg = meta.get("config", {})
+    if cfg.get("network") != "gait":
+        raise InvalidInputError(
+            f"{str(p)!r} holds a {cfg.get('network')!r} network, not a gait policy"
+        )
+    lay = ObservationLayout()
+    net = GaitQNetwork(lay.legs, lay.cells, lay.tau_size, N_PHASES, int(cfg["width"]))
+    net.load_state_dict(torch.load(p / "weights.pt", weights_only=True))
+    return net, meta
 
 
 class GaitPolicy:
     """A greedy gait policy over a :class:`~hexplan.rl.networks.GaitQNetwork`.
 
     Args:
-        network: The trained network.
+        network: The trained network, or an ensemble of several (their mean Q-values).
         kind: The terrain kind it was trained on.
-        meta: The checkpoint's metadata (config, steps, seed).
+        meta: The checkpoint's metadata (config, steps, seed; an ensemble's also
+            ``members``, each member's own, and ``seeds``).
     """
 
-    def __init__(self, network: GaitQNetwork, kind: str = "", meta: dict[str, Any] | None = None):
+    def __init__(
+        self,
+        network: GaitQNetwork | GaitQEnsemble,
+        kind: str = "",
+        meta: dict[str, Any] | None = None,
+    ):
         self.network = network.eval()
         self.kind = kind
         self.meta = dict(meta or {})
@@ -79,22 +113,30 @@ class GaitPolicy:
 
     @classmethod
     def load(cls, path: str | Path, kind: str = "") -> GaitPolicy:
-        """A policy from a checkpoint directory (``weights.pt`` + ``config.json``)."""
+        """A policy from a checkpoint directory (``weights.pt`` + ``config.json``), or an
+        ensemble's (``ensemble.json`` naming its members' subdirectories)."""
         p = Path(path)
-        if not (p / "weights.pt").is_file() or not (p / "config.json").is_file():
+        if not (p / ENSEMBLE_FILE).is_file():
+            net, meta = _load_network(p)
+            return cls(net, kind or str(meta.get("kind", "")), meta)
+        try:
+            spec = json.loads((p / ENSEMBLE_FILE).read_text())
+        except json.JSONDecodeError as exc:
+            raise InvalidInputError(f"{str(p / ENSEMBLE_FILE)!r} is not valid JSON: {exc}") from exc
+        names = spec.get("members") if isinstance(spec, dict) else None
+        if not isinstance(names, list) or not names or not all(isinstance(n, str) for n in names):
             raise InvalidInputError(
-                f"{str(p)!r} is not a gait policy checkpoint (weights.pt + config.json)"
+                f"{str(p / ENSEMBLE_FILE)!r} must hold a non-empty list of member directories "
+                f'under "members"'
             )
-        meta = json.loads((p / "config.json").read_text())
-        cfg = meta.get("config", {})
-        if cfg.get("network") != "gait":
-            raise InvalidInputError(
-                f"{str(p)!r} holds a {cfg.get('network')!r} network, not a gait policy"
-            )
-        lay = ObservationLayout()
-        net = GaitQNetwork(lay.legs, lay.cells, lay.tau_size, N_PHASES, int(cfg["width"]))
-        net.load_state_dict(torch.load(p / "weights.pt", weights_only=True))
-        return cls(net, kind or str(meta.get("kind", "")), meta)
+        loaded = [_load_network(p / n) for n in names]
+        meta = {
+            **loaded[0][1],
+            "kind": spec.get("kind", loaded[0][1].get("kind", "")),
+            "members": [m for _, m in loaded],
+            "seeds": [m.get("seed") for _, m in loaded],
+        }
+        return cls(GaitQEnsemble([n for n, _ in loaded]), kind or str(meta["kind"]), meta)
 
     # ------------------------------------------------------------------ acting
     def q_values(self, obs: Any) -> list[NDArray[np.float64]]:
@@ -170,7 +212,7 @@ def load_policy(kind: str) -> GaitPolicy:
     """The shipped policy for a terrain kind (``"flat" "slope" "trench" "step_up"
     "step_down" "mixed"``)."""
     p = policy_path(kind)
-    if not (p / "weights.pt").is_file():
+    if not _is_policy(p):
         raise InvalidInputError(
             f"no shipped policy for {kind!r} (looked in {p}); train one with "
             f"`hexplan train --terrain {kind}` or `make policies`"

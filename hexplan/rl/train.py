@@ -1,14 +1,18 @@
-"""Training the gait policies: :func:`train_policy` and ``hexplan train --terrain KIND``.
+"""Training the gait policies: :func:`train_policy`, :func:`train_ensemble` and
+``hexplan train --terrain KIND``.
 
-One policy per terrain kind, as the paper switches models by terrain (§2.3.2). A run writes,
+One policy per terrain kind, as the paper switches models by terrain (§2.3.2): one network,
+or, for the kinds :data:`TRAIN_SEEDS` gives several seeds, an ensemble of one network per seed
+(their mean Q-values, :class:`~hexplan.rl.networks.GaitQEnsemble`). A run writes,
 into its output directory: ``weights.pt`` + ``config.json`` (the checkpoint
 :func:`hexplan.rl.policy.GaitPolicy.load` reads), ``training.csv`` (one row per episode:
 return, length, minimum stability margin, success, how it ended, the terrain parameter) and
 ``training.png`` (reward and minimum stability margin against episode, as the paper's
 figures). Runs are reproducible from the seed (torch on one thread, seeded everything).
 
-``python -m hexplan.rl.train --all --out hexplan/rl/policies`` (``make policies``) rebuilds
-the shipped policies.
+An ensemble's directory holds one such run per seed (``seed0/``, ``seed1/``, …) and
+``ensemble.json`` naming them. ``python -m hexplan.rl.train --all --out hexplan/rl/policies``
+(``make policies``) rebuilds the shipped policies.
 """
 
 from __future__ import annotations
@@ -18,6 +22,7 @@ import copy
 import csv
 import json
 import math
+import shutil
 import sys
 import time
 from dataclasses import dataclass, replace
@@ -32,15 +37,18 @@ from hexplan.pinned import note_if_unpinned
 from hexplan.rl.dqn import DQNAgent, DQNConfig, TrainingLog
 from hexplan.rl.env import GaitEnvConfig, HexapodGaitEnv
 from hexplan.rl.networks import aten_convolutions
+from hexplan.rl.policy import ENSEMBLE_FILE
 from hexplan.sim.scenarios import SCENARIO_KINDS, sample_scenario
 
 __all__ = [
     "GAIT_DQN",
-    "TRAIN_SEED",
+    "TRAIN_SEEDS",
     "TRAIN_STEPS",
     "TrainingResult",
+    "clear_policy",
     "converged_at",
     "plot_training",
+    "train_ensemble",
     "train_policy",
 ]
 
@@ -72,12 +80,18 @@ TRAIN_STEPS: dict[str, int] = {
     "mixed": 24_000,  # the hardest course: at 16,000 its best validation was 0 of 10
 }
 
-#: The seed of each shipped run (0 where a kind is not listed). DQN's outcome rides on the
-#: seed, so some kinds were trained with several (the same settings) and the run whose kept
-#: checkpoint validated best ships: the choice is validation's, as a run's checkpoint is. The
-#: step up's seeds 0-3 kept 20, 26, 23 and 13 robust walks of 30, the mixed course's seeds
-#: 0-2 6, 17 and 16, the trench's seeds 0-2 29, 13 and 19 (docs/learning.md).
-TRAIN_SEED: dict[str, int] = {"step_up": 1, "mixed": 1}
+#: The seeds of each shipped policy: one network per seed, and several make an ensemble
+#: (kinds not listed: one network, seed 0). DQN's greedy policy rides on the seed: the same
+#: settings gave the step up 65-84 % alone on the evaluation terrains over seeds 0-3, the
+#: trench 67-90 % and the mixed course 47-53 % over seeds 0-2. The mean of three seeds' Q-values
+#: crossed 85, 95 and 83 % (docs/learning.md). The kinds whose single network reached 95 %
+#: alone (flat ground, the slope, the step down) keep one: an ensemble costs its size in
+#: training and in every greedy action.
+TRAIN_SEEDS: dict[str, tuple[int, ...]] = {
+    "trench": (0, 1, 2),
+    "step_up": (0, 1, 2),
+    "mixed": (0, 1, 2),
+}
 
 #: Kinds whose training starts from the flat-ground policy's weights (transfer: the flat
 #: policy already walks; the others learn their terrain from there, as the paper's per-terrain
@@ -213,7 +227,7 @@ def train_policy(
     kind: str,
     *,
     steps: int | None = None,
-    seed: int | None = None,
+    seed: int = 0,
     out: str | Path | None = None,
     config: DQNConfig | None = None,
     env_config: GaitEnvConfig | None = None,
@@ -226,8 +240,7 @@ def train_policy(
     Args:
         kind: Terrain kind.
         steps: Environment steps (default :data:`TRAIN_STEPS`).
-        seed: Seeds torch, the terrains, exploration and replay (default the kind's
-            :data:`TRAIN_SEED`, else 0).
+        seed: Seeds torch, the terrains, exploration and replay.
         out: Directory for the checkpoint, CSV and PNG.
         config: DQN settings (default :data:`GAIT_DQN`).
         env_config: Environment settings.
@@ -241,8 +254,6 @@ def train_policy(
     n = int(steps if steps is not None else TRAIN_STEPS[kind])
     if n < 1:
         raise InvalidInputError(f"steps must be >= 1, got {n}")
-    if seed is None:
-        seed = TRAIN_SEED.get(kind, 0)
     torch.set_num_threads(1)  # reproducible, and faster for these small networks
     env = HexapodGaitEnv(kind, seed=seed, config=env_config)
     cfg = config or GAIT_DQN
@@ -252,6 +263,11 @@ def train_policy(
     if init is not None:
         from hexplan.rl.policy import GaitPolicy
 
+        if (Path(init) / ENSEMBLE_FILE).is_file():
+            raise InvalidInputError(
+                f"init {str(init)!r} is an ensemble; start from one network's checkpoint "
+                "(one of its member directories)"
+            )
         start = GaitPolicy.load(init)
         agent.q.load_state_dict(start.network.state_dict())
         agent.q_target.load_state_dict(start.network.state_dict())
@@ -350,35 +366,116 @@ def train_policy(
     return agent, result
 
 
+def _member_dirs(policy: Path) -> list[Path]:
+    """The checkpoint directories of one policy: its members if it is an ensemble."""
+    spec = policy / ENSEMBLE_FILE
+    if spec.is_file():
+        return [policy / str(m) for m in json.loads(spec.read_text()).get("members", [])]
+    return [policy]
+
+
 def training_table(policies: str | Path) -> str:
-    """Markdown: per shipped policy, its training run (from each ``config.json``)."""
+    """Markdown: per shipped policy, its training run (from each ``config.json``); an
+    ensemble's members a row each."""
     lines = [
         "| terrain | started from | seed | steps | episodes | converged (episode / step) | kept weights of step | their validation | wall time |",
         "|---|---|---|---|---|---|---|---|---|",
     ]
     for kind in SCENARIO_KINDS:
-        f = Path(policies) / kind / "config.json"
-        if not f.is_file():
-            continue
-        m = json.loads(f.read_text())
-        kept = [v for v in m.get("validation", []) if v[0] == m.get("best_step")]
-        best = (
-            f"{kept[0][1]}/{VALIDATION_EPISODES}"
-            + (f" ({kept[0][2]} robust)" if len(kept[0]) > 2 else "")
-            if kept
-            else "–"
-        )
-        conv = (
-            f"{m['converged_episode']} / {m['converged_step']:,}"
-            if m.get("converged_episode") is not None
-            else "not within the run"
-        )
-        init = Path(m["init"]).name if m.get("init") else "scratch"
-        lines.append(
-            f"| {kind} | {init} | {m.get('seed', 0)} | {m['steps']:,} | {m['episodes']} | {conv} | "
-            f"{m.get('best_step', 0):,} | {best} | {m['wall_time_s'] / 60:.1f} min |"
-        )
+        for d in _member_dirs(Path(policies) / kind):
+            f = d / "config.json"
+            if not f.is_file():
+                continue
+            m = json.loads(f.read_text())
+            kept = [v for v in m.get("validation", []) if v[0] == m.get("best_step")]
+            best = (
+                f"{kept[0][1]}/{VALIDATION_EPISODES}"
+                + (f" ({kept[0][2]} robust)" if len(kept[0]) > 2 else "")
+                if kept
+                else "–"
+            )
+            conv = (
+                f"{m['converged_episode']} / {m['converged_step']:,}"
+                if m.get("converged_episode") is not None
+                else "not within the run"
+            )
+            init = Path(m["init"]).name if m.get("init") else "scratch"
+            lines.append(
+                f"| {kind} | {init} | {m.get('seed', 0)} | {m['steps']:,} | {m['episodes']} | "
+                f"{conv} | {m.get('best_step', 0):,} | {best} | {m['wall_time_s'] / 60:.1f} min |"
+            )
     return "\n".join(lines) + "\n"
+
+
+def clear_policy(path: str | Path, *, checkpoint: bool = True) -> None:
+    """Remove the policy in ``path``: an ensemble's file and its member directories, and
+    (``checkpoint``) one network's files, so that a policy written there is the only one.
+    Other files stay."""
+    p = Path(path)
+    if (p / ENSEMBLE_FILE).is_file():
+        for d in _member_dirs(p):
+            if d.parent == p and (d / "config.json").is_file():
+                shutil.rmtree(d)
+        (p / ENSEMBLE_FILE).unlink()
+    if checkpoint:
+        for name in ("weights.pt", "config.json", "training.csv", "training.png"):
+            (p / name).unlink(missing_ok=True)
+
+
+def train_ensemble(
+    kind: str,
+    out: str | Path,
+    *,
+    seeds: tuple[int, ...] | None = None,
+    steps: int | None = None,
+    config: DQNConfig | None = None,
+    env_config: GaitEnvConfig | None = None,
+    progress: bool = True,
+    figures: str | Path | None = None,
+    init: str | Path | None = None,
+) -> list[TrainingResult]:
+    """Train one network per seed into ``out/seed<k>/`` (:func:`train_policy`, the same
+    settings) and write ``out/ensemble.json`` naming them: the policy
+    :meth:`~hexplan.rl.policy.GaitPolicy.load` reads as the members' mean Q-values.
+
+    Args:
+        kind: Terrain kind.
+        out: The ensemble's directory. A policy already there is replaced
+            (:func:`clear_policy`) once every member is trained.
+        seeds: One per member, distinct (default the kind's :data:`TRAIN_SEEDS`).
+        figures: A directory for the training curves as ``KIND_seed<k>.png`` (default each
+            member's ``training.png``).
+        steps, config, env_config, progress, init: As :func:`train_policy`, for every member.
+    """
+    chosen = tuple(int(k) for k in (TRAIN_SEEDS.get(kind, (0,)) if seeds is None else seeds))
+    if not chosen or len(set(chosen)) != len(chosen):
+        raise InvalidInputError(f"an ensemble needs one or more distinct seeds, got {chosen}")
+    p = Path(out)
+    staging = p / ".training"  # the members go here until all are done: a run stopped
+    shutil.rmtree(staging, ignore_errors=True)  # midway leaves the policy there as it was
+    results = []
+    for seed in chosen:
+        if progress:
+            print(f"[train] {kind}: member seed {seed} of {chosen}", file=sys.stderr, flush=True)
+        _, res = train_policy(
+            kind,
+            steps=steps,
+            seed=seed,
+            out=staging / f"seed{seed}",
+            config=config,
+            env_config=env_config,
+            progress=progress,
+            figure=Path(figures) / f"{kind}_seed{seed}.png" if figures is not None else None,
+            init=init,
+        )
+        results.append(replace(res, out=p / f"seed{seed}"))
+    clear_policy(p)
+    for seed in chosen:
+        (staging / f"seed{seed}").rename(p / f"seed{seed}")
+    staging.rmdir()
+    spec = {"kind": kind, "members": [f"seed{k}" for k in chosen]}
+    (p / ENSEMBLE_FILE).write_text(json.dumps(spec, indent=2) + "\n")
+    return results
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -389,7 +486,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--all", action="store_true", help="every terrain kind")
     ap.add_argument("--steps", type=int, default=None, help="environment steps (default per kind)")
     ap.add_argument(
-        "--seed", type=int, default=None, help="default: the kind's TRAIN_SEED (0 for most)"
+        "--seed",
+        type=int,
+        nargs="+",
+        default=None,
+        help="one seed trains one network, several an ensemble (default: the kind's TRAIN_SEEDS)",
     )
     ap.add_argument("--out", default="policies", help="directory; one subdirectory per kind")
     ap.add_argument("--figures", default=None, help="put the training curves here as KIND.png")
@@ -407,31 +508,44 @@ def main(argv: list[str] | None = None) -> int:
     note_if_unpinned(
         "hexplan train", "the weights (make policies pins them, as the shipped ones were)"
     )
-    summary = []
     for kind in kinds:
         print(f"[train] {kind}", file=sys.stderr, flush=True)
         t0 = time.time()
-        fig = Path(args.figures) / f"{kind}.png" if args.figures else None
         warm = None if args.scratch else WARM_START.get(kind)
         init = Path(args.out) / warm if warm else None
         if init is not None and not (init / "weights.pt").is_file():
             ap.error(f"{kind} starts from the {warm} policy: train it first ({init} is missing)")
-        _, res = train_policy(
-            kind, steps=args.steps, seed=args.seed, out=Path(args.out) / kind, figure=fig, init=init
-        )
-        summary.append(
-            {
-                "kind": kind,
-                "steps": res.steps,
-                "best_step": res.best_step,
-                "validation": res.validation[-1] if res.validation else None,
-                "episodes": res.episodes,
-                "converged_episode": res.converged_episode,
-                "converged_step": res.converged_step,
-                "wall_time_s": round(time.time() - t0, 1),
-            }
-        )
-        print(json.dumps(summary[-1]), flush=True)
+        seeds = tuple(args.seed) if args.seed else TRAIN_SEEDS.get(kind, (0,))
+        out = Path(args.out) / kind
+        if len(seeds) == 1:
+            fig = Path(args.figures) / f"{kind}.png" if args.figures else None
+            _, res = train_policy(
+                kind, steps=args.steps, seed=seeds[0], out=out, figure=fig, init=init
+            )
+            clear_policy(out, checkpoint=False)  # an ensemble there before: now this one
+            results = [res]
+        else:
+            results = train_ensemble(
+                kind, out, seeds=seeds, steps=args.steps, figures=args.figures, init=init
+            )
+        for seed, res in zip(seeds, results, strict=True):
+            print(
+                json.dumps(
+                    {
+                        "kind": kind,
+                        "seed": seed,
+                        "steps": res.steps,
+                        "best_step": res.best_step,
+                        "validation": res.validation[-1] if res.validation else None,
+                        "episodes": res.episodes,
+                        "converged_episode": res.converged_episode,
+                        "converged_step": res.converged_step,
+                        "wall_time_s": round(res.wall_time, 1),
+                    }
+                ),
+                flush=True,
+            )
+        print(f"[train] {kind}: {time.time() - t0:.0f} s", file=sys.stderr, flush=True)
     return 0
 
 

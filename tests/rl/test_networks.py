@@ -1,11 +1,16 @@
-"""Q-networks: the dueling aggregation of eq. 7, branch shapes, the gait encoder."""
+"""Q-networks: the dueling aggregation of eq. 7, branch shapes, the gait encoder, ensembles."""
 
 from __future__ import annotations
 
+import numpy as np
 import pytest
 import torch
 
+from hexplan.errors import InvalidInputError
 from hexplan.rl import BranchingDuelingQNetwork, DuelingQNetwork, GaitEncoder
+from hexplan.rl.dqn import joint_q
+from hexplan.rl.env import N_PHASES, ObservationLayout, active_branches
+from hexplan.rl.networks import GaitQEnsemble, GaitQNetwork
 
 
 def test_dueling_head_is_value_plus_centred_advantage() -> None:
@@ -61,3 +66,43 @@ def test_convolutions_on_atens_path_are_the_layers_and_restore_the_flag() -> Non
         assert not torch.backends.mkldnn.enabled
         raise RuntimeError("inside")
     assert torch.backends.mkldnn.enabled == before
+
+
+def _gait_network(seed: int, width: int = 4) -> GaitQNetwork:
+    lay = ObservationLayout()
+    torch.manual_seed(seed)
+    return GaitQNetwork(lay.legs, lay.cells, lay.tau_size, N_PHASES, width)
+
+
+def test_an_ensemble_is_its_members_mean_joint_q() -> None:
+    """Branch by branch the members' mean, so the joint Q of every action is the mean of the
+    members' joint Q (it is linear in the branch outputs): the greedy action is the one the
+    members value best on average."""
+    members = [_gait_network(s) for s in (0, 1, 2)]
+    ens = GaitQEnsemble(members)
+    lay = ObservationLayout()
+    gen = torch.Generator().manual_seed(0)
+    obs = torch.randn(5, lay.size, generator=gen)
+    probe = np.zeros((N_PHASES, 7), dtype=np.int64)
+    probe[:, 0] = np.arange(N_PHASES)
+    table = torch.as_tensor(active_branches(probe))  # each phase's active branches
+    actions = torch.stack([torch.randint(0, k, (5,), generator=gen) for k in lay.branches], 1)
+    with torch.no_grad():
+        outs = [m(obs) for m in members]
+        mean = ens(obs)
+        for d, o in enumerate(mean):
+            torch.testing.assert_close(o, (outs[0][d] + outs[1][d] + outs[2][d]) / 3)
+        q_members = [joint_q(o, actions, table) for o in outs]
+        torch.testing.assert_close(joint_q(mean, actions, table), sum(q_members) / 3)
+        one = GaitQEnsemble(members[:1])
+        for a, b in zip(one(obs), members[0](obs), strict=True):
+            assert torch.equal(a, b)  # one member: its own values, bit for bit
+
+
+def test_an_ensemble_needs_members_of_one_layout() -> None:
+    with pytest.raises(InvalidInputError, match="at least one member"):
+        GaitQEnsemble([])
+    lay = ObservationLayout()
+    other = GaitQNetwork(lay.legs, lay.cells, lay.tau_size, N_PHASES - 1, 4)
+    with pytest.raises(InvalidInputError, match="share one layout"):
+        GaitQEnsemble([_gait_network(0), other])

@@ -21,8 +21,26 @@ def test_every_kind_has_a_small_shipped_policy() -> None:
     assert shipped_policies() == list(SCENARIO_KINDS)
     from hexplan.rl.policy import policy_path
 
-    total = sum(f.stat().st_size for k in SCENARIO_KINDS for f in policy_path(k).iterdir())
-    assert total < 5_000_000  # a few MB in all
+    files = [f for k in SCENARIO_KINDS for f in policy_path(k).rglob("*") if f.is_file()]
+    assert sum(f.stat().st_size for f in files) < 5_000_000  # a few MB in all
+
+
+@pytest.mark.parametrize("kind", SCENARIO_KINDS)
+def test_each_shipped_policy_holds_its_kinds_training_seeds(kind: str) -> None:
+    """An ensemble of one network per seed where TRAIN_SEEDS gives several (the ones
+    ``make policies`` trains), one network of seed 0 elsewhere."""
+    from hexplan.rl.networks import GaitQEnsemble, GaitQNetwork
+    from hexplan.rl.train import TRAIN_SEEDS
+
+    policy = load_policy(kind)
+    seeds = TRAIN_SEEDS.get(kind, (0,))
+    if len(seeds) == 1:
+        assert isinstance(policy.network, GaitQNetwork) and policy.meta["seed"] == seeds[0]
+    else:
+        assert isinstance(policy.network, GaitQEnsemble)
+        assert len(policy.network.networks) == len(seeds)
+        assert policy.meta["seeds"] == list(seeds)
+        assert [m["kind"] for m in policy.meta["members"]] == [kind] * len(seeds)
 
 
 @pytest.mark.parametrize("kind", SCENARIO_KINDS)
@@ -126,6 +144,17 @@ def test_missing_and_bad_policies(tmp_path: Path) -> None:
     (tmp_path / "config.json").write_text('{"config": {"network": "mlp"}}')
     with pytest.raises(InvalidInputError, match="not a gait policy"):
         GaitPolicy.load(tmp_path)
+    ens = tmp_path / "ensemble"
+    ens.mkdir()
+    for text, match in (
+        ("{", "not valid JSON"),
+        ('{"members": []}', "non-empty list of member directories"),
+        ('["seed0"]', "non-empty list of member directories"),
+        ('{"members": ["seed0"]}', "not a gait policy checkpoint"),  # no such member
+    ):
+        (ens / "ensemble.json").write_text(text)
+        with pytest.raises(InvalidInputError, match=match):
+            GaitPolicy.load(ens)
 
 
 def test_the_policy_computes_the_same_on_any_torch_thread_count() -> None:

@@ -13,12 +13,16 @@ import torch
 
 from hexplan.errors import InvalidInputError
 from hexplan.rl import GaitPolicy, HexapodGaitEnv
+from hexplan.rl.networks import GaitQEnsemble
 from hexplan.rl.train import (
     GAIT_DQN,
-    TRAIN_SEED,
+    TRAIN_SEEDS,
     VALIDATION_EPISODES,
+    TrainingResult,
+    clear_policy,
     converged_at,
     main,
+    train_ensemble,
     train_policy,
     training_table,
 )
@@ -63,19 +67,80 @@ def test_validation_counts_robust_walks_at_the_planners_accept_margin() -> None:
     assert GaitPlannerConfig().accept_margin == VALIDATION_RESERVE
 
 
-def test_same_seed_same_weights(
-    run: tuple[Path, object], tmp_path: Path, monkeypatch: pytest.MonkeyPatch
-) -> None:
-    out, _ = run
-    # no seed given: the kind's TRAIN_SEED, as make policies trains the step up with seed 1
-    monkeypatch.setitem(TRAIN_SEED, "flat", 3)
-    train_policy("flat", steps=150, out=tmp_path / "again", config=TINY, progress=False)
-    assert json.loads((tmp_path / "again" / "config.json").read_text())["seed"] == 3
-    a = torch.load(out / "weights.pt", weights_only=True)
-    b = torch.load(tmp_path / "again" / "weights.pt", weights_only=True)
+def _same_weights(a_dir: Path, b_dir: Path) -> None:
+    a = torch.load(a_dir / "weights.pt", weights_only=True)
+    b = torch.load(b_dir / "weights.pt", weights_only=True)
     for k in a:
         torch.testing.assert_close(a[k], b[k], rtol=0, atol=0)
-    assert (out / "training.csv").read_text() == (tmp_path / "again" / "training.csv").read_text()
+    assert (a_dir / "training.csv").read_text() == (b_dir / "training.csv").read_text()
+
+
+def test_same_seed_same_weights(run: tuple[Path, object], tmp_path: Path) -> None:
+    out, _ = run
+    train_policy("flat", steps=150, seed=3, out=tmp_path / "again", config=TINY, progress=False)
+    assert json.loads((tmp_path / "again" / "config.json").read_text())["seed"] == 3
+    _same_weights(out, tmp_path / "again")
+
+
+def test_an_ensemble_run_trains_a_member_per_seed(run: tuple[Path, object], tmp_path: Path) -> None:
+    out, _ = run
+    ens = tmp_path / "flat"
+    ens.mkdir()
+    (ens / "weights.pt").write_bytes(b"an older single policy")  # replaced by the ensemble
+    (ens / "notes.txt").write_text("kept")
+    results = train_ensemble("flat", ens, seeds=(3, 4), steps=150, config=TINY, progress=False)
+    assert [r.out for r in results] == [ens / "seed3", ens / "seed4"]
+    assert json.loads((ens / "ensemble.json").read_text()) == {
+        "kind": "flat",
+        "members": ["seed3", "seed4"],
+    }
+    assert not (ens / "weights.pt").exists() and (ens / "notes.txt").read_text() == "kept"
+    assert not (ens / ".training").exists()
+    _same_weights(out, ens / "seed3")  # each member is the plain run of its seed
+    policy = GaitPolicy.load(ens)
+    assert isinstance(policy.network, GaitQEnsemble) and len(policy.network.networks) == 2
+    assert policy.kind == "flat" and policy.meta["seeds"] == [3, 4]
+    assert policy.meta["config"]["network"] == "gait"
+    rows = training_table(tmp_path).splitlines()[2:]  # a row per member
+    assert [r.split(" | ")[2] for r in rows] == ["3", "4"]
+    with pytest.raises(InvalidInputError, match="distinct seeds"):
+        train_ensemble("flat", ens, seeds=(1, 1), steps=10)
+    with pytest.raises(InvalidInputError, match="is an ensemble"):
+        train_policy("slope", steps=10, init=ens)
+    clear_policy(ens)
+    assert sorted(p.name for p in ens.iterdir()) == ["notes.txt"]
+
+
+def test_the_cli_trains_each_kinds_seeds(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """``hexplan train`` trains the kind's TRAIN_SEEDS: one network for one seed, an ensemble
+    for several; ``--seed`` overrides them."""
+    import hexplan.rl.train as train
+
+    calls: list[tuple[str, tuple[int, ...]]] = []
+    done = TrainingResult("flat", 1, 1, 0.0, None, None, None)
+
+    def one(kind: str, *, seed: int, **_: object) -> tuple[None, TrainingResult]:
+        calls.append((kind, (seed,)))
+        return None, done
+
+    def many(kind: str, out: Path, *, seeds: tuple[int, ...], **_: object) -> list[TrainingResult]:
+        calls.append((kind, seeds))
+        return [done] * len(seeds)
+
+    monkeypatch.setattr(train, "train_policy", one)
+    monkeypatch.setattr(train, "train_ensemble", many)
+    monkeypatch.setitem(TRAIN_SEEDS, "slope", (5, 6))
+    args = ["--out", str(tmp_path), "--scratch"]
+    main(["--terrain", "flat", "--terrain", "slope", "--terrain", "step_up", *args])
+    main(["--terrain", "flat", "--seed", "3", "4", *args])
+    main(["--terrain", "step_up", "--seed", "7", *args])
+    assert calls == [
+        ("flat", (0,)),
+        ("slope", (5, 6)),
+        ("step_up", TRAIN_SEEDS["step_up"]),
+        ("flat", (3, 4)),
+        ("step_up", (7,)),
+    ]
 
 
 def test_the_policy_reloads_to_the_agents_greedy_actions(run: tuple[Path, object]) -> None:
