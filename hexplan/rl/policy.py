@@ -88,8 +88,8 @@ class GaitPolicy:
     Args:
         network: The trained network, or an ensemble of several (their mean Q-values).
         kind: The terrain kind it was trained on.
-        meta: The checkpoint's metadata (config, steps, seed; an ensemble's also
-            ``members``, each member's own, and ``seeds``).
+        meta: The checkpoint's metadata (config, steps, seed; an ensemble's: ``kind``, its
+            first member's ``config``, ``members``, each member's own, and ``seeds``).
     """
 
     def __init__(
@@ -130,9 +130,9 @@ class GaitPolicy:
                 f'under "members"'
             )
         loaded = [_load_network(p / n) for n in names]
-        meta = {
-            **loaded[0][1],
+        meta = {  # each run's own figures stay in its member's metadata
             "kind": spec.get("kind", loaded[0][1].get("kind", "")),
+            "config": loaded[0][1].get("config", {}),
             "members": [m for _, m in loaded],
             "seeds": [m.get("seed") for _, m in loaded],
         }

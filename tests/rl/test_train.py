@@ -100,6 +100,7 @@ def test_an_ensemble_run_trains_a_member_per_seed(run: tuple[Path, object], tmp_
     policy = GaitPolicy.load(ens)
     assert isinstance(policy.network, GaitQEnsemble) and len(policy.network.networks) == 2
     assert policy.kind == "flat" and policy.meta["seeds"] == [3, 4]
+    assert "seed" not in policy.meta  # a run's own figures are its member's
     assert policy.meta["config"]["network"] == "gait"
     rows = training_table(tmp_path).splitlines()[2:]  # a row per member
     assert [r.split(" | ")[2] for r in rows] == ["3", "4"]
