@@ -340,10 +340,10 @@ _POLICY_OF = {
 #: 0.29 m, that slope was remembered, and its policy's refused steps left a creeping fallback
 #: whose leg touched (the near bound was 0.28 m until then).
 RELIABLE_RANGE = (0.32, 0.8)
-SLOPE_ZONE = (
-    0.5  # a remembered slope's zone reaches this far past its foot (more while pitched) [m]
-)
-#: Inside a remembered feature's zone a new feature is recorded only this far beyond its far edge [m]
+#: A remembered slope's zone reaches this far past its foot, farther while pitched [m].
+SLOPE_ZONE = 0.5
+#: Inside a remembered feature's zone, a new feature is recorded only this far beyond that
+#: feature's far edge [m].
 BEYOND_ZONE = 0.2
 
 
@@ -418,11 +418,12 @@ class GaitPlanner:
 
         A reading within 0.12 m of a remembered feature's start is that feature: the newer,
         nearer estimate replaces it, and a slope read from afar becomes the step a nearer
-        reading shows (never the other way: a step or trench stays what it was). While the body is in a remembered feature's zone
-        its own edges and pitch mislead the scans, so a new feature is recorded there only
-        when it lies more than 0.2 m beyond that feature's far edge (a trench's far rim, a
-        step's edge, 0.5 m up a slope): the next feature of a course (a slope 0.45 m past a
-        trench, a step down 0.5 m past a step up) was otherwise never remembered."""
+        reading shows (never the other way: a step or trench stays what it was). While the
+        body is in a remembered feature's zone its own edges and pitch mislead the scans, so
+        a new feature is recorded there only when it lies more than :data:`BEYOND_ZONE`
+        beyond that feature's far edge (a trench's far rim, a step's edge, 0.5 m up a
+        slope): the next feature of a course (a slope 0.45 m past a trench, a step down
+        0.5 m past a step up) was otherwise never remembered."""
         f = self.feature
         if f is None or f.kind is TerrainKind.FLAT or not f.traversable:
             return
