@@ -15,6 +15,7 @@ from _harness import dump, per_call_us, report
 
 from hexplan.rl import DQNAgent, HexapodGaitEnv, HexapodGaitVectorEnv, load_policy
 from hexplan.rl.env import action_mask, gait_observation
+from hexplan.rl.networks import GaitQEnsemble
 from hexplan.rl.train import GAIT_DQN
 
 
@@ -75,7 +76,8 @@ def main() -> None:
     # network (the slope's) and a three-network ensemble (the step up's)
     for kind in ("slope", "step_up"):
         policy = load_policy(kind)
-        members = len(getattr(policy.network, "networks", [policy.network]))
+        net = policy.network
+        members = len(net.networks) if isinstance(net, GaitQEnsemble) else 1
         mask = info["action_mask"]
         report(
             f"greedy choice, shipped {kind} policy ({members} network{'s' * (members > 1)})",

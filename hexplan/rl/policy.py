@@ -41,7 +41,14 @@ from hexplan.sim.quasistatic import FALL_MARGIN
 from hexplan.sim.scenarios import SCENARIO_KINDS
 from hexplan.terrain.foothold import FootholdGrids
 
-__all__ = ["ENSEMBLE_FILE", "GaitPolicy", "load_policy", "policy_path", "shipped_policies"]
+__all__ = [
+    "ENSEMBLE_FILE",
+    "GaitPolicy",
+    "load_policy",
+    "member_dirs",
+    "policy_path",
+    "shipped_policies",
+]
 
 #: The file that makes a policy directory an ensemble: ``{"kind": ..., "members": [subdirs]}``.
 ENSEMBLE_FILE = "ensemble.json"
@@ -61,6 +68,25 @@ def _is_policy(path: Path) -> bool:
 def shipped_policies() -> list[str]:
     """The terrain kinds that have a shipped policy."""
     return [k for k in SCENARIO_KINDS if _is_policy(policy_path(k))]
+
+
+def member_dirs(path: str | Path) -> list[Path]:
+    """The checkpoint directories of the policy in ``path``: an ensemble's members, as its
+    ``ensemble.json`` names them, else ``path`` itself."""
+    p = Path(path)
+    spec_file = p / ENSEMBLE_FILE
+    if not spec_file.is_file():
+        return [p]
+    try:
+        spec = json.loads(spec_file.read_text())
+    except json.JSONDecodeError as exc:
+        raise InvalidInputError(f"{str(spec_file)!r} is not valid JSON: {exc}") from exc
+    names = spec.get("members") if isinstance(spec, dict) else None
+    if not isinstance(names, list) or not names or not all(isinstance(n, str) for n in names):
+        raise InvalidInputError(
+            f'{str(spec_file)!r} must hold a non-empty list of member directories under "members"'
+        )
+    return [p / n for n in names]
 
 
 def _load_network(p: Path) -> tuple[GaitQNetwork, dict[str, Any]]:
@@ -119,19 +145,9 @@ class GaitPolicy:
         if not (p / ENSEMBLE_FILE).is_file():
             net, meta = _load_network(p)
             return cls(net, kind or str(meta.get("kind", "")), meta)
-        try:
-            spec = json.loads((p / ENSEMBLE_FILE).read_text())
-        except json.JSONDecodeError as exc:
-            raise InvalidInputError(f"{str(p / ENSEMBLE_FILE)!r} is not valid JSON: {exc}") from exc
-        names = spec.get("members") if isinstance(spec, dict) else None
-        if not isinstance(names, list) or not names or not all(isinstance(n, str) for n in names):
-            raise InvalidInputError(
-                f"{str(p / ENSEMBLE_FILE)!r} must hold a non-empty list of member directories "
-                f'under "members"'
-            )
-        loaded = [_load_network(p / n) for n in names]
+        loaded = [_load_network(d) for d in member_dirs(p)]
         meta = {  # each run's own figures stay in its member's metadata
-            "kind": spec.get("kind", loaded[0][1].get("kind", "")),
+            "kind": loaded[0][1].get("kind", ""),
             "config": loaded[0][1].get("config", {}),
             "members": [m for _, m in loaded],
             "seeds": [m.get("seed") for _, m in loaded],

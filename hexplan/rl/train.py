@@ -37,7 +37,7 @@ from hexplan.pinned import note_if_unpinned
 from hexplan.rl.dqn import DQNAgent, DQNConfig, TrainingLog
 from hexplan.rl.env import GaitEnvConfig, HexapodGaitEnv
 from hexplan.rl.networks import aten_convolutions
-from hexplan.rl.policy import ENSEMBLE_FILE
+from hexplan.rl.policy import ENSEMBLE_FILE, member_dirs
 from hexplan.sim.scenarios import SCENARIO_KINDS, sample_scenario
 
 __all__ = [
@@ -50,6 +50,7 @@ __all__ = [
     "plot_training",
     "train_ensemble",
     "train_policy",
+    "train_seeds",
 ]
 
 #: The DQN settings the shipped policies are trained with.
@@ -92,6 +93,12 @@ TRAIN_SEEDS: dict[str, tuple[int, ...]] = {
     "step_up": (0, 1, 2),
     "mixed": (0, 1, 2),
 }
+
+
+def train_seeds(kind: str) -> tuple[int, ...]:
+    """The seeds ``make policies`` trains ``kind`` with (:data:`TRAIN_SEEDS`, else seed 0)."""
+    return TRAIN_SEEDS.get(kind, (0,))
+
 
 #: Kinds whose training starts from the flat-ground policy's weights (transfer: the flat
 #: policy already walks; the others learn their terrain from there, as the paper's per-terrain
@@ -366,14 +373,6 @@ def train_policy(
     return agent, result
 
 
-def _member_dirs(policy: Path) -> list[Path]:
-    """The checkpoint directories of one policy: its members if it is an ensemble."""
-    spec = policy / ENSEMBLE_FILE
-    if spec.is_file():
-        return [policy / str(m) for m in json.loads(spec.read_text()).get("members", [])]
-    return [policy]
-
-
 def training_table(policies: str | Path) -> str:
     """Markdown: per shipped policy, its training run (from each ``config.json``); an
     ensemble's members a row each."""
@@ -382,7 +381,7 @@ def training_table(policies: str | Path) -> str:
         "|---|---|---|---|---|---|---|---|---|",
     ]
     for kind in SCENARIO_KINDS:
-        for d in _member_dirs(Path(policies) / kind):
+        for d in member_dirs(Path(policies) / kind):
             f = d / "config.json"
             if not f.is_file():
                 continue
@@ -413,7 +412,7 @@ def clear_policy(path: str | Path, *, checkpoint: bool = True) -> None:
     Other files stay."""
     p = Path(path)
     if (p / ENSEMBLE_FILE).is_file():
-        for d in _member_dirs(p):
+        for d in member_dirs(p):
             if d.parent == p and (d / "config.json").is_file():
                 shutil.rmtree(d)
         (p / ENSEMBLE_FILE).unlink()
@@ -447,7 +446,7 @@ def train_ensemble(
             member's ``training.png``).
         steps, config, env_config, progress, init: As :func:`train_policy`, for every member.
     """
-    chosen = tuple(int(k) for k in (TRAIN_SEEDS.get(kind, (0,)) if seeds is None else seeds))
+    chosen = tuple(int(k) for k in (train_seeds(kind) if seeds is None else seeds))
     if not chosen or len(set(chosen)) != len(chosen):
         raise InvalidInputError(f"an ensemble needs one or more distinct seeds, got {chosen}")
     p = Path(out)
@@ -515,7 +514,7 @@ def main(argv: list[str] | None = None) -> int:
         init = Path(args.out) / warm if warm else None
         if init is not None and not (init / "weights.pt").is_file():
             ap.error(f"{kind} starts from the {warm} policy: train it first ({init} is missing)")
-        seeds = tuple(args.seed) if args.seed else TRAIN_SEEDS.get(kind, (0,))
+        seeds = tuple(args.seed) if args.seed else train_seeds(kind)
         out = Path(args.out) / kind
         if len(seeds) == 1:
             fig = Path(args.figures) / f"{kind}.png" if args.figures else None

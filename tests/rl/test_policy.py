@@ -30,10 +30,10 @@ def test_each_shipped_policy_holds_its_kinds_training_seeds(kind: str) -> None:
     """An ensemble of one network per seed where TRAIN_SEEDS gives several (the ones
     ``make policies`` trains), one network of seed 0 elsewhere."""
     from hexplan.rl.networks import GaitQEnsemble, GaitQNetwork
-    from hexplan.rl.train import TRAIN_SEEDS
+    from hexplan.rl.train import train_seeds
 
     policy = load_policy(kind)
-    seeds = TRAIN_SEEDS.get(kind, (0,))
+    seeds = train_seeds(kind)
     if len(seeds) == 1:
         assert isinstance(policy.network, GaitQNetwork) and policy.meta["seed"] == seeds[0]
     else:
