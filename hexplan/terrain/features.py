@@ -5,11 +5,14 @@ profile z(u) along the heading, u measured from the body. The ground right ahead
 reference line; the first lasting departure from it is the feature:
 
 * a hole in the data (the lidar's shadow behind an edge) that ends back at the reference
-  level is a **trench**: A is the near rim (last ground point before the shadow, eq. 3),
-  B the far rim (first point after it), width B − A;
-* a shadow that ends lower is a **step down**, height from the level beyond A;
+  level (or level with the near rim, at a slope's top) is a **trench**: A is the near rim
+  (last ground point before the shadow, eq. 3), B the far rim (first point after it),
+  width B − A;
+* a shadow that ends lower is a **step down**, height from the level beyond A to the
+  reference line at A;
 * a rise within ``riser_length`` is a **step up**: its height is the mean height of the points
-  on the upper level above the ground (eq. 1 ``H = Z + h_lidar``, averaged over scans, eq. 2);
+  on the upper level above the ground (eq. 1 ``H = Z + h_lidar``, averaged over scans, eq. 2;
+  a level top past a slope is measured from the reference line at the riser);
 * a gradual rise or fall is a **slope**: adjacent sample triples j, k, l that pass the
   planarity test ``|ΔZ1 − ΔZ2| < planarity`` (eq. 4) give the angle as the mean of the two
   segment slopes (eq. 5, with the printed denominators read as ``x_k − x_l`` and ``x_j − x_k``).
@@ -378,7 +381,11 @@ class TerrainFeatureExtractor:
         gap_start, gap_end = bu[k], bu[k + 1]
         after = bu > gap_start
         ra, ua = res[after], bu[after]
-        level = np.abs(ra) <= c.jump_threshold
+        # back at the reference level: on the reference line, or (on a slope's top, where the
+        # line keeps rising past the near rim) level with the near rim; one test where the
+        # line is level (g = 0)
+        rl = ra + g * (ua - gap_start)
+        level = (np.abs(ra) <= c.jump_threshold) | (np.abs(rl) <= c.jump_threshold)
         # the far rim: first bin back at level that is followed by more level ground
         back = None
         for i in range(len(ra) - 2):
@@ -404,7 +411,8 @@ class TerrainFeatureExtractor:
                 t = (a + g * s.origin_u - s.origin_z) / (dz[down] - g * du[down])
                 A_k.append(float(np.min(s.origin_u + t * du[down])))
             if back is not None:
-                far = s.u[beyond & (np.abs(r) <= c.jump_threshold)]
+                rim = np.abs(r + g * (s.u - gap_start)) <= c.jump_threshold
+                far = s.u[beyond & ((np.abs(r) <= c.jump_threshold) | rim)]
                 if len(far):
                     # the far rim: the nearest level returns past the shadow; their median
                     # resists the range noise that drags a plain minimum toward the sensor
@@ -427,7 +435,10 @@ class TerrainFeatureExtractor:
                 # ground keeps falling past the shadow: a downhill slope seen over its top edge
                 angle = self._refine_along_rays(math.atan(grad + g), gap_end, gap_end + 0.25, scans)
                 return self._feature(TerrainKind.SLOPE, angle=angle, distance=A, scans=n_scans)
-        H = _median(low)
+        # the drop at the rim A: the level beyond against the reference line there (on a
+        # slope's top the line keeps rising, and the residuals past the shadow would add
+        # that rise to the drop)
+        H = _median(low + g * (ua[sel] - A))
         if H > -c.jump_threshold:
             return None
         return self._feature(TerrainKind.STEP_DOWN, height=H, distance=A, scans=n_scans)
@@ -452,6 +463,20 @@ class TerrainFeatureExtractor:
         near_top = (u >= u0 + c.riser_length) & (u <= u0 + 0.25)
         if near_top.sum() < 5 and ((bu >= u0) & (bu <= u0 + 0.12)).sum() < 5:
             return None
+        # a level top past a slope (a step up at the slope's top): heights above the reference
+        # line where the riser stands (u0, then the edge), not above that line extended; only
+        # where the ground rises there in the world too (a line fitted across an edge slopes
+        # without a slope)
+        before = (u >= u0 - 0.05) & (u < u0)
+        level_top = (
+            g != 0.0
+            and near_top.sum() >= 5
+            and before.sum() >= 3
+            and abs(np.polyfit(u[near_top], z[near_top], 1)[0]) < math.tan(2.0 * c.slope_threshold)
+            and _median(z[near_top]) - _median(z[before]) > c.jump_threshold
+        )
+        if level_top:
+            rr = rr + g * (u - u0)
         far = rr[(u >= u0 + c.riser_length) & (u <= u0 + 0.12)]
         r_far = _median(far) if len(far) else float(res[-1])
         r_riser = rr[(u >= u0) & (u <= u0 + c.riser_length)]
@@ -465,6 +490,8 @@ class TerrainFeatureExtractor:
             H = float(np.mean(top_pts))  # eq. 1–2: heights above the ground, averaged
             riser = (rr > 0.25 * H) & (rr < 0.75 * H) & (u < u0 + c.riser_length + 0.02)
             edge = _median(u[riser]) if riser.sum() >= 3 else float(u0)
+            if level_top:
+                H -= g * (edge - u0)
             if H < c.jump_threshold:
                 return None
             return self._feature(TerrainKind.STEP_UP, height=H, distance=edge, scans=n_scans)

@@ -16,6 +16,7 @@ from hexplan.terrain import (
     Lidar,
     PointCloud,
     RobotTerrainLimits,
+    Segment,
     Terrain,
     TerrainFeatureExtractor,
     TerrainKind,
@@ -107,3 +108,80 @@ def test_needs_scans_and_rejects_bad_clouds(robot: Hexapod, limits: RobotTerrain
         ex.update(np.zeros((10, 3)), body)  # type: ignore[arg-type]
     assert len(ex._points) == before  # nothing lost, nothing added
     assert ex.update(lidar.scan(t, body), body) is not None
+
+
+@pytest.mark.parametrize(
+    ("deg", "after"),
+    [
+        (12.5, Segment("step", length=0.45, height=0.04)),
+        (18.0, Segment("step", length=0.45, height=0.06)),
+        (12.5, Segment("step", length=0.45, height=-0.03)),
+        (20.0, Segment("step", length=0.45, height=-0.08)),
+        (10.0, Segment("trench", length=0.45, width=0.09, depth=0.2)),
+        (20.0, Segment("trench", length=0.45, width=0.1, depth=0.2)),
+    ],
+)
+def test_a_feature_at_a_slopes_top_reads_as_itself(
+    robot: Hexapod, limits: RobotTerrainLimits, deg: float, after: Segment
+) -> None:
+    # the body climbs the slope, pitched with it. The ground past the top is level, not on
+    # the slope's line extended: a step down there was measured against that line (a 72 mm
+    # step read as 228 mm, beyond the robot's reach, and the learned planner never
+    # remembered it), a trench's far rim never came back to it (the trench read as a step
+    # down), and a step up's top was not level against it (it read as a slope)
+    slope = math.radians(deg)
+    terrain = Terrain.course(
+        [Segment("slope", length=0.8, angle=slope), after], start=0.5, x_range=(-0.6, 3.4)
+    )
+    edge = float(terrain.features[1]["start"])
+    ex, lidar = TerrainFeatureExtractor(robot, limits=limits), Lidar(seed=0)
+    f = None
+    for x in np.arange(0.62, edge - 0.4, 0.02):
+        body = BodyPose(position=(x, 0.0, terrain.height_at(x, 0.0) + 0.12), rpy=(0, -slope, 0))
+        f = ex.update(lidar.scan(terrain, body), body)
+    assert f is not None and f.traversable
+    if after.kind == "step":
+        assert f.kind is (TerrainKind.STEP_UP if after.height > 0 else TerrainKind.STEP_DOWN)
+        assert abs(f.height - after.height) <= 0.005
+    else:
+        assert f.kind is TerrainKind.TRENCH
+        assert abs(f.width - after.width) <= 0.010
+    assert f.distance == pytest.approx(edge - ex._poses[-1].position[0], abs=0.02)
+
+
+def test_no_step_up_where_a_line_fitted_across_an_edge_slopes(
+    robot: Hexapod, limits: RobotTerrainLimits
+) -> None:
+    # the course demo's body from its step up's tread over the step down's edge (poses from a
+    # pybullet walk, pitched nose down at the end): the ground right ahead straddles the
+    # edge, so the reference line slopes, and the level ground past it rose against that
+    # line. A level top is read against the line at the riser only where the ground rises
+    # there in the world too; without that, four of these six lidar seeds read a 26-47 mm
+    # step up on the flat 0.33-0.41 m ahead (the learned planner remembered one)
+    terrain = Terrain.course(
+        [
+            Segment("slope", length=0.5, angle=math.radians(15)),
+            Segment("flat", length=0.4),
+            Segment("trench", length=0.5, width=0.08, depth=0.2),
+            Segment("step", length=0.5, height=0.06),
+            Segment("step", length=0.5, height=-0.06),
+        ],
+        start=0.6,
+        x_range=(-0.6, 3.4),
+    )
+    poses = [  # x, y, z [m], roll, pitch, yaw [rad]
+        (2.238, -0.022, 0.293, -0.002, -0.131, 0.019),
+        (2.272, -0.021, 0.293, -0.002, -0.13, 0.014),
+        (2.301, -0.015, 0.303, -0.036, -0.071, 0.019),
+        (2.347, -0.013, 0.313, -0.001, -0.001, 0.022),
+        (2.359, -0.029, 0.314, 0.001, 0.0, 0.023),
+        (2.38, -0.038, 0.304, 0.039, 0.076, 0.016),
+        (2.429, -0.038, 0.293, -0.003, 0.137, 0.008),
+        (2.464, -0.046, 0.293, -0.002, 0.133, 0.012),
+    ]
+    for seed in range(6):
+        ex, lidar = TerrainFeatureExtractor(robot, limits=limits), Lidar(seed=seed)
+        for p in poses:
+            body = BodyPose(position=p[:3], rpy=p[3:])
+            f = ex.update(lidar.scan(terrain, body), body)
+        assert f is None or f.kind is not TerrainKind.STEP_UP, (seed, f)
