@@ -423,7 +423,10 @@ class GaitPlanner:
         a new feature is recorded there only when it lies more than :data:`BEYOND_ZONE`
         beyond that feature's far edge (a trench's far rim, a step's edge, 0.5 m up a
         slope): the next feature of a course (a slope 0.45 m past a trench, a step down
-        0.5 m past a step up) was otherwise never remembered."""
+        0.5 m past a step up) was otherwise never remembered. A slope's length is unknown,
+        and its far edge is the foot for a step or a trench read from it: a slope reading on
+        a slope is its own top, a step there is real (a step down at a 0.5 m slope's top was
+        never remembered, and the slope policy walked it)."""
         f = self.feature
         if f is None or f.kind is TerrainKind.FLAT or not f.traversable:
             return
@@ -440,7 +443,10 @@ class GaitPlanner:
         zone = self._zone(body)
         if zone is not None:
             kind, a, b = zone
-            far = a + SLOPE_ZONE if kind is TerrainKind.SLOPE else b
+            if kind is TerrainKind.SLOPE:
+                far = a + SLOPE_ZONE if f.kind is TerrainKind.SLOPE else a
+            else:
+                far = b
             if x0 <= max(far, x) + BEYOND_ZONE:
                 return
         self.seen.append((f.kind, x0, x0 + extent))

@@ -153,6 +153,31 @@ def test_the_next_feature_is_remembered_from_inside_a_zone(robot: Hexapod) -> No
     assert gp.seen == [(TerrainKind.STEP_UP, pytest.approx(2.09), pytest.approx(2.09))]
 
 
+def test_a_step_at_a_slopes_top_is_remembered_from_the_slope(robot: Hexapod) -> None:
+    """A slope's length is unknown to the memory (its zone reaches 0.5 m past its foot), so
+    on a slope a step or trench read more than 0.2 m past the slope's foot is recorded; a
+    slope reading there is the slope's own top and is not (mixed courses 8 and 11: the step
+    down at a 0.5 m slope's top was never remembered, and a lower leg touched)."""
+    from hexplan.terrain.features import TerrainFeature
+
+    gp = GaitPlanner(robot, Terrain.flat(), GaitPlannerConfig(planner="classical"))
+    slope = (TerrainKind.SLOPE, 1.08, 1.08)
+    gp.seen = [slope]
+    body = BodyPose(position=(1.15, 0.0, 0.3), rpy=(0.0, -0.23, 0.0))
+    assert gp._kind(body) == "slope"
+    gp.feature = TerrainFeature(TerrainKind.SLOPE, True, angle=0.1, distance=0.35)
+    gp._remember(body)  # at 1.5 m: the slope's own top
+    assert gp.seen == [slope]
+    gp.feature = TerrainFeature(TerrainKind.STEP_DOWN, True, height=-0.07, distance=0.42)
+    gp._remember(body)  # at 1.57 m: the step down at its top
+    assert gp.seen == [slope, (TerrainKind.STEP_DOWN, pytest.approx(1.57), pytest.approx(1.57))]
+    gp.seen = [slope]
+    foot = BodyPose(position=(0.85, 0.0, 0.15), rpy=(0.0, 0.0, 0.0))
+    gp.feature = TerrainFeature(TerrainKind.STEP_UP, True, height=0.03, distance=0.4)
+    gp._remember(foot)  # at 1.25 m: near the slope's foot, not 0.2 m past it
+    assert gp.seen == [slope]
+
+
 class Refusing:
     """A policy whose every step the feasibility check refuses."""
 
