@@ -92,6 +92,16 @@ def test_randomized_terrains_kind_correct() -> None:
     assert sum(t.correct for t in trials) >= 28
 
 
+def test_randomized_features_at_a_slopes_top_kind_correct() -> None:
+    # the benchmark's second table: 16/20 step ups, 16/20 step downs and 20/20 trenches
+    sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "benchmarks"))
+    from recognition import TOP, run
+
+    trials = run(12, seed=7, kinds=TOP)
+    assert sum(t.correct for t in trials) >= 10
+    assert all(abs(t.error) <= (10.0 if "trench" in t.kind else 5.0) for t in trials if t.correct)
+
+
 def test_needs_scans_and_rejects_bad_clouds(robot: Hexapod, limits: RobotTerrainLimits) -> None:
     ex = TerrainFeatureExtractor(robot, limits=limits)
     t = Terrain.flat()
