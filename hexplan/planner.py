@@ -423,10 +423,10 @@ class GaitPlanner:
         a new feature is recorded there only when it lies more than :data:`BEYOND_ZONE`
         beyond that feature's far edge (a trench's far rim, a step's edge, 0.5 m up a
         slope): the next feature of a course (a slope 0.45 m past a trench, a step down
-        0.5 m past a step up) was otherwise never remembered. A slope's length is unknown,
-        and its far edge is the foot for a step or a trench read from it: a slope reading on
-        a slope is its own top, a step there is real (a step down at a 0.5 m slope's top was
-        never remembered, and the slope policy walked it)."""
+        0.5 m past a step up) was otherwise never remembered. A slope's length is unknown, so
+        from a slope's zone a step or a trench counts from the slope's foot, and only a slope
+        reading (the slope's own top) from 0.5 m up it: a step down at a 0.5 m slope's top
+        was otherwise never remembered, and the slope policy walked it."""
         f = self.feature
         if f is None or f.kind is TerrainKind.FLAT or not f.traversable:
             return
