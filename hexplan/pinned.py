@@ -33,6 +33,9 @@ PINNED_ENVIRONMENT: dict[str, str] = {
     "ATEN_CPU_CAPABILITY": "avx2",
     # numpy's ufuncs: no AVX-512 loops (their sin, exp, ... round unlike the AVX2 ones)
     "NPY_DISABLE_CPU_FEATURES": "X86_V4 AVX512_ICL AVX512_SPR",
+    # numba's kernels (hexplan._jit): no Intel SVML vector maths, whose atan2, hypot, ...
+    # round unlike the C library's (numba takes SVML wherever its runtime is installed)
+    "NUMBA_DISABLE_INTEL_SVML": "1",
 }
 
 

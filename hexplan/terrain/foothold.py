@@ -19,6 +19,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from hexplan._jit import helper, kernel
 from hexplan._validation import FloatArray, as_float_array
 from hexplan.errors import InvalidInputError
 from hexplan.model.geometry import BodyPose
@@ -30,35 +31,183 @@ from hexplan.terrain.lidar import EmptyPointCloudError, PointCloud
 from hexplan.terrain.surface import Terrain
 
 __all__ = [
-    "GRID_CHUNK",
     "FootholdGridBuilder",
     "FootholdGridConfig",
     "FootholdGrids",
     "leg_reach_square",
 ]
 
-#: Bodies per pass of :meth:`FootholdGridBuilder.from_terrains`. Each pass's temporaries (some
-#: 300 kB per array) stay in the caches and the allocator's free lists; one pass over 128
-#: bodies' 307,200 samples took 2-3x longer (fresh pages for every temporary).
-GRID_CHUNK = 16
+
+@helper
+def _height(
+    heights: FloatArray,
+    offset: int,
+    nx: int,
+    ny: int,
+    ox: float,
+    oy: float,
+    res: float,
+    x_max: float,
+    y_max: float,
+    x: float,
+    y: float,
+) -> float:
+    """One point's bilinear height on its map, NaN off it: :meth:`TerrainBatch.height_at`'s
+    arithmetic (:func:`~hexplan.terrain.surface.bilinear_flat`), one point at a time."""
+    if not (x >= ox and x <= x_max and y >= oy and y <= y_max):
+        return math.nan
+    u = min(max((x - ox) / res, 0.0), nx - 1.000001)
+    v = min(max((y - oy) / res, 0.0), ny - 1.000001)
+    fi, fj = math.floor(u), math.floor(v)
+    k = offset + int(fi) * ny + int(fj)
+    fu, fv = u - fi, v - fj
+    h: float = (
+        heights[k] * (1 - fu) * (1 - fv)
+        + heights[k + ny] * fu * (1 - fv)
+        + heights[k + 1] * (1 - fu) * fv
+        + heights[k + ny + 1] * fu * fv
+    )
+    return h
 
 
-def _sorted_columns(v: FloatArray) -> list[FloatArray]:
-    """The last axis of ``v`` (..., k) sorted, as k arrays (...,) smallest first: odd-even
-    transposition sort, k rounds of elementwise minima and maxima (exact; no NaN)."""
-    cols = [v[..., i] for i in range(v.shape[-1])]
-    k = len(cols)
-    for r in range(k):
-        for i in range(r % 2, k - 1, 2):
-            cols[i], cols[i + 1] = (
-                np.minimum(cols[i], cols[i + 1]),
-                np.maximum(cols[i], cols[i + 1]),
-            )
-    return cols
+@helper
+def _sample(
+    heights: FloatArray,
+    terrain: tuple[int, int, int, float, float, float, float, float],
+    cx: float,
+    cy: float,
+    cos_yaw: float,
+    sin_yaw: float,
+    a: float,
+    b: float,
+) -> tuple[float, float, float]:
+    """The point (a, b) [m] along and across the heading from a square's centre (cx, cy) on
+    a ``terrain`` (:func:`_terrain`): its x, y and height (NaN off the map)."""
+    px = cx + cos_yaw * a - sin_yaw * b
+    py = cy + sin_yaw * a + cos_yaw * b
+    offset, nx, ny, ox, oy, res, x_max, y_max = terrain
+    return px, py, _height(heights, offset, nx, ny, ox, oy, res, x_max, y_max, px, py)
 
 
-def _chunks(n: int) -> list[slice]:
-    return [slice(a, min(a + GRID_CHUNK, n)) for a in range(0, n, GRID_CHUNK)]
+@helper
+def _terrain(params: FloatArray, t: int) -> tuple[int, int, int, float, float, float, float, float]:
+    """Terrain ``t``'s row of :func:`_terrain_params` as the scalars :func:`_height` takes."""
+    p = params[t]
+    return int(p[0]), int(p[1]), int(p[2]), p[3], p[4], p[5], p[6], p[7]
+
+
+def _terrain_params(t: TerrainBatch) -> FloatArray:
+    """(N, 8) each terrain's offset, nx, ny, ox, oy, resolution, x_max, y_max, for the kernels
+    (the integers are exact as floats)."""
+    return np.column_stack((t.offset, t.nx, t.ny, t.ox, t.oy, t.res, t.x_max, t.y_max)).astype(
+        float
+    )
+
+
+@helper
+def _pick(
+    z: FloatArray,
+    frac: FloatArray,
+    tie: FloatArray,
+    cell: float,
+    spread_quantum: float,
+    distance_quantum: float,
+    span: float,
+    buf: FloatArray,
+) -> int:
+    """The paper's rule on one cell's k samples: of the points on the map (z (k,) not NaN),
+    the lowest elevation spread (distance from the cell's upper median height, in
+    ``spread_quantum`` steps), then the closest to the cell centre (``frac`` (k, 2) its
+    fractions; ``distance_quantum`` steps), then the lowest ``tie`` (k,); the sample's index,
+    or -1 where none is on the map. ``buf`` (k,) is scratch."""
+    k = z.shape[0]
+    cnt = 0
+    for s in range(k):  # unknown heights sort last, as inf
+        known = not math.isnan(z[s])
+        buf[s] = z[s] if known else math.inf
+        cnt += known
+    if cnt == 0:
+        return -1
+    for r in range(k):  # odd-even transposition sort: minima and maxima, no branches
+        for s in range(r % 2, k - 1, 2):
+            lo, hi = min(buf[s], buf[s + 1]), max(buf[s], buf[s + 1])
+            buf[s], buf[s + 1] = lo, hi
+    med = buf[cnt // 2]
+    best, pick = math.inf, 0
+    for s in range(k):
+        if math.isnan(z[s]):
+            continue
+        spread_q = math.floor(abs(z[s] - med) / spread_quantum)
+        fa, fb = frac[s, 0] - 0.5, frac[s, 1] - 0.5
+        # hypot's steps, as numpy's hypot rounds them (hypot costs some 20 ns, a square root
+        # 1; the two differ by an ulp or so, which moves a step only within 1e-9 of its edge)
+        d = math.sqrt(fa * fa + fb * fb) * cell / distance_quantum
+        if abs(d - math.floor(d + 0.5)) < 1e-9:
+            d = math.hypot(fa, fb) * cell / distance_quantum
+        key = spread_q * span + math.floor(d) + tie[s]
+        if key < best:
+            best, pick = key, s
+    return pick
+
+
+@kernel
+def _grid_cells(
+    heights: FloatArray,
+    params: FloatArray,
+    env: NDArray[np.intp],
+    centers: FloatArray,
+    cos_yaw: FloatArray,
+    sin_yaw: FloatArray,
+    frac: FloatArray,
+    tie: FloatArray,
+    cell: float,
+    half_side: float,
+    spread_quantum: float,
+    distance_quantum: float,
+    span: float,
+    points: FloatArray,
+    M: FloatArray,
+    valid: NDArray[np.bool_],
+) -> int:
+    """Every cell of N bodies' squares sampled at ``frac`` (N, 6, n, n, k, 2) on the
+    terrains (``params``: :func:`_terrain_params`; body b on terrain ``env[b]``), its samples
+    into ``points`` (N, 6, n, n, k, 3) (x, y [m] and the height, NaN off the map) and its
+    candidate (:func:`_pick`, with the tie-breakers ``tie`` (N, 6, n, n, k)) into M
+    (N, 6, 3, n, n) and valid (N, 6, n, n), zero where a cell has no point on the map. An
+    empty ``points`` or M is not written (nor is ``tie`` read without M). Returns how many
+    samples lie on the map."""
+    N, L, n, _, k, _ = frac.shape
+    keep, pick = points.size > 0, M.size > 0
+    xs, ys, zs = np.empty(k), np.empty(k), np.empty(k)
+    fs, ts, buf = np.empty((k, 2)), np.zeros(k), np.empty(k)
+    known = 0
+    for b in range(N):
+        terrain = _terrain(params, env[b])
+        for leg in range(L):
+            for i in range(n):
+                for j in range(n):
+                    for s in range(k):
+                        fs[s, 0], fs[s, 1] = frac[b, leg, i, j, s, 0], frac[b, leg, i, j, s, 1]
+                        xs[s], ys[s], zs[s] = _sample(
+                            heights, terrain, centers[b, leg, 0], centers[b, leg, 1],
+                            cos_yaw[b], sin_yaw[b],
+                            (i + fs[s, 0]) * cell - half_side, (j + fs[s, 1]) * cell - half_side,
+                        )  # fmt: skip
+                        known += not math.isnan(zs[s])
+                        if keep:
+                            points[b, leg, i, j, s, 0] = xs[s]
+                            points[b, leg, i, j, s, 1] = ys[s]
+                            points[b, leg, i, j, s, 2] = zs[s]
+                        if pick:
+                            ts[s] = tie[b, leg, i, j, s]
+                    if not pick:
+                        continue
+                    q = _pick(zs, fs, ts, cell, spread_quantum, distance_quantum, span, buf)
+                    valid[b, leg, i, j] = q >= 0
+                    M[b, leg, 0, i, j] = xs[q] if q >= 0 else 0.0
+                    M[b, leg, 1, i, j] = ys[q] if q >= 0 else 0.0
+                    M[b, leg, 2, i, j] = zs[q] if q >= 0 else 0.0
+    return known
 
 
 @dataclass(frozen=True, slots=True, eq=False)
@@ -173,12 +322,6 @@ class FootholdGridBuilder:
             )
         self.side = float(self.config.side) if self.config.side else leg_reach_square(robot, height)
         self.nominal_in_body = robot.neutral_feet_in_body(height)
-        # each sample's cell indices (n, n, k), shaped like the samples (a broadcast along k
-        # would leave numpy inner loops of k elements)
-        n, k = self.config.cells, self.config.samples_per_cell
-        self._cell_ij = tuple(
-            np.repeat(g[..., None], k, axis=-1) for g in np.indices((n, n), dtype=float)
-        )
 
     def centers(self, body: BodyPose) -> FloatArray:
         """(6, 3) nominal footholds in the world for a body pose (heading-aligned, level)."""
@@ -227,14 +370,13 @@ class FootholdGridBuilder:
                 terrain.batch(), body.position[None], np.array([yaw]), rng
             )
             return FootholdGrids(M[0], valid[0], centers[0], yaw, self.side)
-        x, y, z = self._points(
+        pts = self._points(
             terrain.batch(),
             body.position[None],
             np.array([body.rpy[2]]),
             self._fractions(1, rng),
             np.zeros(1, dtype=np.intp),
-        )
-        pts = np.stack((x[0], y[0], z[0]), -1).reshape(-1, 3)
+        ).reshape(-1, 3)
         pts = pts[np.isfinite(pts[:, 2])]
         if len(pts) == 0:
             raise EmptyPointCloudError("the foothold squares lie entirely off the terrain map")
@@ -253,49 +395,28 @@ class FootholdGridBuilder:
         (N, 6, n, n), centres (N, 6, 3)). A body whose squares lie entirely off its map gets no
         valid cell.
 
-        The bodies are taken :data:`GRID_CHUNK` at a time (the random draws are made for all
-        of them first, in the same order, so the grids do not depend on the chunking).
+        The random draws are made for all bodies first (the sample fractions, then the
+        tie-breakers); then one compiled pass samples each cell and picks its candidate
+        (:func:`_grid_cells`).
         """
         N = len(yaw)
         e = np.arange(N) if env is None else np.asarray(env, dtype=np.intp)
         frac = self._fractions(N, rng)
-        shape = frac.shape[:-1]
-        x, y, z = np.empty(shape), np.empty(shape), np.empty(shape)
-        for s in _chunks(N):
-            x[s], y[s], z[s] = self._points(terrains, position[s], yaw[s], frac[s], e[s])
-        if N == 1 and not np.isfinite(z).any():
-            raise EmptyPointCloudError("the foothold squares lie entirely off the terrain map")
-        tie = rng.random(shape)
-        n = self.config.cells
-        M, valid = np.empty((N, 6, 3, n, n)), np.empty((N, 6, n, n), dtype=bool)
-        for s in _chunks(N):
-            M[s], valid[s] = self._pick(x[s], y[s], z[s], frac[s], tie[s])
-        return M, valid, self.centers_batch(position, yaw)
-
-    def _pick(
-        self, x: FloatArray, y: FloatArray, z: FloatArray, frac: FloatArray, tie: FloatArray
-    ) -> tuple[FloatArray, NDArray[np.bool_]]:
-        """The paper's rule on each cell's samples (..., n, n, k): the lowest elevation spread,
-        then the closest to the cell centre, then ``tie`` (uniform [0, 1)); (M, valid)."""
-        known = np.isfinite(z)
-        zk = np.where(known, z, np.inf)
-        cnt = known.sum(axis=-1)
-        # the upper median of each cell's known heights (the unknown sort last, as inf); a
-        # sorting network over the k columns, not np.sort on 600 rows of k per body
-        med = np.choose(cnt // 2, _sorted_columns(zk)[: zk.shape[-1] // 2 + 1])[..., None]
+        tie = rng.random(frac.shape[:-1])
         cfg = self.config
-        c = self.side / cfg.cells
-        with np.errstate(invalid="ignore"):  # inf − inf where a whole cell is off the map
-            spread_q = np.floor(np.abs(zk - med) / cfg.spread_quantum)
-        dist = np.hypot(frac[..., 0] - 0.5, frac[..., 1] - 0.5) * c
-        dist_q = np.floor(dist / cfg.distance_quantum)
-        span = float(np.floor(0.71 * c / cfg.distance_quantum) + 1)
-        key = np.where(known, spread_q * span + dist_q + tie, np.inf)
-        pick = np.argmin(key, axis=-1)
-        at = pick + np.arange(0, key.size, key.shape[-1]).reshape(pick.shape)  # flat indices
-        M = np.stack([v.reshape(-1)[at] for v in (x, y, z)], axis=2)  # (N, 6, 3, n, n)
-        valid = cnt > 0
-        return np.where(valid[:, :, None], M, 0.0), valid
+        n = cfg.cells
+        c = self.side / n
+        M, valid = np.empty((N, 6, 3, n, n)), np.empty((N, 6, n, n), dtype=bool)
+        centers = self.centers_batch(position, yaw)
+        span = float(np.floor(0.71 * c / cfg.distance_quantum) + 1)  # distance steps per spread
+        known = _grid_cells(
+            terrains.heights, _terrain_params(terrains), e, centers, np.cos(yaw), np.sin(yaw),
+            frac, tie, c, self.side / 2, cfg.spread_quantum, cfg.distance_quantum, span,
+            np.empty((0, 0, 0, 0, 0, 3)), M, valid,
+        )  # fmt: skip
+        if N == 1 and known == 0:
+            raise EmptyPointCloudError("the foothold squares lie entirely off the terrain map")
+        return M, valid, centers
 
     def centers_batch(self, position: FloatArray, yaw: FloatArray) -> FloatArray:
         """(N, 6, 3) nominal footholds for N bodies (heading-aligned, level)."""
@@ -321,21 +442,17 @@ class FootholdGridBuilder:
         yaw: FloatArray,
         frac: FloatArray,
         env: NDArray[np.intp],
-    ) -> tuple[FloatArray, FloatArray, FloatArray]:
-        """The points at ``frac`` (:meth:`_fractions`) in every cell of the squares: x, y, z
-        (N, 6, n, n, k) [m], z NaN off the map."""
-        n = self.config.cells
-        c = self.side / n
-        centers = self.centers_batch(position, yaw)
-        i, j = self._cell_ij
-        a = (i + frac[..., 0]) * c - self.side / 2
-        bb = (j + frac[..., 1]) * c - self.side / 2
-        cy = np.cos(yaw)[:, None, None, None, None]
-        sy = np.sin(yaw)[:, None, None, None, None]
-        x = centers[:, :, 0, None, None, None] + cy * a - sy * bb
-        y = centers[:, :, 1, None, None, None] + sy * a + cy * bb
-        z = terrains.height_at(env[:, None, None, None, None], x, y)
-        return x, y, z
+    ) -> FloatArray:
+        """The points at ``frac`` (:meth:`_fractions`) in every cell of the squares
+        (N, 6, n, n, k, 3): x, y [m] and the height, NaN off the map."""
+        points = np.empty((*frac.shape[:-1], 3))
+        _grid_cells(
+            terrains.heights, _terrain_params(terrains), env, self.centers_batch(position, yaw),
+            np.cos(yaw), np.sin(yaw), frac, np.empty((0, 0, 0, 0, 0)),
+            self.side / self.config.cells, self.side / 2, 0.0, 0.0, 0.0, points,
+            np.empty((0, 0, 0, 0, 0)), np.empty((0, 0, 0, 0), dtype=bool),
+        )  # fmt: skip
+        return points
 
     def from_elevation_map(
         self,

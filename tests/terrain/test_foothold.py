@@ -123,34 +123,84 @@ def test_from_accumulated_scans(robot: Hexapod, builder: FootholdGridBuilder) ->
     assert np.abs(g.M[:, 2][g.valid]).max() < 0.01
 
 
-@pytest.mark.parametrize("chunk", [1, 3, 64])
-def test_batched_grids_do_not_depend_on_the_chunking(
-    builder: FootholdGridBuilder, monkeypatch: pytest.MonkeyPatch, chunk: int
-) -> None:
-    terrains = TerrainBatch([Terrain.trench(0.08, depth=0.2, start=0.3), Terrain.step(0.06)])
-    rng = np.random.default_rng(3)
-    N = 7
-    pos = np.column_stack((rng.uniform(-0.2, 0.5, N), rng.uniform(-0.1, 0.1, N), np.full(N, 0.12)))
-    yaw = rng.uniform(-0.5, 0.5, N)
+def _grids_by_numpy(
+    builder: FootholdGridBuilder,
+    terrains: TerrainBatch,
+    pos: np.ndarray,
+    yaw: np.ndarray,
+    rng: np.random.Generator,
+    env: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray]:
+    """The grid rule read plainly in numpy (the library's kernels must give it to the bit):
+    ``samples_per_cell`` uniform points per cell off its borders, their bilinear heights (NaN
+    off the map); per cell the least spread from the upper median height (in
+    ``spread_quantum`` steps), then the least distance from the centre (``distance_quantum``
+    steps), then the least tie-breaker (drawn after the points)."""
+    cfg = builder.config
+    n, k, side = cfg.cells, cfg.samples_per_cell, builder.side
+    c = side / n
+    N = len(yaw)
+    frac = rng.uniform(cfg.border, 1 - cfg.border, size=(N, 6, n, n, k, 2))
+    i, j = (g[..., None] for g in np.indices((n, n), dtype=float))
+    a = (i + frac[..., 0]) * c - side / 2
+    b = (j + frac[..., 1]) * c - side / 2
+    centers = builder.centers_batch(pos, yaw)
+    cy, sy = (f(yaw)[:, None, None, None, None] for f in (np.cos, np.sin))
+    x = centers[:, :, 0, None, None, None] + cy * a - sy * b
+    y = centers[:, :, 1, None, None, None] + sy * a + cy * b
+    z = terrains.height_at(env[:, None, None, None, None], x, y)
+    tie = rng.random(z.shape)
+    known = np.isfinite(z)
+    zk = np.where(known, z, np.inf)
+    cnt = known.sum(axis=-1)
+    med = np.take_along_axis(np.sort(zk, axis=-1), (cnt // 2)[..., None], axis=-1)
+    with np.errstate(invalid="ignore"):
+        spread_q = np.floor(np.abs(zk - med) / cfg.spread_quantum)
+    dist_q = np.floor(np.hypot(frac[..., 0] - 0.5, frac[..., 1] - 0.5) * c / cfg.distance_quantum)
+    span = np.floor(0.71 * c / cfg.distance_quantum) + 1
+    key = np.where(known, spread_q * span + dist_q + tie, np.inf)
+    pick = np.argmin(key, axis=-1)[..., None]
+    M = np.stack([np.take_along_axis(v, pick, axis=-1)[..., 0] for v in (x, y, z)], axis=2)
+    valid = cnt > 0
+    return np.where(valid[:, :, None], M, 0.0), valid
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_batched_grids_are_the_rule_read_in_numpy(builder: FootholdGridBuilder, seed: int) -> None:
+    """The compiled sampling and selection give the numpy reading's grids to the bit: on
+    sloped, stepped and trenched terrains, turned bodies, and squares partly off the map."""
+    terrains = TerrainBatch(
+        [
+            Terrain.trench(0.08, depth=0.2, start=0.3),
+            Terrain.step(0.06),
+            Terrain.slope(0.4, start=0.1),
+        ]
+    )
+    rng = np.random.default_rng(seed)
+    N = 9
+    pos = np.column_stack((rng.uniform(-0.2, 0.6, N), rng.uniform(-0.2, 0.2, N), np.full(N, 0.12)))
+    yaw = rng.uniform(-0.8, 0.8, N)
     pos[2, 0] = -1.0  # at the map's edge: its rear squares lie off it
-    env = np.arange(N) % 2
-    ref = builder.from_terrains(terrains, pos, yaw, np.random.default_rng(9), env)
-    monkeypatch.setattr(foothold, "GRID_CHUNK", chunk)
-    got = builder.from_terrains(terrains, pos, yaw, np.random.default_rng(9), env)
-    for a, b in zip(ref, got, strict=True):
-        np.testing.assert_array_equal(a, b)
-    assert ref[1][2].mean() < 0.8 and ref[1][[0, 1, 3]].all()  # off the map: no candidate
+    pos[5, 1] = 0.55  # at its side
+    env = np.arange(N) % 3
+    M, valid, centers = builder.from_terrains(terrains, pos, yaw, np.random.default_rng(9), env)
+    M_ref, valid_ref = _grids_by_numpy(builder, terrains, pos, yaw, np.random.default_rng(9), env)
+    np.testing.assert_array_equal(valid, valid_ref)
+    np.testing.assert_array_equal(M, M_ref)
+    np.testing.assert_array_equal(centers, builder.centers_batch(pos, yaw))
+    assert valid[2].mean() < 0.8 and valid[5].mean() < 0.8  # off the map: no candidate
+    assert valid[[0, 1, 3]].all()
     # one body alone: the batch's rule and draws, through from_terrain
     one = builder.from_terrain(
         terrains.terrains[1],
         BodyPose(position=pos[1], rpy=(0, 0, yaw[1])),
         np.random.default_rng(4),
     )
-    M, valid, _ = builder.from_terrains(
+    M1, valid1, _ = builder.from_terrains(
         terrains, pos[1:2], yaw[1:2], np.random.default_rng(4), env[1:2]
     )
-    np.testing.assert_array_equal(one.M, M[0])
-    np.testing.assert_array_equal(one.valid, valid[0])
+    np.testing.assert_array_equal(one.M, M1[0])
+    np.testing.assert_array_equal(one.valid, valid1[0])
 
 
 def test_bad_input(builder: FootholdGridBuilder) -> None:
@@ -171,15 +221,35 @@ def builder_robot() -> Hexapod:
     return Hexapod()
 
 
-@settings(max_examples=200, deadline=None)
+@settings(max_examples=300, deadline=None)
 @given(
-    arrays(
+    z=arrays(
         np.float64,
-        st.tuples(st.integers(1, 5), st.integers(1, 9)),
-        elements=st.one_of(st.floats(-1.0, 1.0), st.just(np.inf)),
-    )
+        st.integers(1, 7),
+        elements=st.one_of(st.floats(-0.2, 0.2), st.just(np.nan), st.sampled_from([0.0, 0.004])),
+    ),
+    data=st.data(),
+    cell=st.sampled_from([0.01, 0.0125, 0.02, 0.0137]),
 )
-def test_the_cells_sorting_network_sorts(v: np.ndarray) -> None:
-    """The grids' per-cell sort (odd-even transposition, any samples_per_cell) is np.sort."""
-    got = np.stack(foothold._sorted_columns(v), axis=-1)
-    np.testing.assert_array_equal(got, np.sort(v, axis=-1))
+def test_one_cells_pick_is_the_rule(z: np.ndarray, data: st.DataObject, cell: float) -> None:
+    """The kernel's per-cell choice (any samples_per_cell, unknown heights, ties in spread and
+    in distance, distances on a step's edge) is the rule's argmin."""
+    k = len(z)
+    on_edge = st.sampled_from([0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9])  # hypot 0.1, 0.5 ...
+    frac = np.array(
+        data.draw(
+            st.lists(st.tuples(on_edge | st.floats(0.05, 0.95), on_edge), min_size=k, max_size=k)
+        )
+    )
+    tie = np.array(data.draw(st.lists(st.floats(0.0, 0.999), min_size=k, max_size=k)))
+    sq, dq = 0.002, 0.001
+    span = float(np.floor(0.71 * cell / dq) + 1)
+    got = foothold._pick(z, frac, tie, cell, sq, dq, span, np.empty(k))
+    known = ~np.isnan(z)
+    if not known.any():
+        assert got == -1
+        return
+    med = np.sort(z[known])[known.sum() // 2]
+    dist_q = np.floor(np.hypot(frac[:, 0] - 0.5, frac[:, 1] - 0.5) * cell / dq)
+    key = np.where(known, np.floor(np.abs(z - med) / sq) * span + dist_q + tie, np.inf)
+    assert got == int(np.argmin(key))
