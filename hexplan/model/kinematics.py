@@ -17,6 +17,7 @@ from enum import IntEnum
 
 import numpy as np
 
+from hexplan._jit import kernel
 from hexplan._validation import FloatArray, StatusArray
 from hexplan.model.geometry import HexapodGeometry
 
@@ -35,7 +36,6 @@ class ReachStatus(IntEnum):
     NOT_CONVERGED = 6  # numerical IK only
 
 
-_LIMIT_STATUS = (ReachStatus.COXA_LIMIT, ReachStatus.FEMUR_LIMIT, ReachStatus.TIBIA_LIMIT)
 _TOL = 1e-9  # [rad] slack on limit checks so a target at a limit counts as reachable
 
 
@@ -225,54 +225,21 @@ class LegKinematics:
         return out
 
     def inverse_batch(self, feet: FloatArray) -> tuple[FloatArray, StatusArray]:
-        """(N, 6, 3) feet in the body frame [m] → (q (N, 6, 3) within limits, status (N, 6)).
+        """(..., 6, 3) feet in the body frame [m] → (q (..., 6, 3) within limits, status
+        (..., 6)).
 
-        The same four candidates as :meth:`inverse`, in the same order; later candidates are
-        computed only when some leg still lacks a solution.
+        The same four candidates as :meth:`inverse`, in the same order, in one compiled pass
+        (:func:`_inverse_legs`).
         """
-        c, f, t = self.lengths[:, 0], self.lengths[:, 1], self.lengths[:, 2]
-        d = feet - self.mounts
-        cpsi, spsi = self._cos_yaw, self._sin_yaw
-        lx = cpsi * d[..., 0] + spsi * d[..., 1]
-        ly = cpsi * d[..., 1] - spsi * d[..., 0]
-        y = -d[..., 2]
-        q0 = np.arctan2(ly, lx)
-        rho = np.hypot(lx, ly)
-        q_best = np.empty(feet.shape)
-        status = np.zeros(feet.shape[:-1], dtype=np.int8)
-        pending = np.ones(status.shape, dtype=bool)
-        first = True
-        for flip in (False, True):
-            qc = np.where(q0 > 0.0, q0 - np.pi, q0 + np.pi) if flip else q0
-            x = -rho - c if flip else rho - c
-            D = (x * x + y * y - self._ff - self._tt) / self._ft2
-            reach = np.where(D > 1.0, ReachStatus.TOO_FAR, 0)
-            reach = np.where(D < -1.0, ReachStatus.TOO_CLOSE, reach).astype(np.int8)
-            q2 = np.arccos(np.clip(D, -1.0, 1.0))
-            base = np.arctan2(y, x)
-            off = np.arctan2(t * np.sin(q2), f + t * np.cos(q2))
-            for sign in (1.0, -1.0):
-                q1 = np.mod(base - sign * off + np.pi, 2.0 * np.pi) - np.pi
-                q = np.stack((qc, q1, sign * q2), axis=-1)
-                v = np.where(reach > 0, reach, self._first_violation(q))
-                if first:
-                    q_best[...] = q
-                    status[...] = v
-                    first = False
-                take = pending & (v == 0)
-                q_best[take] = q[take]
-                status[take] = 0
-                pending &= ~take
-                if not pending.any():
-                    return np.clip(q_best, self.lower, self.upper), status
-        return np.clip(q_best, self.lower, self.upper), status
-
-    def _first_violation(self, q: FloatArray) -> StatusArray:
-        out = np.zeros(q.shape[:-1], dtype=np.int8)
-        for j in (2, 1, 0):  # lowest joint index wins, as in the scalar path
-            bad = (q[..., j] < self._lower_tol[:, j]) | (q[..., j] > self._upper_tol[:, j])
-            out[bad] = _LIMIT_STATUS[j]
-        return out
+        f = np.ascontiguousarray(feet, dtype=float)
+        flat = f.reshape(-1, 6, 3)
+        q = np.empty(flat.shape)
+        status = np.empty(flat.shape[:2], dtype=np.int8)
+        _inverse_legs(
+            flat, self.mounts, self._cos_yaw, self._sin_yaw, self.lengths, self._ff, self._tt,
+            self._ft2, self.lower, self.upper, self._lower_tol, self._upper_tol, q, status,
+        )  # fmt: skip
+        return q.reshape(f.shape), status.reshape(f.shape[:-1])
 
     def jacobians(self, q: FloatArray) -> FloatArray:
         """(..., 6, 3) joint angles → (..., 6, 3, 3) d foot (body frame) / d q, per leg."""
@@ -353,3 +320,66 @@ def _limit_violation(
     if q2 < l2 - _TOL or q2 > u2 + _TOL:
         return int(ReachStatus.TIBIA_LIMIT)
     return 0
+
+
+@kernel
+def _inverse_legs(
+    feet: FloatArray,
+    mounts: FloatArray,
+    cos_yaw: FloatArray,
+    sin_yaw: FloatArray,
+    lengths: FloatArray,
+    ff: FloatArray,
+    tt: FloatArray,
+    ft2: FloatArray,
+    lower: FloatArray,
+    upper: FloatArray,
+    lower_tol: FloatArray,
+    upper_tol: FloatArray,
+    q_out: FloatArray,
+    status: StatusArray,
+) -> None:
+    """:meth:`LegKinematics.inverse_batch` on feet (M, 6, 3) into q_out (M, 6, 3) and status
+    (M, 6): per leg, the four candidates in order, the first within the limits (widened by
+    _TOL) clamped to them, else the first candidate clamped, with its reason."""
+    pi, two_pi = math.pi, 2.0 * math.pi
+    q = np.empty(3)
+    for m in range(feet.shape[0]):
+        for leg in range(6):
+            c, f, t = lengths[leg, 0], lengths[leg, 1], lengths[leg, 2]
+            d0 = feet[m, leg, 0] - mounts[leg, 0]
+            d1 = feet[m, leg, 1] - mounts[leg, 1]
+            d2 = feet[m, leg, 2] - mounts[leg, 2]
+            lx = cos_yaw[leg] * d0 + sin_yaw[leg] * d1
+            ly = cos_yaw[leg] * d1 - sin_yaw[leg] * d0
+            y = -d2
+            q0 = math.atan2(ly, lx)
+            rho = math.hypot(lx, ly)
+            found = False
+            for flip in range(2):
+                if flip:
+                    qc = q0 - pi if q0 > 0.0 else q0 + pi
+                    x = -rho - c
+                else:
+                    qc, x = q0, rho - c
+                D = (x * x + y * y - ff[leg] - tt[leg]) / ft2[leg]
+                reach = 1 if D > 1.0 else 2 if D < -1.0 else 0  # ReachStatus TOO_FAR, TOO_CLOSE
+                q2 = math.acos(min(max(D, -1.0), 1.0))
+                base = math.atan2(y, x)
+                off = math.atan2(t * math.sin(q2), f + t * math.cos(q2))
+                for sign in (1.0, -1.0):
+                    q[0], q[1], q[2] = qc, (base - sign * off + pi) % two_pi - pi, sign * q2
+                    v = reach
+                    if v == 0:
+                        for j in (2, 1, 0):  # the lowest joint index names the violation
+                            if q[j] < lower_tol[leg, j] or q[j] > upper_tol[leg, j]:
+                                v = 3 + j  # ReachStatus COXA_LIMIT, FEMUR_LIMIT, TIBIA_LIMIT
+                    if (flip == 0 and sign == 1.0) or v == 0:
+                        for j in range(3):
+                            q_out[m, leg, j] = min(max(q[j], lower[leg, j]), upper[leg, j])
+                        status[m, leg] = v
+                    if v == 0:
+                        found = True
+                        break
+                if found:
+                    break

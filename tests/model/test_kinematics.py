@@ -10,6 +10,7 @@ from hypothesis.extra.numpy import arrays
 
 from hexplan.errors import InvalidInputError, NonFiniteError, ShapeError
 from hexplan.model import BodyPose, Hexapod, ReachStatus
+from hexplan.model.kinematics import LegKinematics
 
 unit = arrays(np.float64, (6, 3), elements=st.floats(0.0, 1.0))
 
@@ -183,3 +184,57 @@ def test_bad_input_messages(robot: Hexapod) -> None:
         robot.foot_positions_in_body(np.zeros((6, 3), dtype=int).tolist()),
         robot.foot_positions_in_body(np.zeros((6, 3))),
     )
+
+
+def _ik_by_numpy(robot: Hexapod, feet: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The batched IK's rule read in numpy, candidate by candidate over all legs at once (the
+    compiled pass must give it to the bit): coxa toward the foot or turned by π, the tibia
+    bent down or up; the first candidate within the limits (1e-9 rad slack), clamped, else
+    the first, clamped, with its reason."""
+    k = LegKinematics.from_geometry(robot.geometry)
+    c, f, t = k.lengths[:, 0], k.lengths[:, 1], k.lengths[:, 2]
+    d = feet - k.mounts
+    cy, sy = np.cos(k.yaws), np.sin(k.yaws)
+    lx, ly = cy * d[..., 0] + sy * d[..., 1], cy * d[..., 1] - sy * d[..., 0]
+    y = -d[..., 2]
+    q0, rho = np.arctan2(ly, lx), np.hypot(lx, ly)
+    cands = []
+    for flip in (False, True):
+        qc = np.where(q0 > 0.0, q0 - np.pi, q0 + np.pi) if flip else q0
+        x = -rho - c if flip else rho - c
+        D = (x * x + y * y - f * f - t * t) / (2.0 * f * t)
+        reach = np.where(D > 1.0, 1, np.where(D < -1.0, 2, 0))
+        q2 = np.arccos(np.clip(D, -1.0, 1.0))
+        base, off = np.arctan2(y, x), np.arctan2(t * np.sin(q2), f + t * np.cos(q2))
+        for sign in (1.0, -1.0):
+            q = np.stack((qc, np.mod(base - sign * off + np.pi, 2 * np.pi) - np.pi, sign * q2), -1)
+            v = np.zeros(q.shape[:-1], dtype=int)
+            for j in (2, 1, 0):
+                v[(q[..., j] < k.lower[:, j] - 1e-9) | (q[..., j] > k.upper[:, j] + 1e-9)] = 3 + j
+            cands.append((q, np.where(reach > 0, reach, v)))
+    q_best, status = cands[0][0].copy(), cands[0][1].copy()
+    pending = np.ones(status.shape, dtype=bool)
+    for q, v in cands:
+        take = pending & (v == 0)
+        q_best[take], status[take] = q[take], 0
+        pending &= ~take
+    return np.clip(q_best, k.lower, k.upper), status
+
+
+@settings(
+    max_examples=60, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture]
+)
+@given(
+    noise=arrays(float, (40, 6, 3), elements=st.floats(-1.0, 1.0)),
+    scale=st.sampled_from([0.005, 0.05, 0.15, 0.4]),
+)
+def test_batched_ik_is_the_rule_read_in_numpy(
+    robot: Hexapod, noise: np.ndarray, scale: float
+) -> None:
+    """The compiled IK gives the numpy reading's angles and reasons to the bit, near the
+    nominal stance and far from it (too far, too close, at each joint's limit)."""
+    feet = robot.neutral_feet_in_body(0.12) + scale * noise
+    sol = robot.inverse_kinematics_batch(feet)
+    q, status = _ik_by_numpy(robot, feet)
+    np.testing.assert_array_equal(sol.q, q)
+    np.testing.assert_array_equal(sol.status, status)
