@@ -17,6 +17,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from hexplan._jit import helper, kernel
 from hexplan._validation import FloatArray, as_float_array
 from hexplan.errors import InvalidInputError
 
@@ -147,31 +148,85 @@ _REVERSED = np.array(
 )
 
 
+@helper
+def _stance_edges(
+    p: FloatArray, S: NDArray[np.bool_], a: FloatArray, d: FloatArray, edge: NDArray[np.bool_]
+) -> None:
+    """One stance's edge table (:func:`_pair_edges`): p (6, 2), S (6,) into a (30, 2),
+    d (30, 2) and edge (30,)."""
+    for n in range(30):
+        i, j = _PAIRS[n, 0], _PAIRS[n, 1]
+        a[n, 0], a[n, 1] = p[i, 0], p[i, 1]
+        d[n, 0], d[n, 1] = p[j, 0] - a[n, 0], p[j, 1] - a[n, 1]
+        L0 = math.hypot(d[n, 0], d[n, 1])
+        ok = S[i] and S[j] and L0 > 1e-9
+        tol = -1e-12 * max(L0, 1e-12)
+        for k in range(6):
+            if not ok:
+                break
+            side = d[n, 0] * (p[k, 1] - a[n, 1]) - d[n, 1] * (p[k, 0] - a[n, 0])
+            ok = side >= tol or not S[k]
+        edge[n] = ok
+
+
+@kernel
+def _edges_batch(
+    p: FloatArray, S: NDArray[np.bool_], a: FloatArray, d: FloatArray, edge: NDArray[np.bool_]
+) -> None:
+    for m in range(p.shape[0]):
+        _stance_edges(p[m], S[m], a[m], d[m], edge[m])
+
+
 def _pair_edges(
     p: FloatArray, S: NDArray[np.bool_]
 ) -> tuple[FloatArray, FloatArray, NDArray[np.bool_]]:
     """The support polygons' edges among the 30 ordered foot pairs.
 
     Args:
-        p: (..., 6, 2) feet projected on the plane ⟂ gravity.
-        S: (..., 6) support sets.
+        p: (M, 6, 2) feet projected on the plane ⟂ gravity.
+        S: (M, 6) support sets.
 
     Returns:
-        (a, d, edge): each pair's start (..., 30, 2) and direction (..., 30, 2), and whether
-        it is an edge of that support polygon, counter-clockwise (every other support on its
-        left). Collinear supports on the hull make both the short and the long pairs edges;
-        supports all on one line make every pair along it an edge in both directions.
+        (a, d, edge): each pair's start (M, 30, 2) and direction (M, 30, 2), and whether it is
+        an edge of that support polygon, counter-clockwise (every other support on its left,
+        within 1e-12 of the pair's length). Collinear supports on the hull make both the short
+        and the long pairs edges; supports all on one line make every pair along it an edge in
+        both directions.
     """
-    a = p[..., _PAIRS[:, 0], :]
-    d = p[..., _PAIRS[:, 1], :] - a  # (..., 30, 2)
-    L0 = np.hypot(d[..., 0], d[..., 1])
-    side = d[..., 0, None] * (p[..., None, :, 1] - a[..., :, None, 1]) - d[..., 1, None] * (
-        p[..., None, :, 0] - a[..., :, None, 0]
-    )  # (..., 30, 6): > 0 where foot k lies left of the pair's line
-    left = side >= -1e-12 * np.maximum(L0, 1e-12)[..., None]
-    edge = np.all(left | ~S[..., None, :], axis=-1)
-    edge &= S[..., _PAIRS[:, 0]] & S[..., _PAIRS[:, 1]] & (L0 > 1e-9)
+    M = len(p)
+    a, d = np.empty((M, 30, 2)), np.empty((M, 30, 2))
+    edge = np.empty((M, 30), dtype=bool)
+    _edges_batch(np.ascontiguousarray(p, dtype=float), np.ascontiguousarray(S), a, d, edge)
     return a, d, edge
+
+
+@kernel
+def _margins(p: FloatArray, q: FloatArray, S: NDArray[np.bool_], out: FloatArray) -> None:
+    """:func:`stability_margins` of M stances, projected: feet p (M, 6, 2), centres of mass
+    q (M, 2), supports S (M, 6), into out (M,)."""
+    a, d = np.empty((30, 2)), np.empty((30, 2))
+    edge = np.empty(30, dtype=np.bool_)
+    for m in range(p.shape[0]):
+        _stance_edges(p[m], S[m], a, d, edge)
+        inner, gap_min, line, any_edge = math.inf, math.inf, False, False
+        for n in range(30):
+            if not edge[n]:
+                continue
+            any_edge = True
+            line = line or edge[_REVERSED[n]]
+            L = max(math.hypot(d[n, 0], d[n, 1]), 1e-12)
+            r0, r1 = q[m, 0] - a[n, 0], q[m, 1] - a[n, 1]
+            inner = min(inner, (d[n, 0] * r1 - d[n, 1] * r0) / L)
+            t = min(max((r0 * d[n, 0] + r1 * d[n, 1]) / (L * L), 0.0), 1.0)
+            gap_min = min(gap_min, math.hypot(r0 - t * d[n, 0], r1 - t * d[n, 1]))
+        if not any_edge:  # every support at one point: minus the distance to it
+            near = math.inf
+            for k in range(6):
+                if S[m, k]:
+                    near = min(near, math.hypot(q[m, 0] - p[m, k, 0], q[m, 1] - p[m, k, 1]))
+            out[m] = -near
+        else:
+            out[m] = inner if inner >= 0.0 and not line else -gap_min
 
 
 def support_margins(com: Any, feet: Any, supports: Any, gravity: Any = GRAVITY) -> FloatArray:
@@ -224,22 +279,17 @@ def stability_margins(com: Any, feet: Any, supports: Any, gravity: Any = GRAVITY
         raise InvalidInputError("every support set needs at least three stance feet")
     e1, e2, _ = plane_basis(gravity)
     basis = np.stack((e1, e2), axis=1)
-    p, q = f @ basis, (c @ basis)[..., None, :]  # (..., 6, 2), (..., 1, 2)
-    a, d, edge = _pair_edges(p, S)
-    L = np.maximum(np.hypot(d[..., 0], d[..., 1]), 1e-12)
-    rel = q - a  # (..., 30, 2)
-    signed = (d[..., 0] * rel[..., 1] - d[..., 1] * rel[..., 0]) / L  # (..., 30)
-    inner = np.where(edge, signed, np.inf).min(axis=-1)
-    t = np.clip((rel[..., 0] * d[..., 0] + rel[..., 1] * d[..., 1]) / (L * L), 0.0, 1.0)
-    gap = np.hypot(rel[..., 0] - t * d[..., 0], rel[..., 1] - t * d[..., 1])
-    outer = -np.where(edge, gap, np.inf).min(axis=-1)
-    line = (edge & edge[..., _REVERSED]).any(axis=-1)  # supports on one line: no inside
-    out: FloatArray = np.where((inner >= 0.0) & ~line, inner, outer)
-    none = ~edge.any(axis=-1)
-    if none.any():  # every support at one point: minus the distance to it
-        to_feet = np.hypot(*np.moveaxis(q - p, -1, 0))
-        out = np.where(none, -np.where(S, to_feet, np.inf).min(axis=-1), out)
-    return out
+    p, q = f @ basis, c @ basis  # (..., 6, 2), (..., 2)
+    shape = np.broadcast_shapes(p.shape[:-2], q.shape[:-1], S.shape[:-1])
+    M = math.prod(shape)
+    out = np.empty(M)
+    _margins(
+        np.ascontiguousarray(np.broadcast_to(p, (*shape, 6, 2))).reshape(M, 6, 2),
+        np.ascontiguousarray(np.broadcast_to(q, (*shape, 2))).reshape(M, 2),
+        np.ascontiguousarray(np.broadcast_to(S, (*shape, 6))).reshape(M, 6),
+        out,
+    )
+    return out.reshape(shape)
 
 
 def energy_stability_margin(com: Any, feet: Any, support: Any, gravity: Any = GRAVITY) -> float:

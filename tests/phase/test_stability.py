@@ -167,6 +167,11 @@ def test_stability_margins_batch_each_stance_as_alone(
     two = stability_margins(np.stack((com, com + 0.01), axis=1), feet[:, None], S[:, None])
     assert two.shape == (4, 2)
     np.testing.assert_allclose(two[:, 0], many)
+    # the compiled pass gives the numpy reading's margins to the bit, also with every foot
+    # in one place
+    feet[3] = feet[3, 0]
+    got = stability_margins(com, feet, S)
+    np.testing.assert_array_equal(got, _margins_by_numpy(feet[..., :2], com[:, :2], S))
 
 
 def test_stability_margins_bad_input() -> None:
@@ -184,3 +189,29 @@ def test_support_margins_bad_input() -> None:
         support_margins(np.zeros(3), feet, np.ones(6, dtype=bool))
     with pytest.raises(InvalidInputError, match="at least three"):
         support_margins(np.zeros(3), feet, np.array([[1, 1, 0, 0, 0, 0]], dtype=bool))
+
+
+def _margins_by_numpy(p: np.ndarray, q: np.ndarray, S: np.ndarray) -> np.ndarray:
+    """The batched static margin read in numpy over the 30 ordered foot pairs (the compiled
+    pass must give it to the bit): feet p (M, 6, 2) and centres of mass q (M, 2) projected,
+    supports S (M, 6)."""
+    pairs = np.array([(i, j) for i in range(6) for j in range(6) if i != j])
+    rev = np.array([int(np.flatnonzero((pairs == (j, i)).all(1))[0]) for i, j in pairs])
+    a = p[:, pairs[:, 0]]
+    d = p[:, pairs[:, 1]] - a
+    L0 = np.hypot(d[..., 0], d[..., 1])
+    side = d[..., 0, None] * (p[:, None, :, 1] - a[:, :, None, 1]) - d[..., 1, None] * (
+        p[:, None, :, 0] - a[:, :, None, 0]
+    )
+    left = side >= -1e-12 * np.maximum(L0, 1e-12)[..., None]
+    edge = np.all(left | ~S[:, None], axis=-1) & S[:, pairs[:, 0]] & S[:, pairs[:, 1]] & (L0 > 1e-9)
+    L = np.maximum(L0, 1e-12)
+    rel = q[:, None] - a
+    inner = np.where(edge, (d[..., 0] * rel[..., 1] - d[..., 1] * rel[..., 0]) / L, np.inf)
+    t = np.clip((rel[..., 0] * d[..., 0] + rel[..., 1] * d[..., 1]) / (L * L), 0.0, 1.0)
+    gap = np.hypot(rel[..., 0] - t * d[..., 0], rel[..., 1] - t * d[..., 1])
+    outer = -np.where(edge, gap, np.inf).min(-1)
+    line = (edge & edge[:, rev]).any(-1)
+    out = np.where((inner.min(-1) >= 0.0) & ~line, inner.min(-1), outer)
+    to_feet = np.hypot(q[:, None, 0] - p[..., 0], q[:, None, 1] - p[..., 1])
+    return np.where(edge.any(-1), out, -np.where(S, to_feet, np.inf).min(-1))
