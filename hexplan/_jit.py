@@ -6,8 +6,10 @@ and the tests hold each kernel to a numpy reading of its rule, to the bit. Eleme
 functions (``cos``, ``sin``) are evaluated in numpy by the callers and passed in, so a kernel
 never rounds one differently from numpy.
 
-Kernels are compiled at their first call and cached beside their module (``__pycache__``):
-a second or so each, once per install.
+Kernels are compiled at their first call and cached beside their module (``__pycache__``,
+or numba's user-wide cache where that is read-only): some 4 s for the three in all on this
+2-core machine, once per install; a process that finds the cache loads them in
+milliseconds.
 """
 
 from __future__ import annotations
