@@ -400,6 +400,8 @@ class FootholdGridBuilder:
         (:func:`_grid_cells`).
         """
         N = len(yaw)
+        if not (np.all(np.isfinite(position)) and np.all(np.isfinite(yaw))):
+            raise InvalidInputError("foothold grids need finite body positions and headings")
         e = np.arange(N) if env is None else np.asarray(env, dtype=np.intp)
         frac = self._fractions(N, rng)
         tie = rng.random(frac.shape[:-1])

@@ -213,6 +213,15 @@ def test_bad_input(builder: FootholdGridBuilder) -> None:
     far = BodyPose(position=(50.0, 0.0, 0.12))
     with pytest.raises(EmptyPointCloudError, match="off the terrain map"):
         builder.from_terrain(Terrain.flat(), far, np.random.default_rng(0))
+    terrains = TerrainBatch([Terrain.flat()])
+    with pytest.raises(ValueError, match="finite body positions"):
+        builder.from_terrains(
+            terrains, np.array([[np.nan, 0.0, 0.12]]), np.zeros(1), np.random.default_rng(0)
+        )
+    with pytest.raises(ValueError, match="finite body positions"):
+        builder.from_terrains(
+            terrains, np.array([[0.0, 0.0, 0.12]]), np.array([np.inf]), np.random.default_rng(0)
+        )
     with pytest.raises(ValueError, match="cells must be >= 1"):
         FootholdGridBuilder(builder_robot(), FootholdGridConfig(cells=0))
 
