@@ -150,15 +150,20 @@ _REVERSED = np.array(
 
 @helper
 def _stance_edges(
-    p: FloatArray, S: NDArray[np.bool_], a: FloatArray, d: FloatArray, edge: NDArray[np.bool_]
+    p: FloatArray,
+    S: NDArray[np.bool_],
+    a: FloatArray,
+    d: FloatArray,
+    length: FloatArray,
+    edge: NDArray[np.bool_],
 ) -> None:
     """One stance's edge table (:func:`_pair_edges`): p (6, 2), S (6,) into a (30, 2),
-    d (30, 2) and edge (30,)."""
+    d (30, 2), each pair's length (30,) and edge (30,)."""
     for n in range(30):
         i, j = _PAIRS[n, 0], _PAIRS[n, 1]
         a[n, 0], a[n, 1] = p[i, 0], p[i, 1]
         d[n, 0], d[n, 1] = p[j, 0] - a[n, 0], p[j, 1] - a[n, 1]
-        L0 = math.hypot(d[n, 0], d[n, 1])
+        L0 = length[n] = math.hypot(d[n, 0], d[n, 1])
         ok = S[i] and S[j] and L0 > 1e-9
         tol = -1e-12 * max(L0, 1e-12)
         for k in range(6):
@@ -173,8 +178,10 @@ def _stance_edges(
 def _edges_batch(
     p: FloatArray, S: NDArray[np.bool_], a: FloatArray, d: FloatArray, edge: NDArray[np.bool_]
 ) -> None:
+    """:func:`_stance_edges` of M stances into a (M, 30, 2), d (M, 30, 2), edge (M, 30)."""
+    length = np.empty(30)
     for m in range(p.shape[0]):
-        _stance_edges(p[m], S[m], a[m], d[m], edge[m])
+        _stance_edges(p[m], S[m], a[m], d[m], length, edge[m])
 
 
 def _pair_edges(
@@ -204,17 +211,17 @@ def _pair_edges(
 def _margins(p: FloatArray, q: FloatArray, S: NDArray[np.bool_], out: FloatArray) -> None:
     """:func:`stability_margins` of M stances, projected: feet p (M, 6, 2), centres of mass
     q (M, 2), supports S (M, 6), into out (M,)."""
-    a, d = np.empty((30, 2)), np.empty((30, 2))
+    a, d, length = np.empty((30, 2)), np.empty((30, 2)), np.empty(30)
     edge = np.empty(30, dtype=np.bool_)
     for m in range(p.shape[0]):
-        _stance_edges(p[m], S[m], a, d, edge)
+        _stance_edges(p[m], S[m], a, d, length, edge)
         inner, gap_min, line, any_edge = math.inf, math.inf, False, False
         for n in range(30):
             if not edge[n]:
                 continue
             any_edge = True
             line = line or edge[_REVERSED[n]]
-            L = max(math.hypot(d[n, 0], d[n, 1]), 1e-12)
+            L = max(length[n], 1e-12)
             r0, r1 = q[m, 0] - a[n, 0], q[m, 1] - a[n, 1]
             inner = min(inner, (d[n, 0] * r1 - d[n, 1] * r0) / L)
             t = min(max((r0 * d[n, 0] + r1 * d[n, 1]) / (L * L), 0.0), 1.0)
