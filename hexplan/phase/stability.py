@@ -158,12 +158,13 @@ def _stance_edges(
     edge: NDArray[np.bool_],
 ) -> None:
     """One stance's edge table (:func:`_pair_edges`): p (6, 2), S (6,) into a (30, 2),
-    d (30, 2), each pair's length (30,) and edge (30,)."""
+    d (30, 2), each pair's length (30,; 0 unless both feet are supports) and edge (30,)."""
     for n in range(30):
         i, j = _PAIRS[n, 0], _PAIRS[n, 1]
         a[n, 0], a[n, 1] = p[i, 0], p[i, 1]
         d[n, 0], d[n, 1] = p[j, 0] - a[n, 0], p[j, 1] - a[n, 1]
-        L0 = length[n] = math.hypot(d[n, 0], d[n, 1])
+        # only a pair of supports can be an edge: its length alone is needed (hypot is dear)
+        L0 = length[n] = math.hypot(d[n, 0], d[n, 1]) if S[i] and S[j] else 0.0
         ok = S[i] and S[j] and L0 > 1e-9
         tol = -1e-12 * max(L0, 1e-12)
         for k in range(6):
@@ -215,7 +216,7 @@ def _margins(p: FloatArray, q: FloatArray, S: NDArray[np.bool_], out: FloatArray
     edge = np.empty(30, dtype=np.bool_)
     for m in range(p.shape[0]):
         _stance_edges(p[m], S[m], a, d, length, edge)
-        inner, gap_min, line, any_edge = math.inf, math.inf, False, False
+        inner, line, any_edge = math.inf, False, False
         for n in range(30):
             if not edge[n]:
                 continue
@@ -224,16 +225,23 @@ def _margins(p: FloatArray, q: FloatArray, S: NDArray[np.bool_], out: FloatArray
             L = max(length[n], 1e-12)
             r0, r1 = q[m, 0] - a[n, 0], q[m, 1] - a[n, 1]
             inner = min(inner, (d[n, 0] * r1 - d[n, 1] * r0) / L)
-            t = min(max((r0 * d[n, 0] + r1 * d[n, 1]) / (L * L), 0.0), 1.0)
-            gap_min = min(gap_min, math.hypot(r0 - t * d[n, 0], r1 - t * d[n, 1]))
         if not any_edge:  # every support at one point: minus the distance to it
             near = math.inf
             for k in range(6):
                 if S[m, k]:
                     near = min(near, math.hypot(q[m, 0] - p[m, k, 0], q[m, 1] - p[m, k, 1]))
             out[m] = -near
-        else:
-            out[m] = inner if inner >= 0.0 and not line else -gap_min
+        elif inner >= 0.0 and not line:
+            out[m] = inner
+        else:  # outside, or on a line: minus the distance to the nearest edge
+            gap_min = math.inf
+            for n in range(30):
+                if edge[n]:
+                    L = max(length[n], 1e-12)
+                    r0, r1 = q[m, 0] - a[n, 0], q[m, 1] - a[n, 1]
+                    t = min(max((r0 * d[n, 0] + r1 * d[n, 1]) / (L * L), 0.0), 1.0)
+                    gap_min = min(gap_min, math.hypot(r0 - t * d[n, 0], r1 - t * d[n, 1]))
+            out[m] = -gap_min
 
 
 def support_margins(com: Any, feet: Any, supports: Any, gravity: Any = GRAVITY) -> FloatArray:
