@@ -9,17 +9,19 @@ same queries through a batch of one (:meth:`Terrain.batch`), so both paths share
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
+from hexplan._jit import helper, kernel
 from hexplan._validation import FloatArray
 from hexplan.errors import InvalidInputError
 from hexplan.terrain.surface import Terrain, bilinear_flat
 
-__all__ = ["TerrainBatch", "pyramid"]
+__all__ = ["TerrainBatch", "box_max", "pyramid", "terrain_row"]
 
 IntArray = NDArray[np.intp]
 
@@ -41,6 +43,69 @@ def pyramid(heights: FloatArray) -> list[FloatArray]:
             )
         )
     return levels
+
+
+@helper
+def terrain_row(
+    params: FloatArray, t: int
+) -> tuple[int, int, int, float, float, float, float, float]:
+    """Terrain ``t``'s row of :attr:`TerrainBatch.params` as scalars: its samples' offset,
+    nx, ny, origin x and y, resolution, x_max and y_max."""
+    p = params[t]
+    return int(p[0]), int(p[1]), int(p[2]), p[3], p[4], p[5], p[6], p[7]
+
+
+@helper
+def box_max(
+    pyr: FloatArray,
+    pyr_offset: IntArray,
+    pyr_ny: IntArray,
+    top: IntArray,
+    params: FloatArray,
+    t: int,
+    lo0: float,
+    lo1: float,
+    hi0: float,
+    hi1: float,
+) -> float:
+    """:meth:`TerrainBatch.max_height_in` of one box [lo, hi] on terrain ``t``: the four
+    blocks that cover it at the level where it spans at most two."""
+    _, nx, ny, ox, oy, res, _, _ = terrain_row(params, t)
+    i0 = min(max(math.floor((lo0 - ox) / res), 0), nx - 1)
+    j0 = min(max(math.floor((lo1 - oy) / res), 0), ny - 1)
+    i1 = min(max(math.ceil((hi0 - ox) / res), 0), nx - 1)
+    j1 = min(max(math.ceil((hi1 - oy) / res), 0), ny - 1)
+    span, k = max(i1 - i0, j1 - j0), 0
+    while span > 0:  # its bit length: floor(log2(span)) + 1
+        span >>= 1
+        k += 1
+    k = min(k, top[t])
+    base, stride = pyr_offset[t, k], pyr_ny[t, k]
+    a0, a1, b0, b1 = (i0 >> k) * stride, (i1 >> k) * stride, j0 >> k, j1 >> k
+    h: float = max(
+        max(max(pyr[base + a0 + b0], pyr[base + a1 + b0]), pyr[base + a0 + b1]),
+        pyr[base + a1 + b1],
+    )
+    return h
+
+
+@kernel
+def _max_heights(
+    pyr: FloatArray,
+    pyr_offset: IntArray,
+    pyr_ny: IntArray,
+    top: IntArray,
+    params: FloatArray,
+    env: IntArray,
+    lo: FloatArray,
+    hi: FloatArray,
+    out: FloatArray,
+) -> None:
+    """:func:`box_max` of boxes lo, hi (B, 2) on terrains env (B,) into out (B,)."""
+    for b in range(env.shape[0]):
+        out[b] = box_max(
+            pyr, pyr_offset, pyr_ny, top, params, env[b], lo[b, 0], lo[b, 1], hi[b, 0], hi[b, 1]
+        )
 
 
 class TerrainBatch:
@@ -70,12 +135,22 @@ class TerrainBatch:
         self.heights, self.offset = self._flatten([t.heights for t in ts])
         pyramids = [pyramid(t.heights) for t in ts]
         self.top = np.array([len(p) - 1 for p in pyramids], dtype=np.intp)
-        # level k of every terrain (its top level where it has fewer), flat, with offsets
-        self._levels: list[tuple[FloatArray, IntArray, IntArray]] = []
-        for k in range(int(self.top.max()) + 1):
-            grids = [p[min(k, len(p) - 1)] for p in pyramids]
-            flat, off = self._flatten(grids)
-            self._levels.append((flat, off, np.array([g.shape[1] for g in grids], dtype=np.intp)))
+        # level k of every terrain (its top level where it has fewer), all in one flat
+        # buffer: terrain i's level k starts at pyramid_offset[i, k], pyramid_ny[i, k] wide
+        levels = [
+            self._flatten([p[min(k, len(p) - 1)] for p in pyramids])
+            for k in range(int(self.top.max()) + 1)
+        ]
+        base = np.cumsum([0] + [flat.size for flat, _ in levels[:-1]])
+        self.pyramid = np.concatenate([flat for flat, _ in levels])
+        self.pyramid_offset = np.stack(
+            [b + off for b, (_, off) in zip(base, levels, strict=True)], axis=1
+        )
+        self.pyramid_ny = np.array(
+            [[p[min(k, len(p) - 1)].shape[1] for k in range(len(levels))] for p in pyramids],
+            dtype=np.intp,
+        )
+        self._params: FloatArray | None = None
 
     def __len__(self) -> int:
         return len(self.terrains)
@@ -102,9 +177,10 @@ class TerrainBatch:
         self.x_max[i] = self.ox[i] + (self.nx[i] - 1) * self.res[i]
         self.y_max[i] = self.oy[i] + (self.ny[i] - 1) * self.res[i]
         levels = pyramid(terrain.heights)
-        for k, (flat, off, _) in enumerate(self._levels):
+        for k, off in enumerate(self.pyramid_offset[i]):
             g = levels[min(k, len(levels) - 1)]
-            flat[off[i] : off[i] + g.size] = g.ravel()
+            self.pyramid[off : off + g.size] = g.ravel()
+        self._params = None
         self.heights[self.offset[i] : self.offset[i] + terrain.heights.size] = (
             terrain.heights.ravel()
         )
@@ -154,41 +230,29 @@ class TerrainBatch:
 
         Read from each terrain's pyramid of 2×2 max-pooled grids: a box is answered at the
         level where it spans at most 2×2 blocks, so the bound is tight to within a block.
-        Boxes reaching off the map are clamped to it.
+        Boxes reaching off the map are clamped to it. ``env`` broadcasts against the boxes.
         """
-        # one terrain for every box (a scalar env): its parameters as scalars, not gathered
-        # per box
-        one = np.ndim(env) == 0
-        e: Any = int(env) if one else np.broadcast_to(np.asarray(env, dtype=np.intp), lo.shape[:-1])
-        res, ox, oy = self.res[e], self.ox[e], self.oy[e]
-        nx1, ny1 = self.nx[e] - 1, self.ny[e] - 1
-        i0 = np.clip(np.floor((lo[..., 0] - ox) / res).astype(np.intp), 0, nx1)
-        j0 = np.clip(np.floor((lo[..., 1] - oy) / res).astype(np.intp), 0, ny1)
-        i1 = np.clip(np.ceil((hi[..., 0] - ox) / res).astype(np.intp), 0, nx1)
-        j1 = np.clip(np.ceil((hi[..., 1] - oy) / res).astype(np.intp), 0, ny1)
-        span = np.maximum(i1 - i0, j1 - j0)
-        # the level where the span covers at most two blocks: bit_length(span)
-        k = np.zeros(span.shape, dtype=np.intp)
-        pos = span > 0
-        k[pos] = np.floor(np.log2(span[pos])).astype(np.intp) + 1
-        k = np.minimum(k, self.top[e])
-        out = np.full(i0.shape, -np.inf)
-        for lv in np.unique(k):
-            m = k == lv
-            flat, off, nyk = self._levels[int(lv)]
-            em = e if one else e[m]
-            base, stride = off[em], nyk[em]
-            a0, a1 = (i0[m] >> lv) * stride, (i1[m] >> lv) * stride
-            b0, b1 = j0[m] >> lv, j1[m] >> lv
-            out[m] = np.maximum.reduce(
-                [
-                    flat[base + a0 + b0],
-                    flat[base + a1 + b0],
-                    flat[base + a0 + b1],
-                    flat[base + a1 + b1],
-                ]
-            )
-        return out
+        lo, hi = np.asarray(lo, dtype=float), np.asarray(hi, dtype=float)
+        shape = np.broadcast_shapes(lo.shape[:-1], hi.shape[:-1], np.shape(env))
+        e = np.broadcast_to(np.asarray(env, dtype=np.intp), shape).ravel()
+        out = np.empty(e.size)
+        _max_heights(
+            self.pyramid, self.pyramid_offset, self.pyramid_ny, self.top, self.params, e,
+            np.broadcast_to(lo, (*shape, 2)).reshape(-1, 2),
+            np.broadcast_to(hi, (*shape, 2)).reshape(-1, 2),
+            out,
+        )  # fmt: skip
+        return out.reshape(shape)
+
+    @property
+    def params(self) -> FloatArray:
+        """(N, 8) each terrain's sample offset, nx, ny, origin x and y, resolution, x_max and
+        y_max, as the compiled queries take them (the integers are exact as floats)."""
+        if self._params is None:
+            self._params = np.column_stack(
+                (self.offset, self.nx, self.ny, self.ox, self.oy, self.res, self.x_max, self.y_max)
+            ).astype(float)
+        return self._params
 
     def samples_in_boxes(
         self, env: IntArray, lo: FloatArray, hi: FloatArray

@@ -16,12 +16,13 @@ from typing import NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 
+from hexplan._jit import helper, kernel
 from hexplan._validation import FloatArray, as_float_array
 from hexplan.errors import InvalidInputError
 from hexplan.model.geometry import BodyPose
 from hexplan.model.hexapod import Hexapod
 from hexplan.terrain._fcl import FclShape, FclTerrain, quaternion_z_to
-from hexplan.terrain.batch import TerrainBatch
+from hexplan.terrain.batch import TerrainBatch, box_max, terrain_row
 from hexplan.terrain.surface import Terrain
 
 __all__ = [
@@ -328,17 +329,94 @@ def _segment_candidates(
     return out, _NearSamples(ci, cl, inside, X, Y, H, A, Bq, s, z_seg, r[cl])
 
 
+@helper
+def _capsule_hit(
+    heights: FloatArray,
+    pyr: FloatArray,
+    pyr_offset: NDArray[np.intp],
+    pyr_ny: NDArray[np.intp],
+    top: NDArray[np.intp],
+    params: FloatArray,
+    t: int,
+    a0: float,
+    a1: float,
+    a2: float,
+    b0: float,
+    b1: float,
+    b2: float,
+    r: float,
+) -> bool:
+    """One capsule a→b of radius r [m] on terrain ``t`` (:func:`_segment_hits`): the broad
+    phase of :func:`_segment_candidates`, then its box's samples, in its arithmetic."""
+    lo0, lo1 = min(a0, b0) - r, min(a1, b1) - r
+    hi0, hi1 = max(a0, b0) + r, max(a1, b1) + r
+    if not box_max(pyr, pyr_offset, pyr_ny, top, params, t, lo0, lo1, hi0, hi1) > min(a2, b2) - r:
+        return False
+    offset, nx, ny, ox, oy, res, _, _ = terrain_row(params, t)
+    i0, i1 = (
+        int(max(math.ceil((lo0 - ox) / res), 0)),
+        int(min(math.floor((hi0 - ox) / res), nx - 1)),
+    )
+    j0, j1 = (
+        int(max(math.ceil((lo1 - oy) / res), 0)),
+        int(min(math.floor((hi1 - oy) / res), ny - 1)),
+    )
+    d0, d1 = b0 - a0, b1 - a1
+    dd = d0 * d0 + d1 * d1
+    for i in range(i0, i1 + 1):
+        x = ox + i * res
+        for j in range(j0, j1 + 1):
+            y = oy + j * res
+            s = 0.0
+            if dd > 1e-12:
+                s = min(max(((x - a0) * d0 + (y - a1) * d1) / dd, 0.0), 1.0)
+            if heights[offset + i * ny + j] > a2 + s * (b2 - a2) - r:
+                return True
+    return False
+
+
+@kernel
+def _capsule_hits(
+    heights: FloatArray,
+    pyr: FloatArray,
+    pyr_offset: NDArray[np.intp],
+    pyr_ny: NDArray[np.intp],
+    top: NDArray[np.intp],
+    params: FloatArray,
+    env: NDArray[np.intp],
+    a: FloatArray,
+    b: FloatArray,
+    r: FloatArray,
+    out: NDArray[np.bool_],
+) -> None:
+    """:func:`_capsule_hit` of capsules a→b (C, 3) of radii r (C,) on terrains env (C,)
+    into out (C,)."""
+    for c in range(env.shape[0]):
+        out[c] = _capsule_hit(
+            heights, pyr, pyr_offset, pyr_ny, top, params, env[c],
+            a[c, 0], a[c, 1], a[c, 2], b[c, 0], b[c, 1], b[c, 2], r[c],
+        )  # fmt: skip
+
+
 def _segment_hits(
     terrains: TerrainBatch, env: NDArray[np.intp], a: FloatArray, b: FloatArray, r: FloatArray
 ) -> NDArray[np.bool_]:
     """(B, L) whether terrain rises into the capsules a→b (B, L, 3) of radii r (L,) [m]: every
     height sample in the capsule's box against the segment's height at the nearest point of
-    its ground projection, less the radius."""
-    out, near = _segment_candidates(terrains, env, a, b, r)
-    if near is not None:
-        floor = near.z - near.radius[:, None, None]
-        out[near.rows, near.cols] = np.any(near.inside & (near.H > floor), axis=(1, 2))
-    return out
+    its ground projection, less the radius (after :func:`_segment_candidates`' broad phase;
+    compiled, :func:`_capsule_hit`)."""
+    B, L = a.shape[:2]
+    out = np.empty(B * L, dtype=bool)
+    _capsule_hits(
+        terrains.heights, terrains.pyramid, terrains.pyramid_offset, terrains.pyramid_ny,
+        terrains.top, terrains.params,
+        np.broadcast_to(np.asarray(env, dtype=np.intp)[:, None], (B, L)).ravel(),
+        np.ascontiguousarray(a, dtype=float).reshape(-1, 3),
+        np.ascontiguousarray(b, dtype=float).reshape(-1, 3),
+        np.ascontiguousarray(np.broadcast_to(r, (B, L)), dtype=float).ravel(),
+        out,
+    )  # fmt: skip
+    return out.reshape(B, L)
 
 
 def _segment_depths(
@@ -405,6 +483,71 @@ def _leg_capsules(
     return out
 
 
+@kernel
+def _legs_hit(
+    heights: FloatArray,
+    pyr: FloatArray,
+    pyr_offset: NDArray[np.intp],
+    pyr_ny: NDArray[np.intp],
+    top: NDArray[np.intp],
+    params: FloatArray,
+    env: NDArray[np.intp],
+    joints: FloatArray,
+    radius: FloatArray,
+    upper: int,
+    lower: bool,
+    exclusion: float,
+    out: NDArray[np.bool_],
+) -> None:
+    """:func:`leg_collision_batch` compiled, as :func:`_leg_capsules` groups its links:
+    joints (B, 6, 4, 3) on terrains env (B,), radius (3, 6) each link's radius and the
+    clearance; ``upper`` the upper links to test (0: none, 1: the coxa, 2: the thigh, 3:
+    both), ``lower`` whether the lower legs. Into out (B, 6)."""
+    first = 0 if upper & 1 else 1
+    last = 1 if upper & 2 else 0
+    rad = -math.inf  # one box over the chosen upper links of all six legs
+    for leg in range(6):
+        for k in range(first, last + 1):
+            rad = max(rad, radius[k, leg])
+    for row in range(env.shape[0]):
+        t = env[row]
+        for leg in range(6):
+            out[row, leg] = False
+        if upper:
+            lo0 = lo1 = zmin = math.inf
+            hi0 = hi1 = -math.inf
+            for leg in range(6):
+                for k in range(first, last + 2):
+                    lo0, hi0 = min(lo0, joints[row, leg, k, 0]), max(hi0, joints[row, leg, k, 0])
+                    lo1, hi1 = min(lo1, joints[row, leg, k, 1]), max(hi1, joints[row, leg, k, 1])
+                    zmin = min(zmin, joints[row, leg, k, 2])
+            bound = box_max(
+                pyr, pyr_offset, pyr_ny, top, params, t, lo0 - rad, lo1 - rad, hi0 + rad, hi1 + rad
+            )
+            if bound > zmin - rad:
+                for k in range(first, last + 1):
+                    for leg in range(6):
+                        j = joints[row, leg]
+                        out[row, leg] |= _capsule_hit(
+                            heights, pyr, pyr_offset, pyr_ny, top, params, t,
+                            j[k, 0], j[k, 1], j[k, 2], j[k + 1, 0], j[k + 1, 1], j[k + 1, 2],
+                            radius[k, leg],
+                        )  # fmt: skip
+        if lower:
+            for leg in range(6):
+                j = joints[row, leg]
+                b0, b1, b2 = j[3, 0], j[3, 1], j[3, 2]
+                if exclusion > 0:  # _shortened: less the foot
+                    d0, d1, d2 = b0 - j[2, 0], b1 - j[2, 1], b2 - j[2, 2]
+                    L = math.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
+                    f, g = max(L - exclusion, 1e-4), max(L, 1e-12)
+                    b0, b1, b2 = j[2, 0] + d0 * f / g, j[2, 1] + d1 * f / g, j[2, 2] + d2 * f / g
+                out[row, leg] |= _capsule_hit(
+                    heights, pyr, pyr_offset, pyr_ny, top, params, t,
+                    j[2, 0], j[2, 1], j[2, 2], b0, b1, b2, radius[2, leg],
+                )  # fmt: skip
+
+
 def leg_collision_batch(
     robot: Hexapod,
     terrains: TerrainBatch,
@@ -425,13 +568,30 @@ def leg_collision_batch(
             (:meth:`~hexplan.model.Hexapod.joint_positions_batch`, moved to the world).
         links: Which links: 0 the coxa, 1 the thigh, 2 the lower leg.
         clearance: Gap every link must keep to the terrain [m] (added to its radius).
+
+    The coxa and the thigh are tested only in the rows where one box over all six legs' hips
+    and thighs does not clear them (most stand well clear); compiled (:func:`_legs_hit`).
     """
-    j = np.asarray(joints, dtype=float)
-    e = np.asarray(env, dtype=np.intp)
-    out = np.zeros((len(j), 6), dtype=bool)
-    for n, rows, a, b, r in _leg_capsules(robot, terrains, e, j, links, clearance):
-        hits = _segment_hits(terrains, e[rows], a, b, r)
-        out[rows] |= hits.reshape(len(rows), n, 6).any(axis=1)
+    j = np.ascontiguousarray(joints, dtype=float)
+    if j.ndim != 4 or j.shape[1:] != (6, 4, 3):
+        raise InvalidInputError(f"joints must have shape (B, 6, 4, 3), got {j.shape}")
+    chosen = set(links)
+    if not chosen <= {0, 1, 2}:
+        raise InvalidInputError(f"links are 0 (coxa), 1 (thigh) and 2 (lower leg), got {links}")
+    legs = robot.geometry.legs
+    radius = np.array(
+        [
+            [leg.coxa_radius + clearance for leg in legs],
+            [leg.femur_radius + clearance for leg in legs],
+            [leg.tibia_radius + clearance for leg in legs],
+        ]
+    )
+    out = np.empty((len(j), 6), dtype=bool)
+    _legs_hit(
+        terrains.heights, terrains.pyramid, terrains.pyramid_offset, terrains.pyramid_ny,
+        terrains.top, terrains.params, np.asarray(env, dtype=np.intp), j, radius,
+        (0 in chosen) | 2 * (1 in chosen), 2 in chosen, default_foot_exclusion(robot), out,
+    )  # fmt: skip
     return out
 
 

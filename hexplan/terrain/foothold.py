@@ -24,7 +24,7 @@ from hexplan._validation import FloatArray, as_float_array
 from hexplan.errors import InvalidInputError
 from hexplan.model.geometry import BodyPose
 from hexplan.model.hexapod import NOMINAL_BODY_HEIGHT, Hexapod
-from hexplan.terrain.batch import TerrainBatch
+from hexplan.terrain.batch import TerrainBatch, terrain_row
 from hexplan.terrain.elevation import ElevationMap
 from hexplan.terrain.features import TerrainFeature, TerrainKind
 from hexplan.terrain.lidar import EmptyPointCloudError, PointCloud
@@ -82,26 +82,11 @@ def _sample(
     b: float,
 ) -> tuple[float, float, float]:
     """The point (a, b) [m] along and across the heading from a square's centre (cx, cy) on
-    a ``terrain`` (:func:`_terrain`): its x, y and height (NaN off the map)."""
+    a ``terrain`` (:func:`~hexplan.terrain.batch.terrain_row`): its x, y and height (NaN off the map)."""
     px = cx + cos_yaw * a - sin_yaw * b
     py = cy + sin_yaw * a + cos_yaw * b
     offset, nx, ny, ox, oy, res, x_max, y_max = terrain
     return px, py, _height(heights, offset, nx, ny, ox, oy, res, x_max, y_max, px, py)
-
-
-@helper
-def _terrain(params: FloatArray, t: int) -> tuple[int, int, int, float, float, float, float, float]:
-    """Terrain ``t``'s row of :func:`_terrain_params` as the scalars :func:`_height` takes."""
-    p = params[t]
-    return int(p[0]), int(p[1]), int(p[2]), p[3], p[4], p[5], p[6], p[7]
-
-
-def _terrain_params(t: TerrainBatch) -> FloatArray:
-    """(N, 8) each terrain's offset, nx, ny, ox, oy, resolution, x_max, y_max, for the kernels
-    (the integers are exact as floats)."""
-    return np.column_stack((t.offset, t.nx, t.ny, t.ox, t.oy, t.res, t.x_max, t.y_max)).astype(
-        float
-    )
 
 
 @helper
@@ -128,11 +113,14 @@ def _pick(
         cnt += known
     if cnt == 0:
         return -1
-    for r in range(k):  # odd-even transposition sort: minima and maxima, no branches
-        for s in range(r % 2, k - 1, 2):
-            lo, hi = min(buf[s], buf[s + 1]), max(buf[s], buf[s + 1])
-            buf[s], buf[s + 1] = lo, hi
-    med = buf[cnt // 2]
+    rank, med = cnt // 2, math.inf  # the value the sorted samples hold at index cnt // 2:
+    for s in range(k):  # the one with at most ``rank`` below it and more up to it
+        below = upto = 0
+        for t in range(k):
+            below += buf[t] < buf[s]
+            upto += buf[t] <= buf[s]
+        if below <= rank < upto:
+            med = buf[s]
     best, pick = math.inf, 0
     for s in range(k):
         if math.isnan(z[s]):
@@ -170,7 +158,7 @@ def _grid_cells(
     valid: NDArray[np.bool_],
 ) -> int:
     """Every cell of N bodies' squares sampled at ``frac`` (N, 6, n, n, k, 2) on the
-    terrains (``params``: :func:`_terrain_params`; body b on terrain ``env[b]``), its samples
+    terrains (``params``: :attr:`TerrainBatch.params`; body b on terrain ``env[b]``), its samples
     into ``points`` (N, 6, n, n, k, 3) (x, y [m] and the height, NaN off the map) and its
     candidate (:func:`_pick`, with the tie-breakers ``tie`` (N, 6, n, n, k)) into M
     (N, 6, 3, n, n) and valid (N, 6, n, n), zero where a cell has no point on the map. An
@@ -182,7 +170,7 @@ def _grid_cells(
     fs, ts, buf = np.empty((k, 2)), np.zeros(k), np.empty(k)
     known = 0
     for b in range(N):
-        terrain = _terrain(params, env[b])
+        terrain = terrain_row(params, env[b])
         for leg in range(L):
             for i in range(n):
                 for j in range(n):
@@ -412,7 +400,7 @@ class FootholdGridBuilder:
         centers = self.centers_batch(position, yaw)
         span = float(np.floor(0.71 * c / cfg.distance_quantum) + 1)  # distance steps per spread
         known = _grid_cells(
-            terrains.heights, _terrain_params(terrains), e, centers, np.cos(yaw), np.sin(yaw),
+            terrains.heights, terrains.params, e, centers, np.cos(yaw), np.sin(yaw),
             frac, tie, c, self.side / 2, cfg.spread_quantum, cfg.distance_quantum, span,
             np.empty((0, 0, 0, 0, 0, 3)), M, valid,
         )  # fmt: skip
@@ -449,7 +437,7 @@ class FootholdGridBuilder:
         (N, 6, n, n, k, 3): x, y [m] and the height, NaN off the map."""
         points = np.empty((*frac.shape[:-1], 3))
         _grid_cells(
-            terrains.heights, _terrain_params(terrains), env, self.centers_batch(position, yaw),
+            terrains.heights, terrains.params, env, self.centers_batch(position, yaw),
             np.cos(yaw), np.sin(yaw), frac, np.empty((0, 0, 0, 0, 0)),
             self.side / self.config.cells, self.side / 2, 0.0, 0.0, 0.0, points,
             np.empty((0, 0, 0, 0, 0)), np.empty((0, 0, 0, 0), dtype=bool),

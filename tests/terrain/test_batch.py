@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 import pytest
 from hypothesis import given, settings
@@ -127,3 +129,38 @@ def test_each_pyramid_level_holds_the_maxima_of_its_blocks(nx: int, ny: int, see
             for i in range(level.shape[0])
         ]
         np.testing.assert_array_equal(level, want)
+
+
+def _max_height_by_numpy(batch: TerrainBatch, env: Any, lo: Any, hi: Any) -> Any:
+    """The pyramid's bound read in numpy: per box the level where it spans at most two
+    blocks, the four blocks' maximum there."""
+    e = np.broadcast_to(np.asarray(env, dtype=np.intp), lo.shape[:-1])
+    res, ox, oy = batch.res[e], batch.ox[e], batch.oy[e]
+    nx1, ny1 = batch.nx[e] - 1, batch.ny[e] - 1
+    i0 = np.clip(np.floor((lo[..., 0] - ox) / res).astype(np.intp), 0, nx1)
+    j0 = np.clip(np.floor((lo[..., 1] - oy) / res).astype(np.intp), 0, ny1)
+    i1 = np.clip(np.ceil((hi[..., 0] - ox) / res).astype(np.intp), 0, nx1)
+    j1 = np.clip(np.ceil((hi[..., 1] - oy) / res).astype(np.intp), 0, ny1)
+    span = np.maximum(i1 - i0, j1 - j0)
+    k = np.where(span > 0, np.floor(np.log2(np.maximum(span, 1))).astype(np.intp) + 1, 0)
+    k = np.minimum(k, batch.top[e])
+    base = batch.pyramid_offset[e, k]
+    stride = batch.pyramid_ny[e, k]
+    corners = [(i >> k) * stride + (j >> k) for i in (i0, i1) for j in (j0, j1)]
+    return np.maximum.reduce([batch.pyramid[base + c] for c in corners])
+
+
+@settings(max_examples=25, deadline=None)
+@given(st.integers(0, 2**32 - 1))
+def test_max_height_in_is_the_pyramid_rule_read_in_numpy(seed: int) -> None:
+    batch = TerrainBatch(TERRAINS)
+    rng = np.random.default_rng(seed)
+    env = rng.integers(len(TERRAINS), size=200)
+    lo = np.column_stack((rng.uniform(-1.0, 2.0, 200), rng.uniform(-0.8, 0.8, 200)))
+    hi = lo + rng.uniform(0.0, 1.0, (200, 2)) ** 3  # points, small boxes and large ones
+    np.testing.assert_array_equal(
+        batch.max_height_in(env, lo, hi), _max_height_by_numpy(batch, env, lo, hi)
+    )
+    np.testing.assert_array_equal(  # one terrain for every box
+        batch.max_height_in(1, lo, hi), _max_height_by_numpy(batch, 1, lo, hi)
+    )

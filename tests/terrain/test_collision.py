@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import sys
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -13,6 +14,13 @@ from hypothesis import strategies as st
 from hexplan.errors import InvalidInputError, NonFiniteError
 from hexplan.model import BodyPose, Hexapod
 from hexplan.terrain import LegTerrainCollision, Terrain, segment_collision
+from hexplan.terrain.batch import TerrainBatch
+from hexplan.terrain.collision import (
+    _leg_capsules,
+    _segment_candidates,
+    leg_collision_batch,
+    segment_collision_batch,
+)
 
 BODY = BodyPose(position=(0.0, 0.0, 0.12))
 
@@ -185,3 +193,45 @@ def test_depth_above_zero_only_where_the_check_touches(
         hits = leg_collision_batch(robot, t.batch(), env, world, links=links)
         assert not ((depth > 0) & ~hits).any()
         assert (hits | ~np.isfinite(depth) | (depth <= 0)).all()
+
+
+def _leg_hits_by_numpy(
+    robot: Hexapod, batch: TerrainBatch, env: Any, joints: Any, links: Any, clearance: float
+) -> Any:
+    """:func:`leg_collision_batch`'s rule read in numpy: its capsule groups, the pyramid's
+    broad phase, and every height sample in a remaining capsule's box against the segment's
+    height over it, less the radius."""
+    out = np.zeros((len(joints), 6), dtype=bool)
+    for n, rows, a, b, r in _leg_capsules(robot, batch, env, joints, links, clearance):
+        hit, near = _segment_candidates(batch, env[rows], a, b, r)
+        if near is not None:
+            floor = near.z - near.radius[:, None, None]
+            hit[near.rows, near.cols] = np.any(near.inside & (near.H > floor), axis=(1, 2))
+        out[rows] |= hit.reshape(len(rows), n, 6).any(axis=1)
+    return out
+
+
+@settings(max_examples=20, deadline=None)
+@given(st.integers(0, 2**32 - 1))
+def test_compiled_leg_check_is_the_rule_read_in_numpy(robot: Hexapod, seed: int) -> None:
+    terrains = [Terrain.step(0.08, start=0.1), Terrain.trench(0.1, start=0.05)]
+    terrains += [Terrain.rough(0.05, seed=1), Terrain.slope(np.radians(33.0), start=0.0)]
+    batch = TerrainBatch(terrains)
+    rng = np.random.default_rng(seed)
+    B = 120
+    env = rng.integers(len(terrains), size=B)
+    q = rng.uniform(robot.lower, robot.upper, (B, 6, 3))
+    x, y = rng.uniform(-0.5, 1.5, B), rng.uniform(-0.3, 0.3, B)
+    z = np.nan_to_num(batch.height_at(env, x, y)) + rng.uniform(0.0, 0.2, B)
+    joints = robot.joint_positions_batch(q) + np.stack((x, y, z), axis=1)[:, None, None]
+    for links in ((0, 1, 2), (0, 1), (2,), (1,)):
+        for clearance in (0.0, 0.01):
+            np.testing.assert_array_equal(
+                leg_collision_batch(robot, batch, env, joints, links=links, clearance=clearance),
+                _leg_hits_by_numpy(robot, batch, env, joints, links, clearance),
+            )
+    knees, feet = joints[:, :, 2], joints[:, :, 3]
+    np.testing.assert_array_equal(  # eq. 18 alone: the lower legs, as the paper has it
+        segment_collision_batch(robot, batch, env, knees, feet),
+        _leg_hits_by_numpy(robot, batch, env, joints, (2,), 0.0),
+    )
