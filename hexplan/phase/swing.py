@@ -2,14 +2,19 @@
 
 from __future__ import annotations
 
+import functools
+import math
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+from numpy.typing import NDArray
 
+from hexplan._jit import helper, kernel
 from hexplan._validation import FloatArray, as_float_array, finite_scalar
 from hexplan.errors import InvalidInputError
+from hexplan.terrain.batch import TerrainBatch, bilinear_at, terrain_row
 from hexplan.terrain.surface import Terrain
 
 __all__ = ["SwingConfig", "swing_path", "swing_paths"]
@@ -63,49 +68,133 @@ def swing_path(
     return times, paths[0]
 
 
+@functools.lru_cache(maxsize=32)
+def _profile(samples: int, set_down: float) -> tuple[FloatArray, FloatArray, FloatArray, int]:
+    """A swing's shape in time, once per config: the sample times s (n,) in [0, 1], the
+    horizontal progress h (n,) at them, the dense progress along the path (F,) where the
+    terrain is read (``_PER`` points per interval, then the last), and the last sample before
+    the set-down (n − 1 when there is none)."""
+    n = max(int(samples), 5)
+    s = np.linspace(0.0, 1.0, n)
+    # horizontal progress, slow at both ends, done before the set-down
+    h = 0.5 - 0.5 * np.cos(np.pi * np.minimum(s / (1.0 - set_down), 1.0))
+    # each interval's np.linspace(h[j], h[j + 1], _PER, endpoint=False), in one expression
+    fine = np.append(
+        (np.arange(_PER)[None, :] * ((h[1:] - h[:-1]) / _PER)[:, None]) + h[:-1, None], h[-1]
+    )
+    last = int(np.searchsorted(s, 1.0 - set_down, side="right")) - 1 if set_down > 0 else n - 1
+    for a in (s, h, fine):
+        a.flags.writeable = False
+    return s, h, fine, last
+
+
+_PER = 8  # terrain reads per interval between two samples
+_BIG = float(np.finfo(float).max)
+
+
+@helper
+def _max(a: float, b: float) -> float:
+    """numpy's maximum: NaN when either is."""
+    if math.isnan(a) or math.isnan(b):
+        return math.nan
+    return a if a >= b else b
+
+
+@kernel
+def _shape(
+    a: FloatArray,
+    b: FloatArray,
+    s: FloatArray,
+    h: FloatArray,
+    ground: FloatArray,
+    clearance: float,
+    set_down: float,
+    last: int,
+    out: FloatArray,
+) -> None:
+    """M paths from a to b (M, 3) into out (M, n, 3), given the ground (M, F) under the dense
+    points of :func:`_profile` (NaN: unknown)."""
+    n = s.shape[0]
+    for m in range(a.shape[0]):
+        az, bz = a[m, 2], b[m, 2]
+        d0, d1 = b[m, 0] - a[m, 0], b[m, 1] - a[m, 1]
+        for k in range(n):
+            out[m, k, 0] = a[m, 0] + h[k] * d0
+            out[m, k, 1] = a[m, 1] + h[k] * d1
+            # lift by the clearance over the first quarter, set down over the last
+            rise = min(max(min(s[k], 1.0 - s[k]) / 0.25, 0.0), 1.0)
+            z = az + (bz - az) * s[k] + rise * clearance
+            if set_down > 0.0 and s[k] >= 0.25 and s[k] <= 1.0 - set_down:
+                z = _max(z, az + clearance)  # once lifted, not below the clearance over the start
+            out[m, k, 2] = z
+        if set_down > 0.0:  # then straight down from the last sample before the set-down
+            zl = out[m, last, 2]
+            for k in range(n):
+                if s[k] > s[last]:
+                    out[m, k, 2] = bz + (zl - bz) * (1.0 - s[k]) / (1.0 - s[last])
+        # each interior sample clears the highest terrain in the intervals either side of it
+        prev = -math.inf
+        for j in range(n - 1):
+            seg = -math.inf
+            for f in range(j * _PER, (j + 1) * _PER + 1):
+                g = ground[m, f]  # as np.nan_to_num(ground, nan=-inf)
+                if math.isnan(g):
+                    g = -math.inf
+                elif math.isinf(g):
+                    g = _BIG if g > 0 else -_BIG
+                seg = _max(seg, g)
+            if j > 0:
+                out[m, j, 2] = _max(out[m, j, 2], _max(prev, seg) + clearance)
+            prev = seg
+
+
+@kernel
+def _path_ground(
+    heights: FloatArray,
+    params: FloatArray,
+    env: NDArray[np.intp],
+    a: FloatArray,
+    b: FloatArray,
+    fine: FloatArray,
+    out: FloatArray,
+) -> None:
+    """The ground (M, F) under the dense points ``fine`` of M paths a → b on terrains env."""
+    for m in range(a.shape[0]):
+        offset, nx, ny, ox, oy, res, x_max, y_max = terrain_row(params, env[m])
+        d0, d1 = b[m, 0] - a[m, 0], b[m, 1] - a[m, 1]
+        for f in range(fine.shape[0]):
+            x, y = a[m, 0] + fine[f] * d0, a[m, 1] + fine[f] * d1
+            out[m, f] = bilinear_at(heights, offset, nx, ny, ox, oy, res, x_max, y_max, x, y)
+
+
 def swing_paths(
     starts: FloatArray,
     ends: FloatArray,
-    heights: Callable[[FloatArray, FloatArray], FloatArray],
+    heights: Callable[[FloatArray, FloatArray], FloatArray] | tuple[TerrainBatch, Any],
     config: SwingConfig | None = None,
 ) -> tuple[FloatArray, FloatArray]:
     """(times (S,) [s], positions (M, S, 3) [m]): :func:`swing_path` for M feet at once.
 
-    ``heights(x, y)`` gives the ground under (M, K) points, NaN where unknown (a
-    :class:`~hexplan.terrain.batch.TerrainBatch` query with each foot's terrain, say).
+    ``heights(x, y)`` gives the ground under (M, K) points, NaN where unknown; or
+    ``(terrains, env)``, a :class:`~hexplan.terrain.batch.TerrainBatch` and each foot's
+    terrain (M,), read in the same compiled pass that shapes the paths.
     """
     cfg = config or SwingConfig()
     finite_scalar("clearance", cfg.clearance, nonneg=True)
-    a, b = np.asarray(starts, dtype=float), np.asarray(ends, dtype=float)
-    n = max(int(cfg.samples), 5)
-    s = np.linspace(0.0, 1.0, n)
-    # horizontal progress, slow at both ends, done before the set-down
-    h = 0.5 - 0.5 * np.cos(np.pi * np.minimum(s / (1.0 - cfg.set_down), 1.0))
-    d = b[:, None, :2] - a[:, None, :2]  # (M, 1, 2)
-    xy = a[:, None, :2] + h[None, :, None] * d
-    # lift by the clearance over the first quarter, set down over the last; each sample also
-    # clears the highest terrain between its neighbours (sampled densely along the path, so an
-    # edge between two samples counts)
-    az, bz = a[:, 2, None], b[:, 2, None]
-    rise = np.clip(np.minimum(s, 1.0 - s) / 0.25, 0.0, 1.0)
-    z = az + (bz - az) * s + rise * cfg.clearance  # (M, n)
-    if cfg.set_down > 0.0:
-        # once lifted, not below the clearance over the start until the set-down (a foot
-        # stepping down stays over the edge it passes); then straight down from there
-        across = (s >= 0.25) & (s <= 1.0 - cfg.set_down)
-        z = np.where(across, np.maximum(z, az + cfg.clearance), z)
-        k = int(np.searchsorted(s, 1.0 - cfg.set_down, side="right")) - 1  # the last across
-        z = np.where(s > s[k], bz + (z[:, k, None] - bz) * (1.0 - s) / (1.0 - s[k]), z)
-    # the terrain along the path, densely: per interval between samples, its highest point
-    per = 8
-    # each interval's np.linspace(h[j], h[j + 1], per, endpoint=False), in one expression
-    fine = np.append(
-        (np.arange(per)[None, :] * ((h[1:] - h[:-1]) / per)[:, None]) + h[:-1, None], h[-1]
-    )
-    pts = a[:, None, :2] + fine[None, :, None] * d  # (M, F, 2)
-    ground = np.nan_to_num(heights(pts[..., 0], pts[..., 1]), nan=-np.inf)
-    seg = np.maximum.reduceat(ground[:, :-1], np.arange(0, per * (n - 1), per), axis=1)
-    seg = np.maximum(seg, ground[:, per::per][:, : n - 1])  # each interval's far end too
-    local = np.maximum(seg[:, :-1], seg[:, 1:])  # interior sample k: intervals k − 1 and k
-    z[:, 1:-1] = np.maximum(z[:, 1:-1], local + cfg.clearance)
-    return s * cfg.duration, np.concatenate((xy, z[..., None]), axis=-1)
+    a = np.ascontiguousarray(starts, dtype=float).reshape(-1, 3)
+    b = np.ascontiguousarray(ends, dtype=float).reshape(-1, 3)
+    if len(a) != len(b):
+        raise InvalidInputError(f"swing_paths: {len(a)} starts but {len(b)} ends")
+    s, h, fine, last = _profile(int(cfg.samples), float(cfg.set_down))
+    if isinstance(heights, tuple):
+        terrains, env = heights
+        ground = np.empty((len(a), len(fine)))
+        e = np.broadcast_to(np.asarray(env, dtype=np.intp), (len(a),))
+        _path_ground(terrains.heights, terrains.params, e, a, b, fine, ground)
+    else:
+        d = b[:, None, :2] - a[:, None, :2]  # (M, 1, 2)
+        pts = a[:, None, :2] + fine[None, :, None] * d  # (M, F, 2)
+        ground = np.asarray(heights(pts[..., 0], pts[..., 1]), dtype=float)
+    out = np.empty((len(a), len(s), 3))
+    _shape(a, b, s, h, ground, float(cfg.clearance), float(cfg.set_down), last, out)
+    return s * cfg.duration, out

@@ -345,10 +345,7 @@ class BatchQuasiStaticSimulator:
             if len(si):
                 e_sw = idx[si]
                 _, paths = swing_paths(
-                    state.feet[e_sw, sl],
-                    new_feet[e_sw, sl],
-                    lambda x, y: self.terrains.height_at(e_sw[:, None], x, y),
-                    cfg.swing,
+                    state.feet[e_sw, sl], new_feet[e_sw, sl], (self.terrains, e_sw), cfg.swing
                 )
                 feet_k[si, :, sl] = paths
                 swing_out[e_sw, sl] = paths

@@ -21,7 +21,7 @@ from hexplan._validation import FloatArray
 from hexplan.errors import InvalidInputError
 from hexplan.terrain.surface import Terrain, bilinear_flat
 
-__all__ = ["TerrainBatch", "box_max", "pyramid", "terrain_row"]
+__all__ = ["TerrainBatch", "bilinear_at", "box_max", "pyramid", "terrain_row"]
 
 IntArray = NDArray[np.intp]
 
@@ -53,6 +53,53 @@ def terrain_row(
     nx, ny, origin x and y, resolution, x_max and y_max."""
     p = params[t]
     return int(p[0]), int(p[1]), int(p[2]), p[3], p[4], p[5], p[6], p[7]
+
+
+@helper
+def bilinear_at(
+    heights: FloatArray,
+    offset: int,
+    nx: int,
+    ny: int,
+    ox: float,
+    oy: float,
+    res: float,
+    x_max: float,
+    y_max: float,
+    x: float,
+    y: float,
+) -> float:
+    """One point's bilinear height on its map, NaN off it: :meth:`TerrainBatch.height_at`
+    for one point, in :func:`~hexplan.terrain.surface.bilinear_flat`'s arithmetic."""
+    if not (x >= ox and x <= x_max and y >= oy and y <= y_max):
+        return math.nan
+    u = min(max((x - ox) / res, 0.0), nx - 1.000001)
+    v = min(max((y - oy) / res, 0.0), ny - 1.000001)
+    fi, fj = math.floor(u), math.floor(v)
+    k = offset + int(fi) * ny + int(fj)
+    fu, fv = u - fi, v - fj
+    h: float = (
+        heights[k] * (1 - fu) * (1 - fv)
+        + heights[k + ny] * fu * (1 - fv)
+        + heights[k + 1] * (1 - fu) * fv
+        + heights[k + ny + 1] * fu * fv
+    )
+    return h
+
+
+@kernel
+def _heights(
+    heights: FloatArray,
+    params: FloatArray,
+    env: IntArray,
+    x: FloatArray,
+    y: FloatArray,
+    out: FloatArray,
+) -> None:
+    """:func:`bilinear_at` of points x, y (P,) on terrains env (P,) into out (P,)."""
+    for k in range(env.shape[0]):
+        offset, nx, ny, ox, oy, res, x_max, y_max = terrain_row(params, env[k])
+        out[k] = bilinear_at(heights, offset, nx, ny, ox, oy, res, x_max, y_max, x[k], y[k])
 
 
 @helper
@@ -203,12 +250,13 @@ class TerrainBatch:
     def height_at(self, env: Any, x: Any, y: Any) -> FloatArray:
         """Bilinear ground height [m] of each point on its terrain, NaN off the map (as
         :meth:`Terrain.height_at` with ``outside="nan"``); ``env``, x, y broadcast."""
-        e = np.asarray(env, dtype=np.intp)
-        xa, ya = np.broadcast_arrays(np.asarray(x, dtype=float), np.asarray(y, dtype=float))
+        e, xa, ya = np.broadcast_arrays(
+            np.asarray(env, dtype=np.intp), np.asarray(x, dtype=float), np.asarray(y, dtype=float)
+        )
         if not (np.all(np.isfinite(xa)) and np.all(np.isfinite(ya))):
             raise InvalidInputError("height_at: x and y must be finite")
-        z = self.bilinear(e, xa, ya)  # env broadcasts: per-terrain parameters stay small
-        out: FloatArray = np.where(self.contains(e, xa, ya), z, np.nan)
+        out = np.empty(xa.shape)
+        _heights(self.heights, self.params, e.ravel(), xa.ravel(), ya.ravel(), out.reshape(-1))
         return out
 
     def bilinear(self, env: IntArray, x: FloatArray, y: FloatArray) -> FloatArray:

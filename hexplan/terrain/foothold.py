@@ -24,7 +24,7 @@ from hexplan._validation import FloatArray, as_float_array
 from hexplan.errors import InvalidInputError
 from hexplan.model.geometry import BodyPose
 from hexplan.model.hexapod import NOMINAL_BODY_HEIGHT, Hexapod
-from hexplan.terrain.batch import TerrainBatch, terrain_row
+from hexplan.terrain.batch import TerrainBatch, bilinear_at, terrain_row
 from hexplan.terrain.elevation import ElevationMap
 from hexplan.terrain.features import TerrainFeature, TerrainKind
 from hexplan.terrain.lidar import EmptyPointCloudError, PointCloud
@@ -36,38 +36,6 @@ __all__ = [
     "FootholdGrids",
     "leg_reach_square",
 ]
-
-
-@helper
-def _height(
-    heights: FloatArray,
-    offset: int,
-    nx: int,
-    ny: int,
-    ox: float,
-    oy: float,
-    res: float,
-    x_max: float,
-    y_max: float,
-    x: float,
-    y: float,
-) -> float:
-    """One point's bilinear height on its map, NaN off it: :meth:`TerrainBatch.height_at`'s
-    arithmetic (:func:`~hexplan.terrain.surface.bilinear_flat`), one point at a time."""
-    if not (x >= ox and x <= x_max and y >= oy and y <= y_max):
-        return math.nan
-    u = min(max((x - ox) / res, 0.0), nx - 1.000001)
-    v = min(max((y - oy) / res, 0.0), ny - 1.000001)
-    fi, fj = math.floor(u), math.floor(v)
-    k = offset + int(fi) * ny + int(fj)
-    fu, fv = u - fi, v - fj
-    h: float = (
-        heights[k] * (1 - fu) * (1 - fv)
-        + heights[k + ny] * fu * (1 - fv)
-        + heights[k + 1] * (1 - fu) * fv
-        + heights[k + ny + 1] * fu * fv
-    )
-    return h
 
 
 @helper
@@ -86,7 +54,7 @@ def _sample(
     px = cx + cos_yaw * a - sin_yaw * b
     py = cy + sin_yaw * a + cos_yaw * b
     offset, nx, ny, ox, oy, res, x_max, y_max = terrain
-    return px, py, _height(heights, offset, nx, ny, ox, oy, res, x_max, y_max, px, py)
+    return px, py, bilinear_at(heights, offset, nx, ny, ox, oy, res, x_max, y_max, px, py)
 
 
 @helper

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import itertools
 import math
+from typing import Any
 
 import numpy as np
 import pytest
@@ -111,6 +112,56 @@ def test_swing_paths_batch_every_foot_as_alone() -> None:
         t1, p1 = swing_path(a[k], b[k], terrains[env[k]], cfg)
         np.testing.assert_array_equal(t1, times)
         np.testing.assert_allclose(p1, paths[k], atol=1e-12)
+
+
+def _swing_by_numpy(a: Any, b: Any, heights: Any, cfg: SwingConfig) -> Any:
+    """The swing's rule read in numpy: the cosine progress, the lift and set-down, and each
+    interior sample the clearance above the highest terrain read densely either side of it."""
+    n, per = max(cfg.samples, 5), 8
+    s = np.linspace(0.0, 1.0, n)
+    h = 0.5 - 0.5 * np.cos(np.pi * np.minimum(s / (1.0 - cfg.set_down), 1.0))
+    d = b[:, None, :2] - a[:, None, :2]
+    xy = a[:, None, :2] + h[None, :, None] * d
+    az, bz = a[:, 2, None], b[:, 2, None]
+    rise = np.clip(np.minimum(s, 1.0 - s) / 0.25, 0.0, 1.0)
+    z = az + (bz - az) * s + rise * cfg.clearance
+    if cfg.set_down > 0.0:
+        across = (s >= 0.25) & (s <= 1.0 - cfg.set_down)
+        z = np.where(across, np.maximum(z, az + cfg.clearance), z)
+        k = int(np.searchsorted(s, 1.0 - cfg.set_down, side="right")) - 1
+        z = np.where(s > s[k], bz + (z[:, k, None] - bz) * (1.0 - s) / (1.0 - s[k]), z)
+    fine = np.append(
+        (np.arange(per)[None, :] * ((h[1:] - h[:-1]) / per)[:, None]) + h[:-1, None], h[-1]
+    )
+    pts = a[:, None, :2] + fine[None, :, None] * d
+    ground = np.nan_to_num(heights(pts[..., 0], pts[..., 1]), nan=-np.inf)
+    seg = np.maximum.reduceat(ground[:, :-1], np.arange(0, per * (n - 1), per), axis=1)
+    seg = np.maximum(seg, ground[:, per::per][:, : n - 1])
+    z[:, 1:-1] = np.maximum(z[:, 1:-1], np.maximum(seg[:, :-1], seg[:, 1:]) + cfg.clearance)
+    return np.concatenate((xy, z[..., None]), axis=-1)
+
+
+@settings(max_examples=25, deadline=None)
+@given(st.integers(0, 2**32 - 1), st.sampled_from([0.0, 0.25, 0.4]), st.integers(3, 12))
+def test_compiled_swing_paths_are_the_rule_read_in_numpy(
+    seed: int, set_down: float, samples: int
+) -> None:
+    terrains = (Terrain.step(0.08, start=0.3), Terrain.trench(0.1, start=0.2), Terrain.rough(0.04))
+    batch = TerrainBatch(terrains)
+    rng = np.random.default_rng(seed)
+    M = 40
+    env = rng.integers(len(terrains), size=M)
+    a = np.column_stack(
+        (rng.uniform(-1.2, 3.2, M), rng.uniform(-0.7, 0.7, M), rng.uniform(-0.1, 0.1, M))
+    )
+    b = a + rng.normal(0.0, 0.1, (M, 3))  # some reach off the maps: unknown ground there
+    cfg = SwingConfig(clearance=0.03, samples=samples, set_down=set_down)
+    heights = lambda x, y: batch.height_at(env[:, None], x, y)  # noqa: E731
+    want = _swing_by_numpy(a, b, heights, cfg)
+    for ground in (heights, (batch, env)):  # a callback, or the terrains read in the kernel
+        times, paths = swing_paths(a, b, ground, cfg)
+        np.testing.assert_array_equal(paths, want)
+        np.testing.assert_array_equal(times, np.linspace(0.0, 1.0, max(samples, 5)) * cfg.duration)
 
 
 def test_gait_action_validation() -> None:
