@@ -1,10 +1,10 @@
 """Pinned CPU code paths: the environment under which training repeats to the byte on x86-64.
 
-numpy, torch and MKL choose their kernels by the CPU they run on (AVX2, AVX-512, an AMD or an
-Intel core), and the kernels round differently: a training run that repeats itself to the
-byte on one machine parts from the same run on another within a few dozen episodes. Each
-variable below makes its library take one code path wherever it runs (on x86-64 with AVX2 and
-FMA, which Intel's cores since 2013 and AMD's since 2015 have). ``make policies`` and
+numpy, OpenBLAS, torch and MKL choose their kernels by the CPU they run on (AVX2, AVX-512, an
+AMD or an Intel core), and the kernels round differently: a training run that repeats itself
+to the byte on one machine parts from the same run on another within a few dozen episodes.
+Each variable below makes its library take one code path wherever it runs (on x86-64 with
+AVX2 and FMA, which Intel's cores since 2013 and AMD's since 2015 have). ``make policies`` and
 ``make evaluate`` run under them, and the training code keeps the network's convolutions off
 oneDNN (whose kernels are chosen per CPU too; see :mod:`hexplan.rl.networks`).
 
@@ -12,8 +12,9 @@ Run any command under them::
 
     python -m hexplan.pinned hexplan train --terrain slope --out policies
 
-They must be set before the process starts: numpy reads its variable when it is imported and
-torch its capability at its first operation (MKL reads ``MKL_CBWR`` at its first call).
+They must be set before the process starts: numpy and OpenBLAS read theirs when numpy is
+imported, torch its capability at its first operation (MKL reads ``MKL_CBWR`` at its first
+call).
 """
 
 from __future__ import annotations
@@ -36,6 +37,10 @@ PINNED_ENVIRONMENT: dict[str, str] = {
     # numba's kernels (hexplan._jit): no Intel SVML vector maths, whose atan2, hypot, ...
     # round unlike the C library's (numba takes SVML wherever its runtime is installed)
     "NUMBA_DISABLE_INTEL_SVML": "1",
+    # numpy's OpenBLAS (matrix products of 2+ rows, linalg.solve): the Haswell kernels, which
+    # it takes on AVX2 cores; an AVX-512 core would take SkylakeX's, a core without FMA
+    # Sandybridge's, and each rounds the small products differently
+    "OPENBLAS_CORETYPE": "Haswell",
 }
 
 
