@@ -55,6 +55,10 @@ def _basis(gx: float, gy: float, gz: float) -> tuple[FloatArray, FloatArray, Flo
     return e1, e2, up
 
 
+_DEFAULT_BASIS = np.stack(plane_basis(GRAVITY)[:2], axis=1)
+_DEFAULT_BASIS.setflags(write=False)
+
+
 def _inputs(com: Any, feet: Any, support: Any) -> tuple[FloatArray, FloatArray, NDArray[np.bool_]]:
     c = as_float_array("com", com, (3,))
     f = as_float_array("feet", feet, (6, 3))
@@ -149,6 +153,31 @@ _REVERSED = np.array(
 
 
 @helper
+def _stance_sides(
+    p: FloatArray,
+    S: NDArray[np.bool_],
+    a: FloatArray,
+    d: FloatArray,
+    length: FloatArray,
+    edge: NDArray[np.bool_],
+) -> None:
+    """Which of the 30 ordered pairs (start a, direction d, length (30,), as
+    :func:`_stance_edges` left them) are edges of the support polygon of S (6,) into edge
+    (30,): both feet stand, apart, and every other support lies on the pair's left."""
+    for n in range(30):
+        i, j = _PAIRS[n, 0], _PAIRS[n, 1]
+        L0 = length[n]
+        ok = S[i] and S[j] and L0 > 1e-9
+        tol = -1e-12 * max(L0, 1e-12)
+        for k in range(6):
+            if not ok:
+                break
+            side = d[n, 0] * (p[k, 1] - a[n, 1]) - d[n, 1] * (p[k, 0] - a[n, 0])
+            ok = side >= tol or not S[k]
+        edge[n] = ok
+
+
+@helper
 def _stance_edges(
     p: FloatArray,
     S: NDArray[np.bool_],
@@ -164,15 +193,8 @@ def _stance_edges(
         a[n, 0], a[n, 1] = p[i, 0], p[i, 1]
         d[n, 0], d[n, 1] = p[j, 0] - a[n, 0], p[j, 1] - a[n, 1]
         # only a pair of supports can be an edge: its length alone is needed (hypot is dear)
-        L0 = length[n] = math.hypot(d[n, 0], d[n, 1]) if S[i] and S[j] else 0.0
-        ok = S[i] and S[j] and L0 > 1e-9
-        tol = -1e-12 * max(L0, 1e-12)
-        for k in range(6):
-            if not ok:
-                break
-            side = d[n, 0] * (p[k, 1] - a[n, 1]) - d[n, 1] * (p[k, 0] - a[n, 0])
-            ok = side >= tol or not S[k]
-        edge[n] = ok
+        length[n] = math.hypot(d[n, 0], d[n, 1]) if S[i] and S[j] else 0.0
+    _stance_sides(p, S, a, d, length, edge)
 
 
 @kernel
@@ -208,61 +230,142 @@ def _pair_edges(
     return a, d, edge
 
 
+@helper
+def _stance_margin(
+    p: FloatArray,
+    q0: float,
+    q1: float,
+    S: NDArray[np.bool_],
+    a: FloatArray,
+    d: FloatArray,
+    length: FloatArray,
+    edge: NDArray[np.bool_],
+) -> float:
+    """One stance's margin from its edge table (:func:`_stance_edges`): feet p (6, 2),
+    centre of mass (q0, q1), supports S (6,)."""
+    inner, line, any_edge = math.inf, False, False
+    for n in range(30):
+        if not edge[n]:
+            continue
+        any_edge = True
+        line = line or edge[_REVERSED[n]]
+        L = max(length[n], 1e-12)
+        r0, r1 = q0 - a[n, 0], q1 - a[n, 1]
+        inner = min(inner, (d[n, 0] * r1 - d[n, 1] * r0) / L)
+    if not any_edge:  # every support at one point: minus the distance to it
+        near = math.inf
+        for k in range(6):
+            if S[k]:
+                near = min(near, math.hypot(q0 - p[k, 0], q1 - p[k, 1]))
+        return -near
+    if inner >= 0.0 and not line:
+        return inner
+    gap_min = math.inf  # outside, or on a line: minus the distance to the nearest edge
+    for n in range(30):
+        if edge[n]:
+            L = max(length[n], 1e-12)
+            r0, r1 = q0 - a[n, 0], q1 - a[n, 1]
+            t = min(max((r0 * d[n, 0] + r1 * d[n, 1]) / (L * L), 0.0), 1.0)
+            gap_min = min(gap_min, math.hypot(r0 - t * d[n, 0], r1 - t * d[n, 1]))
+    return -gap_min
+
+
+@helper
+def _check(S: NDArray[np.bool_]) -> bool:
+    """Whether every support set S (M, 6) has three feet or more."""
+    for m in range(S.shape[0]):
+        if S[m].sum() < 3:
+            return False
+    return True
+
+
 @kernel
-def _margins(p: FloatArray, q: FloatArray, S: NDArray[np.bool_], out: FloatArray) -> None:
+def _margins(p: FloatArray, q: FloatArray, S: NDArray[np.bool_], out: FloatArray) -> bool:
     """:func:`stability_margins` of M stances, projected: feet p (M, 6, 2), centres of mass
-    q (M, 2), supports S (M, 6), into out (M,)."""
+    q (M, 2), supports S (M, 6), into out (M,); False (nothing written) where a support set
+    has fewer than three feet."""
+    if not _check(S):
+        return False
     a, d, length = np.empty((30, 2)), np.empty((30, 2)), np.empty(30)
     edge = np.empty(30, dtype=np.bool_)
     for m in range(p.shape[0]):
         _stance_edges(p[m], S[m], a, d, length, edge)
-        inner, line, any_edge = math.inf, False, False
-        for n in range(30):
-            if not edge[n]:
-                continue
-            any_edge = True
-            line = line or edge[_REVERSED[n]]
-            L = max(length[n], 1e-12)
-            r0, r1 = q[m, 0] - a[n, 0], q[m, 1] - a[n, 1]
-            inner = min(inner, (d[n, 0] * r1 - d[n, 1] * r0) / L)
-        if not any_edge:  # every support at one point: minus the distance to it
-            near = math.inf
-            for k in range(6):
-                if S[m, k]:
-                    near = min(near, math.hypot(q[m, 0] - p[m, k, 0], q[m, 1] - p[m, k, 1]))
-            out[m] = -near
-        elif inner >= 0.0 and not line:
-            out[m] = inner
-        else:  # outside, or on a line: minus the distance to the nearest edge
-            gap_min = math.inf
-            for n in range(30):
-                if edge[n]:
-                    L = max(length[n], 1e-12)
-                    r0, r1 = q[m, 0] - a[n, 0], q[m, 1] - a[n, 1]
-                    t = min(max((r0 * d[n, 0] + r1 * d[n, 1]) / (L * L), 0.0), 1.0)
-                    gap_min = min(gap_min, math.hypot(r0 - t * d[n, 0], r1 - t * d[n, 1]))
-            out[m] = -gap_min
+        out[m] = _stance_margin(p[m], q[m, 0], q[m, 1], S[m], a, d, length, edge)
+    return True
+
+
+@kernel
+def _shared_feet_margins(
+    p: FloatArray, q: FloatArray, S: NDArray[np.bool_], out: FloatArray
+) -> bool:
+    """The margins of P support sets S (P, 6) for each of N states, feet p (N, 6, 2) and
+    centres of mass q (N, 2), into out (N, P); as :func:`_margins` (False: too few feet),
+    the ordered pairs' lengths taken once per state."""
+    if not _check(S):
+        return False
+    a, d, length = np.empty((30, 2)), np.empty((30, 2)), np.empty(30)
+    edge = np.empty(30, dtype=np.bool_)
+    everyone = np.ones(6, dtype=np.bool_)
+    for m in range(p.shape[0]):
+        _stance_edges(p[m], everyone, a, d, length, edge)  # every pair's length, once
+        for k in range(S.shape[0]):
+            _stance_sides(p[m], S[k], a, d, length, edge)
+            out[m, k] = _stance_margin(p[m], q[m, 0], q[m, 1], S[k], a, d, length, edge)
+    return True
+
+
+def _basis_matrix(gravity: Any) -> FloatArray:
+    """(3, 2) the plane's basis (e1, e2) as columns: feet @ it projects them."""
+    if gravity is GRAVITY:
+        return _DEFAULT_BASIS
+    e1, e2, _ = plane_basis(gravity)
+    return np.stack((e1, e2), axis=1)
+
+
+def _require_finite(c: FloatArray, f: FloatArray) -> None:
+    if not (np.isfinite(c).all() and np.isfinite(f).all()):
+        raise InvalidInputError("stability_margins: com and feet must be finite")
+
+
+def _run(
+    kernel_fn: Any, p: FloatArray, q: FloatArray, S: NDArray[np.bool_], out: FloatArray
+) -> None:
+    if not kernel_fn(p, q, S, out):
+        raise InvalidInputError("every support set needs at least three stance feet")
 
 
 def support_margins(com: Any, feet: Any, supports: Any, gravity: Any = GRAVITY) -> FloatArray:
-    """Static margins of many support sets at once, for one centre of mass and six feet.
+    """Static margins of many support sets for one state or a batch of them.
 
     Args:
-        com: (3,) centre of mass [m].
-        feet: (6, 3) feet [m].
+        com: (..., 3) centres of mass [m].
+        feet: (..., 6, 3) feet [m], the same batch shape.
         supports: (P, 6) booleans, at least three stance feet per row.
         gravity: Direction of projection.
 
     Returns:
-        (P,) each row's static stability margin, as :func:`static_stability_margin`
-        (:func:`stability_margins` with the feet shared).
+        (..., P) each row's static stability margin in each state, as
+        :func:`static_stability_margin` (:func:`stability_margins` with the feet shared; the
+        30 foot pairs' lengths are taken once per state).
     """
-    S = np.asarray(supports, dtype=bool)
+    S = np.ascontiguousarray(supports, dtype=bool)
     if S.ndim != 2 or S.shape[1] != 6:
         raise InvalidInputError(f"supports must have shape (P, 6), got {S.shape}")
-    return stability_margins(
-        as_float_array("com", com, (3,)), as_float_array("feet", feet, (6, 3)), S, gravity
-    )
+    c = np.asarray(com, dtype=float)
+    f = np.asarray(feet, dtype=float)
+    if c.shape[-1:] != (3,) or f.shape != (*c.shape[:-1], 6, 3):
+        raise InvalidInputError(
+            f"support_margins needs com (..., 3) and feet (..., 6, 3); got {c.shape}, {f.shape}"
+        )
+    _require_finite(c, f)
+    basis = _basis_matrix(gravity)
+    batch = c.shape[:-1]
+    N = math.prod(batch)
+    # one vector at a time (as stability_margins projects one centre of mass)
+    q = (c.reshape(N, 1, 3) @ basis).reshape(N, 2)
+    out = np.empty((N, len(S)))
+    _run(_shared_feet_margins, (f.reshape(N, 6, 3) @ basis), q, S, out)
+    return out.reshape(*batch, len(S))
 
 
 def stability_margins(com: Any, feet: Any, supports: Any, gravity: Any = GRAVITY) -> FloatArray:
@@ -274,11 +377,12 @@ def stability_margins(com: Any, feet: Any, supports: Any, gravity: Any = GRAVITY
         supports: (..., 6) booleans, at least three stance feet each.
         gravity: Direction of projection.
 
-    The batch shapes broadcast (one set of feet against many support sets, say). The hull
-    edges of every support set come from one (30, 6) table of which side of each ordered
-    foot pair the other feet lie on: a pair is an edge when every other support lies to its
-    left. Inside, the least edge distance; outside (or with every support on one line), minus
-    the distance to the nearest edge.
+    The batch shapes broadcast (one set of feet against many support sets, say;
+    :func:`support_margins` is quicker for that). The hull edges of every support set come
+    from one (30, 6) table of which side of each ordered foot pair the other feet lie on: a
+    pair is an edge when every other support lies to its left. Inside, the least edge
+    distance; outside (or with every support on one line), minus the distance to the nearest
+    edge.
     """
     c = np.asarray(com, dtype=float)
     f = np.asarray(feet, dtype=float)
@@ -288,20 +392,23 @@ def stability_margins(com: Any, feet: Any, supports: Any, gravity: Any = GRAVITY
             f"stability_margins needs com (..., 3), feet (..., 6, 3), supports (..., 6); got "
             f"{c.shape}, {f.shape}, {S.shape}"
         )
-    if not (np.all(np.isfinite(c)) and np.all(np.isfinite(f))):
-        raise InvalidInputError("stability_margins: com and feet must be finite")
-    if (S.sum(axis=-1) < 3).any():
-        raise InvalidInputError("every support set needs at least three stance feet")
-    e1, e2, _ = plane_basis(gravity)
-    basis = np.stack((e1, e2), axis=1)
+    _require_finite(c, f)
+    basis = _basis_matrix(gravity)
     p, q = f @ basis, c @ basis  # (..., 6, 2), (..., 2)
-    shape = np.broadcast_shapes(p.shape[:-2], q.shape[:-1], S.shape[:-1])
+    if p.shape[:-2] == q.shape[:-1] == S.shape[:-1]:  # nothing to broadcast
+        shape = S.shape[:-1]
+    else:
+        shape = np.broadcast_shapes(p.shape[:-2], q.shape[:-1], S.shape[:-1])
+        p = np.broadcast_to(p, (*shape, 6, 2))
+        q = np.broadcast_to(q, (*shape, 2))
+        S = np.broadcast_to(S, (*shape, 6))
     M = math.prod(shape)
     out = np.empty(M)
-    _margins(
-        np.ascontiguousarray(np.broadcast_to(p, (*shape, 6, 2))).reshape(M, 6, 2),
-        np.ascontiguousarray(np.broadcast_to(q, (*shape, 2))).reshape(M, 2),
-        np.ascontiguousarray(np.broadcast_to(S, (*shape, 6))).reshape(M, 6),
+    _run(
+        _margins,
+        np.ascontiguousarray(p).reshape(M, 6, 2),
+        np.ascontiguousarray(q).reshape(M, 2),
+        np.ascontiguousarray(S).reshape(M, 6),
         out,
     )
     return out.reshape(shape)

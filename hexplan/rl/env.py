@@ -59,7 +59,7 @@ from hexplan.model.geometry import BodyPose, rotations_from_rpy
 from hexplan.model.hexapod import Hexapod
 from hexplan.phase.action import GaitAction
 from hexplan.phase.phases import PHASES, Phase, phase_index
-from hexplan.phase.stability import GRAVITY, stability_margins
+from hexplan.phase.stability import GRAVITY, support_margins
 from hexplan.sim.quasistatic import (
     FALL_MARGIN,
     Outcome,
@@ -263,7 +263,7 @@ def action_masks(
     v = valid.reshape(N, 6, -1)
     has: NDArray[np.bool_] = np.asarray(v.any(axis=2))  # (N, 6)
     reachable = _swing_legs_have_cells(has)
-    margins = stability_margins(com[:, None], feet[:, None], _SUPPORTS[None], GRAVITY)
+    margins = support_margins(com, feet, _SUPPORTS, GRAVITY)
     phases: NDArray[np.bool_] = np.asarray(reachable & (margins >= required_margin))
     none: NDArray[np.bool_] = np.asarray(~phases.any(axis=1))
     fallback: NDArray[np.bool_] = reachable[none]

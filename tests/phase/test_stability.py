@@ -174,6 +174,24 @@ def test_stability_margins_batch_each_stance_as_alone(
     np.testing.assert_array_equal(got, _margins_by_numpy(feet[..., :2], com[:, :2], S))
 
 
+@settings(max_examples=60, deadline=None)
+@given(
+    feet=arrays(float, (5, 6, 3), elements=st.floats(-0.3, 0.3)),
+    com=arrays(float, (5, 3), elements=st.floats(-0.15, 0.15)),
+)
+def test_batched_support_margins_are_each_support_set_alone(
+    feet: np.ndarray, com: np.ndarray
+) -> None:
+    feet[1, :, 1] = 0.4 * feet[1, :, 0]  # every foot on a line
+    feet[2, 3] = feet[2, 0]  # two feet in one place
+    feet[3] = feet[3, 0]  # all six in one place
+    many = support_margins(com, feet, _ALL_SUPPORTS)  # the pair lengths shared per state
+    assert many.shape == (5, len(_ALL_SUPPORTS))
+    want = stability_margins(com[:, None], feet[:, None], _ALL_SUPPORTS[None])
+    np.testing.assert_array_equal(many, want)  # to the bit
+    np.testing.assert_array_equal(many[0], support_margins(com[0], feet[0], _ALL_SUPPORTS))
+
+
 def test_stability_margins_bad_input() -> None:
     with pytest.raises(InvalidInputError, match="com"):
         stability_margins(np.zeros(2), np.zeros((6, 3)), np.ones(6, dtype=bool))
@@ -189,6 +207,10 @@ def test_support_margins_bad_input() -> None:
         support_margins(np.zeros(3), feet, np.ones(6, dtype=bool))
     with pytest.raises(InvalidInputError, match="at least three"):
         support_margins(np.zeros(3), feet, np.array([[1, 1, 0, 0, 0, 0]], dtype=bool))
+    with pytest.raises(InvalidInputError, match="finite"):
+        support_margins(np.zeros(3), np.full((6, 3), np.inf), np.ones((1, 6), dtype=bool))
+    with pytest.raises(InvalidInputError, match=r"feet \(\.\.\., 6, 3\)"):
+        support_margins(np.zeros((2, 3)), feet, np.ones((1, 6), dtype=bool))
 
 
 def _margins_by_numpy(p: np.ndarray, q: np.ndarray, S: np.ndarray) -> np.ndarray:
