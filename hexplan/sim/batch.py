@@ -22,6 +22,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from hexplan._jit import kernel
 from hexplan._validation import FloatArray
 from hexplan.errors import InvalidInputError
 from hexplan.model.geometry import BodyPose, rotations_from_rpy
@@ -45,6 +46,58 @@ __all__ = ["OUTCOMES", "BatchQuasiStaticSimulator", "BatchState", "BatchStepResu
 OUTCOMES: tuple[Outcome, ...] = tuple(Outcome)
 _CODE = {o: np.int8(i) for i, o in enumerate(OUTCOMES)}
 _FAILED = np.array([o.failed for o in OUTCOMES])
+
+
+@kernel
+def _plane_fit(feet: FloatArray, c: FloatArray, g: FloatArray, ok: NDArray[np.bool_]) -> None:
+    """Per robot, the feet's (N, 6, 3) centroid into c (N, 3) and the gradient of their
+    least-squares plane z = a + gx·x + gy·y into g (N, 2); ok (N,) False where the feet lie
+    on a line (g is then 0: the caller solves those). numpy's sums, in its order."""
+    for m in range(feet.shape[0]):
+        f = feet[m]
+        for j in range(3):
+            acc = f[0, j]
+            for k in range(1, 6):
+                acc += f[k, j]
+            c[m, j] = acc / 6
+        sxx = sxy = syy = sxz = syz = 0.0
+        for k in range(6):
+            dx, dy, z = f[k, 0] - c[m, 0], f[k, 1] - c[m, 1], f[k, 2]
+            if k == 0:
+                sxx, sxy, syy, sxz, syz = dx * dx, dx * dy, dy * dy, dx * z, dy * z
+            else:
+                sxx += dx * dx
+                sxy += dx * dy
+                syy += dy * dy
+                sxz += dx * z
+                syz += dy * z
+        det = sxx * syy - sxy * sxy
+        ok[m] = det > 1e-12 * max(sxx * syy, 1e-30)
+        g[m, 0] = (syy * sxz - sxy * syz) / det if ok[m] else 0.0
+        g[m, 1] = (sxx * syz - sxy * sxz) / det if ok[m] else 0.0
+
+
+@kernel
+def _level_pose(
+    c: FloatArray,
+    g: FloatArray,
+    yaw: FloatArray,
+    limit: float,
+    rise: float,
+    pos: FloatArray,
+    rpy: FloatArray,
+) -> None:
+    """Bodies ``rise`` [m] above the centroids c (N, 3), pitched and rolled to the planes'
+    gradients g (N, 2) along and across each heading yaw (N,) (within ±limit), into pos and
+    rpy (N, 3)."""
+    for m in range(c.shape[0]):
+        cy, sy = math.cos(yaw[m]), math.sin(yaw[m])
+        along = cy * g[m, 0] + sy * g[m, 1]
+        across = -sy * g[m, 0] + cy * g[m, 1]
+        pos[m, 0], pos[m, 1], pos[m, 2] = c[m, 0], c[m, 1], c[m, 2] + rise
+        rpy[m, 0] = min(max(math.atan(across), -limit), limit)
+        rpy[m, 1] = min(max(-math.atan(along), -limit), limit)
+        rpy[m, 2] = yaw[m]
 
 
 @dataclass(frozen=True, slots=True, eq=False)
@@ -206,27 +259,19 @@ class BatchQuasiStaticSimulator:
         """Body poses (positions (N, 3), rpy (N, 3)) centred over ``feet`` (N, 6, 3):
         ``body_height`` straight above their centroid, pitched and rolled to the least-squares
         plane through them (clipped to ``max_pitch``)."""
-        c = feet.mean(axis=1)
-        dx, dy, z = feet[..., 0] - c[:, None, 0], feet[..., 1] - c[:, None, 1], feet[..., 2]
-        sxx, sxy, syy = (dx * dx).sum(1), (dx * dy).sum(1), (dy * dy).sum(1)
-        sxz, syz = (dx * z).sum(1), (dy * z).sum(1)
-        det = sxx * syy - sxy * sxy
-        ok = det > 1e-12 * np.maximum(sxx * syy, 1e-30)
-        safe = np.where(ok, det, 1.0)
-        gx = np.where(ok, (syy * sxz - sxy * syz) / safe, 0.0)
-        gy = np.where(ok, (sxx * syz - sxy * sxz) / safe, 0.0)
+        f = np.ascontiguousarray(feet, dtype=float)
+        N = len(f)
+        c, g, ok = np.empty((N, 3)), np.empty((N, 2)), np.empty(N, dtype=bool)
+        _plane_fit(f, c, g, ok)
         for i in np.flatnonzero(~ok):  # feet on a line: the least-norm plane, as lstsq
-            X = np.column_stack((np.ones(6), dx[i], dy[i]))
-            coef, *_ = np.linalg.lstsq(X, z[i], rcond=None)
-            gx[i], gy[i] = coef[1], coef[2]
-        lim = self.config.max_pitch
-        cy, sy = np.cos(yaw), np.sin(yaw)
-        along, across = cy * gx + sy * gy, -sy * gx + cy * gy
-        pitch = np.clip(-np.arctan(along), -lim, lim)
-        roll = np.clip(np.arctan(across), -lim, lim)
-        pos = c.copy()
-        pos[:, 2] += self.config.body_height - self.foot_radius
-        return pos, np.stack((roll, pitch, np.asarray(yaw, dtype=float)), axis=1)
+            X = np.column_stack((np.ones(6), f[i, :, 0] - c[i, 0], f[i, :, 1] - c[i, 1]))
+            coef, *_ = np.linalg.lstsq(X, f[i, :, 2], rcond=None)
+            g[i] = coef[1], coef[2]
+        pos, rpy = np.empty((N, 3)), np.empty((N, 3))
+        rise = self.config.body_height - self.foot_radius
+        y = np.broadcast_to(np.asarray(yaw, dtype=float), (N,))
+        _level_pose(c, g, y, float(self.config.max_pitch), rise, pos, rpy)
+        return pos, rpy
 
     # ------------------------------------------------------------------ a step
     def step(
@@ -300,8 +345,11 @@ class BatchQuasiStaticSimulator:
         new_feet = np.where((swing & on_map)[..., None], Fz, state.feet)
         A_pos, A_rpy = state.position, state.rpy
         B_pos, B_rpy = self.body_over(new_feet, A_rpy[:, 2])
-        m = stability_margins(
-            np.stack((A_pos, B_pos), axis=1), state.feet[:, None], S[:, None], GRAVITY
+        m = stability_margins(  # the same feet and supports at both ends (no broadcasting)
+            np.stack((A_pos, B_pos), axis=1),
+            np.repeat(state.feet[:, None], 2, axis=1),
+            np.repeat(S[:, None], 2, axis=1),
+            GRAVITY,
         )
         m_a, m_b = m[:, 0], m[:, 1]
         if cfg.posture != "never":
@@ -453,7 +501,9 @@ class BatchQuasiStaticSimulator:
             q_new = self.robot.inverse_kinematics_batch(
                 self._to_body(new_feet[idx], B_pos[idx], B_rpy[idx])
             ).q
-            m_all = stability_margins(B_pos[idx], new_feet[idx], np.ones(6, dtype=bool), GRAVITY)
+            m_all = stability_margins(
+                B_pos[idx], new_feet[idx], np.ones((len(idx), 6), dtype=bool), GRAVITY
+            )
             margin[idx] = np.minimum(margin[idx], m_all)
             progress[idx] = B_pos[idx, 0] - A_pos[idx, 0]
             q = state.q.copy()

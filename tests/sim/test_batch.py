@@ -149,3 +149,46 @@ def test_bad_input(robot: Hexapod) -> None:
         batch.reset(x=np.array([0.0, 99.0]))
     with pytest.raises(InvalidInputError, match="at least one"):
         BatchQuasiStaticSimulator(robot, [])
+
+
+def _body_over_by_numpy(
+    feet: np.ndarray, yaw: np.ndarray, cfg: QuasiStaticConfig, r: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """The body's pose over its feet read in numpy: the centroid, the least-squares plane's
+    gradient (lstsq's least-norm plane where the feet lie on a line), turned into pitch and
+    roll along and across the heading."""
+    c = feet.mean(axis=1)
+    dx, dy, z = feet[..., 0] - c[:, None, 0], feet[..., 1] - c[:, None, 1], feet[..., 2]
+    sxx, sxy, syy = (dx * dx).sum(1), (dx * dy).sum(1), (dy * dy).sum(1)
+    sxz, syz = (dx * z).sum(1), (dy * z).sum(1)
+    det = sxx * syy - sxy * sxy
+    ok = det > 1e-12 * np.maximum(sxx * syy, 1e-30)
+    safe = np.where(ok, det, 1.0)
+    gx = np.where(ok, (syy * sxz - sxy * syz) / safe, 0.0)
+    gy = np.where(ok, (sxx * syz - sxy * sxz) / safe, 0.0)
+    for i in np.flatnonzero(~ok):
+        X = np.column_stack((np.ones(6), dx[i], dy[i]))
+        coef, *_ = np.linalg.lstsq(X, z[i], rcond=None)
+        gx[i], gy[i] = coef[1], coef[2]
+    cy, sy = np.cos(yaw), np.sin(yaw)
+    along, across = cy * gx + sy * gy, -sy * gx + cy * gy
+    pitch = np.clip(-np.arctan(along), -cfg.max_pitch, cfg.max_pitch)
+    roll = np.clip(np.arctan(across), -cfg.max_pitch, cfg.max_pitch)
+    pos = c.copy()
+    pos[:, 2] += cfg.body_height - r
+    return pos, np.stack((roll, pitch, yaw), axis=1)
+
+
+def test_the_body_over_its_feet_is_the_rule_read_in_numpy(robot: Hexapod) -> None:
+    sim = BatchQuasiStaticSimulator(robot, [Terrain.flat()] * 4)
+    rng = np.random.default_rng(3)
+    feet = sim.reset().feet[[0]] + rng.normal(0.0, 0.04, (400, 6, 3))
+    feet[:20, :, 1] = 0.3 * feet[:20, :, 0]  # every foot on a line: no plane through them
+    feet[20:40] = feet[20:40, :1]  # all six in one place
+    feet[40:60, :, 2] += np.tan(0.9) * feet[40:60, :, 0]  # steeper than max_pitch: clipped
+    yaw = rng.uniform(-np.pi, np.pi, 400)
+    pos, rpy = sim.body_over(feet, yaw)
+    want_pos, want_rpy = _body_over_by_numpy(feet, yaw, sim.config, sim.foot_radius)
+    np.testing.assert_array_equal(pos, want_pos)
+    np.testing.assert_array_equal(rpy, want_rpy)
+    assert np.abs(rpy[40:60, 1]).max() == sim.config.max_pitch
