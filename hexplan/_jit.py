@@ -2,9 +2,15 @@
 
 A kernel here is the same arithmetic as the numpy code it stands for, in the same order: no
 fast-math, so every result is IEEE's (numba keeps floating-point expressions as written),
-and the tests hold each kernel to a numpy reading of its rule, to the bit. Elementary
-functions (``cos``, ``sin``) are evaluated in numpy by the callers and passed in, so a kernel
-never rounds one differently from numpy.
+and the tests hold each kernel to a numpy reading of its rule, to the bit. Where numpy would:
+
+- elementary functions (``sin``, ``cos``, ``atan``, ``atan2``, ``hypot``) are the C
+  library's, as numpy's float64 loops call them without AVX-512 (``hexplan.pinned`` turns
+  numpy's AVX-512 loops off; numba's SVML, which rounds them otherwise, too);
+- a matrix product of two or more rows by a 3 × 3 matrix is :func:`fma`'s chain,
+  ``fma(a2, b2, fma(a1, b1, a0·b0))`` per entry, as numpy's OpenBLAS computes it with its
+  Haswell kernels (``hexplan.pinned`` holds it to them); a single row (a vector times a
+  matrix) is the plain sum ``a0·b0 + a1·b1 + a2·b2``, as OpenBLAS's gemv takes it.
 
 Kernels are compiled at their first call and cached beside their module (``__pycache__``,
 or numba's user-wide cache where that is read-only): some 4 s for the three in all on this
@@ -18,8 +24,10 @@ from collections.abc import Callable
 from typing import Any, TypeVar, cast
 
 import numba
+from numba import types
+from numba.extending import intrinsic
 
-__all__ = ["helper", "kernel"]
+__all__ = ["fma", "helper", "kernel"]
 
 _F = TypeVar("_F", bound=Callable[..., Any])
 
@@ -36,3 +44,28 @@ def helper(fn: _F) -> _F:
     """A :func:`kernel` that kernels call in their inner loops: inlined into each caller
     (numba's ``inline="always"``), so a call passes no arrays by reference count."""
     return cast(_F, numba.njit(inline="always", **_OPTIONS)(fn))
+
+
+@intrinsic
+def _fma(typingctx: Any, a: Any, b: Any, c: Any) -> Any:
+    sig = types.float64(types.float64, types.float64, types.float64)
+
+    def codegen(context: Any, builder: Any, signature: Any, args: Any) -> Any:
+        import llvmlite.ir as ir
+
+        d = ir.DoubleType()
+        fn = builder.module.declare_intrinsic("llvm.fma", [d], ir.FunctionType(d, [d, d, d]))
+        return builder.call(fn, args)
+
+    return sig, codegen
+
+
+_fma_call = cast(Any, _fma)  # typed by numba from (a, b, c); mypy sees the typing context
+
+
+@helper
+def fma(a: float, b: float, c: float) -> float:
+    """a·b + c rounded once (IEEE's fused multiply-add; the FMA instruction where the CPU
+    has it, the C library's fma elsewhere), inside kernels."""
+    r: float = _fma_call(a, b, c)
+    return r

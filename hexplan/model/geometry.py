@@ -10,6 +10,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike
 
+from hexplan._jit import helper
 from hexplan._validation import FloatArray, as_float_array, finite_scalar
 from hexplan.errors import GeometryError, InvalidInputError, ShapeError
 
@@ -235,6 +236,23 @@ def rotation_from_rpy(rpy: Any) -> FloatArray:
             [-sp, cp * sr, cp * cr],
         ]
     )
+
+
+@helper
+def rotation_into(roll: float, pitch: float, yaw: float, R: FloatArray) -> None:
+    """:func:`rotations_from_rpy` of one angle triple into R (3, 3), inside kernels (the same
+    products in the same order; the C library's sin and cos, as numpy's)."""
+    cr, cp, cy = math.cos(roll), math.cos(pitch), math.cos(yaw)
+    sr, sp, sy = math.sin(roll), math.sin(pitch), math.sin(yaw)
+    R[0, 0] = cy * cp
+    R[0, 1] = cy * sp * sr - sy * cr
+    R[0, 2] = cy * sp * cr + sy * sr
+    R[1, 0] = sy * cp
+    R[1, 1] = sy * sp * sr + cy * cr
+    R[1, 2] = sy * sp * cr - cy * sr
+    R[2, 0] = -sp
+    R[2, 1] = cp * sr
+    R[2, 2] = cp * cr
 
 
 def rotations_from_rpy(rpy: Any) -> FloatArray:

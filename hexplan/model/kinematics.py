@@ -17,7 +17,7 @@ from enum import IntEnum
 
 import numpy as np
 
-from hexplan._jit import kernel
+from hexplan._jit import fma, kernel
 from hexplan._validation import FloatArray, StatusArray
 from hexplan.model.geometry import HexapodGeometry
 
@@ -224,6 +224,17 @@ class LegKinematics:
         out[..., 3, 2] = z1 - t * np.sin(q12)
         return out
 
+    def joint_positions_world(self, q: FloatArray, R: FloatArray, p: FloatArray) -> FloatArray:
+        """(B, 6, 3) joint angles with the body at p (B, 3) turned by R (B, 3, 3) → (B, 6, 4, 3)
+        :meth:`joint_positions_batch` moved to the world, in one compiled pass
+        (:func:`_joints_world`: the same numbers as ``joints @ R.T + p`` in numpy)."""
+        out = np.empty((len(q), 6, 4, 3))
+        _joints_world(
+            np.ascontiguousarray(q, dtype=float), self.mounts, self.yaws, self.lengths,
+            np.ascontiguousarray(R, dtype=float), np.ascontiguousarray(p, dtype=float), out,
+        )  # fmt: skip
+        return out
+
     def inverse_batch(self, feet: FloatArray) -> tuple[FloatArray, StatusArray]:
         """(..., 6, 3) feet in the body frame [m] → (q (..., 6, 3) within limits, status
         (..., 6)).
@@ -320,6 +331,42 @@ def _limit_violation(
     if q2 < l2 - _TOL or q2 > u2 + _TOL:
         return int(ReachStatus.TIBIA_LIMIT)
     return 0
+
+
+@kernel
+def _joints_world(
+    q: FloatArray,
+    mounts: FloatArray,
+    yaws: FloatArray,
+    lengths: FloatArray,
+    R: FloatArray,
+    p: FloatArray,
+    out: FloatArray,
+) -> None:
+    """:meth:`LegKinematics.joint_positions_world`: per body, every leg's joints in its frame
+    (:meth:`LegKinematics.joint_positions_batch`'s arithmetic), then R · x + p (numpy's
+    (24, 3) @ R.T product: :func:`~hexplan._jit.fma`'s chain)."""
+    body = np.empty((4, 3))
+    for b in range(q.shape[0]):
+        for leg in range(6):
+            c, f, t = lengths[leg, 0], lengths[leg, 1], lengths[leg, 2]
+            mx, my, mz = mounts[leg, 0], mounts[leg, 1], mounts[leg, 2]
+            q1 = q[b, leg, 1]
+            q12 = q1 + q[b, leg, 2]
+            a = yaws[leg] + q[b, leg, 0]
+            ca, sa = math.cos(a), math.sin(a)
+            r1 = c + f * math.cos(q1)
+            z1 = mz - f * math.sin(q1)
+            r2 = r1 + t * math.cos(q12)
+            body[0, 0], body[0, 1], body[0, 2] = mx, my, mz
+            body[1, 0], body[1, 1], body[1, 2] = mx + ca * c, my + sa * c, mz
+            body[2, 0], body[2, 1], body[2, 2] = mx + ca * r1, my + sa * r1, z1
+            body[3, 0], body[3, 1], body[3, 2] = mx + ca * r2, my + sa * r2, z1 - t * math.sin(q12)
+            for k in range(4):
+                for j in range(3):
+                    acc = body[k, 0] * R[b, j, 0]
+                    acc = fma(body[k, 1], R[b, j, 1], acc)
+                    out[b, leg, k, j] = fma(body[k, 2], R[b, j, 2], acc) + p[b, j]
 
 
 @kernel

@@ -22,10 +22,10 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from hexplan._jit import kernel
+from hexplan._jit import fma, kernel
 from hexplan._validation import FloatArray
 from hexplan.errors import InvalidInputError
-from hexplan.model.geometry import BodyPose, rotations_from_rpy
+from hexplan.model.geometry import BodyPose, rotation_into, rotations_from_rpy
 from hexplan.model.hexapod import Hexapod
 from hexplan.model.kinematics import ReachStatus
 from hexplan.phase.posture import PostureConfig, PostureOptimizer
@@ -46,6 +46,41 @@ __all__ = ["OUTCOMES", "BatchQuasiStaticSimulator", "BatchState", "BatchStepResu
 OUTCOMES: tuple[Outcome, ...] = tuple(Outcome)
 _CODE = {o: np.int8(i) for i, o in enumerate(OUTCOMES)}
 _FAILED = np.array([o.failed for o in OUTCOMES])
+
+
+@kernel
+def _sample_poses(
+    A_pos: FloatArray,
+    B_pos: FloatArray,
+    A_rpy: FloatArray,
+    B_rpy: FloatArray,
+    ts: FloatArray,
+    feet: FloatArray,
+    paths: FloatArray,
+    swing: NDArray[np.bool_],
+    P: FloatArray,
+    rp: FloatArray,
+    R: FloatArray,
+    in_body: FloatArray,
+) -> None:
+    """M bodies moving from A to B (positions and rpy (M, 3)) at the times ts (n,): their
+    positions P and rpy rp (M, n, 3) and rotations R (M, n, 3, 3) there, and every foot in
+    the body frame into in_body (M, n, 6, 3): the stance feet where they stand (feet
+    (M, 6, 3)), the swing feet along their paths (M, 6, n, 3). numpy's ``(f − P) @ R``
+    product as :func:`~hexplan._jit.fma`'s chain."""
+    for m in range(P.shape[0]):
+        for k in range(ts.shape[0]):
+            t = ts[k]
+            for j in range(3):
+                P[m, k, j] = A_pos[m, j] + t * (B_pos[m, j] - A_pos[m, j])
+                rp[m, k, j] = A_rpy[m, j] + t * (B_rpy[m, j] - A_rpy[m, j])
+            rotation_into(rp[m, k, 0], rp[m, k, 1], rp[m, k, 2], R[m, k])
+            for leg in range(6):
+                f = paths[m, leg, k] if swing[m, leg] else feet[m, leg]
+                v0, v1, v2 = f[0] - P[m, k, 0], f[1] - P[m, k, 1], f[2] - P[m, k, 2]
+                for j in range(3):
+                    acc = fma(v1, R[m, k, 1, j], v0 * R[m, k, 0, j])
+                    in_body[m, k, leg, j] = fma(v2, R[m, k, 2, j], acc)
 
 
 @kernel
@@ -385,19 +420,20 @@ class BatchQuasiStaticSimulator:
         if len(idx):
             ts = self._ts
             n = len(ts)
-            P = A_pos[idx, None] + ts[:, None] * (B_pos - A_pos)[idx, None]  # (M, n, 3)
-            rp = A_rpy[idx, None] + ts[:, None] * (B_rpy - A_rpy)[idx, None]
-            R = rotations_from_rpy(rp)
-            feet_k = np.repeat(state.feet[idx, None], n, axis=1)  # (M, n, 6, 3)
             si, sl = np.nonzero(swing[idx])
             if len(si):
                 e_sw = idx[si]
                 _, paths = swing_paths(
                     state.feet[e_sw, sl], new_feet[e_sw, sl], (self.terrains, e_sw), cfg.swing
                 )
-                feet_k[si, :, sl] = paths
                 swing_out[e_sw, sl] = paths
-            in_body = (feet_k - P[:, :, None]) @ R
+            # the body's poses along its motion (M, n, 3), (M, n, 3, 3) and every foot in it
+            P, rp = np.empty((len(idx), n, 3)), np.empty((len(idx), n, 3))
+            R, in_body = np.empty((len(idx), n, 3, 3)), np.empty((len(idx), n, 6, 3))
+            _sample_poses(
+                A_pos[idx], B_pos[idx], A_rpy[idx], B_rpy[idx], ts, state.feet[idx],
+                swing_out[idx], swing[idx], P, rp, R, in_body,
+            )  # fmt: skip
             sol = self.robot.inverse_kinematics_batch(in_body.reshape(-1, 6, 3))
             if self._halfway is not None:
                 st3 = sol.status.reshape(len(idx), n, 6)[:, [0, self._halfway, n - 1]]
@@ -575,6 +611,10 @@ class BatchQuasiStaticSimulator:
         """(K·n, 6, 4, 3) every leg's joints in the world [m] at joint angles q (K, n, 6, 3)
         with the body at P (K, n, 3) turned by R (K, n, 3, 3)."""
         K, n = q.shape[:2]
+        if self.robot.analytic:  # compiled: the same numbers as the product below
+            return self.robot._kin.joint_positions_world(
+                q.reshape(-1, 6, 3), R.reshape(-1, 3, 3), P.reshape(-1, 3)
+            )
         jp = self.robot.joint_positions_batch(q.reshape(-1, 6, 3)).reshape(K * n, 24, 3)
         # one (24, 3) @ (3, 3) product per sample (faster than broadcasting over the legs)
         world = jp @ np.swapaxes(R, -1, -2).reshape(K * n, 3, 3) + P.reshape(K * n, 1, 3)

@@ -238,3 +238,25 @@ def test_batched_ik_is_the_rule_read_in_numpy(
     q, status = _ik_by_numpy(robot, feet)
     np.testing.assert_array_equal(sol.q, q)
     np.testing.assert_array_equal(sol.status, status)
+
+
+@settings(
+    max_examples=40, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture]
+)
+@given(
+    q=arrays(float, (30, 6, 3), elements=st.floats(-2.0, 2.0)),
+    rpy=arrays(float, (30, 3), elements=st.floats(-3.2, 3.2)),
+    p=arrays(float, (30, 3), elements=st.floats(-5.0, 5.0)),
+)
+def test_compiled_joints_in_the_world_are_numpys_product(
+    robot: Hexapod, q: np.ndarray, rpy: np.ndarray, p: np.ndarray
+) -> None:
+    """The compiled joints-to-world pass gives numpy's ``joints @ R.T + p`` to the bit (its
+    matrix product as numpy's OpenBLAS rounds it, hexplan._jit.fma's chain)."""
+    from hexplan.model.geometry import rotations_from_rpy
+
+    R = rotations_from_rpy(rpy)
+    joints = robot.joint_positions_batch(q).reshape(30, 24, 3)
+    want = (joints @ np.swapaxes(R, -1, -2) + p[:, None]).reshape(30, 6, 4, 3)
+    got = LegKinematics.from_geometry(robot.geometry).joint_positions_world(q, R, p)
+    np.testing.assert_array_equal(got, want)

@@ -192,3 +192,27 @@ def test_the_body_over_its_feet_is_the_rule_read_in_numpy(robot: Hexapod) -> Non
     np.testing.assert_array_equal(pos, want_pos)
     np.testing.assert_array_equal(rpy, want_rpy)
     assert np.abs(rpy[40:60, 1]).max() == sim.config.max_pitch
+
+
+def test_the_sample_poses_are_the_rule_read_in_numpy() -> None:
+    """The compiled pass over the step's samples gives numpy's poses, rotations and feet in
+    the body frame (``(f − P) @ R``) to the bit."""
+    from hexplan.model.geometry import rotations_from_rpy
+    from hexplan.sim.batch import _sample_poses
+
+    rng = np.random.default_rng(4)
+    M, n = 50, 9
+    A_pos, B_pos = rng.normal(0, 1, (M, 3)), rng.normal(0, 1, (M, 3))
+    A_rpy, B_rpy = rng.normal(0, 0.5, (M, 3)), rng.normal(0, 0.5, (M, 3))
+    ts = np.linspace(0.0, 1.0, n)
+    feet, paths = rng.normal(0, 0.3, (M, 6, 3)), rng.normal(0, 0.3, (M, 6, n, 3))
+    swing = rng.random((M, 6)) < 0.5
+    P = A_pos[:, None] + ts[:, None] * (B_pos - A_pos)[:, None]
+    rp = A_rpy[:, None] + ts[:, None] * (B_rpy - A_rpy)[:, None]
+    R = rotations_from_rpy(rp)
+    feet_k = np.where(swing[:, None, :, None], np.swapaxes(paths, 1, 2), feet[:, None])
+    want = (feet_k - P[:, :, None]) @ R
+    got = [np.empty((M, n, 3)), np.empty((M, n, 3)), np.empty((M, n, 3, 3)), np.empty((M, n, 6, 3))]
+    _sample_poses(A_pos, B_pos, A_rpy, B_rpy, ts, feet, paths, swing, *got)
+    for a, b in zip(got, (P, rp, R, want), strict=True):
+        np.testing.assert_array_equal(a, b)
