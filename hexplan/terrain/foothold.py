@@ -58,6 +58,69 @@ def _sample(
 
 
 @helper
+def _key(
+    z: float,
+    med: float,
+    fa: float,
+    fb: float,
+    tie: float,
+    quanta: tuple[float, float, float, float],
+) -> float:
+    """A sample's rank in its cell (lower wins): its elevation spread from the median ``med``
+    in ``spread_quantum`` steps, then its distance from the cell centre (fractions fa, fb
+    along and across) in ``distance_quantum`` steps, then ``tie``; ``quanta`` holds the
+    cell's side, the two quanta and the distance steps per spread step (``span``)."""
+    cell, spread_quantum, distance_quantum, span = quanta
+    spread_q = math.floor(abs(z - med) / spread_quantum)
+    a, b = fa - 0.5, fb - 0.5
+    # hypot's steps, as numpy's hypot rounds them (hypot costs some 20 ns, a square root
+    # 1; the two differ by an ulp or so, which moves a step only within 1e-9 of its edge)
+    d = math.sqrt(a * a + b * b) * cell / distance_quantum
+    if abs(d - math.floor(d + 0.5)) < 1e-9:
+        d = math.hypot(a, b) * cell / distance_quantum
+    key: float = spread_q * span + math.floor(d) + tie
+    return key
+
+
+@helper
+def _ordered(a: float, b: float) -> tuple[float, float]:
+    return (a, b) if a <= b else (b, a)
+
+
+@helper
+def _pick4(
+    z: FloatArray,
+    frac: FloatArray,
+    tie: FloatArray,
+    cell: float,
+    spread_quantum: float,
+    distance_quantum: float,
+    span: float,
+) -> int:
+    """:func:`_pick` of four samples (the default), in straight lines: the median from a
+    five-comparator sorting network, then the four ranks."""
+    z0, z1, z2, z3 = z[0], z[1], z[2], z[3]
+    n0, n1, n2, n3 = math.isnan(z0), math.isnan(z1), math.isnan(z2), math.isnan(z3)
+    cnt = 4 - (n0 + n1 + n2 + n3)
+    if cnt == 0:
+        return -1
+    a, b = _ordered(math.inf if n0 else z0, math.inf if n1 else z1)  # unknown: last, as inf
+    c, d = _ordered(math.inf if n2 else z2, math.inf if n3 else z3)
+    a, c = _ordered(a, c)
+    b, d = _ordered(b, d)
+    b, c = _ordered(b, c)
+    med = a if cnt // 2 == 0 else b if cnt // 2 == 1 else c
+    q = (cell, spread_quantum, distance_quantum, span)
+    k0 = math.inf if n0 else _key(z0, med, frac[0, 0], frac[0, 1], tie[0], q)
+    k1 = math.inf if n1 else _key(z1, med, frac[1, 0], frac[1, 1], tie[1], q)
+    k2 = math.inf if n2 else _key(z2, med, frac[2, 0], frac[2, 1], tie[2], q)
+    k3 = math.inf if n3 else _key(z3, med, frac[3, 0], frac[3, 1], tie[3], q)
+    pick, best = (1, k1) if k1 < k0 else (0, k0)  # the first of the lowest
+    pick, best = (2, k2) if k2 < best else (pick, best)
+    return 3 if k3 < best else pick
+
+
+@helper
 def _pick(
     z: FloatArray,
     frac: FloatArray,
@@ -71,9 +134,11 @@ def _pick(
     """The paper's rule on one cell's k samples: of the points on the map (z (k,) not NaN),
     the lowest elevation spread (distance from the cell's upper median height, in
     ``spread_quantum`` steps), then the closest to the cell centre (``frac`` (k, 2) its
-    fractions; ``distance_quantum`` steps), then the lowest ``tie`` (k,); the sample's index,
-    or -1 where none is on the map. ``buf`` (k,) is scratch."""
+    fractions; ``distance_quantum`` steps), then the lowest ``tie`` (k,) (:func:`_key`); the
+    sample's index, or -1 where none is on the map. ``buf`` (k,) is scratch."""
     k = z.shape[0]
+    if k == 4:
+        return _pick4(z, frac, tie, cell, spread_quantum, distance_quantum, span)
     cnt = 0
     for s in range(k):  # unknown heights sort last, as inf
         known = not math.isnan(z[s])
@@ -90,17 +155,11 @@ def _pick(
         if below <= rank < upto:
             med = buf[s]
     best, pick = math.inf, 0
+    q = (cell, spread_quantum, distance_quantum, span)
     for s in range(k):
         if math.isnan(z[s]):
             continue
-        spread_q = math.floor(abs(z[s] - med) / spread_quantum)
-        fa, fb = frac[s, 0] - 0.5, frac[s, 1] - 0.5
-        # hypot's steps, as numpy's hypot rounds them (hypot costs some 20 ns, a square root
-        # 1; the two differ by an ulp or so, which moves a step only within 1e-9 of its edge)
-        d = math.sqrt(fa * fa + fb * fb) * cell / distance_quantum
-        if abs(d - math.floor(d + 0.5)) < 1e-9:
-            d = math.hypot(fa, fb) * cell / distance_quantum
-        key = spread_q * span + math.floor(d) + tie[s]
+        key = _key(z[s], med, frac[s, 0], frac[s, 1], tie[s], q)
         if key < best:
             best, pick = key, s
     return pick
