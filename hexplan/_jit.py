@@ -7,15 +7,15 @@ and the tests hold each kernel to a numpy reading of its rule, to the bit. Where
 - elementary functions (``sin``, ``cos``, ``atan``, ``atan2``, ``hypot``) are the C
   library's, as numpy's float64 loops call them without AVX-512 (``hexplan.pinned`` turns
   numpy's AVX-512 loops off; numba's SVML, which rounds them otherwise, too);
-- a matrix product of two or more rows by a 3 × 3 matrix is :func:`fma`'s chain,
-  ``fma(a2, b2, fma(a1, b1, a0·b0))`` per entry, as numpy's OpenBLAS computes it with its
-  Haswell kernels (``hexplan.pinned`` holds it to them); a single row (a vector times a
-  matrix) is the plain sum ``a0·b0 + a1·b1 + a2·b2``, as OpenBLAS's gemv takes it.
+- a matrix product of two or more rows by a 3 × 3 matrix is :func:`fma`'s chain from zero,
+  ``fma(a2, b2, fma(a1, b1, fma(a0, b0, 0)))`` per entry, as numpy's OpenBLAS computes it
+  with its Haswell kernels (``hexplan.pinned`` holds it to them); a single row (a vector
+  times a matrix, OpenBLAS's gemv) is the plain sum from zero, ``((0 + a0·b0) + a1·b1) +
+  a2·b2``. Starting from zero matters only for the sign of a zero result.
 
 Kernels are compiled at their first call and cached beside their module (``__pycache__``,
-or numba's user-wide cache where that is read-only): some 4 s for the three in all on this
-2-core machine, once per install; a process that finds the cache loads them in
-milliseconds.
+or numba's user-wide cache where that is read-only): some 15 s for them all on this 2-core
+machine, once per install; a process that finds the cache loads them in milliseconds.
 """
 
 from __future__ import annotations

@@ -364,7 +364,7 @@ def _joints_world(
             body[3, 0], body[3, 1], body[3, 2] = mx + ca * r2, my + sa * r2, z1 - t * math.sin(q12)
             for k in range(4):
                 for j in range(3):
-                    acc = body[k, 0] * R[b, j, 0]
+                    acc = fma(body[k, 0], R[b, j, 0], 0.0)
                     acc = fma(body[k, 1], R[b, j, 1], acc)
                     out[b, leg, k, j] = fma(body[k, 2], R[b, j, 2], acc) + p[b, j]
 

@@ -79,7 +79,7 @@ def _sample_poses(
                 f = paths[m, leg, k] if swing[m, leg] else feet[m, leg]
                 v0, v1, v2 = f[0] - P[m, k, 0], f[1] - P[m, k, 1], f[2] - P[m, k, 2]
                 for j in range(3):
-                    acc = fma(v1, R[m, k, 1, j], v0 * R[m, k, 0, j])
+                    acc = fma(v1, R[m, k, 1, j], fma(v0, R[m, k, 0, j], 0.0))
                     in_body[m, k, leg, j] = fma(v2, R[m, k, 2, j], acc)
 
 

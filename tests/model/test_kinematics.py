@@ -260,3 +260,4 @@ def test_compiled_joints_in_the_world_are_numpys_product(
     want = (joints @ np.swapaxes(R, -1, -2) + p[:, None]).reshape(30, 6, 4, 3)
     got = LegKinematics.from_geometry(robot.geometry).joint_positions_world(q, R, p)
     np.testing.assert_array_equal(got, want)
+    np.testing.assert_array_equal(np.signbit(got), np.signbit(want))  # zeros' signs too

@@ -207,6 +207,7 @@ def test_the_sample_poses_are_the_rule_read_in_numpy() -> None:
     ts = np.linspace(0.0, 1.0, n)
     feet, paths = rng.normal(0, 0.3, (M, 6, 3)), rng.normal(0, 0.3, (M, 6, n, 3))
     swing = rng.random((M, 6)) < 0.5
+    feet[:10] = A_pos[:10, None]  # feet at the body's start: zeros in the product
     P = A_pos[:, None] + ts[:, None] * (B_pos - A_pos)[:, None]
     rp = A_rpy[:, None] + ts[:, None] * (B_rpy - A_rpy)[:, None]
     R = rotations_from_rpy(rp)
@@ -216,3 +217,4 @@ def test_the_sample_poses_are_the_rule_read_in_numpy() -> None:
     _sample_poses(A_pos, B_pos, A_rpy, B_rpy, ts, feet, paths, swing, *got)
     for a, b in zip(got, (P, rp, R, want), strict=True):
         np.testing.assert_array_equal(a, b)
+        np.testing.assert_array_equal(np.signbit(a), np.signbit(b))  # zeros' signs too
