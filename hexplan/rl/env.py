@@ -53,9 +53,10 @@ import gymnasium as gym
 import numpy as np
 from numpy.typing import NDArray
 
+from hexplan._jit import fma, kernel
 from hexplan._validation import FloatArray
 from hexplan.errors import InvalidInputError
-from hexplan.model.geometry import BodyPose, rotations_from_rpy
+from hexplan.model.geometry import BodyPose, rotation_into
 from hexplan.model.hexapod import Hexapod
 from hexplan.phase.action import GaitAction
 from hexplan.phase.phases import PHASES, Phase, phase_index
@@ -213,23 +214,69 @@ def gait_observations(
 ) -> NDArray[np.float32]:
     """(N, size) observations of N states at once: grids M (N, 6, 3, n, n) and valid
     (N, 6, n, n) in the world, body positions and rpy (N, 3), feet (N, 6, 3), the last phase's
-    swing legs (N, 6), targets (N, 3)."""
-    N = len(position)
-    R = rotations_from_rpy(rpy)  # (N, 3, 3)
-    p = np.moveaxis(M, 2, -1)  # (N, 6, n, n, 3)
-    rel = (p - position[:, None, None, None]) @ R[:, None, None]
-    rel[~valid] = 0.0
-    parts = [
-        np.moveaxis(rel, -1, 2).reshape(N, -1),
-        valid.reshape(N, -1).astype(float),
-        position - feet.mean(axis=1),
-        rpy,
-        ((feet - position[:, None]) @ R).reshape(N, -1),
-        last_swing.astype(float),
-        ((target - position)[:, None] @ R)[:, 0],
-    ]
-    out: NDArray[np.float32] = np.concatenate(parts, axis=1).astype(np.float32)
+    swing legs (N, 6), targets (N, 3). One compiled pass (:func:`_observations`)."""
+    N, legs, _, n, _ = M.shape
+    out = np.empty((N, ObservationLayout(legs, n).size), dtype=np.float32)
+    c = np.ascontiguousarray
+    _observations(
+        c(M, dtype=float), c(valid, dtype=bool), c(position, dtype=float), c(rpy, dtype=float),
+        c(feet, dtype=float), c(last_swing, dtype=bool), c(target, dtype=float), out,
+    )  # fmt: skip
     return out
+
+
+@kernel
+def _observations(
+    M: FloatArray,
+    valid: NDArray[np.bool_],
+    position: FloatArray,
+    rpy: FloatArray,
+    feet: FloatArray,
+    last_swing: NDArray[np.bool_],
+    target: FloatArray,
+    out: NDArray[np.float32],
+) -> None:
+    """:func:`gait_observations` into out (N, size): the module docstring's parts in order,
+    each in the arithmetic of its numpy reading (the points into the body frame as numpy's
+    ``(p − position) @ R``, :func:`~hexplan._jit.fma`'s chain; the target, a single row, the
+    plain sum), rounded to float32 once."""
+    R = np.empty((3, 3))
+    N, L, _, n, _ = M.shape
+    nn = n * n
+    for b in range(N):
+        rotation_into(rpy[b, 0], rpy[b, 1], rpy[b, 2], R)
+        x0, x1, x2 = position[b, 0], position[b, 1], position[b, 2]
+        for leg in range(L):
+            for i in range(n):
+                for j in range(n):
+                    cell = leg * 3 * nn + i * n + j
+                    ok = valid[b, leg, i, j]
+                    v0, v1, v2 = (
+                        M[b, leg, 0, i, j] - x0,
+                        M[b, leg, 1, i, j] - x1,
+                        M[b, leg, 2, i, j] - x2,
+                    )
+                    for k in range(3):
+                        rel = fma(v2, R[2, k], fma(v1, R[1, k], fma(v0, R[0, k], 0.0)))
+                        out[b, cell + k * nn] = rel if ok else 0.0
+                    out[b, L * 3 * nn + leg * nn + i * n + j] = 1.0 if ok else 0.0
+        o = L * 4 * nn
+        for k in range(3):  # the centre of mass less the mean of the feet, numpy's sum
+            acc = feet[b, 0, k]
+            for leg in range(1, L):
+                acc += feet[b, leg, k]
+            out[b, o + k] = position[b, k] - acc / L
+            out[b, o + 3 + k] = rpy[b, k]
+        o += 6
+        for leg in range(L):
+            v0, v1, v2 = feet[b, leg, 0] - x0, feet[b, leg, 1] - x1, feet[b, leg, 2] - x2
+            for k in range(3):
+                out[b, o + 3 * leg + k] = fma(v2, R[2, k], fma(v1, R[1, k], fma(v0, R[0, k], 0.0)))
+            out[b, o + 3 * L + leg] = 1.0 if last_swing[b, leg] else 0.0
+        o += 4 * L
+        v0, v1, v2 = target[b, 0] - x0, target[b, 1] - x1, target[b, 2] - x2
+        for k in range(3):
+            out[b, o + k] = ((0.0 + v0 * R[0, k]) + v1 * R[1, k]) + v2 * R[2, k]
 
 
 def action_mask(

@@ -216,3 +216,53 @@ def test_refusal_memory_leaves_out_refused_cells_until_the_robot_moves() -> None
     only[swing_cells] = True
     memory.chose(obs, action)
     assert np.array_equal(memory.mask(obs, {"action_mask": only, "outcome": "out_of_reach"}), only)
+
+
+def _observations_by_numpy(
+    M: np.ndarray,
+    valid: np.ndarray,
+    position: np.ndarray,
+    rpy: np.ndarray,
+    feet: np.ndarray,
+    last: np.ndarray,
+    target: np.ndarray,
+) -> np.ndarray:
+    """The observation vector read in numpy: its parts in the module docstring's order."""
+    from hexplan.model.geometry import rotations_from_rpy
+
+    N = len(position)
+    R = rotations_from_rpy(rpy)
+    rel = (np.moveaxis(M, 2, -1) - position[:, None, None, None]) @ R[:, None, None]
+    rel[~valid] = 0.0
+    parts = [
+        np.moveaxis(rel, -1, 2).reshape(N, -1),
+        valid.reshape(N, -1).astype(float),
+        position - feet.mean(axis=1),
+        rpy,
+        ((feet - position[:, None]) @ R).reshape(N, -1),
+        last.astype(float),
+        ((target - position)[:, None] @ R)[:, 0],
+    ]
+    out: np.ndarray = np.concatenate(parts, axis=1).astype(np.float32)
+    return out
+
+
+def test_compiled_observations_are_the_rule_read_in_numpy() -> None:
+    from hexplan.rl.env import gait_observations
+
+    rng = np.random.default_rng(6)
+    N = 40
+    M = rng.normal(0.0, 1.0, (N, 6, 3, 10, 10))
+    valid = rng.random((N, 6, 10, 10)) < 0.8
+    position, rpy = rng.normal(0.0, 1.0, (N, 3)), rng.normal(0.0, 0.4, (N, 3))
+    feet = position[:, None] + rng.normal(0.0, 0.2, (N, 6, 3))
+    feet[:5, 0] = position[:5]  # a foot at the body's origin: zeros in the product
+    target = position.copy()
+    target[:, 0] += rng.uniform(0.0, 2.0, N)
+    target[:5] = position[:5]  # at the target
+    last = rng.random((N, 6)) < 0.5
+    got = gait_observations(M, valid, position, rpy, feet, last, target)
+    want = _observations_by_numpy(M, valid, position, rpy, feet, last, target)
+    assert got.dtype == np.float32 and got.shape == want.shape
+    np.testing.assert_array_equal(got, want)
+    np.testing.assert_array_equal(np.signbit(got), np.signbit(want))  # zeros' signs too
