@@ -325,13 +325,16 @@ class BodyPose:
         return cls._of(np.array(position, dtype=np.float64), np.array(rpy, dtype=np.float64))
 
     @classmethod
-    def _of(cls, position: FloatArray, rpy: FloatArray) -> BodyPose:
-        """The pose of checked (3,) float arrays of its own (made read-only here)."""
+    def _of(
+        cls, position: FloatArray, rpy: FloatArray, rotation: FloatArray | None = None
+    ) -> BodyPose:
+        """The pose of checked (3,) float arrays of its own (made read-only here), with its
+        rotation when the caller has it."""
         pose = object.__new__(cls)
         s = object.__setattr__
         s(pose, "position", _ro(position))
         s(pose, "rpy", _ro(rpy))
-        s(pose, "rotation", _ro(rotation_from_rpy(rpy)))
+        s(pose, "rotation", _ro(rotation_from_rpy(rpy) if rotation is None else rotation))
         return pose
 
     @classmethod
@@ -342,7 +345,11 @@ class BodyPose:
         A = as_float_array("BodyPose.sequence rpy", rpy, (None, 3))
         if len(P) != len(A):
             raise ShapeError(f"BodyPose.sequence: {len(P)} positions but {len(A)} rpy rows")
-        return tuple(cls._of(p.copy(), a.copy()) for p, a in zip(P, A, strict=True))
+        # one vectorized pass for the rotations: rotation_from_rpy's products, and the same
+        # sin and cos (the C library's), so the same matrices
+        R = rotations_from_rpy(A)
+        P, A = P.copy(), A.copy()
+        return tuple(cls._of(P[k], A[k], R[k]) for k in range(len(P)))
 
     @classmethod
     def identity(cls) -> BodyPose:
