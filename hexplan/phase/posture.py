@@ -30,9 +30,10 @@ from typing import Any, NamedTuple, Protocol
 import numpy as np
 from numpy.typing import NDArray
 
+from hexplan._jit import fma, helper, kernel
 from hexplan._validation import FloatArray, as_float_array
 from hexplan.errors import InvalidInputError, SolverNotFoundError
-from hexplan.model.geometry import BodyPose, rpy_from_rotation
+from hexplan.model.geometry import BodyPose, rpy_from_rows
 from hexplan.model.hexapod import NOMINAL_BODY_HEIGHT, Hexapod
 from hexplan.phase.stability import (
     _REVERSED,
@@ -135,22 +136,79 @@ class PostureQP:
     x_names: tuple[str, ...] = ("dx", "dy", "dz", "wx", "wy", "wz", "margin")
 
 
-def _skew(v: FloatArray) -> FloatArray:
-    return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
+@helper
+def _skew_into(v0: float, v1: float, v2: float, K: FloatArray) -> None:
+    """The cross-product matrix of v into K (3, 3)."""
+    K[0, 0], K[0, 1], K[0, 2] = 0.0, -v2, v1
+    K[1, 0], K[1, 1], K[1, 2] = v2, 0.0, -v0
+    K[2, 0], K[2, 1], K[2, 2] = -v1, v0, 0.0
 
 
-def _rotvec_matrix(w: FloatArray) -> FloatArray:
-    th = float(np.linalg.norm(w))
-    if th < 1e-12:
-        return np.eye(3) + _skew(w)
-    K = _skew(w / th)
-    return np.eye(3) + math.sin(th) * K + (1 - math.cos(th)) * K @ K
+@helper
+def _product_into(A: FloatArray, B: FloatArray, C: FloatArray) -> None:
+    """C = A @ B (3 × 3) as numpy's OpenBLAS rounds it (:func:`~hexplan._jit.fma`'s chain)."""
+    for i in range(3):
+        for j in range(3):
+            C[i, j] = fma(A[i, 2], B[2, j], fma(A[i, 1], B[1, j], fma(A[i, 0], B[0, j], 0.0)))
+
+
+@kernel
+def _apply_steps(
+    position: FloatArray, rotation: FloatArray, x: FloatArray, pos: FloatArray, out: FloatArray
+) -> None:
+    """:func:`apply_step` of M poses (positions (M, 3), rotations (M, 3, 3)) and steps
+    x (M, ≥ 6) into pos (M, 3) and the new rotations out (M, 3, 3): the shift, and the
+    rotation vector's matrix (Rodrigues) before the body's rotation, in numpy's arithmetic
+    (``np.eye(3) + sin θ·K + (1 − cos θ)·K @ K``, then ``@ R``)."""
+    K, KK, Rv, R = np.empty((3, 3)), np.empty((3, 3)), np.empty((3, 3)), np.empty((3, 3))
+    for m in range(x.shape[0]):
+        w0, w1, w2 = x[m, 3], x[m, 4], x[m, 5]
+        th = math.sqrt((w0 * w0 + w1 * w1) + w2 * w2)
+        if th < 1e-12:
+            _skew_into(w0, w1, w2, K)
+            for i in range(3):
+                for j in range(3):
+                    Rv[i, j] = (1.0 if i == j else 0.0) + K[i, j]
+        else:
+            _skew_into(w0 / th, w1 / th, w2 / th, K)
+            s, c = math.sin(th), 1 - math.cos(th)
+            for i in range(3):
+                for j in range(3):
+                    KK[i, j] = c * K[i, j]  # ((1 − cos θ)·K) @ K
+            _product_into(KK, K, R)
+            for i in range(3):
+                for j in range(3):
+                    Rv[i, j] = ((1.0 if i == j else 0.0) + s * K[i, j]) + R[i, j]
+        _product_into(Rv, rotation[m], out[m])
+        for j in range(3):
+            pos[m, j] = position[m, j] + x[m, j]
+
+
+def _stepped(bodies: Sequence[BodyPose], x: FloatArray) -> list[BodyPose]:
+    """:func:`apply_step` of each body and its row of x (M, ≥ 6): the new rotations in one
+    compiled pass, their angles in Python (:func:`rpy_from_rows`: CPython's own hypot, which
+    rounds unlike the C library's)."""
+    M = len(bodies)
+    pos, R = np.empty((M, 3)), np.empty((M, 3, 3))
+    _apply_steps(
+        np.array([b.position for b in bodies]).reshape(M, 3),
+        np.array([b.rotation for b in bodies]).reshape(M, 3, 3),
+        np.ascontiguousarray(x, dtype=float).reshape(M, -1),
+        pos,
+        R,
+    )
+    if not (np.isfinite(pos).all() and np.isfinite(R).all()):
+        raise InvalidInputError("posture step: the solver's step is not finite")
+    out = []
+    for i, r in enumerate(R.tolist()):
+        rpy = rpy_from_rows(r[0][0], r[0][1], r[1][0], r[1][1], r[2][0], r[2][1], r[2][2])
+        out.append(BodyPose._of(pos[i], np.array(rpy)))
+    return out
 
 
 def apply_step(body: BodyPose, x: FloatArray) -> BodyPose:
     """The pose after the shift and rotation of ``x`` (first six entries)."""
-    R = _rotvec_matrix(np.asarray(x[3:6])) @ body.rotation
-    return BodyPose(position=body.position + np.asarray(x[:3]), rpy=rpy_from_rotation(R))
+    return _stepped([body], np.asarray(x, dtype=float)[None, :6])[0]
 
 
 def _check(feet: Any, support: Any) -> tuple[FloatArray, NDArray[np.bool_]]:
@@ -917,6 +975,8 @@ class PostureOptimizer:
         data = self._workspace.prepare(_Stacked(lin["P"], lin["q"], A, l, u))
         poses: list[BodyPose | None] = []
         times, extras, reasons = [], [], []
+        solved: list[int] = []
+        steps: list[FloatArray] = []
         polygon = lin["edges"] > 0
         for i in range(M):
             if not polygon[i]:  # no polygon to keep the centre of mass in: nothing to solve
@@ -932,10 +992,17 @@ class PostureOptimizer:
             t3 = time.perf_counter()
             self.solves += 1
             ok = status == "solved"
-            poses.append(apply_step(bodies[i], x) if ok else None)
+            poses.append(None)
+            if ok:
+                solved.append(i)
+                steps.append(x[:6])
             times.append(t3 - t2)
             extras.append({"status": status, "iterations": iterations, "x": x})
             reasons.append("" if ok else f"{self.solver.upper()}: {status}")
+        if solved:  # the solved stances' poses, in one pass
+            stepped = _stepped([bodies[i] for i in solved], np.array(steps))
+            for i, pose in zip(solved, stepped, strict=True):
+                poses[i] = pose
         results = _finish_batch(
             self.robot,
             f,

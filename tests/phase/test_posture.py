@@ -184,3 +184,46 @@ def test_the_hot_path_reports_what_it_cannot_do(robot: Hexapod, stance, solver: 
     assert res.margin < 0
     with pytest.raises(InvalidInputError, match="finite"):
         opt.solve(np.full((6, 3), np.nan), sup, BODY)
+
+
+def _apply_step_by_numpy(body: BodyPose, x: np.ndarray) -> BodyPose:
+    """A posture step read in numpy: the shift, and Rodrigues' matrix of the rotation
+    vector before the body's rotation."""
+    import math
+
+    from hexplan.model.geometry import rpy_from_rotation
+
+    def skew(v: np.ndarray) -> np.ndarray:
+        return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
+
+    w = np.asarray(x[3:6])
+    th = float(np.linalg.norm(w))
+    if th < 1e-12:
+        Rv = np.eye(3) + skew(w)
+    else:
+        K = skew(w / th)
+        Rv = np.eye(3) + math.sin(th) * K + (1 - math.cos(th)) * K @ K
+    R = Rv @ body.rotation
+    return BodyPose(position=body.position + np.asarray(x[:3]), rpy=rpy_from_rotation(R))
+
+
+def test_a_posture_step_is_the_rule_read_in_numpy() -> None:
+    from hexplan.phase.posture import _stepped, apply_step
+
+    rng = np.random.default_rng(8)
+    bodies = [
+        BodyPose(position=rng.normal(0.0, 1.0, 3), rpy=rng.uniform(-1.5, 1.5, 3))
+        for _ in range(300)
+    ]
+    x = rng.normal(0.0, 0.05, (300, 7))
+    x[:20, 3:6] = 0.0  # no rotation
+    x[20:40, 3:6] *= 1e-12  # below Rodrigues' threshold
+    x[40:60, 3:5] = 0.0  # about one axis
+    got = _stepped(bodies, x[:, :6])
+    for k, (b, pose) in enumerate(zip(bodies, got, strict=True)):
+        want = _apply_step_by_numpy(b, x[k])
+        for a, w in ((pose.position, want.position), (pose.rpy, want.rpy)):
+            np.testing.assert_array_equal(a, w)
+            np.testing.assert_array_equal(np.signbit(a), np.signbit(w))
+        np.testing.assert_array_equal(pose.rotation, want.rotation)
+    assert apply_step(bodies[0], x[0]) == got[0]
