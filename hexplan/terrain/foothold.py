@@ -449,7 +449,11 @@ class FootholdGridBuilder:
         """Where ``samples_per_cell`` random points fall within every cell of N bodies'
         squares: (N, 6, n, n, k, 2) fractions along and across the heading, off the borders."""
         n, k, b = self.config.cells, self.config.samples_per_cell, self.config.border
-        frac: FloatArray = rng.uniform(b, 1 - b, size=(N, 6, n, n, k, 2))
+        # rng.uniform(b, 1 - b, size)'s draws and arithmetic (b + (1 − b − b)·u), in place:
+        # the same numbers, in half its time
+        frac: FloatArray = rng.random((N, 6, n, n, k, 2))
+        frac *= (1 - b) - b
+        frac += b
         return frac
 
     def _points(
