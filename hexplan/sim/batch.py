@@ -32,7 +32,7 @@ from hexplan.phase.posture import PostureConfig, PostureOptimizer
 from hexplan.phase.stability import GRAVITY, stability_margins
 from hexplan.phase.swing import swing_paths
 from hexplan.sim.quasistatic import Outcome, QuasiStaticConfig, RobotState
-from hexplan.terrain.batch import TerrainBatch
+from hexplan.terrain.batch import TerrainBatch, bilinear_at, terrain_row
 from hexplan.terrain.collision import (
     LegTerrainCollision,
     leg_collision_batch,
@@ -81,6 +81,50 @@ def _sample_poses(
                 for j in range(3):
                     acc = fma(v1, R[m, k, 1, j], fma(v0, R[m, k, 0, j], 0.0))
                     in_body[m, k, leg, j] = fma(v2, R[m, k, 2, j], acc)
+
+
+@kernel
+def _into_body(feet: FloatArray, pos: FloatArray, rpy: FloatArray, out: FloatArray) -> None:
+    """Feet (N, 6, 3) in the world into the frames of bodies at pos, rpy (N, 3), into out."""
+    R = np.empty((3, 3))
+    for m in range(pos.shape[0]):
+        rotation_into(rpy[m, 0], rpy[m, 1], rpy[m, 2], R)
+        for leg in range(feet.shape[1]):
+            v0, v1, v2 = (
+                feet[m, leg, 0] - pos[m, 0],
+                feet[m, leg, 1] - pos[m, 1],
+                feet[m, leg, 2] - pos[m, 2],
+            )
+            for j in range(3):
+                out[m, leg, j] = fma(v2, R[2, j], fma(v1, R[1, j], fma(v0, R[0, j], 0.0)))
+
+
+@kernel
+def _underside_gaps(
+    heights: FloatArray,
+    params: FloatArray,
+    env: NDArray[np.intp],
+    pos: FloatArray,
+    rpy: FloatArray,
+    points: FloatArray,
+    gap: FloatArray,
+) -> None:
+    """Per body (on terrain env (M,), at pos, rpy (M, 3)), the least height of the points
+    (K, 3) of its underside (body frame) over the terrain under them [m] (inf where none is
+    over the map) into gap (M,): numpy's ``points @ R.T + pos`` and bilinear heights."""
+    R, w = np.empty((3, 3)), np.empty(3)
+    for m in range(pos.shape[0]):
+        rotation_into(rpy[m, 0], rpy[m, 1], rpy[m, 2], R)
+        offset, nx, ny, ox, oy, res, x_max, y_max = terrain_row(params, env[m])
+        low = math.inf
+        for k in range(points.shape[0]):
+            for j in range(3):
+                acc = fma(points[k, 1], R[j, 1], fma(points[k, 0], R[j, 0], 0.0))
+                w[j] = fma(points[k, 2], R[j, 2], acc) + pos[m, j]
+            g = bilinear_at(heights, offset, nx, ny, ox, oy, res, x_max, y_max, w[0], w[1])
+            if not math.isnan(g):
+                low = min(low, w[2] - g)
+        gap[m] = low
 
 
 @kernel
@@ -517,10 +561,9 @@ class BatchQuasiStaticSimulator:
         # the body's underside against the terrain below it
         idx = np.flatnonzero(live)
         if len(idx):
-            RB = rotations_from_rpy(B_rpy[idx])
-            under = self._underside @ np.swapaxes(RB, -1, -2) + B_pos[idx, None]
-            ground = self.terrains.height_at(idx[:, None], under[..., 0], under[..., 1])
-            gap = np.where(np.isfinite(ground), under[..., 2] - ground, np.inf).min(axis=1)
+            t = self.terrains
+            gap = np.empty(len(idx))
+            _underside_gaps(t.heights, t.params, idx, B_pos[idx], B_rpy[idx], self._underside, gap)
             low = np.zeros(N, dtype=bool)
             low[idx] = gap < 0.0
             depth = dict(zip((int(i) for i in idx), -gap, strict=True))
@@ -572,8 +615,11 @@ class BatchQuasiStaticSimulator:
     # ------------------------------------------------------------------ helpers
     @staticmethod
     def _to_body(feet: FloatArray, pos: FloatArray, rpy: FloatArray) -> FloatArray:
-        """(N, 6, 3) world points into each robot's body frame."""
-        out: FloatArray = (feet - pos[:, None]) @ rotations_from_rpy(rpy)
+        """(N, 6, 3) world points into each robot's body frame (numpy's
+        ``(feet − pos) @ R``, compiled: :func:`_into_body`)."""
+        out = np.empty((len(pos), 6, 3))
+        c = np.ascontiguousarray
+        _into_body(c(feet, dtype=float), c(pos, dtype=float), c(rpy, dtype=float), out)
         return out
 
     def _leg_hits(

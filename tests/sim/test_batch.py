@@ -218,3 +218,35 @@ def test_the_sample_poses_are_the_rule_read_in_numpy() -> None:
     for a, b in zip(got, (P, rp, R, want), strict=True):
         np.testing.assert_array_equal(a, b)
         np.testing.assert_array_equal(np.signbit(a), np.signbit(b))  # zeros' signs too
+
+
+def test_the_body_frame_and_the_underside_are_the_rule_read_in_numpy(robot: Hexapod) -> None:
+    """The compiled feet-into-the-body pass and the underside's gap to the terrain give
+    numpy's ``(f − p) @ R`` and ``points @ R.T + p`` over bilinear heights to the bit."""
+    from hexplan.model.geometry import rotations_from_rpy
+    from hexplan.sim.batch import _into_body, _underside_gaps
+
+    terrains = [Terrain.step(0.08, start=0.1), Terrain.rough(0.05, seed=2)]
+    sim = BatchQuasiStaticSimulator(robot, terrains)
+    rng = np.random.default_rng(9)
+    M = 200
+    env = rng.integers(2, size=M)
+    pos = np.column_stack(
+        (rng.uniform(-1.5, 3.5, M), rng.uniform(-0.7, 0.7, M), rng.uniform(-0.05, 0.2, M))
+    )
+    rpy = rng.normal(0.0, 0.3, (M, 3))
+    feet = pos[:, None] + rng.normal(0.0, 0.2, (M, 6, 3))
+    feet[:10, 0] = pos[:10]  # zeros in the product
+    R = rotations_from_rpy(rpy)
+    got = np.empty((M, 6, 3))
+    _into_body(feet, pos, rpy, got)
+    want = (feet - pos[:, None]) @ R
+    np.testing.assert_array_equal(got, want)
+    np.testing.assert_array_equal(np.signbit(got), np.signbit(want))
+    under = sim._underside @ np.swapaxes(R, -1, -2) + pos[:, None]
+    ground = sim.terrains.height_at(env[:, None], under[..., 0], under[..., 1])
+    want_gap = np.where(np.isfinite(ground), under[..., 2] - ground, np.inf).min(axis=1)
+    gap = np.empty(M)
+    _underside_gaps(sim.terrains.heights, sim.terrains.params, env, pos, rpy, sim._underside, gap)
+    np.testing.assert_array_equal(gap, want_gap)
+    assert np.isinf(gap).any() and (gap < 0).any() and (gap > 0).any()  # off, into, above
