@@ -14,7 +14,7 @@ from numpy.typing import NDArray
 from hexplan._jit import helper, kernel
 from hexplan._validation import FloatArray, as_float_array, finite_scalar
 from hexplan.errors import InvalidInputError
-from hexplan.terrain.batch import TerrainBatch, bilinear_at, terrain_row
+from hexplan.terrain.batch import KernelArrays, TerrainBatch, height_on
 from hexplan.terrain.surface import Terrain
 
 __all__ = ["SwingConfig", "swing_path", "swing_paths"]
@@ -150,8 +150,7 @@ def _shape(
 
 @kernel
 def _path_ground(
-    heights: FloatArray,
-    params: FloatArray,
+    T: KernelArrays,
     env: NDArray[np.intp],
     a: FloatArray,
     b: FloatArray,
@@ -160,11 +159,9 @@ def _path_ground(
 ) -> None:
     """The ground (M, F) under the dense points ``fine`` of M paths a → b on terrains env."""
     for m in range(a.shape[0]):
-        offset, nx, ny, ox, oy, res, x_max, y_max = terrain_row(params, env[m])
         d0, d1 = b[m, 0] - a[m, 0], b[m, 1] - a[m, 1]
         for f in range(fine.shape[0]):
-            x, y = a[m, 0] + fine[f] * d0, a[m, 1] + fine[f] * d1
-            out[m, f] = bilinear_at(heights, offset, nx, ny, ox, oy, res, x_max, y_max, x, y)
+            out[m, f] = height_on(T, env[m], a[m, 0] + fine[f] * d0, a[m, 1] + fine[f] * d1)
 
 
 def swing_paths(
@@ -190,7 +187,7 @@ def swing_paths(
         terrains, env = heights
         ground = np.empty((len(a), len(fine)))
         e = np.broadcast_to(np.asarray(env, dtype=np.intp), (len(a),))
-        _path_ground(terrains.heights, terrains.params, e, a, b, fine, ground)
+        _path_ground(terrains.arrays, e, a, b, fine, ground)
     else:
         d = b[:, None, :2] - a[:, None, :2]  # (M, 1, 2)
         pts = a[:, None, :2] + fine[None, :, None] * d  # (M, F, 2)

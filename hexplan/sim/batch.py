@@ -32,7 +32,7 @@ from hexplan.phase.posture import PostureConfig, PostureOptimizer
 from hexplan.phase.stability import GRAVITY, stability_margins
 from hexplan.phase.swing import swing_paths
 from hexplan.sim.quasistatic import Outcome, QuasiStaticConfig, RobotState
-from hexplan.terrain.batch import TerrainBatch, bilinear_at, terrain_row
+from hexplan.terrain.batch import KernelArrays, TerrainBatch, height_on
 from hexplan.terrain.collision import (
     LegTerrainCollision,
     leg_collision_batch,
@@ -101,8 +101,7 @@ def _into_body(feet: FloatArray, pos: FloatArray, rpy: FloatArray, out: FloatArr
 
 @kernel
 def _underside_gaps(
-    heights: FloatArray,
-    params: FloatArray,
+    T: KernelArrays,
     env: NDArray[np.intp],
     pos: FloatArray,
     rpy: FloatArray,
@@ -115,13 +114,12 @@ def _underside_gaps(
     R, w = np.empty((3, 3)), np.empty(3)
     for m in range(pos.shape[0]):
         rotation_into(rpy[m, 0], rpy[m, 1], rpy[m, 2], R)
-        offset, nx, ny, ox, oy, res, x_max, y_max = terrain_row(params, env[m])
         low = math.inf
         for k in range(points.shape[0]):
             for j in range(3):
                 acc = fma(points[k, 1], R[j, 1], fma(points[k, 0], R[j, 0], 0.0))
                 w[j] = fma(points[k, 2], R[j, 2], acc) + pos[m, j]
-            g = bilinear_at(heights, offset, nx, ny, ox, oy, res, x_max, y_max, w[0], w[1])
+            g = height_on(T, env[m], w[0], w[1])
             if not math.isnan(g):
                 low = min(low, w[2] - g)
         gap[m] = low
@@ -563,7 +561,7 @@ class BatchQuasiStaticSimulator:
         if len(idx):
             t = self.terrains
             gap = np.empty(len(idx))
-            _underside_gaps(t.heights, t.params, idx, B_pos[idx], B_rpy[idx], self._underside, gap)
+            _underside_gaps(t.arrays, idx, B_pos[idx], B_rpy[idx], self._underside, gap)
             low = np.zeros(N, dtype=bool)
             low[idx] = gap < 0.0
             depth = dict(zip((int(i) for i in idx), -gap, strict=True))

@@ -21,9 +21,22 @@ from hexplan._validation import FloatArray
 from hexplan.errors import InvalidInputError
 from hexplan.terrain.surface import Terrain, bilinear_flat
 
-__all__ = ["TerrainBatch", "bilinear_at", "box_max", "pyramid", "terrain_row"]
+__all__ = [
+    "KernelArrays",
+    "TerrainBatch",
+    "bilinear_at",
+    "box_max",
+    "height_on",
+    "pyramid",
+    "terrain_row",
+]
 
 IntArray = NDArray[np.intp]
+
+#: What the compiled queries read of a batch (:attr:`TerrainBatch.arrays`): the samples, the
+#: per-terrain parameters (:attr:`TerrainBatch.params`), and the max-pooled pyramid with each
+#: terrain's level offsets, level widths and top level.
+KernelArrays = tuple[FloatArray, FloatArray, FloatArray, IntArray, IntArray, IntArray]
 
 
 def pyramid(heights: FloatArray) -> list[FloatArray]:
@@ -87,37 +100,26 @@ def bilinear_at(
     return h
 
 
+@helper
+def height_on(T: KernelArrays, t: int, x: float, y: float) -> float:
+    """:func:`bilinear_at` of one point on terrain ``t`` of a batch's arrays ``T``."""
+    offset, nx, ny, ox, oy, res, x_max, y_max = terrain_row(T[1], t)
+    return bilinear_at(T[0], offset, nx, ny, ox, oy, res, x_max, y_max, x, y)
+
+
 @kernel
-def _heights(
-    heights: FloatArray,
-    params: FloatArray,
-    env: IntArray,
-    x: FloatArray,
-    y: FloatArray,
-    out: FloatArray,
-) -> None:
-    """:func:`bilinear_at` of points x, y (P,) on terrains env (P,) into out (P,)."""
+def _heights(T: KernelArrays, env: IntArray, x: FloatArray, y: FloatArray, out: FloatArray) -> None:
+    """:func:`height_on` of points x, y (P,) on terrains env (P,) into out (P,)."""
     for k in range(env.shape[0]):
-        offset, nx, ny, ox, oy, res, x_max, y_max = terrain_row(params, env[k])
-        out[k] = bilinear_at(heights, offset, nx, ny, ox, oy, res, x_max, y_max, x[k], y[k])
+        out[k] = height_on(T, env[k], x[k], y[k])
 
 
 @helper
-def box_max(
-    pyr: FloatArray,
-    pyr_offset: IntArray,
-    pyr_ny: IntArray,
-    top: IntArray,
-    params: FloatArray,
-    t: int,
-    lo0: float,
-    lo1: float,
-    hi0: float,
-    hi1: float,
-) -> float:
+def box_max(T: KernelArrays, t: int, lo0: float, lo1: float, hi0: float, hi1: float) -> float:
     """:meth:`TerrainBatch.max_height_in` of one box [lo, hi] on terrain ``t``: the four
     blocks that cover it at the level where it spans at most two."""
-    _, nx, ny, ox, oy, res, _, _ = terrain_row(params, t)
+    _, nx, ny, ox, oy, res, _, _ = terrain_row(T[1], t)
+    pyr, pyr_offset, pyr_ny, top = T[2], T[3], T[4], T[5]
     i0 = min(max(math.floor((lo0 - ox) / res), 0), nx - 1)
     j0 = min(max(math.floor((lo1 - oy) / res), 0), ny - 1)
     i1 = min(max(math.ceil((hi0 - ox) / res), 0), nx - 1)
@@ -138,21 +140,11 @@ def box_max(
 
 @kernel
 def _max_heights(
-    pyr: FloatArray,
-    pyr_offset: IntArray,
-    pyr_ny: IntArray,
-    top: IntArray,
-    params: FloatArray,
-    env: IntArray,
-    lo: FloatArray,
-    hi: FloatArray,
-    out: FloatArray,
+    T: KernelArrays, env: IntArray, lo: FloatArray, hi: FloatArray, out: FloatArray
 ) -> None:
     """:func:`box_max` of boxes lo, hi (B, 2) on terrains env (B,) into out (B,)."""
     for b in range(env.shape[0]):
-        out[b] = box_max(
-            pyr, pyr_offset, pyr_ny, top, params, env[b], lo[b, 0], lo[b, 1], hi[b, 0], hi[b, 1]
-        )
+        out[b] = box_max(T, env[b], lo[b, 0], lo[b, 1], hi[b, 0], hi[b, 1])
 
 
 class TerrainBatch:
@@ -256,7 +248,7 @@ class TerrainBatch:
         if not (np.all(np.isfinite(xa)) and np.all(np.isfinite(ya))):
             raise InvalidInputError("height_at: x and y must be finite")
         out = np.empty(xa.shape)
-        _heights(self.heights, self.params, e.ravel(), xa.ravel(), ya.ravel(), out.reshape(-1))
+        _heights(self.arrays, e.ravel(), xa.ravel(), ya.ravel(), out.reshape(-1))
         return out
 
     def bilinear(self, env: IntArray, x: FloatArray, y: FloatArray) -> FloatArray:
@@ -285,12 +277,25 @@ class TerrainBatch:
         e = np.broadcast_to(np.asarray(env, dtype=np.intp), shape).ravel()
         out = np.empty(e.size)
         _max_heights(
-            self.pyramid, self.pyramid_offset, self.pyramid_ny, self.top, self.params, e,
-            np.broadcast_to(lo, (*shape, 2)).reshape(-1, 2),
-            np.broadcast_to(hi, (*shape, 2)).reshape(-1, 2),
+            self.arrays,
+            e,
+            np.ascontiguousarray(np.broadcast_to(lo, (*shape, 2))).reshape(-1, 2),
+            np.ascontiguousarray(np.broadcast_to(hi, (*shape, 2))).reshape(-1, 2),
             out,
-        )  # fmt: skip
+        )
         return out.reshape(shape)
+
+    @property
+    def arrays(self) -> KernelArrays:
+        """What the compiled queries take (:data:`KernelArrays`)."""
+        return (
+            self.heights,
+            self.params,
+            self.pyramid,
+            self.pyramid_offset,
+            self.pyramid_ny,
+            self.top,
+        )
 
     @property
     def params(self) -> FloatArray:

@@ -22,7 +22,7 @@ from hexplan.errors import InvalidInputError
 from hexplan.model.geometry import BodyPose
 from hexplan.model.hexapod import Hexapod
 from hexplan.terrain._fcl import FclShape, FclTerrain, quaternion_z_to
-from hexplan.terrain.batch import TerrainBatch, box_max, terrain_row
+from hexplan.terrain.batch import KernelArrays, TerrainBatch, box_max, terrain_row
 from hexplan.terrain.surface import Terrain
 
 __all__ = [
@@ -331,12 +331,7 @@ def _segment_candidates(
 
 @helper
 def _capsule_hit(
-    heights: FloatArray,
-    pyr: FloatArray,
-    pyr_offset: NDArray[np.intp],
-    pyr_ny: NDArray[np.intp],
-    top: NDArray[np.intp],
-    params: FloatArray,
+    T: KernelArrays,
     t: int,
     a0: float,
     a1: float,
@@ -350,9 +345,10 @@ def _capsule_hit(
     phase of :func:`_segment_candidates`, then its box's samples, in its arithmetic."""
     lo0, lo1 = min(a0, b0) - r, min(a1, b1) - r
     hi0, hi1 = max(a0, b0) + r, max(a1, b1) + r
-    if not box_max(pyr, pyr_offset, pyr_ny, top, params, t, lo0, lo1, hi0, hi1) > min(a2, b2) - r:
+    if not box_max(T, t, lo0, lo1, hi0, hi1) > min(a2, b2) - r:
         return False
-    offset, nx, ny, ox, oy, res, _, _ = terrain_row(params, t)
+    offset, nx, ny, ox, oy, res, _, _ = terrain_row(T[1], t)
+    heights = T[0]
     i0, i1 = (
         int(max(math.ceil((lo0 - ox) / res), 0)),
         int(min(math.floor((hi0 - ox) / res), nx - 1)),
@@ -377,12 +373,7 @@ def _capsule_hit(
 
 @kernel
 def _capsule_hits(
-    heights: FloatArray,
-    pyr: FloatArray,
-    pyr_offset: NDArray[np.intp],
-    pyr_ny: NDArray[np.intp],
-    top: NDArray[np.intp],
-    params: FloatArray,
+    T: KernelArrays,
     env: NDArray[np.intp],
     a: FloatArray,
     b: FloatArray,
@@ -393,7 +384,7 @@ def _capsule_hits(
     into out (C,)."""
     for c in range(env.shape[0]):
         out[c] = _capsule_hit(
-            heights, pyr, pyr_offset, pyr_ny, top, params, env[c],
+            T, env[c],
             a[c, 0], a[c, 1], a[c, 2], b[c, 0], b[c, 1], b[c, 2], r[c],
         )  # fmt: skip
 
@@ -408,8 +399,7 @@ def _segment_hits(
     B, L = a.shape[:2]
     out = np.empty(B * L, dtype=bool)
     _capsule_hits(
-        terrains.heights, terrains.pyramid, terrains.pyramid_offset, terrains.pyramid_ny,
-        terrains.top, terrains.params,
+        terrains.arrays,
         np.broadcast_to(np.asarray(env, dtype=np.intp)[:, None], (B, L)).ravel(),
         np.ascontiguousarray(a, dtype=float).reshape(-1, 3),
         np.ascontiguousarray(b, dtype=float).reshape(-1, 3),
@@ -485,12 +475,7 @@ def _leg_capsules(
 
 @kernel
 def _legs_hit(
-    heights: FloatArray,
-    pyr: FloatArray,
-    pyr_offset: NDArray[np.intp],
-    pyr_ny: NDArray[np.intp],
-    top: NDArray[np.intp],
-    params: FloatArray,
+    T: KernelArrays,
     env: NDArray[np.intp],
     joints: FloatArray,
     radius: FloatArray,
@@ -521,15 +506,13 @@ def _legs_hit(
                     lo0, hi0 = min(lo0, joints[row, leg, k, 0]), max(hi0, joints[row, leg, k, 0])
                     lo1, hi1 = min(lo1, joints[row, leg, k, 1]), max(hi1, joints[row, leg, k, 1])
                     zmin = min(zmin, joints[row, leg, k, 2])
-            bound = box_max(
-                pyr, pyr_offset, pyr_ny, top, params, t, lo0 - rad, lo1 - rad, hi0 + rad, hi1 + rad
-            )
+            bound = box_max(T, t, lo0 - rad, lo1 - rad, hi0 + rad, hi1 + rad)
             if bound > zmin - rad:
                 for k in range(first, last + 1):
                     for leg in range(6):
                         j = joints[row, leg]
                         out[row, leg] |= _capsule_hit(
-                            heights, pyr, pyr_offset, pyr_ny, top, params, t,
+                            T, t,
                             j[k, 0], j[k, 1], j[k, 2], j[k + 1, 0], j[k + 1, 1], j[k + 1, 2],
                             radius[k, leg],
                         )  # fmt: skip
@@ -543,7 +526,7 @@ def _legs_hit(
                     f, g = max(L - exclusion, 1e-4), max(L, 1e-12)
                     b0, b1, b2 = j[2, 0] + d0 * f / g, j[2, 1] + d1 * f / g, j[2, 2] + d2 * f / g
                 out[row, leg] |= _capsule_hit(
-                    heights, pyr, pyr_offset, pyr_ny, top, params, t,
+                    T, t,
                     j[2, 0], j[2, 1], j[2, 2], b0, b1, b2, radius[2, leg],
                 )  # fmt: skip
 
@@ -588,8 +571,7 @@ def leg_collision_batch(
     )
     out = np.empty((len(j), 6), dtype=bool)
     _legs_hit(
-        terrains.heights, terrains.pyramid, terrains.pyramid_offset, terrains.pyramid_ny,
-        terrains.top, terrains.params, np.asarray(env, dtype=np.intp), j, radius,
+        terrains.arrays, np.asarray(env, dtype=np.intp), j, radius,
         (0 in chosen) | 2 * (1 in chosen), 2 in chosen, default_foot_exclusion(robot), out,
     )  # fmt: skip
     return out

@@ -247,6 +247,6 @@ def test_the_body_frame_and_the_underside_are_the_rule_read_in_numpy(robot: Hexa
     ground = sim.terrains.height_at(env[:, None], under[..., 0], under[..., 1])
     want_gap = np.where(np.isfinite(ground), under[..., 2] - ground, np.inf).min(axis=1)
     gap = np.empty(M)
-    _underside_gaps(sim.terrains.heights, sim.terrains.params, env, pos, rpy, sim._underside, gap)
+    _underside_gaps(sim.terrains.arrays, env, pos, rpy, sim._underside, gap)
     np.testing.assert_array_equal(gap, want_gap)
     assert np.isinf(gap).any() and (gap < 0).any() and (gap > 0).any()  # off, into, above
