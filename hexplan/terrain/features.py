@@ -133,6 +133,12 @@ class FeatureConfig:
     planarity: float = 0.006
     max_slope: float = math.radians(35.0)
 
+    def __post_init__(self) -> None:
+        if self.persistence < 1:
+            raise InvalidInputError(
+                f"FeatureConfig.persistence must be at least one bin, got {self.persistence}"
+            )
+
 
 @dataclass(frozen=True, slots=True)
 class RobotTerrainLimits:
@@ -325,17 +331,23 @@ class TerrainFeatureExtractor:
         # first that reads as a feature wins
         p = c.persistence
         big = np.abs(res) > c.jump_threshold
+        # per bin, both tests at once: a gap after it (the ground level before it), and a
+        # deviation from it lasting p bins, all on one side
+        gap = ((np.diff(bu) > c.gap_threshold) & (np.abs(res[:-1]) <= c.jump_threshold)).tolist()
+        run = [False] * len(bu)
+        if p <= len(bu):
+            windows = np.lib.stride_tricks.sliding_window_view
+            lasting = windows(big, p).all(axis=1) & (
+                np.abs(windows(np.sign(res), p).sum(axis=1)) == p
+            )
+            run[: len(lasting)] = lasting.tolist()
         k = 0
         while k < len(bu) - 1:
-            if bu[k + 1] - bu[k] > c.gap_threshold and abs(res[k]) <= c.jump_threshold:
+            if gap[k]:
                 if self._is_shadow(scans, bu[k], bu[k + 1]):
                     # a shadow means a drop: what lies past it, or unknown — never flat
                     return self._drop(scans, bu, res, k, a, g, n_scans)
-            elif (
-                k + p <= len(bu)
-                and big[k : k + p].all()
-                and abs(np.sign(res[k : k + p]).sum()) == p
-            ):
+            elif run[k]:
                 found = self._rise(scans, u, z, bu, bz, res, k, a, g, n_scans)
                 if found is not None:
                     return found

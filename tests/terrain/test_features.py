@@ -195,3 +195,10 @@ def test_no_step_up_where_a_line_fitted_across_an_edge_slopes(
             body = BodyPose(position=p[:3], rpy=p[3:])
             f = ex.update(lidar.scan(terrain, body), body)
         assert f is None or f.kind is not TerrainKind.STEP_UP, (seed, f)
+
+
+def test_a_feature_must_last_at_least_one_bin() -> None:
+    from hexplan.terrain.features import FeatureConfig
+
+    with pytest.raises(InvalidInputError, match="persistence must be at least one bin"):
+        FeatureConfig(persistence=0)
