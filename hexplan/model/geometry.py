@@ -325,16 +325,13 @@ class BodyPose:
         return cls._of(np.array(position, dtype=np.float64), np.array(rpy, dtype=np.float64))
 
     @classmethod
-    def _of(
-        cls, position: FloatArray, rpy: FloatArray, rotation: FloatArray | None = None
-    ) -> BodyPose:
-        """The pose of checked (3,) float arrays of its own (made read-only here), with its
-        rotation when the caller has it."""
+    def _of(cls, position: FloatArray, rpy: FloatArray) -> BodyPose:
+        """The pose of checked (3,) float arrays of its own (made read-only here)."""
         pose = object.__new__(cls)
         s = object.__setattr__
         s(pose, "position", _ro(position))
         s(pose, "rpy", _ro(rpy))
-        s(pose, "rotation", _ro(rotation_from_rpy(rpy) if rotation is None else rotation))
+        s(pose, "rotation", _ro(rotation_from_rpy(rpy)))
         return pose
 
     @classmethod
@@ -346,10 +343,21 @@ class BodyPose:
         if len(P) != len(A):
             raise ShapeError(f"BodyPose.sequence: {len(P)} positions but {len(A)} rpy rows")
         # one vectorized pass for the rotations: rotation_from_rpy's products, and the same
-        # sin and cos (the C library's), so the same matrices
+        # sin and cos (the C library's), so the same matrices; each pose holds rows of three
+        # read-only arrays of the sequence's own (their rows are read-only too)
         R = rotations_from_rpy(A)
         P, A = P.copy(), A.copy()
-        return tuple(cls._of(P[k], A[k], R[k]) for k in range(len(P)))
+        for arr in (P, A, R):
+            arr.setflags(write=False)
+        new, put = object.__new__, object.__setattr__
+        poses = []
+        for k in range(len(P)):
+            pose = new(cls)
+            put(pose, "position", P[k])
+            put(pose, "rpy", A[k])
+            put(pose, "rotation", R[k])
+            poses.append(pose)
+        return tuple(poses)
 
     @classmethod
     def identity(cls) -> BodyPose:
