@@ -283,25 +283,36 @@ class TerrainFeatureExtractor:
         head = np.array([math.cos(yaw), math.sin(yaw)])
         scans = _Scans()
         lo, hi = self.config.window
-        for pts, chan, org, (ranges, dirs) in zip(
-            self._points, self._channels, self._origins, self._rays, strict=True
-        ):
-            u = (pts[:, :2] - ref.position[:2]) @ head
+        # every scan's points and rays in one array each: one product each for all of them
+        # (numpy's matrix-vector product gives each row the same value however many rows)
+        pts = np.concatenate(self._points)
+        dirs = np.concatenate([d for _, d in self._rays])
+        u_all = (pts[:, :2] - ref.position[:2]) @ head
+        ray_u = dirs[:, :2] @ head
+        picks, start = [], 0
+        for p in self._points:  # per scan, its points in the window by distance ahead
+            u = u_all[start : start + len(p)]
             keep = (u >= lo) & (u <= hi)
-            sel = np.flatnonzero(keep)[np.argsort(u[keep])]
-            p = pts[sel]
-            rng = ranges[sel]
-            d = dirs[sel]
+            picks.append(start + np.flatnonzero(keep)[np.argsort(u[keep])])
+            start += len(p)
+        sel = np.concatenate(picks)
+        u_sel, z_sel, ray_u, ray_z = u_all[sel], pts[sel, 2], ray_u[sel], dirs[sel, 2]
+        ranges = np.concatenate([r for r, _ in self._rays])[sel]
+        channels = np.concatenate(self._channels)[sel]
+        start = 0
+        for pick, org in zip(picks, self._origins, strict=True):
+            part = slice(start, start + len(pick))
+            start += len(pick)
             scans.append(
                 _Scan(
-                    u=(p[:, :2] - ref.position[:2]) @ head,
-                    z=p[:, 2],
+                    u=u_sel[part],
+                    z=z_sel[part],
                     origin_u=float((org[:2] - ref.position[:2]) @ head),
                     origin_z=float(org[2]),
-                    ranges=rng,
-                    ray_u=d[:, :2] @ head,
-                    ray_z=d[:, 2],
-                    channels=chan[sel],
+                    ranges=ranges[part],
+                    ray_u=ray_u[part],
+                    ray_z=ray_z[part],
+                    channels=channels[part],
                 )
             )
         return self._classify(scans)
