@@ -14,7 +14,7 @@ and the tests hold each kernel to a numpy reading of its rule, to the bit. Where
   a2·b2``. Starting from zero matters only for the sign of a zero result.
 
 Kernels are compiled at their first call and cached beside their module (``__pycache__``,
-or numba's user-wide cache where that is read-only): some 15 s for them all on this 2-core
+or numba's user-wide cache where that is read-only): some 25 s for them all on this 2-core
 machine, once per install; a process that finds the cache loads them in milliseconds.
 """
 
