@@ -194,30 +194,30 @@ def _grid_cells(
     N, L, n, _, k, _ = frac.shape
     keep, pick = points.size > 0, M.size > 0
     xs, ys, zs = np.empty(k), np.empty(k), np.empty(k)
-    fs, ts, buf = np.empty((k, 2)), np.zeros(k), np.empty(k)
+    buf = np.empty(k)
     known = 0
     for b in range(N):
         terrain = terrain_row(params, env[b])
         for leg in range(L):
             for i in range(n):
                 for j in range(n):
+                    fc = frac[b, leg, i, j]
                     for s in range(k):
-                        fs[s, 0], fs[s, 1] = frac[b, leg, i, j, s, 0], frac[b, leg, i, j, s, 1]
                         xs[s], ys[s], zs[s] = _sample(
                             heights, terrain, centers[b, leg, 0], centers[b, leg, 1],
                             cos_yaw[b], sin_yaw[b],
-                            (i + fs[s, 0]) * cell - half_side, (j + fs[s, 1]) * cell - half_side,
+                            (i + fc[s, 0]) * cell - half_side, (j + fc[s, 1]) * cell - half_side,
                         )  # fmt: skip
                         known += not math.isnan(zs[s])
                         if keep:
                             points[b, leg, i, j, s, 0] = xs[s]
                             points[b, leg, i, j, s, 1] = ys[s]
                             points[b, leg, i, j, s, 2] = zs[s]
-                        if pick:
-                            ts[s] = tie[b, leg, i, j, s]
                     if not pick:
                         continue
-                    q = _pick(zs, fs, ts, cell, spread_quantum, distance_quantum, span, buf)
+                    q = _pick(
+                        zs, fc, tie[b, leg, i, j], cell, spread_quantum, distance_quantum, span, buf
+                    )
                     valid[b, leg, i, j] = q >= 0
                     M[b, leg, 0, i, j] = xs[q] if q >= 0 else 0.0
                     M[b, leg, 1, i, j] = ys[q] if q >= 0 else 0.0
