@@ -19,6 +19,7 @@ import numpy as np
 
 from hexplan._jit import fma, kernel
 from hexplan._validation import FloatArray, StatusArray
+from hexplan.errors import ShapeError
 from hexplan.model.geometry import HexapodGeometry
 
 __all__ = ["LegKinematics", "ReachStatus"]
@@ -228,7 +229,13 @@ class LegKinematics:
         """(B, 6, 3) joint angles with the body at p (B, 3) turned by R (B, 3, 3) → (B, 6, 4, 3)
         :meth:`joint_positions_batch` moved to the world, in one compiled pass
         (:func:`_joints_world`: the same numbers as ``joints @ R.T + p`` in numpy)."""
-        out = np.empty((len(q), 6, 4, 3))
+        B = len(q)
+        if np.shape(q) != (B, 6, 3) or np.shape(R) != (B, 3, 3) or np.shape(p) != (B, 3):
+            raise ShapeError(
+                f"joint_positions_world needs q (B, 6, 3), R (B, 3, 3), p (B, 3); got "
+                f"{np.shape(q)}, {np.shape(R)}, {np.shape(p)}"
+            )
+        out = np.empty((B, 6, 4, 3))
         _joints_world(
             np.ascontiguousarray(q, dtype=float), self.mounts, self.yaws, self.lengths,
             np.ascontiguousarray(R, dtype=float), np.ascontiguousarray(p, dtype=float), out,

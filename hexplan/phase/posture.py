@@ -208,7 +208,10 @@ def _stepped(bodies: Sequence[BodyPose], x: FloatArray) -> list[BodyPose]:
 
 def apply_step(body: BodyPose, x: FloatArray) -> BodyPose:
     """The pose after the shift and rotation of ``x`` (first six entries)."""
-    return _stepped([body], np.asarray(x, dtype=float)[None, :6])[0]
+    step = np.asarray(x, dtype=float).ravel()
+    if len(step) < 6:
+        raise InvalidInputError(f"a posture step has six entries or more, got {len(step)}")
+    return _stepped([body], step[None, :6])[0]
 
 
 def _check(feet: Any, support: Any) -> tuple[FloatArray, NDArray[np.bool_]]:

@@ -174,7 +174,7 @@ def swing_paths(
 
     ``heights(x, y)`` gives the ground under (M, K) points, NaN where unknown; or
     ``(terrains, env)``, a :class:`~hexplan.terrain.batch.TerrainBatch` and each foot's
-    terrain (M,), read in the same compiled pass that shapes the paths.
+    terrain (M,), read by a compiled pass. The paths are shaped in one too (:func:`_shape`).
     """
     cfg = config or SwingConfig()
     finite_scalar("clearance", cfg.clearance, nonneg=True)
@@ -186,12 +186,16 @@ def swing_paths(
     if isinstance(heights, tuple):
         terrains, env = heights
         ground = np.empty((len(a), len(fine)))
-        e = np.broadcast_to(np.asarray(env, dtype=np.intp), (len(a),))
+        e = np.ascontiguousarray(np.broadcast_to(terrains.check_env(env), (len(a),)))
         _path_ground(terrains.arrays, e, a, b, fine, ground)
     else:
         d = b[:, None, :2] - a[:, None, :2]  # (M, 1, 2)
         pts = a[:, None, :2] + fine[None, :, None] * d  # (M, F, 2)
-        ground = np.asarray(heights(pts[..., 0], pts[..., 1]), dtype=float)
+        ground = np.ascontiguousarray(heights(pts[..., 0], pts[..., 1]), dtype=float)
+        if ground.shape != pts.shape[:2]:
+            raise InvalidInputError(
+                f"swing_paths: heights(x, y) gave shape {ground.shape} for {pts.shape[:2]} points"
+            )
     out = np.empty((len(a), len(s), 3))
     _shape(a, b, s, h, ground, float(cfg.clearance), float(cfg.set_down), last, out)
     return s * cfg.duration, out

@@ -215,7 +215,18 @@ def gait_observations(
     """(N, size) observations of N states at once: grids M (N, 6, 3, n, n) and valid
     (N, 6, n, n) in the world, body positions and rpy (N, 3), feet (N, 6, 3), the last phase's
     swing legs (N, 6), targets (N, 3). One compiled pass (:func:`_observations`)."""
-    N, legs, _, n, _ = M.shape
+    N, legs, _, n, _ = np.shape(M)
+    shapes = {
+        "valid": (np.shape(valid), (N, legs, n, n)),
+        "position": (np.shape(position), (N, 3)),
+        "rpy": (np.shape(rpy), (N, 3)),
+        "feet": (np.shape(feet), (N, legs, 3)),
+        "last_swing": (np.shape(last_swing), (N, legs)),
+        "target": (np.shape(target), (N, 3)),
+    }
+    for name, (got, want) in shapes.items():
+        if got != want:
+            raise InvalidInputError(f"gait_observations: {name} has shape {got}, not {want}")
     out = np.empty((N, ObservationLayout(legs, n).size), dtype=np.float32)
     c = np.ascontiguousarray
     _observations(

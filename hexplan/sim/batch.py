@@ -337,6 +337,8 @@ class BatchQuasiStaticSimulator:
         ``body_height`` straight above their centroid, pitched and rolled to the least-squares
         plane through them (clipped to ``max_pitch``)."""
         f = np.ascontiguousarray(feet, dtype=float)
+        if f.ndim != 3 or f.shape[1:] != (6, 3):
+            raise InvalidInputError(f"body_over needs feet (N, 6, 3), got {f.shape}")
         N = len(f)
         c, g, ok = np.empty((N, 3)), np.empty((N, 2)), np.empty(N, dtype=bool)
         _plane_fit(f, c, g, ok)

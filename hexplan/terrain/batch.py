@@ -243,7 +243,7 @@ class TerrainBatch:
         """Bilinear ground height [m] of each point on its terrain, NaN off the map (as
         :meth:`Terrain.height_at` with ``outside="nan"``); ``env``, x, y broadcast."""
         e, xa, ya = np.broadcast_arrays(
-            np.asarray(env, dtype=np.intp), np.asarray(x, dtype=float), np.asarray(y, dtype=float)
+            self.check_env(env), np.asarray(x, dtype=float), np.asarray(y, dtype=float)
         )
         if not (np.all(np.isfinite(xa)) and np.all(np.isfinite(ya))):
             raise InvalidInputError("height_at: x and y must be finite")
@@ -273,8 +273,10 @@ class TerrainBatch:
         Boxes reaching off the map are clamped to it. ``env`` broadcasts against the boxes.
         """
         lo, hi = np.asarray(lo, dtype=float), np.asarray(hi, dtype=float)
+        if lo.shape[-1:] != (2,) or hi.shape[-1:] != (2,):
+            raise InvalidInputError(f"boxes need lo, hi (..., 2), got {lo.shape}, {hi.shape}")
         shape = np.broadcast_shapes(lo.shape[:-1], hi.shape[:-1], np.shape(env))
-        e = np.broadcast_to(np.asarray(env, dtype=np.intp), shape).ravel()
+        e = np.broadcast_to(self.check_env(env), shape).ravel()
         out = np.empty(e.size)
         _max_heights(
             self.arrays,
@@ -284,6 +286,17 @@ class TerrainBatch:
             out,
         )
         return out.reshape(shape)
+
+    def check_env(self, env: Any) -> IntArray:
+        """``env`` as terrain indices (an intp array), every one in 0..N−1 (the compiled
+        queries do not check their indices)."""
+        e = np.asarray(env, dtype=np.intp)
+        if e.size and (e.min() < 0 or e.max() >= len(self.terrains)):
+            raise InvalidInputError(
+                f"terrain indices must lie in 0..{len(self.terrains) - 1}, got "
+                f"{int(e.min())}..{int(e.max())}"
+            )
+        return e
 
     @property
     def arrays(self) -> KernelArrays:

@@ -400,7 +400,7 @@ def _segment_hits(
     out = np.empty(B * L, dtype=bool)
     _capsule_hits(
         terrains.arrays,
-        np.broadcast_to(np.asarray(env, dtype=np.intp)[:, None], (B, L)).ravel(),
+        np.broadcast_to(terrains.check_env(env)[:, None], (B, L)).ravel(),
         np.ascontiguousarray(a, dtype=float).reshape(-1, 3),
         np.ascontiguousarray(b, dtype=float).reshape(-1, 3),
         np.ascontiguousarray(np.broadcast_to(r, (B, L)), dtype=float).ravel(),
@@ -569,9 +569,12 @@ def leg_collision_batch(
             [leg.tibia_radius + clearance for leg in legs],
         ]
     )
+    e = terrains.check_env(env)
+    if e.shape != (len(j),):
+        raise InvalidInputError(f"{len(j)} joint sets but env has shape {e.shape}")
     out = np.empty((len(j), 6), dtype=bool)
     _legs_hit(
-        terrains.arrays, np.asarray(env, dtype=np.intp), j, radius,
+        terrains.arrays, e, j, radius,
         (0 in chosen) | 2 * (1 in chosen), 2 in chosen, default_foot_exclusion(robot), out,
     )  # fmt: skip
     return out

@@ -417,7 +417,9 @@ class FootholdGridBuilder:
         N = len(yaw)
         if not (np.all(np.isfinite(position)) and np.all(np.isfinite(yaw))):
             raise InvalidInputError("foothold grids need finite body positions and headings")
-        e = np.arange(N) if env is None else np.asarray(env, dtype=np.intp)
+        e = np.arange(N) if env is None else terrains.check_env(env)
+        if e.shape != (N,):
+            raise InvalidInputError(f"{N} bodies but env has shape {e.shape}")
         frac = self._fractions(N, rng)
         tie = rng.random(frac.shape[:-1])
         cfg = self.config

@@ -261,3 +261,9 @@ def test_compiled_joints_in_the_world_are_numpys_product(
     got = LegKinematics.from_geometry(robot.geometry).joint_positions_world(q, R, p)
     np.testing.assert_array_equal(got, want)
     np.testing.assert_array_equal(np.signbit(got), np.signbit(want))  # zeros' signs too
+
+
+def test_joints_in_the_world_refuse_mismatched_shapes(robot: Hexapod) -> None:
+    kin = LegKinematics.from_geometry(robot.geometry)
+    with pytest.raises(ShapeError, match="joint_positions_world needs"):
+        kin.joint_positions_world(np.zeros((2, 6, 3)), np.zeros((1, 3, 3)), np.zeros((2, 3)))

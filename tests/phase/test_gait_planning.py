@@ -186,3 +186,11 @@ def test_free_gait_planner_crosses_each_terrain(robot: Hexapod, kind: str) -> No
     assert run.min_margin > 0
     if kind == "slope":
         assert 0 < run.parameter <= math.radians(33)
+
+
+def test_swing_paths_refuse_a_ground_of_the_wrong_shape() -> None:
+    a, b = np.zeros((3, 3)), np.full((3, 3), 0.1)
+    with pytest.raises(InvalidInputError, match=r"heights\(x, y\) gave shape \(3,\)"):
+        swing_paths(a, b, lambda x, y: np.zeros(3))
+    with pytest.raises(InvalidInputError, match="3 starts but 2 ends"):
+        swing_paths(a, b[:2], lambda x, y: np.zeros_like(x))

@@ -227,3 +227,10 @@ def test_a_posture_step_is_the_rule_read_in_numpy() -> None:
             np.testing.assert_array_equal(np.signbit(a), np.signbit(w))
         np.testing.assert_array_equal(pose.rotation, want.rotation)
     assert apply_step(bodies[0], x[0]) == got[0]
+
+
+def test_a_posture_step_needs_six_entries() -> None:
+    from hexplan.phase.posture import apply_step
+
+    with pytest.raises(InvalidInputError, match="six entries or more, got 5"):
+        apply_step(BodyPose.identity(), np.zeros(5))

@@ -266,3 +266,14 @@ def test_compiled_observations_are_the_rule_read_in_numpy() -> None:
     assert got.dtype == np.float32 and got.shape == want.shape
     np.testing.assert_array_equal(got, want)
     np.testing.assert_array_equal(np.signbit(got), np.signbit(want))  # zeros' signs too
+
+
+def test_observations_refuse_parts_of_the_wrong_shape() -> None:
+    from hexplan.rl.env import gait_observations
+
+    M, valid = np.zeros((2, 6, 3, 10, 10)), np.zeros((2, 6, 10, 10), dtype=bool)
+    p, feet, last = np.zeros((2, 3)), np.zeros((2, 6, 3)), np.zeros((2, 6), dtype=bool)
+    with pytest.raises(InvalidInputError, match=r"feet has shape \(2, 5, 3\), not \(2, 6, 3\)"):
+        gait_observations(M, valid, p, p, feet[:, :5], last, p)
+    with pytest.raises(InvalidInputError, match="valid has shape"):
+        gait_observations(M, valid[:1], p, p, feet, last, p)

@@ -250,3 +250,9 @@ def test_the_body_frame_and_the_underside_are_the_rule_read_in_numpy(robot: Hexa
     _underside_gaps(sim.terrains.arrays, env, pos, rpy, sim._underside, gap)
     np.testing.assert_array_equal(gap, want_gap)
     assert np.isinf(gap).any() and (gap < 0).any() and (gap > 0).any()  # off, into, above
+
+
+def test_the_body_over_its_feet_needs_six_feet(robot: Hexapod) -> None:
+    sim = BatchQuasiStaticSimulator(robot, [Terrain.flat()])
+    with pytest.raises(InvalidInputError, match=r"body_over needs feet \(N, 6, 3\)"):
+        sim.body_over(np.zeros((1, 5, 3)), np.zeros(1))

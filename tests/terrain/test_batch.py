@@ -164,3 +164,27 @@ def test_max_height_in_is_the_pyramid_rule_read_in_numpy(seed: int) -> None:
     np.testing.assert_array_equal(  # one terrain for every box
         batch.max_height_in(1, lo, hi), _max_height_by_numpy(batch, 1, lo, hi)
     )
+
+
+def test_compiled_queries_refuse_terrain_indices_off_the_batch(robot: Hexapod) -> None:
+    """The compiled queries do not check their indices: the batch does, before them."""
+    from hexplan.phase.swing import swing_paths
+    from hexplan.terrain.collision import leg_collision_batch
+
+    batch = TerrainBatch(TERRAINS[:2])
+    lo, hi = np.zeros((3, 2)), np.ones((3, 2))
+    with pytest.raises(InvalidInputError, match=r"terrain indices must lie in 0\.\.1, got 0\.\.2"):
+        batch.height_at(np.array([0, 1, 2]), np.zeros(3), np.zeros(3))
+    with pytest.raises(InvalidInputError, match="terrain indices"):
+        batch.max_height_in(-1, lo, hi)
+    with pytest.raises(InvalidInputError, match=r"lo, hi \(\.\.\., 2\)"):
+        batch.max_height_in(0, np.zeros((3, 3)), hi)
+    joints = np.zeros((3, 6, 4, 3))
+    with pytest.raises(InvalidInputError, match="terrain indices"):
+        leg_collision_batch(robot, batch, np.array([0, 5, 1]), joints)
+    with pytest.raises(InvalidInputError, match="3 joint sets but env has shape"):
+        leg_collision_batch(robot, batch, np.array([0, 1]), joints)
+    with pytest.raises(InvalidInputError, match=r"joints must have shape \(B, 6, 4, 3\)"):
+        leg_collision_batch(robot, batch, np.array([0]), np.zeros((1, 6, 3, 3)))
+    with pytest.raises(InvalidInputError, match="terrain indices"):
+        swing_paths(np.zeros((2, 3)), np.ones((2, 3)), (batch, np.array([0, 7])))
