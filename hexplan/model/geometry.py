@@ -10,7 +10,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike
 
-from hexplan._jit import helper
+from hexplan._jit import helper, kernel
 from hexplan._validation import FloatArray, as_float_array, finite_scalar
 from hexplan.errors import GeometryError, InvalidInputError, ShapeError
 
@@ -255,21 +255,20 @@ def rotation_into(roll: float, pitch: float, yaw: float, R: FloatArray) -> None:
     R[2, 2] = cp * cr
 
 
+@kernel
+def _rotations(rpy: FloatArray, out: FloatArray) -> None:
+    for m in range(rpy.shape[0]):
+        rotation_into(rpy[m, 0], rpy[m, 1], rpy[m, 2], out[m])
+
+
 def rotations_from_rpy(rpy: Any) -> FloatArray:
-    """(..., 3) roll, pitch, yaw [rad] → (..., 3, 3): :func:`rotation_from_rpy`, vectorized."""
-    a = np.asarray(rpy, dtype=float)
-    cr, cp, cy = np.cos(a[..., 0]), np.cos(a[..., 1]), np.cos(a[..., 2])
-    sr, sp, sy = np.sin(a[..., 0]), np.sin(a[..., 1]), np.sin(a[..., 2])
+    """(..., 3) roll, pitch, yaw [rad] → (..., 3, 3): :func:`rotation_from_rpy`, vectorized
+    (one compiled pass, :func:`rotation_into`)."""
+    a = np.ascontiguousarray(rpy, dtype=float)
+    if a.shape[-1:] != (3,):
+        raise ShapeError(f"rotations_from_rpy needs (..., 3) angles, got shape {a.shape}")
     R = np.empty((*a.shape[:-1], 3, 3))
-    R[..., 0, 0] = cy * cp
-    R[..., 0, 1] = cy * sp * sr - sy * cr
-    R[..., 0, 2] = cy * sp * cr + sy * sr
-    R[..., 1, 0] = sy * cp
-    R[..., 1, 1] = sy * sp * sr + cy * cr
-    R[..., 1, 2] = sy * sp * cr - cy * sr
-    R[..., 2, 0] = -sp
-    R[..., 2, 1] = cp * sr
-    R[..., 2, 2] = cp * cr
+    _rotations(a.reshape(-1, 3), R.reshape(-1, 3, 3))
     return R
 
 

@@ -19,7 +19,7 @@ from numpy.typing import NDArray
 from hexplan._jit import helper, kernel
 from hexplan._validation import FloatArray
 from hexplan.errors import InvalidInputError
-from hexplan.terrain.surface import Terrain, bilinear_flat
+from hexplan.terrain.surface import Terrain
 
 __all__ = [
     "KernelArrays",
@@ -250,20 +250,6 @@ class TerrainBatch:
         out = np.empty(xa.shape)
         _heights(self.arrays, e.ravel(), xa.ravel(), ya.ravel(), out.reshape(-1))
         return out
-
-    def bilinear(self, env: IntArray, x: FloatArray, y: FloatArray) -> FloatArray:
-        """Bilinear interpolation, clamped to each map (callers handle points off it)."""
-        return bilinear_flat(
-            self.heights,
-            self.offset[env],
-            self.nx[env],
-            self.ny[env],
-            self.ox[env],
-            self.oy[env],
-            self.res[env],
-            x,
-            y,
-        )
 
     def max_height_in(self, env: Any, lo: FloatArray, hi: FloatArray) -> FloatArray:
         """Upper bound of the height over axis-aligned boxes [lo, hi] (..., 2) [m].

@@ -155,3 +155,38 @@ def test_a_pose_sequence_is_the_poses_one_by_one() -> None:
     with pytest.raises(NonFiniteError, match=r"BodyPose\.sequence rpy"):
         BodyPose.sequence(P[:1], [[0.0, np.nan, 0.0]])
     assert BodyPose.sequence(np.zeros((0, 3)), np.zeros((0, 3))) == ()
+
+
+def _rotations_by_numpy(a: np.ndarray) -> np.ndarray:
+    """R = Rz(yaw)·Ry(pitch)·Rx(roll) read in numpy, element by element."""
+    cr, cp, cy = np.cos(a[..., 0]), np.cos(a[..., 1]), np.cos(a[..., 2])
+    sr, sp, sy = np.sin(a[..., 0]), np.sin(a[..., 1]), np.sin(a[..., 2])
+    R = np.empty((*a.shape[:-1], 3, 3))
+    R[..., 0, 0], R[..., 0, 1], R[..., 0, 2] = (
+        cy * cp,
+        cy * sp * sr - sy * cr,
+        cy * sp * cr + sy * sr,
+    )
+    R[..., 1, 0], R[..., 1, 1], R[..., 1, 2] = (
+        sy * cp,
+        sy * sp * sr + cy * cr,
+        sy * sp * cr - cy * sr,
+    )
+    R[..., 2, 0], R[..., 2, 1], R[..., 2, 2] = -sp, cp * sr, cp * cr
+    return R
+
+
+def test_batched_rotations_are_the_rule_read_in_numpy() -> None:
+    from hexplan.model.geometry import rotations_from_rpy
+
+    rng = np.random.default_rng(11)
+    a = rng.uniform(-7.0, 7.0, (40, 25, 3))
+    a[0, :5] = 0.0  # zeros: the signs of zero products
+    got = rotations_from_rpy(a)
+    want = _rotations_by_numpy(a)
+    np.testing.assert_array_equal(got, want)
+    np.testing.assert_array_equal(np.signbit(got), np.signbit(want))
+    np.testing.assert_array_equal(got[3, 4], rotation_from_rpy(a[3, 4]))
+    assert rotations_from_rpy(np.zeros(3)).shape == (3, 3)
+    with pytest.raises(ShapeError, match=r"\(\.\.\., 3\) angles"):
+        rotations_from_rpy(np.zeros((4, 2)))
