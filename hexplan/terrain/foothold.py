@@ -58,6 +58,21 @@ def _sample(
 
 
 @helper
+def _steps(x: float, quantum: float) -> float:
+    """``floor(x / quantum)`` for x ≥ 0, as the division rounds it, in a product: x times
+    the reciprocal lies within two ulps of the quotient, so its floor is the quotient's
+    wherever it is more than 1e-9 (relative) from a whole step; there the division decides.
+    (A division costs some 13 cycles, a product 3: this halves the grid pass's divisions.)"""
+    if x == 0.0:
+        return 0.0
+    y = x * (1.0 / quantum)
+    f: float = math.floor(y)
+    if min(y - f, f + 1.0 - y) < 1e-9 * (1.0 + y):
+        f = math.floor(x / quantum)
+    return f
+
+
+@helper
 def _key(
     z: float,
     med: float,
@@ -71,14 +86,16 @@ def _key(
     along and across) in ``distance_quantum`` steps, then ``tie``; ``quanta`` holds the
     cell's side, the two quanta and the distance steps per spread step (``span``)."""
     cell, spread_quantum, distance_quantum, span = quanta
-    spread_q = math.floor(abs(z - med) / spread_quantum)
+    spread_q = _steps(abs(z - med), spread_quantum)
     a, b = fa - 0.5, fb - 0.5
-    # hypot's steps, as numpy's hypot rounds them (hypot costs some 20 ns, a square root
-    # 1; the two differ by an ulp or so, which moves a step only within 1e-9 of its edge)
-    d = math.sqrt(a * a + b * b) * cell / distance_quantum
-    if abs(d - math.floor(d + 0.5)) < 1e-9:
-        d = math.hypot(a, b) * cell / distance_quantum
-    key: float = spread_q * span + math.floor(d) + tie
+    # the distance's steps as numpy's hypot rounds them, by :func:`_steps`'s rule: away from
+    # a step's edge the square root's, in a product; near one hypot's (some 20 ns, a square
+    # root 1: the two differ by an ulp or so, which moves a step only there)
+    d = math.sqrt(a * a + b * b) * cell * (1.0 / distance_quantum)
+    steps = math.floor(d)
+    if min(d - steps, steps + 1.0 - d) < 1e-9 * (1.0 + d):
+        steps = math.floor(math.hypot(a, b) * cell / distance_quantum)
+    key: float = spread_q * span + steps + tie
     return key
 
 

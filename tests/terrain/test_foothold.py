@@ -262,3 +262,64 @@ def test_one_cells_pick_is_the_rule(z: np.ndarray, data: st.DataObject, cell: fl
     dist_q = np.floor(np.hypot(frac[:, 0] - 0.5, frac[:, 1] - 0.5) * cell / dq)
     key = np.where(known, np.floor(np.abs(z - med) / sq) * span + dist_q + tie, np.inf)
     assert got == int(np.argmin(key))
+
+
+def _nudged(x: float, ulps: int) -> float:
+    for _ in range(abs(ulps)):
+        x = float(np.nextafter(x, np.inf if ulps > 0 else -np.inf))
+    return x
+
+
+@settings(max_examples=400, deadline=None)
+@given(
+    k=st.integers(0, 400),
+    ulps=st.integers(-3, 3),
+    fraction=st.one_of(st.just(0.0), st.floats(0.0, 1.0)),
+    quantum=st.sampled_from([0.002, 0.001, 0.003, 0.0007, 0.01]),
+)
+def test_steps_are_the_division(k: int, ulps: int, fraction: float, quantum: float) -> None:
+    """The product with a fallback floors as the division does, on a step's edge (a few ulps
+    either side of k quanta) and between edges."""
+    x = max(_nudged((k + fraction) * quantum, ulps), 0.0)
+    assert foothold._steps(x, quantum) == np.floor(x / quantum)
+
+
+@settings(max_examples=600, deadline=None)
+@given(
+    k=st.integers(0, 60),
+    ulps=st.integers(-3, 3),
+    med=st.floats(-0.2, 0.2),
+    ring=st.integers(1, 10),
+    angle=st.floats(0.0, 2 * np.pi),
+    free=st.tuples(st.floats(0.05, 0.95), st.floats(0.05, 0.95)) | st.none(),
+    tie=st.floats(0.0, 0.999),
+    cell=st.sampled_from([0.01, 0.0125, 0.02, 0.0137, 0.016873989198356867]),
+)
+def test_a_samples_key_is_the_rule(
+    k: int,
+    ulps: int,
+    med: float,
+    ring: int,
+    angle: float,
+    free: tuple[float, float] | None,
+    tie: float,
+    cell: float,
+) -> None:
+    """:func:`_key` (products, divisions only near a step's edge) is numpy's reading of the
+    rule to the bit: spreads on and about whole steps, and a sample either anywhere in its
+    cell or on a distance step's edge (``ring`` quanta from the centre, where a product, a
+    division, a square root and hypot can floor differently)."""
+    sq, dq = 0.002, 0.001
+    span = float(np.floor(0.71 * cell / dq) + 1)
+    z = med + _nudged(k * sq, ulps)
+    if free is None:
+        fa = 0.5 + ring * dq / cell * np.cos(angle)
+        fb = 0.5 + ring * dq / cell * np.sin(angle)
+    else:
+        fa, fb = free
+    want = (
+        np.floor(np.abs(z - med) / sq) * span
+        + np.floor(np.hypot(fa - 0.5, fb - 0.5) * cell / dq)
+        + tie
+    )
+    assert foothold._key(z, med, fa, fb, tie, (cell, sq, dq, span)) == want
