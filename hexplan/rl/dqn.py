@@ -108,6 +108,13 @@ def branch_table(env: Any, branches: tuple[int, ...]) -> torch.Tensor:
     return torch.as_tensor(t)
 
 
+def _uniform_choice(rng: np.random.Generator, allowed: NDArray[np.bool_]) -> int:
+    """``rng.choice(np.flatnonzero(allowed))``: the same draw (``choice`` of an array takes
+    ``integers(0, len)`` and indexes), without ``choice``'s checks, some 7 µs a call."""
+    options = np.flatnonzero(allowed)
+    return int(options[rng.integers(0, len(options))])
+
+
 def joint_scores(
     outs: list[torch.Tensor], masks: list[torch.Tensor], table: torch.Tensor
 ) -> tuple[torch.Tensor, torch.Tensor]:
@@ -121,9 +128,18 @@ def joint_scores(
     A0 = (outs[0] - V).masked_fill(~masks[0], -torch.inf)
     if len(outs) == 1:
         return A0, torch.zeros((A0.shape[0], 0), dtype=torch.long)
-    rest = [(o - V).masked_fill(~m, -torch.inf) for o, m in zip(outs[1:], masks[1:], strict=True)]
-    best = torch.stack([r.max(dim=1).values for r in rest], dim=1)
-    cells = torch.stack([r.argmax(dim=1) for r in rest], dim=1)
+    if len({o.shape[1] for o in outs[1:]}) == 1:  # branches of one size (the legs' cells)
+        # in one pass: the same elementwise values and first maxima as branch by branch
+        rest = (torch.stack(outs[1:], dim=1) - V[:, :, None]).masked_fill(
+            ~torch.stack(masks[1:], dim=1), -torch.inf
+        )
+        best, cells = rest.max(dim=2)
+    else:
+        branches = [
+            (o - V).masked_fill(~m, -torch.inf) for o, m in zip(outs[1:], masks[1:], strict=True)
+        ]
+        best = torch.stack([r.max(dim=1).values for r in branches], dim=1)
+        cells = torch.stack([r.argmax(dim=1) for r in branches], dim=1)
     T = table[:, 1:]
     scores = A0 + torch.where(T[None], best[:, None, :], 0.0).sum(dim=-1)
     return scores, cells
@@ -334,8 +350,8 @@ class DQNAgent:
 
     def act(self, obs: Any, info: dict[str, Any] | None, epsilon: float) -> Any:
         """ε-greedy among the allowed actions."""
-        if self.rng.random() < epsilon:
-            return self._pack([int(self.rng.choice(np.flatnonzero(m))) for m in self._masks(info)])
+        if self.rng.random() < epsilon:  # one allowed choice per branch, uniformly
+            return self._pack([_uniform_choice(self.rng, m) for m in self._masks(info)])
         return self.predict(obs, info)
 
     def epsilon(self, step: int, total: int) -> float:

@@ -93,3 +93,37 @@ def test_branching_checkpoint_reloads_to_the_same_actions(tmp_path: Path) -> Non
         assert agent.predict(obs, info).tolist() == again.predict(obs, info).tolist()
     with pytest.raises(Exception, match="trained on obs"):
         DQNAgent.load(tmp_path / "ckpt", gym.make("CartPole-v1"))
+
+
+def _branch_by_branch(
+    outs: list[torch.Tensor], masks: list[torch.Tensor], table: torch.Tensor
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """joint_scores one branch at a time (its reading before the branches ran in one pass)."""
+    V = outs[0].mean(dim=1, keepdim=True)
+    A0 = (outs[0] - V).masked_fill(~masks[0], -torch.inf)
+    rest = [(o - V).masked_fill(~m, -torch.inf) for o, m in zip(outs[1:], masks[1:], strict=True)]
+    best = torch.stack([r.max(dim=1).values for r in rest], dim=1)
+    cells = torch.stack([r.argmax(dim=1) for r in rest], dim=1)
+    return A0 + torch.where(table[:, 1:][None], best[:, None, :], 0.0).sum(dim=-1), cells
+
+
+@pytest.mark.parametrize("batch", [1, 3, 32])
+def test_joint_scores_in_one_pass_are_branch_by_branch(batch: int) -> None:
+    """The legs' branches in one pass give the same scores and cells to the bit: ties (the
+    first maximum wins), fully masked legs, NaN outputs."""
+    from hexplan.rl.dqn import joint_scores
+
+    gen = torch.Generator().manual_seed(batch)
+    for trial in range(20):
+        ties = trial % 2 == 0  # quantized outputs: many equal values
+        outs = [torch.randn(batch, n, generator=gen) for n in (40, *([100] * 6))]
+        if ties:
+            outs = [torch.round(o * 2) / 2 for o in outs]
+        if trial % 5 == 4:
+            outs[2][0, 7] = float("nan")
+        masks = [torch.rand(batch, o.shape[1], generator=gen) < 0.6 for o in outs]
+        masks[3][0] = False  # a leg with no allowed cell
+        table = torch.rand(40, 7, generator=gen) < 0.5
+        got, want = joint_scores(outs, masks, table), _branch_by_branch(outs, masks, table)
+        torch.testing.assert_close(got[0], want[0], rtol=0, atol=0, equal_nan=True)
+        assert torch.equal(got[1], want[1])

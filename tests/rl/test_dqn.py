@@ -9,9 +9,13 @@ import gymnasium as gym
 import numpy as np
 import pytest
 import torch
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from hypothesis.extra.numpy import arrays
 
 from hexplan.errors import InvalidInputError
 from hexplan.rl import DQNAgent, DQNConfig
+from hexplan.rl.dqn import _uniform_choice
 
 SMALL = DQNConfig(
     buffer_size=2_000, batch_size=32, learning_starts=100, target_interval=100, hidden=(32, 32)
@@ -67,6 +71,20 @@ class Fixed(torch.nn.Module):
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         return self.values.expand(x.shape[0], -1) + 0.0 * self.w
+
+
+@settings(max_examples=200, deadline=None)
+@given(
+    allowed=arrays(np.bool_, st.integers(1, 400)).filter(lambda m: bool(m.any())),
+    seed=st.integers(0, 2**32 - 1),
+)
+def test_exploring_draws_are_rng_choices(allowed: np.ndarray, seed: int) -> None:
+    """The ε-greedy random action draws what ``rng.choice`` of the allowed indices draws and
+    leaves the generator where ``choice`` leaves it (the shipped policies' runs rest on it)."""
+    a, b = np.random.default_rng(seed), np.random.default_rng(seed)
+    for _ in range(3):
+        assert _uniform_choice(a, allowed) == int(b.choice(np.flatnonzero(allowed)))
+    assert a.random() == b.random()
 
 
 @pytest.mark.parametrize("double", [False, True])
