@@ -27,7 +27,7 @@ import numba
 from numba import types
 from numba.extending import intrinsic
 
-__all__ = ["fma", "helper", "kernel"]
+__all__ = ["fma", "helper", "kernel", "prefetch"]
 
 _F = TypeVar("_F", bound=Callable[..., Any])
 
@@ -69,3 +69,43 @@ def fma(a: float, b: float, c: float) -> float:
     has it, the C library's fma elsewhere), inside kernels."""
     r: float = _fma_call(a, b, c)
     return r
+
+
+@intrinsic
+def _prefetch(typingctx: Any, array: Any, index: Any) -> Any:
+    if not (isinstance(array, types.Array) and array.ndim == 1 and array.layout == "C"):
+        return None
+    if not isinstance(index, types.Integer):
+        return None
+    sig = types.void(array, index)
+
+    def codegen(context: Any, builder: Any, signature: Any, args: Any) -> Any:
+        import llvmlite.ir as ir
+        from numba.core import cgutils
+
+        ary = context.make_array(signature.args[0])(context, builder, args[0])
+        ptr = cgutils.get_item_pointer(
+            context, builder, signature.args[0], ary, [args[1]], wraparound=False
+        )
+        i8p, i32 = ir.IntType(8).as_pointer(), ir.IntType(32)
+        fn = cgutils.get_or_insert_function(
+            builder.module, ir.FunctionType(ir.VoidType(), [i8p, i32, i32, i32]), "llvm.prefetch.p0"
+        )
+        # a read, kept in every cache level, of data
+        builder.call(fn, [builder.bitcast(ptr, i8p), i32(0), i32(3), i32(1)])
+        return context.get_dummy_value()
+
+    return sig, codegen
+
+
+_prefetch_call = cast(Any, _prefetch)
+
+
+@helper
+def prefetch(array: Any, index: int) -> None:
+    """Ask the CPU to bring ``array[index]``'s cache line in (a 1-D contiguous array; the
+    caller keeps the index on it) while the kernel goes on: a hint, which reads nothing into
+    the kernel and changes nothing. A kernel that samples many terrains (the grid pass) asks
+    for the next square's heights while it works on this one: they come from the L3 cache
+    instead of on demand."""
+    _prefetch_call(array, index)

@@ -19,7 +19,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from hexplan._jit import helper, kernel
+from hexplan._jit import helper, kernel, prefetch
 from hexplan._validation import FloatArray, as_float_array
 from hexplan.errors import InvalidInputError
 from hexplan.model.geometry import BodyPose
@@ -182,6 +182,33 @@ def _pick(
     return pick
 
 
+@helper
+def _prefetch_square(
+    heights: FloatArray,
+    terrain: tuple[int, int, int, float, float, float, float, float],
+    cx: float,
+    cy: float,
+    cos_yaw: float,
+    sin_yaw: float,
+    half_side: float,
+) -> None:
+    """:func:`~hexplan._jit.prefetch` the heights under a square of half side ``half_side``
+    [m] centred at (cx, cy) and turned by the heading, one per cache line (eight heights):
+    the grid pass asks for the next square's while it samples this one. (A batch's terrains
+    are some 50 MB for 128 robots; a square's heights, read on demand from the L3 cache,
+    cost the pass some 9 %.)"""
+    offset, nx, ny, ox, oy, res, _, _ = terrain
+    e = half_side * (abs(cos_yaw) + abs(sin_yaw))  # the turned square's half extent
+    i0 = int(min(max((cx - e - ox) / res, 0.0), nx - 1.0))
+    i1 = int(min(max((cx + e - ox) / res + 1.0, 0.0), nx - 1.0))
+    j0 = int(min(max((cy - e - oy) / res, 0.0), ny - 1.0))
+    j1 = int(min(max((cy + e - oy) / res + 1.0, 0.0), ny - 1.0))
+    for i in range(i0, i1 + 1):
+        row = offset + i * ny
+        for j in range(j0, j1 + 8, 8):
+            prefetch(heights, row + min(j, j1))
+
+
 @kernel
 def _grid_cells(
     heights: FloatArray,
@@ -216,6 +243,12 @@ def _grid_cells(
     for b in range(N):
         terrain = terrain_row(params, env[b])
         for leg in range(L):
+            nb, nl = (b, leg + 1) if leg + 1 < L else (b + 1, 0)  # the next square
+            if nb < N:
+                _prefetch_square(
+                    heights, terrain_row(params, env[nb]), centers[nb, nl, 0],
+                    centers[nb, nl, 1], cos_yaw[nb], sin_yaw[nb], half_side,
+                )  # fmt: skip
             for i in range(n):
                 for j in range(n):
                     fc = frac[b, leg, i, j]
