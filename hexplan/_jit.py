@@ -81,7 +81,9 @@ def _prefetch(typingctx: Any, array: Any, index: Any) -> Any:
 
     def codegen(context: Any, builder: Any, signature: Any, args: Any) -> Any:
         import llvmlite.ir as ir
-        from numba.core import cgutils
+        from numba.core import cgutils as _cgutils
+
+        cgutils: Any = _cgutils  # untyped
 
         ary = context.make_array(signature.args[0])(context, builder, args[0])
         ptr = cgutils.get_item_pointer(
