@@ -199,11 +199,11 @@ def _stepped(bodies: Sequence[BodyPose], x: FloatArray) -> list[BodyPose]:
     )
     if not (np.isfinite(pos).all() and np.isfinite(R).all()):
         raise InvalidInputError("posture step: the solver's step is not finite")
-    out = []
-    for i, r in enumerate(R.tolist()):
-        rpy = rpy_from_rows(r[0][0], r[0][1], r[1][0], r[1][1], r[2][0], r[2][1], r[2][2])
-        out.append(BodyPose._of(pos[i], np.array(rpy)))
-    return out
+    rpy = [
+        rpy_from_rows(r[0][0], r[0][1], r[1][0], r[1][1], r[2][0], r[2][1], r[2][2])
+        for r in R.tolist()
+    ]
+    return list(BodyPose.sequence(pos, np.array(rpy).reshape(M, 3)))
 
 
 def apply_step(body: BodyPose, x: FloatArray) -> BodyPose:

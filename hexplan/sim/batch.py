@@ -442,7 +442,7 @@ class BatchQuasiStaticSimulator:
                 results = self._posture_optimizer().solve_batch(
                     state.feet[rows],
                     S[rows],
-                    [BodyPose(position=B_pos[i], rpy=B_rpy[i]) for i in rows],
+                    list(BodyPose.sequence(B_pos[rows], B_rpy[rows])),
                 )
                 for i, res in zip(rows, results, strict=True):
                     if res.margin > m_b[i]:
@@ -542,22 +542,17 @@ class BatchQuasiStaticSimulator:
                         hits = self._deepening(
                             idx[keep], q_samples[keep], P[keep], R[keep], hits, held
                         )
+                checked = idx[keep]  # ascending, as idx
                 hit_any = np.zeros(N, dtype=bool)
-                hit_any[idx[keep]] = hits.any(axis=(1, 2))
-                first_k = {
-                    int(i): int(np.flatnonzero(h.any(axis=1))[0])
-                    for i, h in zip(idx[keep], hits, strict=True)
-                    if h.any()
-                }
-                hit_of = dict(zip((int(i) for i in idx[keep]), hits, strict=True))
-                live = fail(
-                    hit_any,
-                    Outcome.COLLIDED,
-                    lambda i: (
-                        f"legs {[int(k) for k in np.flatnonzero(hit_of[i][first_k[i]])]} "
-                        f"touch the terrain at swing sample {first_k[i]}"
-                    ),
-                )
+                hit_any[checked] = hits.any(axis=(1, 2))
+
+                def touched(i: int) -> str:
+                    h = hits[np.searchsorted(checked, i)]
+                    k = int(np.flatnonzero(h.any(axis=1))[0])  # the first sample with a hit
+                    legs = [int(j) for j in np.flatnonzero(h[k])]
+                    return f"legs {legs} touch the terrain at swing sample {k}"
+
+                live = fail(hit_any, Outcome.COLLIDED, touched)
         # the body's underside against the terrain below it
         idx = np.flatnonzero(live)
         if len(idx):
@@ -566,11 +561,14 @@ class BatchQuasiStaticSimulator:
             _underside_gaps(t.arrays, idx, B_pos[idx], B_rpy[idx], self._underside, gap)
             low = np.zeros(N, dtype=bool)
             low[idx] = gap < 0.0
-            depth = dict(zip((int(i) for i in idx), -gap, strict=True))
+            under = idx
             live = fail(
                 low,
                 Outcome.COLLIDED,
-                lambda i: f"the body's underside is {depth[i]:.3f} m into the terrain",
+                lambda i: (
+                    f"the body's underside is {-gap[np.searchsorted(under, i)]:.3f} m "
+                    "into the terrain"
+                ),
             )
         # the new states
         new = state

@@ -115,6 +115,19 @@ def test_a_post_under_a_hip_is_a_collision(
         assert res.reason.startswith("legs [5] touch the terrain")
 
 
+def test_a_block_under_the_body_is_an_underside_collision(robot: Hexapod) -> None:
+    """A 3 × 3 cm block under the body's centre, 10 mm above its underside: the legs miss
+    it, the underside does not, and the reason says by how much."""
+    z = QuasiStaticSimulator(robot, Terrain.flat()).reset(0.0).body.position[2]
+    h = np.zeros((61, 61))
+    h[30:33, 29:32] = z - robot.geometry.body_height / 2 + 0.01
+    sim = QuasiStaticSimulator(robot, Terrain(h, resolution=0.01, origin=(-0.3, -0.3)))
+    s = sim.reset(0.0)
+    res = sim.step(s, forward(s, GAITS["tripod"][0], 0.04))
+    assert res.outcome is Outcome.COLLIDED
+    assert res.reason == "the body's underside is 0.010 m into the terrain"
+
+
 def test_a_leg_clearance_reserve_widens_the_check(robot: Hexapod) -> None:
     z_hip = QuasiStaticSimulator(robot, Terrain.flat()).reset(0.0).body.position[2]
     h = np.zeros((61, 61))
