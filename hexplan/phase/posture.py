@@ -462,13 +462,14 @@ def _finish_batch(
     feet2 = np.concatenate((feet, feet))
     margins = stability_margins(coms, feet2, np.concatenate((support, support)), gravity)
     sol = robot.inverse_kinematics_batch((feet2 - pos[:, None]) @ rot)
+    reach = (sol.reachable[M:] | ~support).all(axis=1)  # every stance foot within reach
     out = []
     for i in range(M):
         before = float(margins[i])
         reason = reasons[i]
         if poses[i] is not None:
             margin = float(margins[M + i])
-            if bool(np.all(sol.reachable[M + i][support[i]])) and margin >= before - 1e-12:
+            if reach[i] and margin >= before - 1e-12:
                 found = margin >= required - 1e-6
                 out.append(
                     PostureResult(
