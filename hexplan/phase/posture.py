@@ -462,7 +462,7 @@ def _finish_batch(
     feet2 = np.concatenate((feet, feet))
     margins = stability_margins(coms, feet2, np.concatenate((support, support)), gravity)
     sol = robot.inverse_kinematics_batch((feet2 - pos[:, None]) @ rot)
-    reach = (sol.reachable[M:] | ~support).all(axis=1)  # every stance foot within reach
+    reach = np.asarray((sol.reachable[M:] | ~support).all(axis=1))  # every stance foot reaches
     out = []
     for i in range(M):
         before = float(margins[i])
