@@ -344,27 +344,31 @@ class TerrainFeatureExtractor:
         big = np.abs(res) > c.jump_threshold
         # per bin, both tests at once: a gap after it (the ground level before it), and a
         # deviation from it lasting p bins, all on one side
-        gap = ((np.diff(bu) > c.gap_threshold) & (np.abs(res[:-1]) <= c.jump_threshold)).tolist()
-        run = [False] * len(bu)
+        gap = (np.diff(bu) > c.gap_threshold) & (np.abs(res[:-1]) <= c.jump_threshold)
+        run = np.zeros(len(bu) - 1, dtype=bool)
         if p <= len(bu):
             windows = np.lib.stride_tricks.sliding_window_view
             lasting = windows(big, p).all(axis=1) & (
                 np.abs(windows(np.sign(res), p).sum(axis=1)) == p
             )
-            run[: len(lasting)] = lasting.tolist()
+            run[: len(lasting)] = lasting[: len(run)]
+        # the bins in order, from one with a gap or a run to the next (a run that is not a
+        # feature skips its p bins)
         k = 0
-        while k < len(bu) - 1:
+        for e in np.flatnonzero(gap | run).tolist():
+            if e < k:
+                continue
+            k = e
             if gap[k]:
                 if self._is_shadow(scans, bu[k], bu[k + 1]):
                     # a shadow means a drop: what lies past it, or unknown — never flat
                     return self._drop(scans, bu, res, k, a, g, n_scans)
-            elif run[k]:
+                k += 1
+            else:
                 found = self._rise(scans, u, z, bu, bz, res, k, a, g, n_scans)
                 if found is not None:
                     return found
                 k += p
-                continue
-            k += 1
         if bu[-1] < c.window[1] - 0.15 and np.all(np.abs(res[-3:]) <= c.jump_threshold):
             return None  # level ground ends well inside the window: a drop too deep to see
         if g != 0.0:
