@@ -28,7 +28,7 @@ from numpy.typing import NDArray
 from hexplan._validation import FloatArray
 from hexplan.errors import InvalidInputError
 from hexplan.model.backend import JointBackend
-from hexplan.model.geometry import BodyPose
+from hexplan.model.geometry import BodyPose, rotations_from_rpy
 from hexplan.model.hexapod import Hexapod
 from hexplan.phase.action import GaitAction
 from hexplan.phase.free_gait import FreeGaitPlanner
@@ -814,7 +814,7 @@ class GaitPlanner:
             s = np.linspace(0.0, 1.0, pts.shape[1])
             for i, leg in enumerate(legs):
                 feet[:, leg] = np.column_stack([np.interp(ts, s, pts[i, :, d]) for d in range(3)])
-        Rb = np.stack([b.rotation for b in bodies])  # (k, 3, 3) body → world
+        Rb = rotations_from_rpy(Rt)  # (k, 3, 3) body → world: the bodies' own rotations
         in_body = (feet - Pt[:, None]) @ Rb
         sol = self.robot.inverse_kinematics_batch(in_body)
         q = self.robot.clamp_to_limits(sol.q)

@@ -128,7 +128,7 @@ class GaitPolicy:
         self.kind = kind
         self.meta = dict(meta or {})
         self.layout = ObservationLayout()
-        self._splits = np.cumsum(self.layout.branches)[:-1]
+        self._sizes = [int(b) for b in self.layout.branches]
         probe = np.zeros((N_PHASES, 7), dtype=np.int64)
         probe[:, 0] = np.arange(N_PHASES)
         self._table = torch.as_tensor(active_branches(probe))
@@ -168,9 +168,8 @@ class GaitPolicy:
     def _ranked(self, obs: Any, mask: NDArray[np.bool_]) -> tuple[list[int], list[int]]:
         """Allowed phases best first (by the joint Q of each with its best cells), and each
         leg's best allowed cell (on one torch thread, as :meth:`q_values`)."""
-        masks = [
-            torch.as_tensor(m)[None] for m in np.split(np.asarray(mask, dtype=bool), self._splits)
-        ]
+        whole = torch.as_tensor(np.asarray(mask, dtype=bool))[None]
+        masks = list(torch.split(whole, self._sizes, dim=1))
         with torch.no_grad(), one_torch_thread():
             x = torch.as_tensor(np.asarray(obs, dtype=np.float32).reshape(1, -1))
             scores, best = joint_scores(list(self.network(x)), masks, self._table)
