@@ -323,7 +323,7 @@ class DQNAgent:
 
     def q_values(self, obs: Any) -> list[NDArray[np.float64]]:
         """The Q-values of each branch for one observation."""
-        with torch.no_grad():
+        with torch.inference_mode():
             x = torch.as_tensor(np.asarray(obs, dtype=np.float32).reshape(1, -1))
             return [q[0].numpy().astype(np.float64) for q in self._forward(self.q, x)]
 
@@ -341,7 +341,7 @@ class DQNAgent:
         """The greedy action (an int, or one entry per branch), among those
         ``info["action_mask"]`` allows."""
         masks = self._masks(info)
-        with torch.no_grad():
+        with torch.inference_mode():
             x = torch.as_tensor(np.asarray(obs, dtype=np.float32).reshape(1, -1))
             outs = self._forward(self.q, x)
             m = [torch.as_tensor(k)[None] for k in masks]

@@ -161,7 +161,7 @@ class GaitPolicy:
         The network runs on one torch thread, as in training and validation: its round-off
         would otherwise depend on the process's thread count (the Q-values differed on each of
         200 observations, 1 thread against 2), and with it a near tie between two actions."""
-        with torch.no_grad(), one_torch_thread():
+        with torch.inference_mode(), one_torch_thread():
             x = torch.as_tensor(np.asarray(obs, dtype=np.float32).reshape(1, -1))
             return [q[0].numpy().astype(np.float64) for q in self.network(x)]
 
@@ -170,7 +170,7 @@ class GaitPolicy:
         leg's best allowed cell (on one torch thread, as :meth:`q_values`)."""
         whole = torch.as_tensor(np.asarray(mask, dtype=bool))[None]
         masks = list(torch.split(whole, self._sizes, dim=1))
-        with torch.no_grad(), one_torch_thread():
+        with torch.inference_mode(), one_torch_thread():
             x = torch.as_tensor(np.asarray(obs, dtype=np.float32).reshape(1, -1))
             scores, best = joint_scores(list(self.network(x)), masks, self._table)
         sc = scores[0].numpy()
