@@ -38,6 +38,10 @@ IntArray = NDArray[np.intp]
 #: terrain's level offsets, level widths and top level.
 KernelArrays = tuple[FloatArray, FloatArray, FloatArray, IntArray, IntArray, IntArray]
 
+#: One terrain's parameters as scalars (:func:`terrain_row`): its samples' offset, nx, ny,
+#: origin x and y, resolution, x_max and y_max.
+TerrainRow = tuple[int, int, int, float, float, float, float, float]
+
 
 def pyramid(heights: FloatArray) -> list[FloatArray]:
     """2×2 max-pooled levels of a heightfield, down to one sample (level 0 is the field)."""
@@ -59,9 +63,7 @@ def pyramid(heights: FloatArray) -> list[FloatArray]:
 
 
 @helper
-def terrain_row(
-    params: FloatArray, t: int
-) -> tuple[int, int, int, float, float, float, float, float]:
+def terrain_row(params: FloatArray, t: int) -> TerrainRow:
     """Terrain ``t``'s row of :attr:`TerrainBatch.params` as scalars: its samples' offset,
     nx, ny, origin x and y, resolution, x_max and y_max."""
     p = params[t]

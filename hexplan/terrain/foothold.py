@@ -24,7 +24,7 @@ from hexplan._validation import FloatArray, as_float_array
 from hexplan.errors import InvalidInputError
 from hexplan.model.geometry import BodyPose
 from hexplan.model.hexapod import NOMINAL_BODY_HEIGHT, Hexapod
-from hexplan.terrain.batch import TerrainBatch, bilinear_at, terrain_row
+from hexplan.terrain.batch import TerrainBatch, TerrainRow, bilinear_at, terrain_row
 from hexplan.terrain.elevation import ElevationMap
 from hexplan.terrain.features import TerrainFeature, TerrainKind
 from hexplan.terrain.lidar import EmptyPointCloudError, PointCloud
@@ -41,7 +41,7 @@ __all__ = [
 @helper
 def _sample(
     heights: FloatArray,
-    terrain: tuple[int, int, int, float, float, float, float, float],
+    terrain: TerrainRow,
     cx: float,
     cy: float,
     cos_yaw: float,
@@ -184,25 +184,18 @@ def _pick(
 
 @helper
 def _prefetch_square(
-    heights: FloatArray,
-    terrain: tuple[int, int, int, float, float, float, float, float],
-    cx: float,
-    cy: float,
-    cos_yaw: float,
-    sin_yaw: float,
-    half_side: float,
+    heights: FloatArray, terrain: TerrainRow, cx: float, cy: float, extent: float
 ) -> None:
-    """:func:`~hexplan._jit.prefetch` the heights under a square of half side ``half_side``
-    [m] centred at (cx, cy) and turned by the heading, one per cache line (eight heights):
-    the grid pass asks for the next square's while it samples this one. (A batch's terrains
-    are some 50 MB for 128 robots; a square's heights, read on demand from the L3 cache,
-    cost the pass some 9 %.)"""
+    """:func:`~hexplan._jit.prefetch` the heights within ``extent`` [m] of (cx, cy) along
+    x and y, one per cache line (eight heights): the grid pass asks for the next square's
+    (its half side times |cos| + |sin| of the heading) while it samples this one. (A batch's
+    terrains are some 50 MB for 128 robots; a square's heights, read on demand from the L3
+    cache, cost the pass some 9 %.)"""
     offset, nx, ny, ox, oy, res, _, _ = terrain
-    e = half_side * (abs(cos_yaw) + abs(sin_yaw))  # the turned square's half extent
-    i0 = int(min(max((cx - e - ox) / res, 0.0), nx - 1.0))
-    i1 = int(min(max((cx + e - ox) / res + 1.0, 0.0), nx - 1.0))
-    j0 = int(min(max((cy - e - oy) / res, 0.0), ny - 1.0))
-    j1 = int(min(max((cy + e - oy) / res + 1.0, 0.0), ny - 1.0))
+    i0 = int(min(max((cx - extent - ox) / res, 0.0), nx - 1.0))
+    i1 = int(min(max((cx + extent - ox) / res + 1.0, 0.0), nx - 1.0))
+    j0 = int(min(max((cy - extent - oy) / res, 0.0), ny - 1.0))
+    j1 = int(min(max((cy + extent - oy) / res + 1.0, 0.0), ny - 1.0))
     for i in range(i0, i1 + 1):
         row = offset + i * ny
         for j in range(j0, j1 + 8, 8):
@@ -245,9 +238,10 @@ def _grid_cells(
         for leg in range(L):
             nb, nl = (b, leg + 1) if leg + 1 < L else (b + 1, 0)  # the next square
             if nb < N:
+                extent = half_side * (abs(cos_yaw[nb]) + abs(sin_yaw[nb]))
                 _prefetch_square(
                     heights, terrain_row(params, env[nb]), centers[nb, nl, 0],
-                    centers[nb, nl, 1], cos_yaw[nb], sin_yaw[nb], half_side,
+                    centers[nb, nl, 1], extent,
                 )  # fmt: skip
             for i in range(n):
                 for j in range(n):
