@@ -163,19 +163,20 @@ class HexapodGaitVectorEnv(gym.vector.VectorEnv[Any, Any, Any]):
         done = terminated | truncated
         self._grids(good)
         obs = self._observe()
-        infos = self._infos()
-        infos["outcome"] = np.array([o.value for o in res.outcomes()])
-        infos["margin"], infos["progress"] = res.margin, res.progress
-        infos["success"] = done & (out == _REACHED) & (self._min_margin > 0.0)
-        infos["min_margin"] = self._min_margin.copy()
-        infos["_final_obs"] = done
+        ended = {
+            "outcome": np.array([o.value for o in res.outcomes()]),
+            "margin": res.margin,
+            "progress": res.progress,
+            "success": done & (out == _REACHED) & (self._min_margin > 0.0),
+            "min_margin": self._min_margin.copy(),  # the episodes' own, before any reset
+            "_final_obs": done,
+        }
         if done.any():
-            infos["final_obs"] = obs.copy()
+            ended["final_obs"] = obs.copy()
             self._reset_rows(done)
-            obs = self._observe()
-            fresh = self._infos()
-            for key in ("action_mask", "x", "steps"):
-                infos[key][done] = fresh[key][done]
+            obs[done] = self._observe(done)  # the new episodes' first observations
+        # the masks, positions and step counts after the resets (the others' are as they were)
+        infos = {**self._infos(), **ended}
         return obs, reward, terminated, truncated, infos
 
     # ------------------------------------------------------------------ helpers
@@ -187,7 +188,8 @@ class HexapodGaitVectorEnv(gym.vector.VectorEnv[Any, Any, Any]):
             self._sim.replace_terrain(int(k), sc.terrain)
             self._target[k] = sc.target_x
             self._max_steps[k] = self.config.step_budget(sc.target_x)
-        self.state = self.state.replace_rows(rows, self._sim.reset(0.0))
+        idx = np.flatnonzero(rows)
+        self.state = self.state.put_rows(idx, self._sim.reset(0.0, env=idx))
         self._steps[rows] = 0
         self._last[rows] = False
         self._min_margin[rows] = math.inf
@@ -208,12 +210,16 @@ class HexapodGaitVectorEnv(gym.vector.VectorEnv[Any, Any, Any]):
         )
         self._M[idx], self._valid[idx] = M, valid
 
-    def _observe(self) -> NDArray[np.float32]:
+    def _observe(self, rows: NDArray[np.bool_] | None = None) -> NDArray[np.float32]:
+        """The observations of the robots in ``rows`` (all by default), each its own."""
         assert self.state is not None
         s = self.state
-        target = s.position.copy()
-        target[:, 0] = self._target
-        obs = gait_observations(self._M, self._valid, s.position, s.rpy, s.feet, self._last, target)
+        k = slice(None) if rows is None else np.flatnonzero(rows)
+        target = s.position[k].copy()
+        target[:, 0] = self._target[k]
+        obs = gait_observations(
+            self._M[k], self._valid[k], s.position[k], s.rpy[k], s.feet[k], self._last[k], target
+        )
         return np.clip(obs, -10.0, 10.0)
 
     def _infos(self) -> dict[str, Any]:

@@ -213,6 +213,22 @@ class BatchState:
     def body(self, i: int) -> BodyPose:
         return BodyPose(position=self.position[i], rpy=self.rpy[i])
 
+    def put_rows(self, idx: NDArray[np.intp], other: BatchState) -> BatchState:
+        """A new state: ``other``'s robots (one per index) at rows ``idx``, this one's
+        elsewhere (:meth:`replace_rows` for a state of only the rows that change)."""
+        if len(other) != len(idx):
+            raise InvalidInputError(f"put_rows: {len(idx)} rows but {len(other)} robots")
+        out = BatchState(
+            self.position.copy(),
+            self.rpy.copy(),
+            self.feet.copy(),
+            self.q.copy(),
+            self.steps.copy(),
+        )
+        out.position[idx], out.rpy[idx], out.feet[idx] = other.position, other.rpy, other.feet
+        out.q[idx], out.steps[idx] = other.q, other.steps
+        return out
+
     def replace_rows(self, rows: NDArray[np.bool_], other: BatchState) -> BatchState:
         """A new state: ``other``'s robots where ``rows`` (N,) is True, this one's elsewhere."""
         r1, r2 = rows[:, None], rows[:, None, None]
@@ -306,20 +322,23 @@ class BatchQuasiStaticSimulator:
         self._fcl.pop(i, None)
 
     # ------------------------------------------------------------------ states
-    def reset(self, x: Any = 0.0, y: Any = 0.0, yaw: Any = 0.0) -> BatchState:
+    def reset(self, x: Any = 0.0, y: Any = 0.0, yaw: Any = 0.0, *, env: Any = None) -> BatchState:
         """Every robot standing on its terrain at (x, y) (scalars or (N,) arrays [m]): feet
-        at their nominal places, on the ground, the body over them."""
-        N = len(self)
+        at their nominal places, on the ground, the body over them. ``env``: only these
+        robots (indices; x, y and yaw then scalars or one per index), the state of just them,
+        in that order (each robot's the same as in the whole batch's)."""
+        idx = np.arange(len(self)) if env is None else self.terrains.check_env(env).reshape(-1)
+        N = len(idx)
         xs, ys, yaws = (np.broadcast_to(np.asarray(v, dtype=float), (N,)) for v in (x, y, yaw))
         R = rotations_from_rpy(np.stack((np.zeros(N), np.zeros(N), yaws), axis=1))
         base = np.stack((xs, ys, np.zeros(N)), axis=1)
         feet = np.einsum("nij,lj->nli", R, self._nominal) + base[:, None]
-        env = np.arange(N)[:, None]
-        ground = self.terrains.height_at(env, feet[..., 0], feet[..., 1])
+        ground = self.terrains.height_at(idx[:, None], feet[..., 0], feet[..., 1])
         if not np.all(np.isfinite(ground)):
             i = int(np.flatnonzero(~np.isfinite(ground).all(axis=1))[0])
             raise InvalidInputError(
-                f"robot {i}: cannot stand at x = {xs[i]} m, y = {ys[i]} m: feet off the terrain"
+                f"robot {int(idx[i])}: cannot stand at x = {xs[i]} m, y = {ys[i]} m: feet off "
+                "the terrain"
             )
         feet[..., 2] = ground + self.foot_radius
         pos, rpy = self.body_over(feet, yaws)

@@ -256,3 +256,32 @@ def test_the_body_over_its_feet_needs_six_feet(robot: Hexapod) -> None:
     sim = BatchQuasiStaticSimulator(robot, [Terrain.flat()])
     with pytest.raises(InvalidInputError, match=r"body_over needs feet \(N, 6, 3\)"):
         sim.body_over(np.zeros((1, 5, 3)), np.zeros(1))
+
+
+def test_some_robots_reset_as_in_the_whole_batch(robot: Hexapod) -> None:
+    """reset(env=...) gives the chosen robots the states a whole-batch reset gives them, to
+    the bit, at other places and headings too; put_rows puts them back in their rows."""
+    rng = np.random.default_rng(3)
+    u = np.arange(101)[:, None] * 0.01 + np.zeros((1, 61))
+    terrains = [  # the ground at each start its own: level at other heights, or tilted
+        Terrain(level + tilt * u, resolution=0.01, origin=(-0.5, -0.3))
+        for level, tilt in ((0.0, 0.0), (0.02, 0.1), (-0.03, -0.05), (0.05, 0.0), (0.01, 0.2))
+    ]
+    sim = BatchQuasiStaticSimulator(robot, terrains)
+    N = len(terrains)
+    for x, yaw in ((0.0, 0.0), (rng.uniform(0.0, 0.05, N), rng.uniform(-0.3, 0.3, N))):
+        whole = sim.reset(x, 0.0, yaw)
+        idx = np.array([4, 1, 3])
+        part = sim.reset(
+            np.asarray(x)[idx] if np.ndim(x) else x, 0.0, np.asarray(yaw)[idx] if np.ndim(yaw) else yaw,
+            env=idx,
+        )  # fmt: skip
+        for name in ("position", "rpy", "feet", "q", "steps"):
+            np.testing.assert_array_equal(getattr(part, name), getattr(whole, name)[idx])
+        mixed = whole.put_rows(idx, part)
+        for name in ("position", "rpy", "feet", "q", "steps"):
+            np.testing.assert_array_equal(getattr(mixed, name), getattr(whole, name))
+    with pytest.raises(InvalidInputError, match="terrain indices"):
+        sim.reset(0.0, env=[N])
+    with pytest.raises(InvalidInputError, match="2 rows but 3 robots"):
+        whole.put_rows(np.array([0, 1]), part)
