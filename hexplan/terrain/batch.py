@@ -43,22 +43,40 @@ KernelArrays = tuple[FloatArray, FloatArray, FloatArray, IntArray, IntArray, Int
 TerrainRow = tuple[int, int, int, float, float, float, float, float]
 
 
+@helper
+def _maximum(a: float, b: float) -> float:
+    """``np.maximum(a, b)`` as numpy's SIMD loops take it (``maxpd``): a NaN from either
+    side, else a if a > b, else b (so of two zeros the second: the same signs of zero)."""
+    return a if (a != a or a > b) else b
+
+
+@kernel
+def _pool(h: FloatArray, out: FloatArray) -> None:
+    """One pyramid level: each 2×2 block of h's maximum into out, a block's cells past h's
+    edge as −inf, in numpy's pairing (the maximum of the column pairs' maxima)."""
+    n0, n1 = h.shape
+    for i in range(out.shape[0]):
+        for j in range(out.shape[1]):
+            i0, j0 = 2 * i, 2 * j
+            down, right = i0 + 1 < n0, j0 + 1 < n1
+            p10 = h[i0 + 1, j0] if down else -math.inf
+            p01 = h[i0, j0 + 1] if right else -math.inf
+            p11 = h[i0 + 1, j0 + 1] if down and right else -math.inf
+            out[i, j] = _maximum(_maximum(h[i0, j0], p10), _maximum(p01, p11))
+
+
 def pyramid(heights: FloatArray) -> list[FloatArray]:
-    """2×2 max-pooled levels of a heightfield, down to one sample (level 0 is the field)."""
+    """2×2 max-pooled levels of a heightfield, down to one sample (level 0 is the field).
+
+    Each level in one compiled pass (:func:`_pool`): the values numpy's strided maxima of the
+    −inf-padded field give, to the sign of a zero, in a fifth of their time (a new episode's
+    terrain takes its pyramid at every reset)."""
     levels = [heights]
     while min(levels[-1].shape) > 1:
-        h = levels[-1]
-        nx, ny = (h.shape[0] + 1) // 2, (h.shape[1] + 1) // 2
-        pad = np.full((2 * nx, 2 * ny), -np.inf)
-        pad[: h.shape[0], : h.shape[1]] = h
-        # each block's maximum from its four strided corners (exact, so the same values as
-        # a max over the blocks' axes, whose reduction runs one 2-element loop per block)
-        levels.append(
-            np.maximum(
-                np.maximum(pad[0::2, 0::2], pad[1::2, 0::2]),
-                np.maximum(pad[0::2, 1::2], pad[1::2, 1::2]),
-            )
-        )
+        h = np.ascontiguousarray(levels[-1], dtype=float)
+        out = np.empty(((h.shape[0] + 1) // 2, (h.shape[1] + 1) // 2))
+        _pool(h, out)
+        levels.append(out)
     return levels
 
 

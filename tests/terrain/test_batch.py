@@ -131,6 +131,44 @@ def test_each_pyramid_level_holds_the_maxima_of_its_blocks(nx: int, ny: int, see
         np.testing.assert_array_equal(level, want)
 
 
+def _pyramid_by_numpy(heights: np.ndarray) -> list[np.ndarray]:
+    """The pyramid in numpy: each level the maxima of the −inf-padded field's strided
+    corners (its reading before the compiled pass)."""
+    levels = [heights]
+    while min(levels[-1].shape) > 1:
+        h = levels[-1]
+        nx, ny = (h.shape[0] + 1) // 2, (h.shape[1] + 1) // 2
+        pad = np.full((2 * nx, 2 * ny), -np.inf)
+        pad[: h.shape[0], : h.shape[1]] = h
+        levels.append(
+            np.maximum(
+                np.maximum(pad[0::2, 0::2], pad[1::2, 0::2]),
+                np.maximum(pad[0::2, 1::2], pad[1::2, 1::2]),
+            )
+        )
+    return levels
+
+
+@settings(max_examples=80, deadline=None)
+@given(
+    st.integers(1, 45),
+    st.integers(1, 45),
+    st.integers(0, 2**32 - 1),
+    st.sampled_from(["normal", "zeros", "nan"]),
+)
+def test_the_compiled_pyramid_is_numpys(nx: int, ny: int, seed: int, values: str) -> None:
+    """The compiled levels are numpy's to the bit: the signs of zeros (of +0 and −0 numpy's
+    maximum keeps the second) and NaN included."""
+    rng = np.random.default_rng(seed)
+    pick = {"zeros": [0.0, -0.0, 0.5, -1.0], "nan": [np.nan, 0.0, -0.0, 1.0]}
+    h = rng.normal(size=(nx, ny)) if values == "normal" else rng.choice(pick[values], (nx, ny))
+    got, want = pyramid(h), _pyramid_by_numpy(h)
+    assert len(got) == len(want)
+    for a, b in zip(got, want, strict=True):
+        np.testing.assert_array_equal(a, b)
+        np.testing.assert_array_equal(np.signbit(a), np.signbit(b))
+
+
 def _max_height_by_numpy(batch: TerrainBatch, env: Any, lo: Any, hi: Any) -> Any:
     """The pyramid's bound read in numpy: per box the level where it spans at most two
     blocks, the four blocks' maximum there."""
