@@ -103,13 +103,13 @@ def vector(num_envs: int) -> None:
     rng = np.random.default_rng(0)
     sim_s = steps = 0.0
     t0 = time.perf_counter()
-    while time.perf_counter() - t0 < 5.0:
+    while time.perf_counter() - t0 < 8.0:
         mask = info["action_mask"]
         a = np.zeros((num_envs, 7), dtype=np.int64)
         for i, m in enumerate(mask):  # (random choice stands in for the policy; not timed)
-            a[i, 0] = rng.choice(np.flatnonzero(m[:40]))
-            for leg in range(6):
-                a[i, 1 + leg] = rng.choice(np.flatnonzero(m[40 + 100 * leg : 140 + 100 * leg]))
+            for d, part in enumerate(np.split(m, np.cumsum(venv.layout.branches)[:-1])):
+                allowed = np.flatnonzero(part)  # rng.choice's draw, in a fifth of its time
+                a[i, d] = allowed[rng.integers(0, len(allowed))]
         t1 = time.perf_counter()
         *_, info = venv.step(a)
         sim_s += time.perf_counter() - t1
