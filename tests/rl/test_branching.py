@@ -108,15 +108,17 @@ def _branch_by_branch(
 
 
 @pytest.mark.parametrize("batch", [1, 3, 32])
-def test_joint_scores_in_one_pass_are_branch_by_branch(batch: int) -> None:
+@pytest.mark.parametrize("sizes", [(40, *([100] * 6)), (40, 100, 30, 100, 7, 100, 100)])
+def test_joint_scores_in_one_pass_are_branch_by_branch(batch: int, sizes: tuple[int, ...]) -> None:
     """The legs' branches in one pass give the same scores and cells to the bit: ties (the
-    first maximum wins), fully masked legs, NaN outputs."""
+    first maximum wins), fully masked legs, NaN outputs; branches of other sizes take them
+    one at a time."""
     from hexplan.rl.dqn import joint_scores
 
     gen = torch.Generator().manual_seed(batch)
     for trial in range(20):
         ties = trial % 2 == 0  # quantized outputs: many equal values
-        outs = [torch.randn(batch, n, generator=gen) for n in (40, *([100] * 6))]
+        outs = [torch.randn(batch, n, generator=gen) for n in sizes]
         if ties:
             outs = [torch.round(o * 2) / 2 for o in outs]
         if trial % 5 == 4:
