@@ -168,13 +168,25 @@ def _stance_sides(
         i, j = _PAIRS[n, 0], _PAIRS[n, 1]
         L0 = length[n]
         ok = S[i] and S[j] and L0 > 1e-9
-        tol = -1e-12 * max(L0, 1e-12)
+        tol = _tolerance(L0)
         for k in range(6):
             if not ok:
                 break
-            side = d[n, 0] * (p[k, 1] - a[n, 1]) - d[n, 1] * (p[k, 0] - a[n, 0])
-            ok = side >= tol or not S[k]
+            ok = _side(p, a, d, n, k) >= tol or not S[k]
         edge[n] = ok
+
+
+@helper
+def _side(p: FloatArray, a: FloatArray, d: FloatArray, n: int, k: int) -> float:
+    """Foot k's side of pair n (start a, direction d): > 0 on its left (twice the area)."""
+    side: float = d[n, 0] * (p[k, 1] - a[n, 1]) - d[n, 1] * (p[k, 0] - a[n, 0])
+    return side
+
+
+@helper
+def _tolerance(length: float) -> float:
+    """How far right of a pair of this length a support may lie and still count as left."""
+    return -1e-12 * max(length, 1e-12)
 
 
 @helper
@@ -249,9 +261,37 @@ def _stance_margin(
             continue
         any_edge = True
         line = line or edge[_REVERSED[n]]
-        L = max(length[n], 1e-12)
-        r0, r1 = q0 - a[n, 0], q1 - a[n, 1]
-        inner = min(inner, (d[n, 0] * r1 - d[n, 1] * r0) / L)
+        inner = min(inner, _inner_distance(q0, q1, a, d, length, n))
+    return _margin_of(p, q0, q1, S, a, d, length, edge, inner, line, any_edge)
+
+
+@helper
+def _inner_distance(
+    q0: float, q1: float, a: FloatArray, d: FloatArray, length: FloatArray, n: int
+) -> float:
+    """The centre of mass's distance to the left of pair n's line (negative to its right)."""
+    L = max(length[n], 1e-12)
+    r0, r1 = q0 - a[n, 0], q1 - a[n, 1]
+    dist: float = (d[n, 0] * r1 - d[n, 1] * r0) / L
+    return dist
+
+
+@helper
+def _margin_of(
+    p: FloatArray,
+    q0: float,
+    q1: float,
+    S: NDArray[np.bool_],
+    a: FloatArray,
+    d: FloatArray,
+    length: FloatArray,
+    edge: NDArray[np.bool_],
+    inner: float,
+    line: bool,
+    any_edge: bool,
+) -> float:
+    """:func:`_stance_margin` given the least distance inside the edges (``inner``), whether
+    an edge runs both ways (the supports on a line) and whether there is any."""
     if not any_edge:  # every support at one point: minus the distance to it
         near = math.inf
         for k in range(6):
@@ -305,12 +345,43 @@ def _shared_feet_margins(
         return False
     a, d, length = np.empty((30, 2)), np.empty((30, 2)), np.empty(30)
     edge = np.empty(30, dtype=np.bool_)
-    everyone = np.ones(6, dtype=np.bool_)
+    right, dist = np.empty(30, dtype=np.int64), np.empty(30)
+    bits = np.zeros(S.shape[0], dtype=np.int64)  # each support set's feet as bits
+    for k in range(S.shape[0]):
+        for f in range(6):
+            if S[k, f]:
+                bits[k] |= 1 << f
     for m in range(p.shape[0]):
-        _stance_edges(p[m], everyone, a, d, length, edge)  # every pair's length, once
-        for k in range(S.shape[0]):
-            _stance_sides(p[m], S[k], a, d, length, edge)
-            out[m, k] = _stance_margin(p[m], q[m, 0], q[m, 1], S[k], a, d, length, edge)
+        pm, q0, q1 = p[m], q[m, 0], q[m, 1]
+        # what no support set changes, once per state: every pair's start, direction and
+        # length, which feet lie right of it (as bits), and the centre of mass's distance
+        # inside it
+        for n in range(30):
+            i, j = _PAIRS[n, 0], _PAIRS[n, 1]
+            a[n, 0], a[n, 1] = pm[i, 0], pm[i, 1]
+            d[n, 0], d[n, 1] = pm[j, 0] - a[n, 0], pm[j, 1] - a[n, 1]
+            length[n] = math.hypot(d[n, 0], d[n, 1])
+            tol = _tolerance(length[n])
+            right[n] = 0
+            for f in range(6):
+                if not _side(pm, a, d, n, f) >= tol:
+                    right[n] |= 1 << f
+            # a pair of one foot (or of feet closer than 1e-9) is never an edge
+            if not length[n] > 1e-9:
+                right[n] = -1
+            dist[n] = _inner_distance(q0, q1, a, d, length, n)
+        for k in range(S.shape[0]):  # each support set: _stance_sides and _stance_margin
+            Sk, b = S[k], bits[k]
+            inner, line, any_edge = math.inf, False, False
+            for n in range(30):  # both feet stand, and no other support lies right of it
+                pair = (1 << _PAIRS[n, 0]) | (1 << _PAIRS[n, 1])
+                edge[n] = (b & pair) == pair and (right[n] & b) == 0
+            for n in range(30):
+                if edge[n]:
+                    any_edge = True
+                    line = line or edge[_REVERSED[n]]
+                    inner = min(inner, dist[n])
+            out[m, k] = _margin_of(pm, q0, q1, Sk, a, d, length, edge, inner, line, any_edge)
     return True
 
 
