@@ -257,11 +257,10 @@ def _stance_margin(
     centre of mass (q0, q1), supports S (6,)."""
     inner, line, any_edge = math.inf, False, False
     for n in range(30):
-        if not edge[n]:
-            continue
-        any_edge = True
-        line = line or edge[_REVERSED[n]]
-        inner = min(inner, _inner_distance(q0, q1, a, d, length, n))
+        if edge[n]:
+            any_edge = True
+            line = line or edge[_REVERSED[n]]
+            inner = min(inner, _inner_distance(q0, q1, a, d, length, n))
     return _margin_of(p, q0, q1, S, a, d, length, edge, inner, line, any_edge)
 
 
