@@ -16,11 +16,19 @@ and the tests hold each kernel to a numpy reading of its rule, to the bit. Where
 Kernels are compiled at their first call and cached beside their module (``__pycache__``,
 or numba's user-wide cache where that is read-only): some 25 s for them all on this 2-core
 machine, once per install; a process that finds the cache loads them in milliseconds.
+
+numba drops a kernel's cache when the kernel's own file changes, not when a helper it
+inlined from another module does (a known limit of its cache), so an edited
+``bilinear_at`` would leave the grid pass running the old one. Importing this module
+therefore compares one stamp of every source that uses it with the stamp beside the caches
+and, where they differ, removes hexplan's cached kernels (:func:`drop_stale_kernels`).
 """
 
 from __future__ import annotations
 
+import hashlib
 from collections.abc import Callable
+from pathlib import Path
 from typing import Any, TypeVar, cast
 
 import numba
@@ -32,6 +40,47 @@ __all__ = ["fma", "helper", "kernel", "prefetch"]
 _F = TypeVar("_F", bound=Callable[..., Any])
 
 _OPTIONS: dict[str, Any] = {"cache": True, "nogil": True, "error_model": "numpy"}
+
+#: The stamp's file, in the package's own cache folder.
+STAMP = Path("__pycache__") / "numba-sources.sha256"
+
+
+def _sources_stamp(root: Path) -> str:
+    """SHA-256 of the names and bytes of every source under ``root`` that uses this module
+    (the kernels and the helpers they inline)."""
+    h = hashlib.sha256()
+    for path in sorted(root.rglob("*.py")):
+        text = path.read_bytes()
+        if b"_jit" in text:
+            h.update(path.relative_to(root).as_posix().encode() + b"\0" + text)
+    return h.hexdigest()
+
+
+def drop_stale_kernels(root: Path) -> bool:
+    """Remove the cached kernels under ``root`` (numba's ``.nbi`` and ``.nbc`` files) unless
+    its sources' stamp is the one they were compiled from; True where it removed them. The
+    next call of each kernel compiles it again. Nothing fails where the folder is read-only
+    (an installed package's sources do not change; numba caches it elsewhere)."""
+    stamp = _sources_stamp(root)
+    try:
+        if (root / STAMP).read_text() == stamp:
+            return False
+    except OSError:
+        pass
+    for cached in [*root.rglob("__pycache__/*.nbi"), *root.rglob("__pycache__/*.nbc")]:
+        try:
+            cached.unlink()
+        except OSError:
+            pass
+    try:
+        (root / STAMP).parent.mkdir(exist_ok=True)
+        (root / STAMP).write_text(stamp)
+    except OSError:
+        pass
+    return True
+
+
+drop_stale_kernels(Path(__file__).parent)
 
 
 def kernel(fn: _F) -> _F:

@@ -3,12 +3,13 @@
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import numba
 import numpy as np
 import pytest
 
-from hexplan._jit import fma, kernel, prefetch
+from hexplan._jit import STAMP, drop_stale_kernels, fma, kernel, prefetch
 
 
 @kernel
@@ -48,3 +49,31 @@ def test_fma_rounds_once() -> None:
     assert _fma_of(x, x, -1.0) == 2.0**-29 + 2.0**-60
     assert x * x - 1.0 == 2.0**-29
     assert math.isnan(_fma_of(math.inf, 0.0, 1.0))
+
+
+def test_cached_kernels_go_when_a_source_they_use_changes(tmp_path: Path) -> None:
+    """numba checks only a kernel's own file; the stamp of every source that uses the
+    kernels' module catches a helper edited in another (and ignores other sources)."""
+    (tmp_path / "sub").mkdir()
+    helper, other = tmp_path / "helpers.py", tmp_path / "sub" / "plain.py"
+    helper.write_text("from hexplan._jit import helper\n")
+    other.write_text("x = 1\n")
+    cache = tmp_path / "sub" / "__pycache__"
+    cache.mkdir()
+
+    def cached() -> list[Path]:
+        for name in ("k-1.py311.nbi", "k-1.py311.1.nbc"):
+            (cache / name).write_bytes(b"")
+        return sorted(cache.iterdir())
+
+    files = cached()
+    assert drop_stale_kernels(tmp_path)  # no stamp yet: dropped, stamped
+    assert not any(f.exists() for f in files) and (tmp_path / STAMP).is_file()
+    files = cached()
+    assert not drop_stale_kernels(tmp_path)  # the same sources: kept
+    other.write_text("x = 2\n")
+    assert not drop_stale_kernels(tmp_path)  # a source that does not use them: kept
+    assert all(f.exists() for f in files)
+    helper.write_text("from hexplan._jit import helper\n# edited\n")
+    assert drop_stale_kernels(tmp_path)  # a helper's source changed: dropped
+    assert not any(f.exists() for f in files)
