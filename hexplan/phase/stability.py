@@ -243,28 +243,6 @@ def _pair_edges(
 
 
 @helper
-def _stance_margin(
-    p: FloatArray,
-    q0: float,
-    q1: float,
-    S: NDArray[np.bool_],
-    a: FloatArray,
-    d: FloatArray,
-    length: FloatArray,
-    edge: NDArray[np.bool_],
-) -> float:
-    """One stance's margin from its edge table (:func:`_stance_edges`): feet p (6, 2),
-    centre of mass (q0, q1), supports S (6,)."""
-    inner, line, any_edge = math.inf, False, False
-    for n in range(30):
-        if edge[n]:
-            any_edge = True
-            line = line or edge[_REVERSED[n]]
-            inner = min(inner, _inner_distance(q0, q1, a, d, length, n))
-    return _margin_of(p, q0, q1, S, a, d, length, edge, inner, line, any_edge)
-
-
-@helper
 def _inner_distance(
     q0: float, q1: float, a: FloatArray, d: FloatArray, length: FloatArray, n: int
 ) -> float:
@@ -289,8 +267,10 @@ def _margin_of(
     line: bool,
     any_edge: bool,
 ) -> float:
-    """:func:`_stance_margin` given the least distance inside the edges (``inner``), whether
-    an edge runs both ways (the supports on a line) and whether there is any."""
+    """One stance's margin from its edge table (:func:`_stance_edges`), feet p (6, 2),
+    centre of mass (q0, q1) and supports S (6,), given the least distance inside its edges
+    (``inner``), whether an edge runs both ways (the supports on a line) and whether there is
+    any."""
     if not any_edge:  # every support at one point: minus the distance to it
         near = math.inf
         for k in range(6):
@@ -328,8 +308,15 @@ def _margins(p: FloatArray, q: FloatArray, S: NDArray[np.bool_], out: FloatArray
     a, d, length = np.empty((30, 2)), np.empty((30, 2)), np.empty(30)
     edge = np.empty(30, dtype=np.bool_)
     for m in range(p.shape[0]):
-        _stance_edges(p[m], S[m], a, d, length, edge)
-        out[m] = _stance_margin(p[m], q[m, 0], q[m, 1], S[m], a, d, length, edge)
+        pm, q0, q1 = p[m], q[m, 0], q[m, 1]
+        _stance_edges(pm, S[m], a, d, length, edge)
+        inner, line, any_edge = math.inf, False, False
+        for n in range(30):
+            if edge[n]:
+                any_edge = True
+                line = line or edge[_REVERSED[n]]
+                inner = min(inner, _inner_distance(q0, q1, a, d, length, n))
+        out[m] = _margin_of(pm, q0, q1, S[m], a, d, length, edge, inner, line, any_edge)
     return True
 
 
@@ -369,7 +356,7 @@ def _shared_feet_margins(
             if not length[n] > 1e-9:
                 right[n] = -1
             dist[n] = _inner_distance(q0, q1, a, d, length, n)
-        for k in range(S.shape[0]):  # each support set: _stance_sides and _stance_margin
+        for k in range(S.shape[0]):  # each support set: _stance_sides, then its margin
             Sk, b = S[k], bits[k]
             inner, line, any_edge = math.inf, False, False
             for n in range(30):  # both feet stand, and no other support lies right of it
