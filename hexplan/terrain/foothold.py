@@ -19,7 +19,9 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from hexplan import _pcg64
 from hexplan._jit import helper, kernel, prefetch
+from hexplan._pcg64 import next_double
 from hexplan._validation import FloatArray, as_float_array
 from hexplan.errors import InvalidInputError
 from hexplan.model.geometry import BodyPose
@@ -212,6 +214,9 @@ def _grid_cells(
     sin_yaw: FloatArray,
     frac: FloatArray,
     tie: FloatArray,
+    draws: NDArray[np.uint64],
+    border: float,
+    k: int,
     cell: float,
     half_side: float,
     spread_quantum: float,
@@ -227,11 +232,23 @@ def _grid_cells(
     candidate (:func:`_pick`, with the tie-breakers ``tie`` (N, 6, n, n, k)) into M
     (N, 6, 3, n, n) and valid (N, 6, n, n), zero where a cell has no point on the map. An
     empty ``points`` or M is not written (nor is ``tie`` read without M). Returns how many
-    samples lie on the map."""
-    N, L, n, _, k, _ = frac.shape
-    keep, pick = points.size > 0, M.size > 0
+    samples lie on the map.
+
+    Where ``draws`` is not empty, the fractions and tie-breakers are drawn here instead of
+    read (``frac`` and ``tie`` are then not read): ``draws`` holds the words of numpy's PCG64
+    (:mod:`hexplan._pcg64`) at the fractions' first draw (state high, low, increment high,
+    low) and at the tie-breakers' (state high, low), and gets both end states back. The
+    numbers are those :meth:`FootholdGridBuilder._fractions` and ``rng.random`` give, in the
+    same order: the fractions ``border + u·((1 − border) − border)`` (N, 6, n, n, k, 2),
+    then the tie-breakers (N, 6, n, n, k). ``k`` is the samples per cell."""
+    N, L, n = centers.shape[0], centers.shape[1], M.shape[-1] if M.size else points.shape[2]
+    keep, pick, drawn = points.size > 0, M.size > 0, draws.size > 0
     xs, ys, zs = np.empty(k), np.empty(k), np.empty(k)
-    buf = np.empty(k)
+    buf, fc, tc = np.empty(k), np.empty((k, 2)), np.empty(k)
+    words = draws if drawn else np.zeros(6, dtype=np.uint64)
+    a_hi, a_lo, inc_hi, inc_lo = words[0], words[1], words[2], words[3]
+    b_hi, b_lo = words[4], words[5]
+    width = (1.0 - border) - border
     known = 0
     for b in range(N):
         terrain = terrain_row(params, env[b])
@@ -245,7 +262,18 @@ def _grid_cells(
                 )  # fmt: skip
             for i in range(n):
                 for j in range(n):
-                    fc = frac[b, leg, i, j]
+                    for s in range(k):
+                        if drawn:
+                            u, a_hi, a_lo = next_double(a_hi, a_lo, inc_hi, inc_lo)
+                            fc[s, 0] = u * width + border
+                            u, a_hi, a_lo = next_double(a_hi, a_lo, inc_hi, inc_lo)
+                            fc[s, 1] = u * width + border
+                            if pick:
+                                tc[s], b_hi, b_lo = next_double(b_hi, b_lo, inc_hi, inc_lo)
+                        else:
+                            fc[s, 0], fc[s, 1] = frac[b, leg, i, j, s, 0], frac[b, leg, i, j, s, 1]
+                            if pick:
+                                tc[s] = tie[b, leg, i, j, s]
                     for s in range(k):
                         xs[s], ys[s], zs[s] = _sample(
                             heights, terrain, centers[b, leg, 0], centers[b, leg, 1],
@@ -259,13 +287,13 @@ def _grid_cells(
                             points[b, leg, i, j, s, 2] = zs[s]
                     if not pick:
                         continue
-                    q = _pick(
-                        zs, fc, tie[b, leg, i, j], cell, spread_quantum, distance_quantum, span, buf
-                    )
+                    q = _pick(zs, fc, tc, cell, spread_quantum, distance_quantum, span, buf)
                     valid[b, leg, i, j] = q >= 0
                     M[b, leg, 0, i, j] = xs[q] if q >= 0 else 0.0
                     M[b, leg, 1, i, j] = ys[q] if q >= 0 else 0.0
                     M[b, leg, 2, i, j] = zs[q] if q >= 0 else 0.0
+    if drawn:
+        draws[0], draws[1], draws[4], draws[5] = a_hi, a_lo, b_hi, b_lo
     return known
 
 
@@ -464,19 +492,30 @@ class FootholdGridBuilder:
         e = np.arange(N) if env is None else terrains.check_env(env)
         if e.shape != (N,):
             raise InvalidInputError(f"{N} bodies but env has shape {e.shape}")
-        frac = self._fractions(N, rng)
-        tie = rng.random(frac.shape[:-1])
         cfg = self.config
-        n = cfg.cells
+        n, k = cfg.cells, cfg.samples_per_cell
+        # numpy's PCG64 is drawn inside the pass (the same numbers, without the 7 MB of
+        # arrays 128 bodies' draws fill); any other bit generator fills them here
+        start = _pcg64.words(rng)
+        if start is None:
+            frac = self._fractions(N, rng)
+            tie = rng.random(frac.shape[:-1])
+            draws = np.empty(0, dtype=np.uint64)
+        else:
+            frac, tie = np.empty((0, 0, 0, 0, 0, 2)), np.empty((0, 0, 0, 0, 0))
+            b_hi, b_lo = _pcg64.advanced(start, N * 6 * n * n * k * 2)  # past the fractions
+            draws = np.array([*start.tolist(), b_hi, b_lo], dtype=np.uint64)
         c = self.side / n
         M, valid = np.empty((N, 6, 3, n, n)), np.empty((N, 6, n, n), dtype=bool)
         centers = self.centers_batch(position, yaw)
         span = float(np.floor(0.71 * c / cfg.distance_quantum) + 1)  # distance steps per spread
         known = _grid_cells(
             terrains.heights, terrains.params, e, centers, np.cos(yaw), np.sin(yaw),
-            frac, tie, c, self.side / 2, cfg.spread_quantum, cfg.distance_quantum, span,
-            np.empty((0, 0, 0, 0, 0, 3)), M, valid,
+            frac, tie, draws, cfg.border, k, c, self.side / 2, cfg.spread_quantum,
+            cfg.distance_quantum, span, np.empty((0, 0, 0, 0, 0, 3)), M, valid,
         )  # fmt: skip
+        if start is not None:  # where the tie-breakers' draws ended
+            _pcg64.restore(rng, draws[4], draws[5])
         if N == 1 and known == 0:
             raise EmptyPointCloudError("the foothold squares lie entirely off the terrain map")
         return M, valid, centers
@@ -515,8 +554,8 @@ class FootholdGridBuilder:
         points = np.empty((*frac.shape[:-1], 3))
         _grid_cells(
             terrains.heights, terrains.params, env, self.centers_batch(position, yaw),
-            np.cos(yaw), np.sin(yaw), frac, np.empty((0, 0, 0, 0, 0)),
-            self.side / self.config.cells, self.side / 2, 0.0, 0.0, 0.0, points,
+            np.cos(yaw), np.sin(yaw), frac, np.empty((0, 0, 0, 0, 0)), np.empty(0, dtype=np.uint64),
+            0.0, frac.shape[-2], self.side / self.config.cells, self.side / 2, 0.0, 0.0, 0.0, points,
             np.empty((0, 0, 0, 0, 0)), np.empty((0, 0, 0, 0), dtype=bool),
         )  # fmt: skip
         return points

@@ -165,10 +165,28 @@ def _grids_by_numpy(
     return np.where(valid[:, :, None], M, 0.0), valid
 
 
-@pytest.mark.parametrize("seed", range(4))
-def test_batched_grids_are_the_rule_read_in_numpy(builder: FootholdGridBuilder, seed: int) -> None:
+def _state(rng: np.random.Generator) -> object:
+    """A generator's state, comparable with == (MT19937's holds an array)."""
+
+    def plain(v: object) -> object:
+        if isinstance(v, dict):
+            return {k: plain(x) for k, x in v.items()}
+        return v.tolist() if isinstance(v, np.ndarray) else v
+
+    return plain(rng.bit_generator.state)
+
+
+@pytest.mark.parametrize(
+    ("seed", "bits"),
+    [(0, np.random.PCG64), (1, np.random.PCG64), (2, np.random.PCG64), (3, np.random.MT19937)],
+)
+def test_batched_grids_are_the_rule_read_in_numpy(
+    builder: FootholdGridBuilder, seed: int, bits: type
+) -> None:
     """The compiled sampling and selection give the numpy reading's grids to the bit: on
-    sloped, stepped and trenched terrains, turned bodies, and squares partly off the map."""
+    sloped, stepped and trenched terrains, turned bodies, and squares partly off the map;
+    with numpy's default generator (PCG64, drawn inside the pass) and another (MT19937, drawn
+    by numpy), the same draws, leaving the generator where the numpy reading leaves it."""
     terrains = TerrainBatch(
         [
             Terrain.trench(0.08, depth=0.2, start=0.3),
@@ -183,8 +201,10 @@ def test_batched_grids_are_the_rule_read_in_numpy(builder: FootholdGridBuilder, 
     pos[2, 0] = -1.0  # at the map's edge: its rear squares lie off it
     pos[5, 1] = 0.55  # at its side
     env = np.arange(N) % 3
-    M, valid, centers = builder.from_terrains(terrains, pos, yaw, np.random.default_rng(9), env)
-    M_ref, valid_ref = _grids_by_numpy(builder, terrains, pos, yaw, np.random.default_rng(9), env)
+    ours, ref = np.random.Generator(bits(9)), np.random.Generator(bits(9))
+    M, valid, centers = builder.from_terrains(terrains, pos, yaw, ours, env)
+    M_ref, valid_ref = _grids_by_numpy(builder, terrains, pos, yaw, ref, env)
+    assert _state(ours) == _state(ref)
     np.testing.assert_array_equal(valid, valid_ref)
     np.testing.assert_array_equal(M, M_ref)
     np.testing.assert_array_equal(centers, builder.centers_batch(pos, yaw))
@@ -201,6 +221,22 @@ def test_batched_grids_are_the_rule_read_in_numpy(builder: FootholdGridBuilder, 
     )
     np.testing.assert_array_equal(one.M, M1[0])
     np.testing.assert_array_equal(one.valid, valid1[0])
+
+
+@pytest.mark.parametrize(("k", "border"), [(1, 0.0), (3, 0.05), (7, 0.2)])
+def test_grids_of_other_sample_counts_and_borders(robot: Hexapod, k: int, border: float) -> None:
+    """Any samples per cell (the general pick, not the four-sample network) and border: the
+    numpy reading's grids and draws."""
+    b = FootholdGridBuilder(robot, FootholdGridConfig(samples_per_cell=k, border=border))
+    terrains = TerrainBatch([Terrain.step(0.06, start=0.1), Terrain.trench(0.08, start=0.2)])
+    pos = np.array([[0.0, 0.0, 0.12], [0.1, -0.05, 0.12], [0.05, 0.1, 0.12]])
+    yaw, env = np.array([0.0, 0.4, -0.3]), np.array([0, 1, 1])
+    ours, ref = np.random.default_rng(11), np.random.default_rng(11)
+    M, valid, _ = b.from_terrains(terrains, pos, yaw, ours, env)
+    M_ref, valid_ref = _grids_by_numpy(b, terrains, pos, yaw, ref, env)
+    np.testing.assert_array_equal(valid, valid_ref)
+    np.testing.assert_array_equal(M, M_ref)
+    assert _state(ours) == _state(ref)
 
 
 def test_bad_input(builder: FootholdGridBuilder) -> None:
