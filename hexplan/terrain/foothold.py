@@ -28,7 +28,7 @@ from hexplan.model.geometry import BodyPose
 from hexplan.model.hexapod import NOMINAL_BODY_HEIGHT, Hexapod
 from hexplan.terrain.batch import TerrainBatch, TerrainRow, bilinear_at, terrain_row
 from hexplan.terrain.elevation import ElevationMap
-from hexplan.terrain.features import TerrainFeature, TerrainKind
+from hexplan.terrain.features import TerrainFeature, TerrainKind, along_heading
 from hexplan.terrain.lidar import EmptyPointCloudError, PointCloud
 from hexplan.terrain.surface import Terrain
 
@@ -644,7 +644,7 @@ class FootholdGridBuilder:
         """Points allowed as candidates under the terrain-aware priority."""
         yaw = float(at.rpy[2])
         head = np.array([math.cos(yaw), math.sin(yaw)])
-        u = (P[:, :2] - at.position[:2]) @ head
+        u = along_heading(P, at.position, head)
         m = self.config.edge_margin
         if feature.kind in (TerrainKind.STEP_UP, TerrainKind.STEP_DOWN):
             e = feature.distance

@@ -8,6 +8,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from hexplan.errors import InvalidInputError
 from hexplan.model import BodyPose, Hexapod
@@ -22,6 +24,7 @@ from hexplan.terrain import (
     TerrainKind,
     walk_and_recognize,
 )
+from hexplan.terrain.features import along_heading
 
 
 @pytest.fixture(scope="module")
@@ -202,3 +205,26 @@ def test_a_feature_must_last_at_least_one_bin() -> None:
 
     with pytest.raises(InvalidInputError, match="persistence must be at least one bin"):
         FeatureConfig(persistence=0)
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    n=st.integers(0, 300),
+    cols=st.sampled_from([2, 3]),
+    seed=st.integers(0, 2**32 - 1),
+    yaw=st.floats(-math.pi, math.pi),
+)
+def test_along_heading_is_the_broadcast_product(n: int, cols: int, seed: int, yaw: float) -> None:
+    """The distances ahead are numpy's ``(points[:, :2] − origin[:2]) @ head`` to the bit,
+    for strided and contiguous points, zeros and signed zeros among them."""
+    rng = np.random.default_rng(seed)
+    pts = rng.normal(scale=2.0, size=(n, cols))
+    pts[: n // 5] = 0.0
+    pts[n // 5 : n // 4] = -0.0
+    origin = np.array([pts[0, 0] if n else 0.3, -0.2, 0.12])
+    head = np.array([math.cos(yaw), math.sin(yaw)])
+    got = along_heading(pts, origin, head)
+    want = (pts[:, :2] - origin[:2]) @ head
+    assert got.shape == (n,)
+    np.testing.assert_array_equal(got, want)
+    np.testing.assert_array_equal(np.signbit(got), np.signbit(want))
