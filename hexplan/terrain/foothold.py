@@ -494,28 +494,30 @@ class FootholdGridBuilder:
             raise InvalidInputError(f"{N} bodies but env has shape {e.shape}")
         cfg = self.config
         n, k = cfg.cells, cfg.samples_per_cell
-        # numpy's PCG64 is drawn inside the pass (the same numbers, without the 7 MB of
-        # arrays 128 bodies' draws fill); any other bit generator fills them here
-        start = _pcg64.words(rng)
-        if start is None:
-            frac = self._fractions(N, rng)
-            tie = rng.random(frac.shape[:-1])
-            draws = np.empty(0, dtype=np.uint64)
-        else:
-            frac, tie = np.empty((0, 0, 0, 0, 0, 2)), np.empty((0, 0, 0, 0, 0))
-            b_hi, b_lo = _pcg64.advanced(start, N * 6 * n * n * k * 2)  # past the fractions
-            draws = np.array([*start.tolist(), b_hi, b_lo], dtype=np.uint64)
         c = self.side / n
         M, valid = np.empty((N, 6, 3, n, n)), np.empty((N, 6, n, n), dtype=bool)
         centers = self.centers_batch(position, yaw)
         span = float(np.floor(0.71 * c / cfg.distance_quantum) + 1)  # distance steps per spread
-        known = _grid_cells(
-            terrains.heights, terrains.params, e, centers, np.cos(yaw), np.sin(yaw),
-            frac, tie, draws, cfg.border, k, c, self.side / 2, cfg.spread_quantum,
-            cfg.distance_quantum, span, np.empty((0, 0, 0, 0, 0, 3)), M, valid,
-        )  # fmt: skip
-        if start is not None:  # where the tie-breakers' draws ended
-            _pcg64.restore(rng, draws[4], draws[5])
+        # numpy's PCG64 is drawn inside the pass (the same numbers, without the 7 MB of
+        # arrays 128 bodies' draws fill); any other bit generator fills them here. The
+        # generator's lock is held throughout, as numpy holds it while it draws (reentrant)
+        with rng.bit_generator.lock:
+            start = _pcg64.words(rng)
+            if start is None:
+                frac = self._fractions(N, rng)
+                tie = rng.random(frac.shape[:-1])
+                draws = np.empty(0, dtype=np.uint64)
+            else:
+                frac, tie = np.empty((0, 0, 0, 0, 0, 2)), np.empty((0, 0, 0, 0, 0))
+                b_hi, b_lo = _pcg64.advanced(start, N * 6 * n * n * k * 2)  # past the fractions
+                draws = np.array([*start.tolist(), b_hi, b_lo], dtype=np.uint64)
+            known = _grid_cells(
+                terrains.heights, terrains.params, e, centers, np.cos(yaw), np.sin(yaw),
+                frac, tie, draws, cfg.border, k, c, self.side / 2, cfg.spread_quantum,
+                cfg.distance_quantum, span, np.empty((0, 0, 0, 0, 0, 3)), M, valid,
+            )  # fmt: skip
+            if start is not None:  # where the tie-breakers' draws ended
+                _pcg64.restore(rng, draws[4], draws[5])
         if N == 1 and known == 0:
             raise EmptyPointCloudError("the foothold squares lie entirely off the terrain map")
         return M, valid, centers

@@ -359,3 +359,32 @@ def test_a_samples_key_is_the_rule(
         + tie
     )
     assert foothold._key(z, med, fa, fb, tie, (cell, sq, dq, span)) == want
+
+
+def test_a_generator_shared_between_threads_loses_no_draws(builder: FootholdGridBuilder) -> None:
+    """The pass holds the generator's lock while it draws from its state (as numpy does), so
+    another thread's draws on the same generator wait: every draw is made once, and the
+    generator ends where all of them, in any order, leave it."""
+    import threading
+
+    terrains = TerrainBatch([Terrain.step(0.05)])
+    pos, yaw = np.array([[0.0, 0.0, 0.12], [0.2, 0.0, 0.12]]), np.array([0.0, 0.3])
+    env = np.zeros(2, dtype=np.intp)
+    rng = np.random.default_rng(21)
+    grids, rounds = [], 15
+
+    def build() -> None:
+        for _ in range(rounds):
+            grids.append(builder.from_terrains(terrains, pos, yaw, rng, env)[0])
+
+    worker = threading.Thread(target=build)
+    worker.start()
+    for _ in range(rounds):
+        rng.random(5_000)
+    worker.join()
+    cfg = builder.config
+    per_pass = 2 * 6 * cfg.cells**2 * cfg.samples_per_cell * 3  # fractions (2) and a tie
+    ref = np.random.default_rng(21)
+    ref.bit_generator.advance(rounds * (per_pass + 5_000))
+    assert rng.bit_generator.state == ref.bit_generator.state
+    assert len(grids) == rounds
