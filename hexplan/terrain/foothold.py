@@ -482,9 +482,11 @@ class FootholdGridBuilder:
         (N, 6, n, n), centres (N, 6, 3)). A body whose squares lie entirely off its map gets no
         valid cell.
 
-        The random draws are made for all bodies first (the sample fractions, then the
-        tie-breakers); then one compiled pass samples each cell and picks its candidate
-        (:func:`_grid_cells`).
+        The random numbers are those of drawing every body's sample fractions first, then
+        every tie-breaker, from ``rng``; one compiled pass samples each cell and picks its
+        candidate (:func:`_grid_cells`). With numpy's default bit generator (PCG64) the pass
+        draws them itself, holding the generator's lock, and leaves the generator where
+        those draws would (:mod:`hexplan._pcg64`); any other is drawn with numpy first.
         """
         N = len(yaw)
         if not (np.all(np.isfinite(position)) and np.all(np.isfinite(yaw))):
