@@ -45,23 +45,26 @@ _OPTIONS: dict[str, Any] = {"cache": True, "nogil": True, "error_model": "numpy"
 STAMP = Path("__pycache__") / "numba-sources.sha256"
 
 
-def _sources_stamp(root: Path) -> str:
-    """SHA-256 of the names and bytes of every source under ``root`` that uses this module
+def _sources_stamp(*roots: Path) -> str:
+    """SHA-256 of the names and bytes of every source under ``roots`` that uses this module
     (the kernels and the helpers they inline)."""
     h = hashlib.sha256()
-    for path in sorted(root.rglob("*.py")):
-        text = path.read_bytes()
-        if b"_jit" in text:
-            h.update(path.relative_to(root).as_posix().encode() + b"\0" + text)
+    for k, root in enumerate(roots):
+        for path in sorted(root.rglob("*.py")):
+            text = path.read_bytes()
+            if b"_jit" in text:
+                h.update(f"{k}:{path.relative_to(root).as_posix()}".encode() + b"\0" + text)
     return h.hexdigest()
 
 
-def drop_stale_kernels(root: Path) -> bool:
+def drop_stale_kernels(root: Path, *inlined: Path) -> bool:
     """Remove the cached kernels under ``root`` (numba's ``.nbi`` and ``.nbc`` files) unless
-    its sources' stamp is the one they were compiled from; True where it removed them. The
-    next call of each kernel compiles it again. Nothing fails where the folder is read-only
-    (an installed package's sources do not change; numba caches it elsewhere)."""
-    stamp = _sources_stamp(root)
+    the stamp of its sources, and of those under ``inlined`` (folders whose helpers its kernels
+    inline: a test suite's kernels inline the package's), is the one they were compiled from;
+    True where it removed them. The next call of each kernel compiles it again. Nothing fails
+    where the folder is read-only (an installed package's sources do not change; numba caches
+    it elsewhere)."""
+    stamp = _sources_stamp(root, *inlined)
     try:
         if (root / STAMP).read_text() == stamp:
             return False

@@ -77,3 +77,23 @@ def test_cached_kernels_go_when_a_source_they_use_changes(tmp_path: Path) -> Non
     helper.write_text("from hexplan._jit import helper\n# edited\n")
     assert drop_stale_kernels(tmp_path)  # a helper's source changed: dropped
     assert not any(f.exists() for f in files)
+
+
+def test_cached_kernels_go_when_a_folder_they_inline_changes(tmp_path: Path) -> None:
+    """A test suite's kernels inline the package's helpers: with the package named, an edit
+    there drops the suite's caches too (and the suite's stamp ignores nothing of its own)."""
+    suite, package = tmp_path / "tests", tmp_path / "pkg"
+    for d in (suite / "__pycache__", package):
+        d.mkdir(parents=True)
+    (suite / "test_k.py").write_text("from hexplan._jit import kernel\n")
+    helper = package / "helpers.py"
+    helper.write_text("from hexplan._jit import helper\n")
+    cached = suite / "__pycache__" / "test_k.k-3.py311.nbi"
+    cached.write_bytes(b"")
+    assert drop_stale_kernels(suite, package)  # no stamp yet
+    cached.write_bytes(b"")
+    assert not drop_stale_kernels(suite, package) and cached.exists()
+    helper.write_text("from hexplan._jit import helper\n# edited\n")
+    assert drop_stale_kernels(suite, package) and not cached.exists()
+    cached.write_bytes(b"")
+    assert not drop_stale_kernels(suite, package) and cached.exists()
