@@ -187,6 +187,15 @@ class RobotTerrainLimits:
         )
 
 
+def _all_in_windows(flags: NDArray[np.bool_], p: int) -> NDArray[np.bool_]:
+    """(len − p + 1,) whether the p flags from each index on are all set (p ≤ len): the
+    windows' counts from one running sum, ``sliding_window_view(flags, p).all(axis=1)``
+    without its view's setup (some 20 µs)."""
+    counts = np.concatenate(([0], np.cumsum(flags)))
+    out: NDArray[np.bool_] = counts[p:] - counts[:-p] == p
+    return out
+
+
 def along_heading(points: FloatArray, origin: FloatArray, head: FloatArray) -> FloatArray:
     """(N,) how far ahead of ``origin`` each of ``points`` (N, ≥2) [m] lies along the unit
     heading ``head`` (2,): ``(points[:, :2] − origin[:2]) @ head`` to the bit, without
@@ -303,11 +312,12 @@ class TerrainFeatureExtractor:
         u_all = along_heading(pts, ref.position, head)
         ray_u = dirs[:, :2] @ head
         picks, start = [], 0
-        for p in self._points:  # per scan, its points in the window by distance ahead
-            u = u_all[start : start + len(p)]
-            keep = (u >= lo) & (u <= hi)
-            picks.append(start + np.flatnonzero(keep)[np.argsort(u[keep])])
-            start += len(p)
+        keep = np.flatnonzero((u_all >= lo) & (u_all <= hi))  # the points in the window
+        ends = np.searchsorted(keep, np.cumsum([len(p) for p in self._points]))
+        for end in ends.tolist():  # per scan, its points in the window by distance ahead
+            k = keep[start:end]
+            picks.append(k[np.argsort(u_all[k])])
+            start = end
         sel = np.concatenate(picks)
         u_sel, z_sel, ray_u, ray_z = u_all[sel], pts[sel, 2], ray_u[sel], dirs[sel, 2]
         ranges = np.concatenate([r for r, _ in self._rays])[sel]
@@ -360,10 +370,9 @@ class TerrainFeatureExtractor:
         gap = (np.diff(bu) > c.gap_threshold) & (np.abs(res[:-1]) <= c.jump_threshold)
         run = np.zeros(len(bu) - 1, dtype=bool)
         if p <= len(bu):
-            windows = np.lib.stride_tricks.sliding_window_view
-            lasting = windows(big, p).all(axis=1) & (
-                np.abs(windows(np.sign(res), p).sum(axis=1)) == p
-            )
+            # every window of p bins all big and of one sign: all big and above the line, or
+            # all big and below it (a big residual is never zero)
+            lasting = _all_in_windows(big & (res > 0), p) | _all_in_windows(big & (res < 0), p)
             run[: len(lasting)] = lasting[: len(run)]
         # the bins in order, from one with a gap or a run to the next (a run that is not a
         # feature skips its p bins)

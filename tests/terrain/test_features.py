@@ -22,6 +22,7 @@ from hexplan.terrain import (
     Terrain,
     TerrainFeatureExtractor,
     TerrainKind,
+    features,
     walk_and_recognize,
 )
 from hexplan.terrain.features import along_heading
@@ -228,3 +229,25 @@ def test_along_heading_is_the_broadcast_product(n: int, cols: int, seed: int, ya
     assert got.shape == (n,)
     np.testing.assert_array_equal(got, want)
     np.testing.assert_array_equal(np.signbit(got), np.signbit(want))
+
+
+@settings(max_examples=80, deadline=None)
+@given(
+    res=st.lists(
+        st.sampled_from([0.0, -0.0, 0.004, -0.004, 0.05, -0.05, 0.3, -0.2, math.nan]),
+        min_size=1,
+        max_size=40,
+    ),
+    p=st.integers(1, 8),
+)
+def test_lasting_departures_are_the_sliding_windows(res: list[float], p: int) -> None:
+    """A departure lasting p bins (all big, all on one side of the line) is the recognizer's
+    former sliding-window reading, with zeros of either sign and NaN among the residuals."""
+    r, jump = np.array(res), 0.01
+    if p > len(r):
+        return
+    big = np.abs(r) > jump
+    windows = np.lib.stride_tricks.sliding_window_view
+    want = windows(big, p).all(axis=1) & (np.abs(windows(np.sign(r), p).sum(axis=1)) == p)
+    got = features._all_in_windows(big & (r > 0), p) | features._all_in_windows(big & (r < 0), p)
+    np.testing.assert_array_equal(got, want)
