@@ -306,9 +306,18 @@ def action_mask(
     return mask
 
 
+_LEG_BITS = 1 << np.arange(6)
+#: (64, 40) for each set of legs with a candidate (as bits, leg i bit i), which phases' swing
+#: legs all have one
+_SWING_LEGS_HAVE: NDArray[np.bool_] = np.asarray(
+    ~(_SWING[None] & ~((np.arange(64)[:, None] & _LEG_BITS) > 0)[:, None]).any(-1)
+)
+
+
 def _swing_legs_have_cells(has: NDArray[np.bool_]) -> NDArray[np.bool_]:
-    """(..., 40) which phases' swing legs all have a candidate, from (..., 6) which legs do."""
-    out: NDArray[np.bool_] = np.asarray(~(_SWING & ~has[..., None, :]).any(axis=-1))
+    """(..., 40) which phases' swing legs all have a candidate, from (..., 6) which legs do
+    (one lookup of the 64 sets of legs)."""
+    out: NDArray[np.bool_] = _SWING_LEGS_HAVE[(has * _LEG_BITS).sum(axis=-1)]
     return out
 
 

@@ -277,3 +277,19 @@ def test_observations_refuse_parts_of_the_wrong_shape() -> None:
         gait_observations(M, valid, p, p, feet[:, :5], last, p)
     with pytest.raises(InvalidInputError, match="valid has shape"):
         gait_observations(M, valid[:1], p, p, feet, last, p)
+
+
+def test_phases_whose_swing_legs_have_cells_for_every_set_of_legs() -> None:
+    """The 64-entry lookup is the rule itself for each set of legs with a candidate: a phase
+    qualifies when none of its swing legs lacks one (any batch shape)."""
+    import itertools
+
+    from hexplan.rl import env as gait_env
+
+    has = np.array(list(itertools.product([False, True], repeat=6)))
+    swing = np.array([p.swing for p in PHASES])
+    want = np.array([[not (s & ~h).any() for s in swing] for h in has])
+    np.testing.assert_array_equal(gait_env._swing_legs_have_cells(has), want)
+    np.testing.assert_array_equal(gait_env._swing_legs_have_cells(has[5]), want[5])
+    batch = has[np.random.default_rng(0).integers(0, 64, (3, 4))]
+    assert gait_env._swing_legs_have_cells(batch).shape == (3, 4, 40)
