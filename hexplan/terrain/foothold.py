@@ -392,8 +392,25 @@ class FootholdGridConfig:
     samples_per_cell: int = 4
 
 
+def _generator(rng: np.random.Generator | int) -> np.random.Generator:
+    """``rng`` itself, or a generator seeded with it (a non-negative int); anything else
+    raises (a legacy ``RandomState`` or None too: the draws must be reproducible)."""
+    if isinstance(rng, np.random.Generator):
+        return rng
+    if isinstance(rng, int | np.integer) and not isinstance(rng, bool) and rng >= 0:
+        return np.random.default_rng(int(rng))
+    raise InvalidInputError(
+        "rng must be a numpy.random.Generator or a seed (a non-negative int), "
+        f"got {type(rng).__name__}"
+    )
+
+
 class FootholdGridBuilder:
-    """Builds :class:`FootholdGrids` for a robot from points, clouds or a terrain."""
+    """Builds :class:`FootholdGrids` for a robot from points, clouds or a terrain.
+
+    Each way takes ``rng``, the numpy ``Generator`` its random draws come from (the samples
+    per cell and the tie-breakers), or an int seed for a fresh one.
+    """
 
     def __init__(
         self,
@@ -419,7 +436,7 @@ class FootholdGridBuilder:
         self,
         points: PointCloud | Any,
         body: BodyPose,
-        rng: np.random.Generator,
+        rng: np.random.Generator | int,
         *,
         feature: TerrainFeature | None = None,
         feature_body: BodyPose | None = None,
@@ -436,21 +453,20 @@ class FootholdGridBuilder:
             world = as_float_array("points", points, (None, 3))
             if len(world) == 0:
                 raise EmptyPointCloudError("FootholdGridBuilder.build needs at least one point")
-        if not isinstance(rng, np.random.Generator):
-            raise InvalidInputError("rng must be a numpy.random.Generator")
-        return self._select(world, body, rng, feature, feature_body or body)
+        return self._select(world, body, _generator(rng), feature, feature_body or body)
 
     def from_terrain(
         self,
         terrain: Terrain,
         body: BodyPose,
-        rng: np.random.Generator,
+        rng: np.random.Generator | int,
         *,
         feature: TerrainFeature | None = None,
         feature_body: BodyPose | None = None,
     ) -> FootholdGrids:
         """Grids from the true terrain: ``samples_per_cell`` random points per cell (the
         quasi-static simulator's perfect perception); points off the map are unknown."""
+        rng = _generator(rng)
         if feature is None:
             yaw = float(body.rpy[2])
             M, valid, centers = self.from_terrains(
@@ -474,7 +490,7 @@ class FootholdGridBuilder:
         terrains: TerrainBatch,
         position: FloatArray,
         yaw: FloatArray,
-        rng: np.random.Generator,
+        rng: np.random.Generator | int,
         env: NDArray[np.intp] | None = None,
     ) -> tuple[FloatArray, NDArray[np.bool_], FloatArray]:
         """:meth:`from_terrain` for N bodies at once: positions (N, 3) [m] and headings (N,)
@@ -488,6 +504,7 @@ class FootholdGridBuilder:
         draws them itself, holding the generator's lock, and leaves the generator where
         those draws would (:mod:`hexplan._pcg64`); any other is drawn with numpy first.
         """
+        rng = _generator(rng)
         N = len(yaw)
         if not (np.all(np.isfinite(position)) and np.all(np.isfinite(yaw))):
             raise InvalidInputError("foothold grids need finite body positions and headings")
@@ -568,7 +585,7 @@ class FootholdGridBuilder:
         self,
         emap: ElevationMap,
         body: BodyPose,
-        rng: np.random.Generator,
+        rng: np.random.Generator | int,
         *,
         feature: TerrainFeature | None = None,
         feature_body: BodyPose | None = None,
@@ -577,6 +594,7 @@ class FootholdGridBuilder:
         mean height). A single scan looks ahead, not under the feet; the map remembers. Use a
         map resolution of at most half a grid cell, and a lidar whose horizontal field of view
         reaches the outer legs' squares (about ±0.26 m to the sides for the default robot)."""
+        rng = _generator(rng)
         xs, ys = emap.cell_centers()
         X, Y = np.meshgrid(xs, ys, indexing="ij")
         known = emap.known

@@ -8,7 +8,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
-from hexplan.errors import NonFiniteError
+from hexplan.errors import InvalidInputError, NonFiniteError
 from hexplan.model import BodyPose, Hexapod
 from hexplan.terrain import (
     ElevationMap,
@@ -237,6 +237,31 @@ def test_grids_of_other_sample_counts_and_borders(robot: Hexapod, k: int, border
     np.testing.assert_array_equal(valid, valid_ref)
     np.testing.assert_array_equal(M, M_ref)
     assert _state(ours) == _state(ref)
+
+
+def test_rng_is_a_generator_or_a_seed(builder: FootholdGridBuilder) -> None:
+    """A seed gives the grids of a generator seeded with it; anything else (a legacy
+    RandomState, None, a float, a bool) raises a clear error before anything is drawn."""
+    terrain = Terrain.step(0.05, start=0.1)
+    seeded = builder.from_terrain(terrain, BODY, 7)
+    ref = builder.from_terrain(terrain, BODY, np.random.default_rng(7))
+    np.testing.assert_array_equal(seeded.M, ref.M)
+    np.testing.assert_array_equal(seeded.valid, ref.valid)
+    pts = np.column_stack((np.zeros(3), np.zeros(3), np.zeros(3)))
+    for bad in (np.random.RandomState(0), None, 1.5, True, -1):
+        with pytest.raises(
+            InvalidInputError, match=r"rng must be a numpy\.random\.Generator or a seed"
+        ):
+            builder.from_terrain(terrain, BODY, bad)  # type: ignore[arg-type]
+        with pytest.raises(InvalidInputError, match="rng must be"):
+            builder.build(pts, BODY, bad)  # type: ignore[arg-type]
+        with pytest.raises(InvalidInputError, match="rng must be"):
+            builder.from_terrains(
+                TerrainBatch([terrain]),
+                BODY.position[None],
+                np.zeros(1),
+                bad,  # type: ignore[arg-type]
+            )
 
 
 def test_bad_input(builder: FootholdGridBuilder) -> None:
