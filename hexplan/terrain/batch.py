@@ -9,6 +9,7 @@ same queries through a batch of one (:meth:`Terrain.batch`), so both paths share
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Sequence
 from typing import Any
@@ -78,6 +79,47 @@ def pyramid(heights: FloatArray) -> list[FloatArray]:
         _pool(h, out)
         levels.append(out)
     return levels
+
+
+@kernel
+def _near_bends(h: FloatArray, eps: float, k: int, out: NDArray[np.bool_]) -> None:
+    """Into out (nx, ny): whether a sample lies within k samples (along x and y) of one
+    whose bend exceeds ``eps`` [m]: a second difference along x or along y, or the mixed
+    one of the cell from it, h[i+1, j+1] − h[i+1, j] − h[i, j+1] + h[i, j]. Where none is
+    near, the samples around lie on one plane, to within the bends."""
+    nx, ny = h.shape
+    bent = np.zeros((nx, ny), dtype=np.bool_)
+    for i in range(nx):
+        for j in range(ny):
+            c = 0.0
+            if 0 < i < nx - 1:
+                c = max(c, abs(h[i + 1, j] - 2.0 * h[i, j] + h[i - 1, j]))
+            if 0 < j < ny - 1:
+                c = max(c, abs(h[i, j + 1] - 2.0 * h[i, j] + h[i, j - 1]))
+            if i < nx - 1 and j < ny - 1:
+                c = max(c, abs(h[i + 1, j + 1] - h[i + 1, j] - h[i, j + 1] + h[i, j]))
+            bent[i, j] = c > eps
+    rows = np.zeros((nx, ny), dtype=np.bool_)
+    _within(bent, k, rows)  # within k along x
+    _within(rows.T, k, out.T)  # then along y
+
+
+@helper
+def _within(flags: NDArray[np.bool_], k: int, out: NDArray[np.bool_]) -> None:
+    """Into out: whether a set flag lies within k entries along the first axis (the
+    distance to the last one set, from either side)."""
+    n0, n1 = flags.shape
+    for j in range(n1):
+        last = -(k + 1)
+        for i in range(n0):
+            if flags[i, j]:
+                last = i
+            out[i, j] = i - last <= k
+        last = n0 + k + 1
+        for i in range(n0 - 1, -1, -1):
+            if flags[i, j]:
+                last = i
+            out[i, j] = out[i, j] or last - i <= k
 
 
 @helper
@@ -167,6 +209,149 @@ def _max_heights(
         out[b] = box_max(T, env[b], lo[b, 0], lo[b, 1], hi[b, 0], hi[b, 1])
 
 
+@helper
+def _near_bend(
+    near: NDArray[np.bool_],
+    offset: int,
+    nx: int,
+    ny: int,
+    x0: float,
+    y0: float,
+    res: float,
+    x_max: float,
+    y_max: float,
+    xc: float,
+    yc: float,
+    radius: float,
+) -> bool:
+    """Whether (xc, yc) [m] may stand at a riser's base: its square of half-size
+    ``radius`` lies on the map and the point near a bend (``near``:
+    :meth:`TerrainBatch.near_bends`); elsewhere the ground is unknown or a plane (a slope)
+    all over the square. Scalars only: the quick test of every point."""
+    if not (xc - radius >= x0 and xc + radius <= x_max):
+        return False
+    if not (yc - radius >= y0 and yc + radius <= y_max):
+        return False
+    i = min(int((xc - x0) / res), nx - 1)
+    j = min(int((yc - y0) / res), ny - 1)
+    return bool(near[offset + i * ny + j])
+
+
+@kernel
+def _riser_square(
+    T: KernelArrays,
+    t: int,
+    xc: float,
+    yc: float,
+    h0: float,
+    square: tuple[FloatArray, FloatArray, FloatArray, FloatArray],
+    radius: float,
+    height: float,
+    Z: FloatArray,
+) -> bool:
+    """Whether (xc, yc) [m], on ground ``h0`` [m] there, stands at a riser's base on
+    terrain ``t`` (:meth:`TerrainBatch.riser_bases`), from its square's 25 heights;
+    ``square``: the offsets and best-plane fit of
+    :func:`~hexplan.terrain.surface._square_offsets`, ``Z`` (25,) scratch. Called (not
+    inlined) only for the points :func:`_near_bend` lets through."""
+    offset, nx, ny, x0, y0, res, x_max, y_max = terrain_row(T[1], t)
+    # every sample of the square is a mean of heightfield samples within a resolution of
+    # it: where none of those rises more than `height` above the point, nothing does
+    top = box_max(T, t, xc - radius - res, yc - radius - res, xc + radius + res, yc + radius + res)
+    if not top - h0 > height:
+        return False
+    ox, oy, fit, A_T = square
+    for s in range(25):
+        Z[s] = bilinear_at(T[0], offset, nx, ny, x0, y0, res, x_max, y_max,
+                           xc + ox[s], yc + oy[s])  # fmt: skip
+    c0, c1, c2 = 0.0, 0.0, 0.0
+    for s in range(25):
+        c0 += Z[s] * fit[s, 0]
+        c1 += Z[s] * fit[s, 1]
+        c2 += Z[s] * fit[s, 2]
+    uneven, rise = 0.0, 0.0
+    for s in range(25):
+        uneven = max(uneven, abs(Z[s] - (c0 * A_T[0, s] + c1 * A_T[1, s] + c2 * A_T[2, s])))
+        rise = max(rise, Z[s] - Z[12])
+    return uneven > height and rise > height
+
+
+@kernel
+def _riser_bases(
+    T: KernelArrays,
+    near: NDArray[np.bool_],
+    env: IntArray,
+    x: FloatArray,
+    y: FloatArray,
+    square: tuple[FloatArray, FloatArray, FloatArray, FloatArray],
+    radius: float,
+    height: float,
+    out: NDArray[np.bool_],
+) -> None:
+    """:meth:`TerrainBatch.riser_bases` of points x, y (P,) on terrains env (P,)."""
+    Z = np.empty(25)
+    heights, params = T[0], T[1]
+    for k in range(env.shape[0]):
+        t = env[k]
+        offset, nx, ny, x0, y0, res, x_max, y_max = terrain_row(params, t)
+        xc, yc = x[k], y[k]
+        out[k] = False
+        if _near_bend(near, offset, nx, ny, x0, y0, res, x_max, y_max, xc, yc, radius):
+            h0 = bilinear_at(heights, offset, nx, ny, x0, y0, res, x_max, y_max, xc, yc)
+            out[k] = _riser_square(T, t, xc, yc, h0, square, radius, height, Z)
+
+
+@kernel
+def _riser_cells(
+    T: KernelArrays,
+    near: NDArray[np.bool_],
+    env: IntArray,
+    M: FloatArray,
+    valid: NDArray[np.bool_],
+    square: tuple[FloatArray, FloatArray, FloatArray, FloatArray],
+    radius: float,
+    height: float,
+    out: NDArray[np.bool_],
+) -> None:
+    """:meth:`TerrainBatch.riser_bases` of every valid cell's candidate of N bodies' grids
+    M (N, L, 3, n, n), valid (N, L, n, n), on terrains env (N,), into out (N, L, n, n),
+    each candidate's own height taken as the ground there."""
+    Z = np.empty(25)
+    params = T[1]
+    N, L, n = valid.shape[0], valid.shape[1], valid.shape[2]
+    for b in range(N):
+        t = env[b]
+        offset, nx, ny, x0, y0, res, x_max, y_max = terrain_row(params, t)
+        for leg in range(L):
+            for i in range(n):
+                for j in range(n):
+                    out[b, leg, i, j] = False
+                    if not valid[b, leg, i, j]:
+                        continue
+                    xc, yc = M[b, leg, 0, i, j], M[b, leg, 1, i, j]
+                    if _near_bend(near, offset, nx, ny, x0, y0, res, x_max, y_max, xc, yc, radius):
+                        out[b, leg, i, j] = _riser_square(
+                            T, t, xc, yc, M[b, leg, 2, i, j], square, radius, height, Z
+                        )
+
+
+def _check_riser(radius: float, height: float) -> None:
+    if not (isinstance(radius, (int, float)) and math.isfinite(radius) and radius > 0):
+        raise InvalidInputError(f"riser radius must be > 0 m, got {radius!r}")
+    if not (isinstance(height, (int, float)) and math.isfinite(height) and height >= 0):
+        raise InvalidInputError(f"riser height must be >= 0 m, got {height!r}")
+
+
+@functools.lru_cache(maxsize=16)
+def _square(radius: float) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+    """The 5 × 5 square's offsets and plane fit as the kernels take them (C-ordered; once
+    per radius)."""
+    from hexplan.terrain.surface import _square_offsets
+
+    ox, oy, fit, A_T = _square_offsets(float(radius))
+    return ox, oy, np.ascontiguousarray(fit), np.ascontiguousarray(A_T)
+
+
 class TerrainBatch:
     """N terrains in one flat buffer; every query takes an ``env`` index array per point.
 
@@ -210,6 +395,8 @@ class TerrainBatch:
             dtype=np.intp,
         )
         self._params: FloatArray | None = None
+        #: per (radius, height): which samples lie near a bend (:meth:`near_bends`)
+        self._near: dict[tuple[float, float], NDArray[np.bool_]] = {}
 
     def __len__(self) -> int:
         return len(self.terrains)
@@ -235,14 +422,44 @@ class TerrainBatch:
         self.ox[i], self.oy[i] = terrain.origin
         self.x_max[i] = self.ox[i] + (self.nx[i] - 1) * self.res[i]
         self.y_max[i] = self.oy[i] + (self.ny[i] - 1) * self.res[i]
-        levels = pyramid(terrain.heights)
-        for k, off in enumerate(self.pyramid_offset[i]):
-            g = levels[min(k, len(levels) - 1)]
-            self.pyramid[off : off + g.size] = g.ravel()
+        self._put_levels(self.pyramid, i, pyramid(terrain.heights))
+        for (radius, height), near in self._near.items():
+            self._put_near(near, i, radius, height)
         self._params = None
         self.heights[self.offset[i] : self.offset[i] + terrain.heights.size] = (
             terrain.heights.ravel()
         )
+
+    def _put_levels(self, buffer: FloatArray, i: int, levels: list[FloatArray]) -> None:
+        """Terrain ``i``'s pyramid ``levels`` into a buffer laid out as :attr:`pyramid`."""
+        for k, off in enumerate(self.pyramid_offset[i]):
+            g = levels[min(k, len(levels) - 1)]
+            buffer[off : off + g.size] = g.ravel()
+
+    def near_bends(self, radius: float, height: float) -> NDArray[np.bool_]:
+        """Every terrain's samples (laid out as :attr:`heights`) that lie near a bend in the
+        ground: within ``radius`` and two samples of one whose second difference could make
+        a 5 × 5 square of half-size ``radius`` [m] depart from its best plane by ``height``
+        [m] (more than height / (4 (2 m + 3)²), m = radius / resolution: a bound on how
+        far the samples of a span of 2 m + 3 stray from a plane, the least-squares plane's
+        residual twice that). Away from them the ground is a plane (a slope) to within
+        ``height``. Built once per radius and height (some 0.2 ms for a 4 × 1.2 m map)
+        and kept up to date by :meth:`replace`."""
+        key = (float(radius), float(height))
+        if key not in self._near:
+            near = np.empty(self.heights.shape, dtype=bool)
+            for i in range(len(self.terrains)):
+                self._put_near(near, i, *key)
+            self._near[key] = near
+        return self._near[key]
+
+    def _put_near(self, near: NDArray[np.bool_], i: int, radius: float, height: float) -> None:
+        t = self.terrains[i]
+        cells = radius / t.resolution
+        eps = height / (4.0 * (2.0 * cells + 3.0) ** 2)
+        out = np.empty(t.shape, dtype=bool)
+        _near_bends(np.ascontiguousarray(t.heights, dtype=float), eps, math.ceil(cells) + 2, out)
+        near[self.offset[i] : self.offset[i] + out.size] = out.ravel()
 
     @staticmethod
     def _flatten(grids: Sequence[FloatArray]) -> tuple[FloatArray, IntArray]:
@@ -292,6 +509,75 @@ class TerrainBatch:
             out,
         )
         return out.reshape(shape)
+
+    def riser_bases(
+        self, env: Any, x: Any, y: Any, radius: float = 0.05, height: float = 0.01
+    ) -> NDArray[np.bool_]:
+        """Whether each (x, y) [m] stands at a riser's base: over the 5 × 5 square of
+        half-size ``radius`` [m] around it, the ground departs from its best plane by more
+        than ``height`` [m] (an edge: :meth:`Terrain.unevenness`) and rises above the
+        point by more than ``height`` (:meth:`Terrain.rise`). A foot there stands against a
+        wall (a step's riser in front of it or behind it, a trench's side), which its lower
+        leg meets as the leg turns over the foot; a foot at a rim (the ground drops) or on
+        a plane, a slope included, does not. A square reaching off the map reads False (no
+        riser seen). ``env``, x and y broadcast. Compiled; the square's heights are read
+        only near a bend in the ground (:meth:`near_bends`) where the pyramid's bound over
+        the square rises more than ``height`` above the point."""
+        _check_riser(radius, height)
+        e, xa, ya = np.broadcast_arrays(
+            self.check_env(env), np.asarray(x, dtype=float), np.asarray(y, dtype=float)
+        )
+        if not (np.all(np.isfinite(xa)) and np.all(np.isfinite(ya))):
+            raise InvalidInputError("riser_bases: x and y must be finite")
+        out = np.empty(xa.shape, dtype=bool)
+        _riser_bases(
+            self.arrays,
+            self.near_bends(radius, height),
+            np.ascontiguousarray(e).reshape(-1),
+            np.ascontiguousarray(xa).reshape(-1),
+            np.ascontiguousarray(ya).reshape(-1),
+            _square(float(radius)),
+            float(radius),
+            float(height),
+            out.reshape(-1),
+        )
+        return out
+
+    def riser_cells(
+        self,
+        env: Any,
+        M: FloatArray,
+        valid: NDArray[np.bool_],
+        radius: float = 0.05,
+        height: float = 0.01,
+    ) -> NDArray[np.bool_]:
+        """(N, L, n, n) which valid cells of N bodies' foothold grids (M (N, L, 3, n, n),
+        valid (N, L, n, n), on terrains ``env`` (N,)) have their candidate at a riser's
+        base: :meth:`riser_bases` of the candidates, each candidate's height (the ground
+        there, as the grid builder samples it) taken for the ground under it. Invalid
+        cells read False."""
+        _check_riser(radius, height)
+        Ma, va = np.asarray(M, dtype=float), np.asarray(valid, dtype=bool)
+        if Ma.ndim != 5 or Ma.shape[2] != 3 or va.shape != Ma.shape[:2] + Ma.shape[3:]:
+            raise InvalidInputError(
+                f"riser_cells: M (N, L, 3, n, n) and valid (N, L, n, n), got {Ma.shape}, {va.shape}"
+            )
+        e = np.broadcast_to(self.check_env(env), (len(va),))
+        if not np.all(np.isfinite(Ma)):
+            raise InvalidInputError("riser_cells: the candidates must be finite")
+        out = np.empty(va.shape, dtype=bool)
+        _riser_cells(
+            self.arrays,
+            self.near_bends(radius, height),
+            np.ascontiguousarray(e),
+            np.ascontiguousarray(Ma),
+            np.ascontiguousarray(va),
+            _square(float(radius)),
+            float(radius),
+            float(height),
+            out,
+        )
+        return out
 
     def check_env(self, env: Any) -> IntArray:
         """``env`` as terrain indices (an intp array), every one in 0..N−1 (the compiled

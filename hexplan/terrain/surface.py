@@ -239,6 +239,18 @@ class Terrain:
         out: FloatArray = np.where(known, np.maximum(Zc.max(axis=1) - Z[:, 12], 0.0), np.inf)
         return out
 
+    def riser_bases(
+        self, x: Any, y: Any, radius: float = 0.05, height: float = 0.01
+    ) -> NDArray[np.bool_]:
+        """Whether each (x, y) [m] stands at a riser's base: the ground within ``radius``
+        departs from a plane and rises above the point, each by more than ``height`` [m]
+        (:meth:`unevenness` and :meth:`rise`, in one compiled pass; a square reaching off
+        the map reads False): a wall beside the foot, in front of it or behind it, not a
+        rim. :meth:`TerrainBatch.riser_bases
+        <hexplan.terrain.batch.TerrainBatch.riser_bases>` on this terrain."""
+        out: NDArray[np.bool_] = self.batch().riser_bases(0, x, y, radius, height)
+        return out
+
     def pit_depth(
         self, x: Any, y: Any, direction: Any = (1.0, 0.0), reach: float = 0.12
     ) -> FloatArray:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import numpy as np
@@ -226,3 +227,106 @@ def test_compiled_queries_refuse_terrain_indices_off_the_batch(robot: Hexapod) -
         leg_collision_batch(robot, batch, np.array([0]), np.zeros((1, 6, 3, 3)))
     with pytest.raises(InvalidInputError, match="terrain indices"):
         swing_paths(np.zeros((2, 3)), np.ones((2, 3)), (batch, np.array([0, 7])))
+
+
+def _riser_rule(t: Terrain, x: np.ndarray, y: np.ndarray, r: float, h: float):
+    """The rule read from :meth:`Terrain.unevenness` and :meth:`Terrain.rise`, and which
+    points lie within 1e-9 m of either threshold (where round-off may decide)."""
+    uneven, rise = t.unevenness(x, y, r), t.rise(x, y, r)
+    close = (np.abs(uneven - h) < 1e-9) | (np.abs(rise - h) < 1e-9)
+    return (uneven > h) & (rise > h), close
+
+
+RISER_TERRAINS = (
+    Terrain.step(0.08, start=0.3),
+    Terrain.step(-0.06, start=0.2),
+    Terrain.trench(0.08, depth=0.15, start=0.25),
+    Terrain.slope(math.radians(25), start=0.2, length=0.4),
+    Terrain.rough(0.03, seed=2),
+    TERRAINS[-1],
+)
+
+
+@settings(max_examples=12, deadline=None)
+@given(
+    st.integers(0, 2**32 - 1),
+    st.sampled_from([0.03, 0.05, 0.08]),
+    st.sampled_from([0.005, 0.01, 0.03]),
+)
+def test_riser_bases_are_the_edge_and_rise_rules(seed: int, r: float, h: float) -> None:
+    """On steps, a trench, a slope, rough and random ground: the compiled test (with its
+    shortcuts: the map of bends, the pyramid's bound) is unevenness > h and rise > h, as the
+    Terrain's own numpy queries read them."""
+    rng = np.random.default_rng(seed)
+    batch = TerrainBatch(RISER_TERRAINS)
+    for e, t in enumerate(RISER_TERRAINS):
+        (x0, x1), (y0, y1) = t.x_range, t.y_range
+        x = rng.uniform(x0 + r, x1 - r, 400)
+        y = rng.uniform(y0 + r, y1 - r, 400)
+        ref, close = _riser_rule(t, x, y, r, h)
+        got = batch.riser_bases(e, x, y, r, h)
+        np.testing.assert_array_equal(got[~close], ref[~close])
+        np.testing.assert_array_equal(t.riser_bases(x, y, r, h), got)
+
+
+def test_a_riser_counts_at_its_base_not_at_its_rim() -> None:
+    up, down = Terrain.step(0.08, start=0.6), Terrain.step(-0.08, start=0.6)
+    x = np.array([0.57, 0.63, 0.9])
+    # below a step up, before its riser: at its base; on its top or far from it: not
+    np.testing.assert_array_equal(up.riser_bases(x, 0.0), [True, False, False])
+    # set down a step down, the riser behind: at its base too; at its rim: not
+    np.testing.assert_array_equal(down.riser_bases(x, 0.0), [False, True, False])
+    # in a trench, by either wall; on its rims: not
+    trench = Terrain.trench(0.1, depth=0.15, start=0.6)
+    np.testing.assert_array_equal(
+        trench.riser_bases([0.57, 0.63, 0.67, 0.73], 0.0), [False, True, True, False]
+    )
+    # a 30° slope rises 29 mm in 50 mm, but is a plane away from its foot
+    slope = Terrain.slope(math.radians(30), start=0.3, length=0.8)
+    assert not slope.riser_bases(np.linspace(0.45, 0.9, 10), 0.0).any()
+    # a square reaching off the map: no riser seen
+    end = up.x_range[1]
+    late = Terrain.step(0.08, start=end - 0.03)
+    assert late.x_range[1] == end
+    np.testing.assert_array_equal(late.riser_bases([end - 0.06, end - 0.04], 0.0), [True, False])
+
+
+def test_riser_cells_are_the_riser_bases_of_the_candidates(robot: Hexapod) -> None:
+    from hexplan.sim.scenarios import sample_scenario
+    from hexplan.terrain.foothold import FootholdGridBuilder
+
+    terrains = [
+        sample_scenario(k, s).terrain for k in ("step_up", "trench", "mixed") for s in range(4)
+    ]
+    batch = TerrainBatch(terrains)
+    n = len(terrains)
+    rng = np.random.default_rng(5)
+    pos = np.c_[rng.uniform(0.3, 1.4, n), rng.uniform(-0.05, 0.05, n), np.full(n, 0.12)]
+    yaw = rng.uniform(-0.3, 0.3, n)
+    M, valid, _ = FootholdGridBuilder(robot, height=0.12).from_terrains(
+        batch, pos, yaw, np.random.default_rng(0), env=np.arange(n)
+    )
+    cells = batch.riser_cells(np.arange(n), M, valid)
+    env = np.broadcast_to(np.arange(n)[:, None, None, None], valid.shape)[valid]
+    points = batch.riser_bases(env, M[:, :, 0][valid], M[:, :, 1][valid])
+    np.testing.assert_array_equal(cells[valid], points)
+    assert points.sum() > 20 and not cells[~valid].any()  # some cells at a riser, as a test
+
+
+def test_riser_tests_follow_a_replaced_terrain_and_refuse_bad_input() -> None:
+    batch = TerrainBatch([Terrain.flat(), Terrain.flat()])
+    x = np.linspace(0.4, 0.8, 41)
+    assert not batch.riser_bases(1, x, 0.0).any()  # its map of bends is built now
+    step = Terrain.step(0.08, start=0.6)
+    batch.replace(1, step)
+    np.testing.assert_array_equal(batch.riser_bases(1, x, 0.0), step.riser_bases(x, 0.0))
+    assert step.riser_bases(x, 0.0).any()
+    for bad in ({"radius": 0.0}, {"radius": math.nan}, {"height": -0.01}):
+        with pytest.raises(InvalidInputError):
+            batch.riser_bases(0, x, 0.0, **bad)
+    with pytest.raises(InvalidInputError):
+        batch.riser_bases(0, [math.nan], 0.0)
+    with pytest.raises(InvalidInputError):
+        batch.riser_bases(2, x, 0.0)
+    with pytest.raises(InvalidInputError, match="riser_cells"):
+        batch.riser_cells(0, np.zeros((1, 6, 3, 10, 10)), np.zeros((1, 6, 10, 9), bool))
