@@ -13,7 +13,7 @@ import numpy as np
 import torch
 from _harness import dump, per_call_us, report
 
-from hexplan.rl import DQNAgent, HexapodGaitEnv, HexapodGaitVectorEnv, load_policy
+from hexplan.rl import DQNAgent, HexapodGaitEnv, HexapodGaitVectorEnv, load_policy, riser_cells
 from hexplan.rl.env import action_mask, gait_observation
 from hexplan.rl.networks import GaitQEnsemble
 from hexplan.rl.train import GAIT_DQN
@@ -60,6 +60,11 @@ def main() -> None:
         ),
         "  of which: observation vector": per_call_us(
             lambda: gait_observation(g, s.body, s.feet, None, np.array([1.0, 0.0, 0.1])),
+            repeat=3,
+        ),
+        # not in training's steps: the mask the shipped policies walk with (EVAL_ENV)
+        "  the riser rule's cells (as the policies walk)": per_call_us(
+            lambda: riser_cells(env.sim.terrain.batch(), 0, g.M[None], g.valid[None]),  # type: ignore[union-attr]
             repeat=3,
         ),
     }
@@ -121,6 +126,14 @@ def vector(num_envs: int) -> None:
         "steps/s",
         higher_is_better=True,
     )
+    # the riser rule (not the environment's default, nor training's) on the same robots
+    assert venv._sim is not None
+    rows = np.arange(num_envs)
+    us = per_call_us(
+        lambda: riser_cells(venv._sim.terrains, rows, venv._M, venv._valid),  # type: ignore[union-attr]
+        repeat=3,
+    )
+    print(f"{'  the riser rule for them (as the policies walk)':<52} {us / 1e3:>12,.2f} ms")
 
 
 if __name__ == "__main__":

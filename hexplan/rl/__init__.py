@@ -9,6 +9,8 @@ import gymnasium as _gym
 
 from hexplan.rl.dqn import DQNAgent, DQNConfig, ReplayBuffer, TrainingLog
 from hexplan.rl.env import (
+    RISER_HEIGHT,
+    RISER_RADIUS,
     GaitEnvConfig,
     HexapodGaitEnv,
     ObservationLayout,
@@ -17,6 +19,7 @@ from hexplan.rl.env import (
     action_to_gait,
     gait_observation,
     gait_to_action,
+    riser_cells,
 )
 from hexplan.rl.networks import (
     BranchingDuelingQNetwork,
@@ -33,6 +36,8 @@ if "hexplan/HexapodGait-v0" not in _gym.registry:
     _gym.register("hexplan/HexapodGait-v0", entry_point="hexplan.rl.env:HexapodGaitEnv")
 
 __all__ = [
+    "RISER_HEIGHT",
+    "RISER_RADIUS",
     "BranchingDuelingQNetwork",
     "DQNAgent",
     "DQNConfig",
@@ -54,5 +59,6 @@ __all__ = [
     "gait_to_action",
     "load_policy",
     "mlp",
+    "riser_cells",
     "shipped_policies",
 ]

@@ -22,7 +22,10 @@ Action — (phase, P_k) (eq. 14), a ``MultiDiscrete([40, 100, 100, 100, 100, 100
 the index into :data:`hexplan.phase.PHASES`, then for each leg the foothold cell
 ``i * 10 + j`` (ignored for stance legs). ``info["action_mask"]`` (640 bools, the branches
 concatenated) allows the phases whose support polygon holds the centre of mass now and whose
-swing legs have a candidate, and the cells that have one.
+swing legs have a candidate, and the cells that have one; with
+:attr:`GaitEnvConfig.riser_radius` (as the shipped policies walk, :data:`RISER_RADIUS`; not
+the default, which they were trained with) not the cells whose candidate stands at a riser's
+base (:func:`riser_cells`).
 
 Reward r = r_m + r_z + r_s (eq. 15), weights in :class:`RewardConfig`: r_m a bonus per swing
 foot landed within reach, a penalty when a foothold is out of reach; r_z the body's forward
@@ -69,10 +72,13 @@ from hexplan.sim.quasistatic import (
     RobotState,
 )
 from hexplan.sim.scenarios import SCENARIO_KINDS, Scenario, ScenarioLimits, sample_scenario
+from hexplan.terrain.batch import TerrainBatch
 from hexplan.terrain.foothold import FootholdGridBuilder, FootholdGrids
 
 __all__ = [
     "GRID_CELLS",
+    "RISER_HEIGHT",
+    "RISER_RADIUS",
     "GaitEnvConfig",
     "HexapodGaitEnv",
     "ObservationLayout",
@@ -84,6 +90,7 @@ __all__ = [
     "gait_observation",
     "gait_observations",
     "gait_to_action",
+    "riser_cells",
 ]
 
 GRID_CELLS = 10
@@ -152,6 +159,13 @@ class RewardConfig:
     success_bonus: float = 1.0
 
 
+#: The riser rule the shipped policies walk with (:attr:`GaitEnvConfig.riser_radius`) [m]:
+#: picked on terrains apart from training's and the evaluation's (docs/learning.md).
+RISER_RADIUS = 0.05
+#: How far the ground must depart from a plane and rise above a foot to be a riser [m].
+RISER_HEIGHT = 0.01
+
+
 @dataclass(frozen=True, slots=True)
 class GaitEnvConfig:
     """Environment settings.
@@ -165,6 +179,15 @@ class GaitEnvConfig:
             ``required_margin`` (2 mm) is where a fall begins, and the action mask allows a
             phase only when its supports hold the body by at least that much now; a margin of
             exactly zero (the centre of mass on a support edge) is not a stance.
+        riser_radius, riser_height: With ``riser_radius`` > 0 [m], the action mask also
+            leaves out the cells whose candidate stands at a riser's base (the ground within
+            ``riser_radius`` departs from a plane and rises above the foot, each by more
+            than ``riser_height`` [m]: a riser in front of it or behind it, a trench's wall;
+            :meth:`~hexplan.terrain.batch.TerrainBatch.riser_bases`), unless that leaves a
+            leg none: a lower leg set against a wall meets it as the leg turns over its
+            foot (most collisions of the policies alone, docs/learning.md). 0 (the
+            default) is the plain mask the shipped policies were trained with; they walk
+            with :data:`RISER_RADIUS` (``hexplan evaluate``, docs/learning.md).
     """
 
     steps_per_metre: float = 40.0
@@ -173,6 +196,16 @@ class GaitEnvConfig:
     sim: QuasiStaticConfig = field(
         default_factory=lambda: QuasiStaticConfig(required_margin=FALL_MARGIN)
     )
+    riser_radius: float = 0.0
+    riser_height: float = RISER_HEIGHT
+
+    def __post_init__(self) -> None:
+        for name in ("riser_radius", "riser_height"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
+                raise InvalidInputError(
+                    f"GaitEnvConfig.{name} must be a finite length >= 0 m, got {v!r}"
+                )
 
     def step_budget(self, target_x: float) -> int:
         """Gait steps an episode gets to reach ``target_x`` [m] from x = 0."""
@@ -290,18 +323,44 @@ def _observations(
             out[b, o + k] = ((0.0 + v0 * R[0, k]) + v1 * R[1, k]) + v2 * R[2, k]
 
 
+def riser_cells(
+    terrains: TerrainBatch,
+    env: Any,
+    M: FloatArray,
+    valid: NDArray[np.bool_],
+    radius: float = RISER_RADIUS,
+    height: float = RISER_HEIGHT,
+) -> NDArray[np.bool_]:
+    """(N, 6, n, n) the cells of N states' grids (M (N, 6, 3, n, n), valid (N, 6, n, n)) on
+    ``terrains`` (indices ``env`` (N,)) whose candidate stands at a riser's base
+    (:meth:`TerrainBatch.riser_cells`); none where ``radius`` is 0."""
+    if radius == 0:
+        return np.zeros(np.shape(valid), dtype=bool)
+    out: NDArray[np.bool_] = terrains.riser_cells(env, M, valid, radius, height)
+    return out
+
+
 def action_mask(
-    grids: FootholdGrids, feet: FloatArray, body: BodyPose, required_margin: float = 0.0
+    grids: FootholdGrids,
+    feet: FloatArray,
+    body: BodyPose,
+    required_margin: float = 0.0,
+    blocked: NDArray[np.bool_] | None = None,
 ) -> NDArray[np.bool_]:
     """(40 + 6·n²,) the phases and cells an action may use now.
 
     A phase is allowed when its support feet hold the centre of mass with at least
     ``required_margin`` at the current body pose (otherwise lifting its swing legs tips the
-    robot at once) and every swing leg has a candidate; a cell when it has a candidate. When no
-    phase qualifies, every phase whose swing legs have a candidate is allowed (the step then
-    reports the fall). :func:`action_masks` for many states."""
+    robot at once) and every swing leg has a candidate; a cell when it has a candidate and is
+    not ``blocked`` (6, n, n) (e.g. :func:`riser_cells`), unless every candidate of its leg
+    is. When no phase qualifies, every phase whose swing legs have a candidate is allowed
+    (the step then reports the fall). :func:`action_masks` for many states."""
     mask: NDArray[np.bool_] = action_masks(
-        grids.valid[None], np.asarray(feet, dtype=float)[None], body.position[None], required_margin
+        grids.valid[None],
+        np.asarray(feet, dtype=float)[None],
+        body.position[None],
+        required_margin,
+        None if blocked is None else np.asarray(blocked, dtype=bool)[None],
     )[0]
     return mask
 
@@ -322,13 +381,25 @@ def _swing_legs_have_cells(has: NDArray[np.bool_]) -> NDArray[np.bool_]:
 
 
 def action_masks(
-    valid: NDArray[np.bool_], feet: FloatArray, com: FloatArray, required_margin: float = 0.0
+    valid: NDArray[np.bool_],
+    feet: FloatArray,
+    com: FloatArray,
+    required_margin: float = 0.0,
+    blocked: NDArray[np.bool_] | None = None,
 ) -> NDArray[np.bool_]:
     """(N, 40 + 6·n²) :func:`action_mask` of N states: valid (N, 6, n, n), feet (N, 6, 3),
-    centres of mass (N, 3)."""
+    centres of mass (N, 3), blocked cells (N, 6, n, n) or None."""
     N = len(valid)
     v = valid.reshape(N, 6, -1)
     has: NDArray[np.bool_] = np.asarray(v.any(axis=2))  # (N, 6)
+    if blocked is not None:
+        if np.shape(blocked) != np.shape(valid):
+            raise InvalidInputError(
+                f"blocked cells must have the grids' shape {np.shape(valid)}, got "
+                f"{np.shape(blocked)}"
+            )
+        keep = v & ~np.asarray(blocked, dtype=bool).reshape(N, 6, -1)
+        v = np.where(keep.any(axis=2)[..., None], keep, v)  # a leg keeps one cell at least
     reachable = _swing_legs_have_cells(has)
     margins = support_margins(com, feet, _SUPPORTS, GRAVITY)
     phases: NDArray[np.bool_] = np.asarray(reachable & (margins >= required_margin))
@@ -556,8 +627,21 @@ class HexapodGaitEnv(gym.Env[NDArray[np.float32], NDArray[np.int64]]):
     def _info(self) -> dict[str, Any]:
         assert self.state is not None and self.grids is not None and self.scenario is not None
         s = self.state
+        blocked = None
+        if self.config.riser_radius > 0:
+            assert self.sim is not None
+            blocked = riser_cells(
+                self.sim.terrain.batch(),
+                0,
+                self.grids.M[None],
+                self.grids.valid[None],
+                self.config.riser_radius,
+                self.config.riser_height,
+            )[0]
         return {
-            "action_mask": action_mask(self.grids, s.feet, s.body, self.config.sim.required_margin),
+            "action_mask": action_mask(
+                self.grids, s.feet, s.body, self.config.sim.required_margin, blocked
+            ),
             "x": float(s.body.position[0]),
             "kind": self.scenario.kind,
             "parameter": self.scenario.parameter,

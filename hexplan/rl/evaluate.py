@@ -2,10 +2,13 @@
 
 Planners: ``learned`` — the shipped policy alone, greedy, one action per step in the
 environment (:meth:`~hexplan.rl.policy.GaitPolicy.act`: after a refused step, which leaves
-the robot where it was, it leaves the refused cells out rather than repeat the step);
+the robot where it was, it leaves the refused cells out rather than repeat the step), in
+the environment :data:`EVAL_ENV` (the action mask also leaves out the cells at a riser's
+base);
 ``learned+check`` — the same policy as the GaitPlanner uses it: its
 phases tried best first (each with its greedy cells) against the simulator's dry-run step
-(reach, margin, collision), the first that passes taken (§2.3's feasibility step);
+(reach, margin, collision), the first that passes taken (§2.3's feasibility step), on the
+same mask;
 ``classical`` — :class:`~hexplan.phase.FreeGaitPlanner`; ``tripod`` — the plain tripod gait.
 
 Every planner walks the same randomized terrains, drawn from seeds training never uses
@@ -34,12 +37,13 @@ from hexplan.model.hexapod import Hexapod
 from hexplan.phase.free_gait import FreeGaitPlanner
 from hexplan.phase.tripod import TripodPlanner
 from hexplan.pinned import note_if_unpinned
-from hexplan.rl.env import GaitEnvConfig, HexapodGaitEnv
+from hexplan.rl.env import RISER_RADIUS, GaitEnvConfig, HexapodGaitEnv
 from hexplan.rl.policy import GaitPolicy, load_policy
 from hexplan.sim.quasistatic import QuasiStaticSimulator, StepPlanner
 from hexplan.sim.scenarios import SCENARIO_KINDS, Scenario, sample_scenario
 
 __all__ = [
+    "EVAL_ENV",
     "EVAL_SEED",
     "EpisodeResult",
     "evaluate",
@@ -49,6 +53,10 @@ __all__ = [
 ]
 
 EVAL_SEED = 1_000_000
+#: The environment the policies walk in here: the training one's, with the action mask less
+#: the cells at a riser's base (:data:`~hexplan.rl.env.RISER_RADIUS`); ``learned+check``
+#: gives its policy the terrain for the same mask.
+EVAL_ENV = GaitEnvConfig(riser_radius=RISER_RADIUS)
 PLANNERS = ("learned", "learned+check", "classical", "tripod")
 
 
@@ -106,7 +114,7 @@ def run_planner(
     if name == "learned+check":
         if policy is None:
             raise InvalidInputError('"learned+check" needs the policy')
-        policy.reset(target_x=scenario.target_x)
+        policy.reset(target_x=scenario.target_x, terrain=scenario.terrain)
         planner = policy
     elif name == "classical":
         planner = FreeGaitPlanner(robot)
@@ -144,7 +152,7 @@ def _robot() -> Hexapod:
 @functools.cache
 def _learner(kind: str) -> tuple[GaitPolicy, HexapodGaitEnv]:
     """The shipped policy of ``kind`` and an environment for it, loaded once per process."""
-    return load_policy(kind), HexapodGaitEnv(kind, robot=_robot())
+    return load_policy(kind), HexapodGaitEnv(kind, config=EVAL_ENV, robot=_robot())
 
 
 def _terrain(kind: str, seed: int, planners: tuple[str, ...]) -> list[EpisodeResult]:

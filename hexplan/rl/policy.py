@@ -29,17 +29,21 @@ from hexplan.phase.phases import Phase
 from hexplan.rl.dqn import joint_scores
 from hexplan.rl.env import (
     N_PHASES,
+    RISER_HEIGHT,
+    RISER_RADIUS,
     ObservationLayout,
     RefusalMemory,
     action_mask,
     action_to_gait,
     active_branches,
     gait_observation,
+    riser_cells,
 )
 from hexplan.rl.networks import GaitQEnsemble, GaitQNetwork
 from hexplan.sim.quasistatic import FALL_MARGIN
 from hexplan.sim.scenarios import SCENARIO_KINDS
 from hexplan.terrain.foothold import FootholdGrids
+from hexplan.terrain.surface import Terrain
 
 __all__ = [
     "ENSEMBLE_FILE",
@@ -135,6 +139,12 @@ class GaitPolicy:
         self.target_x: float | None = None
         self.last_phase: Phase | None = None
         self.required_margin = FALL_MARGIN  # as the training environment's mask [m]
+        #: The ground :meth:`plan` plans on, if known: its cells at a riser's base are left
+        #: out of the mask (``riser_radius`` [m], as :class:`~hexplan.rl.env.GaitEnvConfig`;
+        #: 0 turns it off). :meth:`act` takes the mask from the environment instead.
+        self.terrain: Terrain | None = None
+        self.riser_radius = RISER_RADIUS
+        self.riser_height = RISER_HEIGHT
         self._refusals = RefusalMemory(self.layout)  # act()'s memory of refused steps
 
     @classmethod
@@ -194,9 +204,11 @@ class GaitPolicy:
         self._refusals.chose(x, action)
         return action
 
-    def reset(self, target_x: float | None = None) -> None:
-        """Start a walk toward ``target_x`` [m] (ahead along x)."""
+    def reset(self, target_x: float | None = None, terrain: Terrain | None = None) -> None:
+        """Start a walk toward ``target_x`` [m] (ahead along x), on ``terrain`` if known
+        (:attr:`terrain`)."""
         self.target_x = target_x
+        self.terrain = terrain
         self.last_phase = None
 
     def plan(
@@ -214,7 +226,18 @@ class GaitPolicy:
         tx = self.target_x if self.target_x is not None else float(body.position[0]) + 1.0
         target = np.array([tx, body.position[1], body.position[2]])
         obs = np.clip(gait_observation(grids, body, f, self.last_phase, target), -10.0, 10.0)
-        phases, cells = self._ranked(obs, action_mask(grids, f, body, self.required_margin))
+        blocked = None
+        if self.terrain is not None:
+            blocked = riser_cells(
+                self.terrain.batch(),
+                0,
+                grids.M[None],
+                grids.valid[None],
+                self.riser_radius,
+                self.riser_height,
+            )[0]
+        mask = action_mask(grids, f, body, self.required_margin, blocked)
+        phases, cells = self._ranked(obs, mask)
         for k in phases if check is not None else phases[:1]:
             action = action_to_gait([k, *cells])
             if check is None or check(action):

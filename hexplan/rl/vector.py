@@ -29,6 +29,7 @@ from hexplan.rl.env import (
     ObservationLayout,
     action_masks,
     gait_observations,
+    riser_cells,
 )
 from hexplan.sim.batch import OUTCOMES, BatchQuasiStaticSimulator, BatchState
 from hexplan.sim.quasistatic import Outcome
@@ -223,11 +224,21 @@ class HexapodGaitVectorEnv(gym.vector.VectorEnv[Any, Any, Any]):
         return np.clip(obs, -10.0, 10.0)
 
     def _infos(self) -> dict[str, Any]:
-        assert self.state is not None
+        assert self.state is not None and self._sim is not None
         s = self.state
+        blocked = None
+        if self.config.riser_radius > 0:
+            blocked = riser_cells(
+                self._sim.terrains,
+                np.arange(self.num_envs),
+                self._M,
+                self._valid,
+                self.config.riser_radius,
+                self.config.riser_height,
+            )
         return {
             "action_mask": action_masks(
-                self._valid, s.feet, s.position, self.config.sim.required_margin
+                self._valid, s.feet, s.position, self.config.sim.required_margin, blocked
             ),
             "x": s.position[:, 0].copy(),
             "steps": self._steps.copy(),

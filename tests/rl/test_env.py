@@ -13,14 +13,18 @@ from hexplan.errors import InvalidInputError
 from hexplan.phase import PHASES, GaitAction, static_stability_margin
 from hexplan.phase.tripod import TripodPlanner
 from hexplan.rl.env import (
+    RISER_RADIUS,
     GaitEnvConfig,
     HexapodGaitEnv,
     ObservationLayout,
     RefusalMemory,
+    action_masks,
     action_to_gait,
     gait_to_action,
+    riser_cells,
 )
-from hexplan.sim.scenarios import sample_scenario
+from hexplan.sim.scenarios import Scenario, sample_scenario
+from hexplan.terrain import Terrain
 
 
 @pytest.fixture(scope="module")
@@ -293,3 +297,57 @@ def test_phases_whose_swing_legs_have_cells_for_every_set_of_legs() -> None:
     np.testing.assert_array_equal(gait_env._swing_legs_have_cells(has[5]), want[5])
     batch = has[np.random.default_rng(0).integers(0, 64, (3, 4))]
     assert gait_env._swing_legs_have_cells(batch).shape == (3, 4, 40)
+
+
+def test_the_riser_rule_leaves_out_the_cells_at_a_risers_base() -> None:
+    """With ``riser_radius`` the mask is the plain one less the cells whose candidate stands
+    at a riser's base; the observation, the grids and the draws stay the plain env's."""
+    sc = Scenario("step_up", Terrain.step(0.08, start=0.3), 0.08, 0.3, 1.0)
+    plain = HexapodGaitEnv(sc)
+    riser = HexapodGaitEnv(sc, config=GaitEnvConfig(riser_radius=RISER_RADIUS))
+    obs0, info0 = plain.reset(seed=1)
+    obs1, info1 = riser.reset(seed=1)
+    np.testing.assert_array_equal(obs0, obs1)
+    assert riser.grids is not None and riser.state is not None and riser.sim is not None
+    blocked = riser_cells(
+        riser.sim.terrain.batch(),
+        0,
+        riser.grids.M[None],
+        riser.grids.valid[None],
+    )[0].reshape(6, -1)
+    assert blocked.any()  # the front legs' grids reach the riser's base
+    m0, m1 = info0["action_mask"], info1["action_mask"]
+    np.testing.assert_array_equal(m0[:40], m1[:40])  # the phases: unchanged
+    c0, c1 = m0[40:].reshape(6, -1), m1[40:].reshape(6, -1)
+    np.testing.assert_array_equal(c1, c0 & ~blocked)
+    # the same step in both: the same state and grids after it
+    act = TripodPlanner().plan(riser.grids, riser.state.feet, riser.state.body)
+    assert act is not None
+    o0, *_ = plain.step(gait_to_action(act))
+    o1, *_ = riser.step(gait_to_action(act))
+    np.testing.assert_array_equal(o0, o1)
+
+
+def test_a_leg_whose_every_cell_is_blocked_keeps_them() -> None:
+    rng = np.random.default_rng(0)
+    valid = rng.random((2, 6, 10, 10)) < 0.7
+    feet = np.tile(np.array([[0.3, -0.2, 0], [0, -0.3, 0], [-0.3, -0.2, 0],
+                             [-0.3, 0.2, 0], [0, 0.3, 0], [0.3, 0.2, 0]]), (2, 1, 1))  # fmt: skip
+    com = np.zeros((2, 3))
+    blocked = np.zeros_like(valid)
+    blocked[0, 1] = True  # every cell of leg 1 of state 0
+    blocked[1, 2, :5] = True  # half of leg 2's of state 1
+    plain = action_masks(valid, feet, com)
+    m = action_masks(valid, feet, com, 0.0, blocked)
+    np.testing.assert_array_equal(m[:, :40], plain[:, :40])
+    cells, v = m[:, 40:].reshape(2, 6, -1), valid.reshape(2, 6, -1)
+    np.testing.assert_array_equal(cells[0, 1], v[0, 1])
+    np.testing.assert_array_equal(cells[1, 2], v[1, 2] & ~blocked[1, 2].ravel())
+    np.testing.assert_array_equal(cells[0, [0, 2, 3, 4, 5]], v[0, [0, 2, 3, 4, 5]])
+    with pytest.raises(InvalidInputError, match="blocked"):
+        action_masks(valid, feet, com, 0.0, blocked[:, :3])
+    for bad in (-0.01, math.nan, math.inf):
+        with pytest.raises(InvalidInputError, match="riser_radius"):
+            GaitEnvConfig(riser_radius=bad)
+    with pytest.raises(InvalidInputError, match="riser_height"):
+        GaitEnvConfig(riser_height=-1.0)

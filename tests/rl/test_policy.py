@@ -176,3 +176,54 @@ def test_the_policy_computes_the_same_on_any_torch_thread_count() -> None:
         torch.set_num_threads(before)
     for a, b in zip(*out, strict=True):
         np.testing.assert_array_equal(a, b)
+
+
+def test_the_riser_rule_keeps_the_step_up_policys_feet_off_risers_bases() -> None:
+    """Three step ups the step-up policy alone collided on with the plain mask (a lower leg
+    against the riser): with the riser rule of the evaluation's environment it crosses
+    them, and no foot it sets down stands at a riser's base."""
+    from hexplan.rl.env import GaitEnvConfig, action_to_gait, riser_cells
+    from hexplan.rl.evaluate import EVAL_ENV
+
+    policy = load_policy("step_up")
+    for seed in (1_000_001, 1_000_012, 1_000_016):
+        sc = sample_scenario("step_up", seed)
+        ends = []
+        for config in (GaitEnvConfig(), EVAL_ENV):
+            env = HexapodGaitEnv(sc, config=config)
+            obs, info = env.reset(seed=seed)
+            done = False
+            while not done:
+                assert env.grids is not None and env.state is not None and env.sim is not None
+                blocked = riser_cells(
+                    env.sim.terrain.batch(), 0, env.grids.M[None], env.grids.valid[None]
+                )[0]  # fmt: skip
+                action = policy.act(obs, info)
+                if config is EVAL_ENV:
+                    for leg, cell in enumerate(action_to_gait(action).cells):
+                        kept = env.grids.valid[leg] & ~blocked[leg]
+                        assert cell is None or not blocked[leg][cell] or not kept.any()
+                obs, _, term, trunc, info = env.step(action)
+                done = term or trunc
+            ends.append((info["success"], info["outcome"]))
+        assert ends[0] == (False, "collided") and ends[1][0], (seed, ends)
+
+
+def test_plan_on_a_known_terrain_leaves_out_its_risers_bases() -> None:
+    robot = Hexapod()
+    policy = load_policy("step_up")
+    sc = sample_scenario("step_up", 1_000_001)
+    sim = QuasiStaticSimulator(
+        robot, sc.terrain, QuasiStaticConfig(target_x=sc.target_x, required_margin=FALL_MARGIN)
+    )
+    policy.reset(target_x=sc.target_x, terrain=sc.terrain)
+    assert policy.terrain is sc.terrain
+    walk = sim.walk(policy, sim.reset(0.0), np.random.default_rng(0), max_steps=80)
+    assert walk.success and walk.min_margin > 0.0
+    # every swing foot of the walk landed off the riser's base (the grids' own candidates)
+    for res in walk.results:
+        feet = res.state.feet
+        at = sc.terrain.riser_bases(feet[:, 0], feet[:, 1])
+        assert not at.any()
+    policy.reset(target_x=sc.target_x)
+    assert policy.terrain is None

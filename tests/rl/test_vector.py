@@ -7,7 +7,14 @@ import pytest
 
 from hexplan.errors import InvalidInputError
 from hexplan.model import Hexapod
-from hexplan.rl.env import GaitEnvConfig, RewardConfig, action_mask, gait_observation
+from hexplan.rl.env import (
+    RISER_RADIUS,
+    GaitEnvConfig,
+    RewardConfig,
+    action_mask,
+    gait_observation,
+    riser_cells,
+)
 from hexplan.rl.vector import HexapodGaitVectorEnv
 from hexplan.terrain.foothold import FootholdGrids
 
@@ -19,6 +26,16 @@ def _masked_random(mask: np.ndarray, rng: np.random.Generator) -> np.ndarray:
         for leg in range(6):
             a[i, 1 + leg] = rng.choice(np.flatnonzero(m[40 + 100 * leg : 140 + 100 * leg]))
     return a
+
+
+def _grids_of(env: HexapodGaitVectorEnv, i: int) -> FootholdGrids:
+    """Robot i's foothold grids as the single environment holds them."""
+    assert env.state is not None
+    body = env.state.body(i)
+    return FootholdGrids(
+        env._M[i], env._valid[i], env.grid_builder.centers(body), float(body.rpy[2]),
+        env.grid_builder.side,
+    )  # fmt: skip
 
 
 @pytest.fixture(scope="module")
@@ -34,13 +51,7 @@ def test_spaces_and_single_state_agreement(env: HexapodGaitVectorEnv) -> None:
     assert env.state is not None
     for i in range(6):  # the batched observation and mask are the single functions'
         body = env.state.body(i)
-        grids = FootholdGrids(
-            env._M[i],
-            env._valid[i],
-            env.grid_builder.centers(body),
-            float(body.rpy[2]),
-            env.grid_builder.side,
-        )
+        grids = _grids_of(env, i)
         target = np.array([env.scenarios[i].target_x, body.position[1], body.position[2]])
         single = np.clip(gait_observation(grids, body, env.state.feet[i], None, target), -10, 10)
         np.testing.assert_allclose(obs[i], single, atol=1e-6)
@@ -48,6 +59,32 @@ def test_spaces_and_single_state_agreement(env: HexapodGaitVectorEnv) -> None:
             info["action_mask"][i],
             action_mask(grids, env.state.feet[i], body, env.config.sim.required_margin),
         )
+
+
+def test_the_riser_rule_is_the_single_environments(robot: Hexapod) -> None:
+    venv = HexapodGaitVectorEnv(
+        6, "step_up", seed=3, config=GaitEnvConfig(riser_radius=RISER_RADIUS), robot=robot
+    )
+    rng = np.random.default_rng(0)
+    _, info = venv.reset(seed=3)
+    blocked_any = False
+    for _ in range(12):  # walk on toward the risers
+        assert venv.state is not None and venv._sim is not None
+        for i in range(6):
+            body = venv.state.body(i)
+            grids = _grids_of(venv, i)
+            blocked = riser_cells(
+                venv.scenarios[i].terrain.batch(), 0, grids.M[None], grids.valid[None],
+            )[0]  # fmt: skip
+            blocked_any |= bool(blocked.any())
+            np.testing.assert_array_equal(
+                info["action_mask"][i],
+                action_mask(
+                    grids, venv.state.feet[i], body, venv.config.sim.required_margin, blocked
+                ),
+            )
+        _, _, _, _, info = venv.step(_masked_random(info["action_mask"], rng))
+    assert blocked_any
 
 
 def test_rewards_follow_outcomes_and_episodes_restart(robot: Hexapod) -> None:
