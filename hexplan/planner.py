@@ -165,6 +165,11 @@ class GaitPlannerConfig:
             leg at its limits, its foot where they put it. Measured past a limit, the foot
             is out of inverse kinematics' reach: no step can lift it, and the three runs of
             seeds 0–99 that ended with no feasible step ended so. 0 turns it off.
+        riser_radius, riser_height: The learned planner's policies choose among the cells
+            off a riser's base on the planner's terrain (the ground within ``riser_radius``
+            [m] departs from a plane and rises above the foot, each by more than
+            ``riser_height`` [m]; :attr:`~hexplan.rl.env.GaitEnvConfig.riser_radius`), as
+            they do in ``hexplan evaluate``; 0 turns it off (the plain mask).
     """
 
     planner: PlannerName = "learned"
@@ -193,6 +198,8 @@ class GaitPlannerConfig:
     pit_reach: float = 0.12
     hang_height: float = 0.10
     limit_slack: float = 0.01
+    riser_radius: float = 0.05
+    riser_height: float = 0.01
 
     def __post_init__(self) -> None:
         if self.planner not in ("learned", "classical", "tripod"):
@@ -225,6 +232,12 @@ class GaitPlannerConfig:
             raise InvalidInputError(
                 f"GaitPlannerConfig.hang_height must be > 0 m (inf: off), got {self.hang_height}"
             )
+        for name in ("riser_radius", "riser_height"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
+                raise InvalidInputError(
+                    f"GaitPlannerConfig.{name} must be a finite length >= 0 m, got {v!r}"
+                )
         if not (math.isfinite(self.limit_slack) and self.limit_slack >= 0):
             raise InvalidInputError(
                 f"GaitPlannerConfig.limit_slack must be an angle >= 0 [rad], got {self.limit_slack}"
@@ -592,6 +605,9 @@ class GaitPlanner:
                 pol = self.policy(kind)
                 pol.target_x = self.target_x
                 pol.last_phase = self.last_phase
+                pol.terrain = self.terrain if self.config.riser_radius > 0 else None
+                pol.riser_radius = self.config.riser_radius
+                pol.riser_height = self.config.riser_height
                 tries.append(
                     (
                         f"learned:{kind}",

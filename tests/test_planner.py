@@ -232,6 +232,37 @@ def test_a_refused_policy_hands_over_to_the_fallbacks(
     assert gp.refusals == {"no phase passed the dry run": asked}
 
 
+class Seeing(Refusing):
+    """A refusing policy that records the terrain and riser rule it is given to plan on."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.terrain = None
+        self.seen: list[tuple[object, float]] = []
+
+    def plan(self, grids, feet, body, check=None):  # type: ignore[no-untyped-def]
+        self.seen.append((self.terrain, self.riser_radius))  # type: ignore[attr-defined]
+        return super().plan(grids, feet, body, check)
+
+
+@pytest.mark.parametrize("radius", [0.05, 0.0])
+def test_the_policy_plans_on_the_planners_terrain_with_the_riser_rule(
+    robot: Hexapod, radius: float
+) -> None:
+    """The policy leaves out cells at a riser's base on the planner's own terrain, as
+    ``hexplan evaluate`` has it walk (GaitPolicy.plan); riser_radius 0 gives it none."""
+    from hexplan.rl.env import RISER_HEIGHT, RISER_RADIUS
+
+    assert GaitPlannerConfig().riser_radius == RISER_RADIUS
+    assert GaitPlannerConfig().riser_height == RISER_HEIGHT
+    terrain = Terrain.step(0.06, start=0.4)
+    gp = GaitPlanner(robot, terrain, GaitPlannerConfig(riser_radius=radius))
+    policy = Seeing()
+    refused_walk(robot, gp, policy, 2)
+    assert policy.seen == [(terrain if radius else None, radius)] * len(policy.seen)
+    assert policy.seen
+
+
 def test_the_handover_can_go_to_the_classical_planner(robot: Hexapod) -> None:
     cfg = GaitPlannerConfig(
         handover_steps=2, handover_to="classical", handover_on=(REFUSED_NO_STEP,)
@@ -570,6 +601,11 @@ def test_bad_config() -> None:
         GaitPlannerConfig(pit_depth=0.0)
     with pytest.raises(InvalidInputError, match="pit_reach"):
         GaitPlannerConfig(pit_reach=math.inf)
+    for bad in (-0.01, math.nan):
+        with pytest.raises(InvalidInputError, match="riser_radius"):
+            GaitPlannerConfig(riser_radius=bad)
+    with pytest.raises(InvalidInputError, match="riser_height"):
+        GaitPlannerConfig(riser_height=math.inf)
 
 
 def test_a_scan_that_sees_nothing_keeps_the_last_estimate(robot: Hexapod) -> None:
