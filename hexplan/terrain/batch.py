@@ -443,7 +443,7 @@ class TerrainBatch:
         [m] (more than height / (4 (2 m + 3)²), m = radius / resolution: a bound on how
         far the samples of a span of 2 m + 3 stray from a plane, the least-squares plane's
         residual twice that). Away from them the ground is a plane (a slope) to within
-        ``height``. Built once per radius and height (some 0.2 ms for a 4 × 1.2 m map)
+        ``height``. Built once per radius and height (about 1 ms for a 4 × 1.2 m map at 10 mm)
         and kept up to date by :meth:`replace`."""
         key = (float(radius), float(height))
         if key not in self._near:
