@@ -24,8 +24,8 @@ the index into :data:`hexplan.phase.PHASES`, then for each leg the foothold cell
 concatenated) allows the phases whose support polygon holds the centre of mass now and whose
 swing legs have a candidate, and the cells that have one; with
 :attr:`GaitEnvConfig.riser_radius` (as the shipped policies walk, :data:`RISER_RADIUS`; not
-the default, which they were trained with) not the cells whose candidate stands at a riser's
-base (:func:`riser_cells`).
+the default, which all but the mixed course's were trained with) not the cells whose
+candidate stands at a riser's base (:func:`riser_cells`).
 
 Reward r = r_m + r_z + r_s (eq. 15), weights in :class:`RewardConfig`: r_m a bonus per swing
 foot landed within reach, a penalty when a foothold is out of reach; r_z the body's forward
@@ -186,8 +186,9 @@ class GaitEnvConfig:
             :meth:`~hexplan.terrain.batch.TerrainBatch.riser_bases`), unless that leaves a
             leg none: a lower leg set against a wall meets it as the leg turns over its
             foot (most collisions of the policies alone, docs/learning.md). 0 (the
-            default) is the plain mask the shipped policies were trained with; they walk
-            with :data:`RISER_RADIUS` (``hexplan evaluate``, docs/learning.md).
+            default) is the plain mask, which the shipped policies but the mixed course's
+            were trained with (:data:`~hexplan.rl.train.TRAIN_ENV`); they all walk with
+            :data:`RISER_RADIUS` (``hexplan evaluate``, docs/learning.md).
     """
 
     steps_per_metre: float = 40.0

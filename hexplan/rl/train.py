@@ -35,13 +35,14 @@ import torch
 from hexplan.errors import InvalidInputError
 from hexplan.pinned import note_if_unpinned
 from hexplan.rl.dqn import DQNAgent, DQNConfig, TrainingLog
-from hexplan.rl.env import GaitEnvConfig, HexapodGaitEnv
+from hexplan.rl.env import RISER_RADIUS, GaitEnvConfig, HexapodGaitEnv
 from hexplan.rl.networks import aten_convolutions
 from hexplan.rl.policy import ENSEMBLE_FILE, member_dirs
 from hexplan.sim.scenarios import SCENARIO_KINDS, sample_scenario
 
 __all__ = [
     "GAIT_DQN",
+    "TRAIN_ENV",
     "TRAIN_SEEDS",
     "TRAIN_STEPS",
     "TrainingResult",
@@ -49,6 +50,7 @@ __all__ = [
     "converged_at",
     "plot_training",
     "train_ensemble",
+    "train_env",
     "train_policy",
     "train_seeds",
 ]
@@ -84,10 +86,10 @@ TRAIN_STEPS: dict[str, int] = {
 #: The seeds of each shipped policy: one network per seed, and several make an ensemble
 #: (kinds not listed: one network, seed 0). DQN's greedy policy rides on the seed: the same
 #: settings gave the step up 65-84 % alone on the evaluation terrains over seeds 0-3, the
-#: trench 67-90 % and the mixed course 47-53 % over seeds 0-2. The mean of three seeds' Q-values
-#: crossed 85, 95 and 83 % (docs/learning.md). The kinds whose single network reached 95 %
-#: alone (flat ground, the slope, the step down) keep one: an ensemble costs its size in
-#: training and in every greedy action.
+#: trench 67-90 % and the mixed course 47-53 % over seeds 0-2 (the plain action mask). The mean
+#: of three seeds' Q-values crossed 85, 95 and 83 % (docs/learning.md). The kinds whose single
+#: network reached 95 % alone (flat ground, the slope, the step down) keep one: an ensemble
+#: costs its size in training and in every greedy action.
 TRAIN_SEEDS: dict[str, tuple[int, ...]] = {
     "trench": (0, 1, 2),
     "step_up": (0, 1, 2),
@@ -98,6 +100,22 @@ TRAIN_SEEDS: dict[str, tuple[int, ...]] = {
 def train_seeds(kind: str) -> tuple[int, ...]:
     """The seeds ``make policies`` trains ``kind`` with (:data:`TRAIN_SEEDS`, else seed 0)."""
     return TRAIN_SEEDS.get(kind, (0,))
+
+
+#: The environments ``make policies`` trains in, where not the default (the plain action
+#: mask): the mixed course learns with the riser rule it walks with
+#: (:attr:`~hexplan.rl.env.GaitEnvConfig.riser_radius`), which took its single networks
+#: from 47-53 % to 96-97 % alone on the evaluation terrains (docs/learning.md). The other
+#: kinds' networks were trained with the plain mask and walk with the rule.
+TRAIN_ENV: dict[str, GaitEnvConfig] = {
+    "mixed": GaitEnvConfig(riser_radius=RISER_RADIUS),
+}
+
+
+def train_env(kind: str) -> GaitEnvConfig:
+    """The environment ``make policies`` trains ``kind`` in (:data:`TRAIN_ENV`, else the
+    default :class:`~hexplan.rl.env.GaitEnvConfig`)."""
+    return TRAIN_ENV.get(kind, GaitEnvConfig())
 
 
 #: Kinds whose training starts from the flat-ground policy's weights (transfer: the flat
@@ -519,13 +537,25 @@ def main(argv: list[str] | None = None) -> int:
         if len(seeds) == 1:
             fig = Path(args.figures) / f"{kind}.png" if args.figures else None
             _, res = train_policy(
-                kind, steps=args.steps, seed=seeds[0], out=out, figure=fig, init=init
+                kind,
+                steps=args.steps,
+                seed=seeds[0],
+                out=out,
+                figure=fig,
+                init=init,
+                env_config=train_env(kind),
             )
             clear_policy(out, checkpoint=False)  # an ensemble there before: now this one
             results = [res]
         else:
             results = train_ensemble(
-                kind, out, seeds=seeds, steps=args.steps, figures=args.figures, init=init
+                kind,
+                out,
+                seeds=seeds,
+                steps=args.steps,
+                figures=args.figures,
+                init=init,
+                env_config=train_env(kind),
             )
         for seed, res in zip(seeds, results, strict=True):
             print(

@@ -13,9 +13,11 @@ import torch
 
 from hexplan.errors import InvalidInputError
 from hexplan.rl import GaitPolicy, HexapodGaitEnv
+from hexplan.rl.env import RISER_RADIUS, GaitEnvConfig
 from hexplan.rl.networks import GaitQEnsemble
 from hexplan.rl.train import (
     GAIT_DQN,
+    TRAIN_ENV,
     TRAIN_SEEDS,
     VALIDATION_EPISODES,
     TrainingResult,
@@ -23,6 +25,7 @@ from hexplan.rl.train import (
     converged_at,
     main,
     train_ensemble,
+    train_env,
     train_policy,
     training_table,
 )
@@ -114,18 +117,25 @@ def test_an_ensemble_run_trains_a_member_per_seed(run: tuple[Path, object], tmp_
 
 def test_the_cli_trains_each_kinds_seeds(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     """``hexplan train`` trains the kind's TRAIN_SEEDS: one network for one seed, an ensemble
-    for several; ``--seed`` overrides them."""
+    for several; ``--seed`` overrides them. Each in its kind's TRAIN_ENV."""
     import hexplan.rl.train as train
 
     calls: list[tuple[str, tuple[int, ...]]] = []
+    envs: list[tuple[str, float]] = []
     done = TrainingResult("flat", 1, 1, 0.0, None, None, None)
 
-    def one(kind: str, *, seed: int, **_: object) -> tuple[None, TrainingResult]:
+    def one(
+        kind: str, *, seed: int, env_config: GaitEnvConfig, **_: object
+    ) -> tuple[None, TrainingResult]:
         calls.append((kind, (seed,)))
+        envs.append((kind, env_config.riser_radius))
         return None, done
 
-    def many(kind: str, out: Path, *, seeds: tuple[int, ...], **_: object) -> list[TrainingResult]:
+    def many(
+        kind: str, out: Path, *, seeds: tuple[int, ...], env_config: GaitEnvConfig, **_: object
+    ) -> list[TrainingResult]:
         calls.append((kind, seeds))
+        envs.append((kind, env_config.riser_radius))
         return [done] * len(seeds)
 
     monkeypatch.setattr(train, "train_policy", one)
@@ -142,6 +152,10 @@ def test_the_cli_trains_each_kinds_seeds(tmp_path: Path, monkeypatch: pytest.Mon
         ("flat", (3, 4)),
         ("step_up", (7,)),
     ]
+    main(["--terrain", "mixed", *args])
+    # the mixed course learns with the riser rule it walks with, the others with the plain mask
+    assert envs == [(k, 0.0) for k, _ in calls[:-1]] + [("mixed", RISER_RADIUS)]
+    assert train_env("mixed") is TRAIN_ENV["mixed"] and train_env("slope") == GaitEnvConfig()
 
 
 def test_the_policy_reloads_to_the_agents_greedy_actions(run: tuple[Path, object]) -> None:
