@@ -105,7 +105,7 @@ def train_seeds(kind: str) -> tuple[int, ...]:
 #: The environments ``make policies`` trains in, where not the default (the plain action
 #: mask): the mixed course learns with the riser rule it walks with
 #: (:attr:`~hexplan.rl.env.GaitEnvConfig.riser_radius`), which took its single networks
-#: from 47-53 % to 96-97 % alone on the evaluation terrains (docs/learning.md). The other
+#: from 47-53 % to 94-97 % alone on the evaluation terrains (docs/learning.md). The other
 #: kinds' networks were trained with the plain mask and walk with the rule.
 TRAIN_ENV: dict[str, GaitEnvConfig] = {
     "mixed": GaitEnvConfig(riser_radius=RISER_RADIUS),
