@@ -25,7 +25,7 @@ from typing import Any, Literal
 import numpy as np
 from numpy.typing import NDArray
 
-from hexplan._validation import FloatArray
+from hexplan._validation import FloatArray, finite_scalar
 from hexplan.errors import InvalidInputError
 from hexplan.model.backend import JointBackend
 from hexplan.model.geometry import BodyPose, rotations_from_rpy
@@ -233,11 +233,7 @@ class GaitPlannerConfig:
                 f"GaitPlannerConfig.hang_height must be > 0 m (inf: off), got {self.hang_height}"
             )
         for name in ("riser_radius", "riser_height"):
-            v = getattr(self, name)
-            if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
-                raise InvalidInputError(
-                    f"GaitPlannerConfig.{name} must be a finite length >= 0 m, got {v!r}"
-                )
+            finite_scalar(f"GaitPlannerConfig.{name} [m]", getattr(self, name), nonneg=True)
         if not (math.isfinite(self.limit_slack) and self.limit_slack >= 0):
             raise InvalidInputError(
                 f"GaitPlannerConfig.limit_slack must be an angle >= 0 [rad], got {self.limit_slack}"

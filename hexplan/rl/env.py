@@ -57,7 +57,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from hexplan._jit import fma, kernel
-from hexplan._validation import FloatArray
+from hexplan._validation import FloatArray, finite_scalar
 from hexplan.errors import InvalidInputError
 from hexplan.model.geometry import BodyPose, rotation_into
 from hexplan.model.hexapod import Hexapod
@@ -74,6 +74,7 @@ from hexplan.sim.quasistatic import (
 from hexplan.sim.scenarios import SCENARIO_KINDS, Scenario, ScenarioLimits, sample_scenario
 from hexplan.terrain.batch import TerrainBatch
 from hexplan.terrain.foothold import FootholdGridBuilder, FootholdGrids
+from hexplan.terrain.surface import Terrain
 
 __all__ = [
     "GRID_CELLS",
@@ -202,11 +203,7 @@ class GaitEnvConfig:
 
     def __post_init__(self) -> None:
         for name in ("riser_radius", "riser_height"):
-            v = getattr(self, name)
-            if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
-                raise InvalidInputError(
-                    f"GaitEnvConfig.{name} must be a finite length >= 0 m, got {v!r}"
-                )
+            finite_scalar(f"GaitEnvConfig.{name} [m]", getattr(self, name), nonneg=True)
 
     def step_budget(self, target_x: float) -> int:
         """Gait steps an episode gets to reach ``target_x`` [m] from x = 0."""
@@ -338,6 +335,19 @@ def riser_cells(
     if radius == 0:
         return np.zeros(np.shape(valid), dtype=bool)
     out: NDArray[np.bool_] = terrains.riser_cells(env, M, valid, radius, height)
+    return out
+
+
+def _grid_riser_cells(
+    terrain: Terrain, grids: FootholdGrids, radius: float, height: float
+) -> NDArray[np.bool_] | None:
+    """(6, n, n) :func:`riser_cells` of one state's grids on ``terrain``; None (no cell left
+    out) where ``radius`` is 0."""
+    if radius == 0:
+        return None
+    out: NDArray[np.bool_] = riser_cells(
+        terrain.batch(), 0, grids.M[None], grids.valid[None], radius, height
+    )[0]
     return out
 
 
@@ -628,17 +638,11 @@ class HexapodGaitEnv(gym.Env[NDArray[np.float32], NDArray[np.int64]]):
     def _info(self) -> dict[str, Any]:
         assert self.state is not None and self.grids is not None and self.scenario is not None
         s = self.state
-        blocked = None
-        if self.config.riser_radius > 0:
-            assert self.sim is not None
-            blocked = riser_cells(
-                self.sim.terrain.batch(),
-                0,
-                self.grids.M[None],
-                self.grids.valid[None],
-                self.config.riser_radius,
-                self.config.riser_height,
-            )[0]
+        assert self.sim is not None
+        cfg = self.config
+        blocked = _grid_riser_cells(
+            self.sim.terrain, self.grids, cfg.riser_radius, cfg.riser_height
+        )
         return {
             "action_mask": action_mask(
                 self.grids, s.feet, s.body, self.config.sim.required_margin, blocked

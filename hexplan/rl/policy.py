@@ -33,11 +33,11 @@ from hexplan.rl.env import (
     RISER_RADIUS,
     ObservationLayout,
     RefusalMemory,
+    _grid_riser_cells,
     action_mask,
     action_to_gait,
     active_branches,
     gait_observation,
-    riser_cells,
 )
 from hexplan.rl.networks import GaitQEnsemble, GaitQNetwork
 from hexplan.sim.quasistatic import FALL_MARGIN
@@ -228,14 +228,7 @@ class GaitPolicy:
         obs = np.clip(gait_observation(grids, body, f, self.last_phase, target), -10.0, 10.0)
         blocked = None
         if self.terrain is not None:
-            blocked = riser_cells(
-                self.terrain.batch(),
-                0,
-                grids.M[None],
-                grids.valid[None],
-                self.riser_radius,
-                self.riser_height,
-            )[0]
+            blocked = _grid_riser_cells(self.terrain, grids, self.riser_radius, self.riser_height)
         mask = action_mask(grids, f, body, self.required_margin, blocked)
         phases, cells = self._ranked(obs, mask)
         for k in phases if check is not None else phases[:1]:

@@ -18,7 +18,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from hexplan._jit import helper, kernel
-from hexplan._validation import FloatArray
+from hexplan._validation import FloatArray, finite_scalar
 from hexplan.errors import InvalidInputError
 from hexplan.terrain.surface import Terrain
 
@@ -335,11 +335,12 @@ def _riser_cells(
                         )
 
 
-def _check_riser(radius: float, height: float) -> None:
-    if not (isinstance(radius, (int, float)) and math.isfinite(radius) and radius > 0):
-        raise InvalidInputError(f"riser radius must be > 0 m, got {radius!r}")
-    if not (isinstance(height, (int, float)) and math.isfinite(height) and height >= 0):
-        raise InvalidInputError(f"riser height must be >= 0 m, got {height!r}")
+def _check_riser(radius: float, height: float) -> tuple[float, float]:
+    """The riser test's radius (> 0) and height (>= 0) [m] as floats, or a clear error."""
+    return (
+        finite_scalar("riser radius", radius, positive=True),
+        finite_scalar("riser height", height, nonneg=True),
+    )
 
 
 @functools.lru_cache(maxsize=16)
@@ -523,7 +524,7 @@ class TerrainBatch:
         riser seen). ``env``, x and y broadcast. Compiled; the square's heights are read
         only near a bend in the ground (:meth:`near_bends`) where the pyramid's bound over
         the square rises more than ``height`` above the point."""
-        _check_riser(radius, height)
+        radius, height = _check_riser(radius, height)
         e, xa, ya = np.broadcast_arrays(
             self.check_env(env), np.asarray(x, dtype=float), np.asarray(y, dtype=float)
         )
@@ -536,9 +537,9 @@ class TerrainBatch:
             np.ascontiguousarray(e).reshape(-1),
             np.ascontiguousarray(xa).reshape(-1),
             np.ascontiguousarray(ya).reshape(-1),
-            _square(float(radius)),
-            float(radius),
-            float(height),
+            _square(radius),
+            radius,
+            height,
             out.reshape(-1),
         )
         return out
@@ -556,7 +557,7 @@ class TerrainBatch:
         base: :meth:`riser_bases` of the candidates, each candidate's height (the ground
         there, as the grid builder samples it) taken for the ground under it. Invalid
         cells read False."""
-        _check_riser(radius, height)
+        radius, height = _check_riser(radius, height)
         Ma, va = np.asarray(M, dtype=float), np.asarray(valid, dtype=bool)
         if Ma.ndim != 5 or Ma.shape[2] != 3 or va.shape != Ma.shape[:2] + Ma.shape[3:]:
             raise InvalidInputError(
@@ -572,9 +573,9 @@ class TerrainBatch:
             np.ascontiguousarray(e),
             np.ascontiguousarray(Ma),
             np.ascontiguousarray(va),
-            _square(float(radius)),
-            float(radius),
-            float(height),
+            _square(radius),
+            radius,
+            height,
             out,
         )
         return out
