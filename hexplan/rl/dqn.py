@@ -9,10 +9,12 @@ and in the target's max over next actions. Runs are reproducible from the seed; 
 from __future__ import annotations
 
 import collections
+import contextlib
 import copy
 import json
 import time
-from collections.abc import Callable
+import warnings
+from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any, Literal
@@ -23,7 +25,13 @@ from numpy.typing import NDArray
 from torch import nn
 
 from hexplan.errors import InvalidInputError
-from hexplan.rl.networks import BranchingDuelingQNetwork, DuelingQNetwork, GaitQNetwork, mlp
+from hexplan.rl.networks import (
+    BranchingDuelingQNetwork,
+    DuelingQNetwork,
+    GaitQNetwork,
+    aten_convolutions,
+    mlp,
+)
 
 __all__ = ["DQNAgent", "DQNConfig", "ReplayBuffer", "TrainingLog"]
 
@@ -143,6 +151,87 @@ def joint_scores(
     T = table[:, 1:]
     scores = A0 + torch.where(T[None], best[:, None, :], 0.0).sum(dim=-1)
     return scores, cells
+
+
+def _as_recorded() -> contextlib.AbstractContextManager[Any]:
+    """``torch.jit.optimized_execution(False)`` (a trace runs as recorded), or nothing where
+    this torch has no such switch."""
+    switch = getattr(torch.jit, "optimized_execution", None)
+    return switch(False) if switch is not None else contextlib.nullcontext()
+
+
+class _JointScores(nn.Module):
+    """:func:`joint_scores` of a network's branches, for observations (B, size) and their
+    whole masks (B, actions)."""
+
+    def __init__(self, network: nn.Module, sizes: Sequence[int], table: torch.Tensor) -> None:
+        super().__init__()
+        self.network, self.sizes = network, [int(k) for k in sizes]
+        self.register_buffer("table", table, persistent=False)
+
+    def forward(self, x: torch.Tensor, mask: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        out = self.network(x)
+        outs = list(out) if isinstance(out, (list, tuple)) else [out]
+        table: torch.Tensor = self.table  # type: ignore[assignment]
+        return joint_scores(outs, list(torch.split(mask, self.sizes, dim=1)), table)
+
+
+class TracedScores:
+    """:func:`joint_scores` of a network on one observation at a time, through a trace.
+
+    The first call traces the network and the scores (``torch.jit.trace``) and keeps the
+    trace while it is called with the same network object (the trace shares its
+    parameters: an optimizer's steps and loaded weights are seen). The trace runs the
+    same torch operators on the same kernels as the module called from Python, so the
+    same bits (the tests hold it to the eager module's on the shipped policies' walks), in
+    about half the time on one observation: most of an eager forward there is the
+    modules' and operators' Python dispatch. Where tracing fails (a torch without
+    TorchScript), the module runs from Python.
+
+    Call it inside ``torch.inference_mode()``; it runs the network's convolutions on
+    ATen's path (:func:`~hexplan.rl.networks.aten_convolutions`), as the eager network
+    does, because a trace records the convolutions, not that switch, and runs the trace as
+    recorded (``torch.jit.optimized_execution(False)``: no graph rewrites). The trace costs
+    some 30-80 ms, once per network object.
+
+    Args:
+        sizes: The branches' sizes (the mask's parts, in order).
+        table: :func:`branch_table`'s (n₀, D) table.
+    """
+
+    def __init__(self, sizes: Sequence[int], table: torch.Tensor) -> None:
+        self.sizes, self.table = [int(k) for k in sizes], table
+        self._kept: tuple[nn.Module, Callable[..., Any]] | None = None
+
+    @property
+    def traced(self) -> bool:
+        """Whether the kept scorer is a trace (False before the first call)."""
+        return self._kept is not None and isinstance(self._kept[1], torch.jit.ScriptModule)
+
+    def __call__(
+        self, network: nn.Module, x: torch.Tensor, mask: torch.Tensor
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        """Scores (1, n₀) and best cells (1, D − 1) of one observation ``x`` (1, size) with
+        its ``mask`` (1, actions), as :func:`joint_scores` of ``network(x)``."""
+        # the graph runs as recorded: no profiling executor's rewrites (its specialization
+        # also cost the second call some 10-25 ms), and the same kernels as the eager module
+        with aten_convolutions(), _as_recorded():
+            if self._kept is None or self._kept[0] is not network:
+                module = _JointScores(network, self.sizes, self.table)
+                scorer: Callable[..., Any]
+                try:
+                    with warnings.catch_warnings():
+                        # its TracerWarnings: the trace holds for this network and one
+                        # observation, which is all it is called on
+                        warnings.simplefilter("ignore")
+                        scorer = torch.jit.trace(  # type: ignore[no-untyped-call]
+                            module, (x, mask), check_trace=False
+                        )
+                except Exception:  # no TorchScript in this torch build: the module itself
+                    scorer = module
+                self._kept = (network, scorer)
+            scores, cells = self._kept[1](x, mask)
+        return scores, cells
 
 
 def greedy_actions(
@@ -306,6 +395,7 @@ class DQNAgent:
         self.n_actions = int(sum(self.branches))
         self._splits = np.cumsum(self.branches)[:-1]
         self.table = branch_table(env, self.branches)
+        self._scores = TracedScores(self.branches, self.table)  # predict()'s greedy choice
         torch.manual_seed(self.seed)
         self.rng = np.random.default_rng(self.seed)
         self.q = network or build_network(self.config.network, env, self.config)
@@ -341,12 +431,10 @@ class DQNAgent:
         """The greedy action (an int, or one entry per branch), among those
         ``info["action_mask"]`` allows."""
         masks = self._masks(info)
-        with torch.inference_mode():
+        with torch.inference_mode():  # (greedy_actions of the branches, through the trace)
             x = torch.as_tensor(np.asarray(obs, dtype=np.float32).reshape(1, -1))
-            outs = self._forward(self.q, x)
-            m = [torch.as_tensor(k)[None] for k in masks]
-            action = greedy_actions(outs, m, self.table)[0]
-        return self._pack([int(v) for v in action])
+            scores, cells = self._scores(self.q, x, torch.as_tensor(np.concatenate(masks))[None])
+        return self._pack([int(scores[0].argmax()), *(int(v) for v in cells[0])])
 
     def act(self, obs: Any, info: dict[str, Any] | None, epsilon: float) -> Any:
         """ε-greedy among the allowed actions."""

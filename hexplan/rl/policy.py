@@ -26,7 +26,7 @@ from hexplan.errors import InvalidInputError
 from hexplan.model.geometry import BodyPose
 from hexplan.phase.action import GaitAction
 from hexplan.phase.phases import Phase
-from hexplan.rl.dqn import joint_scores
+from hexplan.rl.dqn import TracedScores
 from hexplan.rl.env import (
     N_PHASES,
     RISER_HEIGHT,
@@ -146,6 +146,7 @@ class GaitPolicy:
         self.riser_radius = RISER_RADIUS
         self.riser_height = RISER_HEIGHT
         self._refusals = RefusalMemory(self.layout)  # act()'s memory of refused steps
+        self._scores = TracedScores(self._sizes, self._table)  # the greedy choice's
 
     @classmethod
     def load(cls, path: str | Path, kind: str = "") -> GaitPolicy:
@@ -177,12 +178,15 @@ class GaitPolicy:
 
     def _ranked(self, obs: Any, mask: NDArray[np.bool_]) -> tuple[list[int], list[int]]:
         """Allowed phases best first (by the joint Q of each with its best cells), and each
-        leg's best allowed cell (on one torch thread, as :meth:`q_values`)."""
+        leg's best allowed cell (on one torch thread, as :meth:`q_values`).
+
+        The scores come through a trace of the network (:class:`~hexplan.rl.dqn.
+        TracedScores`): the same bits as the network called from Python, in about half the
+        time."""
         whole = torch.as_tensor(np.asarray(mask, dtype=bool))[None]
-        masks = list(torch.split(whole, self._sizes, dim=1))
         with torch.inference_mode(), one_torch_thread():
             x = torch.as_tensor(np.asarray(obs, dtype=np.float32).reshape(1, -1))
-            scores, best = joint_scores(list(self.network(x)), masks, self._table)
+            scores, best = self._scores(self.network, x, whole)
         sc = scores[0].numpy()
         phases = [int(k) for k in np.argsort(-sc, kind="stable") if np.isfinite(sc[k])]
         return phases, [int(c) for c in best[0]]

@@ -124,6 +124,39 @@ def test_same_seed_same_run_and_checkpoints_reload(tmp_path: Path) -> None:
     assert c.config == a.config
 
 
+def test_greedy_actions_through_the_trace_follow_learning_as_the_eager_network() -> None:
+    """predict() takes its greedy action from a trace of the online network: after every
+    stretch of learning (the optimizer's steps change the weights in place) the scores and
+    the action are the eager network's, bit for bit, on a flat and on a branching net."""
+    from hexplan.rl.dqn import _JointScores, greedy_actions
+    from hexplan.rl.networks import aten_convolutions
+
+    rng = np.random.default_rng(1)
+    for env in (gym.make("CartPole-v1"), MaskedBandit()):
+        agent = DQNAgent(env, SMALL, seed=3)
+        eager = _JointScores(agent.q, agent.branches, agent.table)
+        before = [p.detach().clone() for p in agent.q.parameters()]
+        for stretch in range(3):
+            if stretch:
+                agent.learn(300)
+            obs = rng.uniform(-1, 1, size=env.observation_space.shape).astype(np.float32)
+            mask = np.ones(agent.n_actions, dtype=bool)
+            mask[rng.integers(0, agent.n_actions)] = agent.n_actions == 2  # one masked out
+            x, m = torch.as_tensor(obs[None]), torch.as_tensor(mask[None])
+            with torch.inference_mode():
+                with aten_convolutions():
+                    want = eager(x, m)
+                got = agent._scores(agent.q, x, m)
+                outs = agent._forward(agent.q, x)
+                act = greedy_actions(outs, list(torch.split(m, agent.branches, dim=1)), agent.table)
+            for a, b in zip(want, got, strict=True):
+                assert torch.equal(a, b)
+            assert agent.predict(obs, {"action_mask": mask}) == int(act[0, 0])
+        assert agent._scores.traced
+        moved = [not torch.equal(a, b) for a, b in zip(before, agent.q.parameters(), strict=True)]
+        assert any(moved)  # the weights did change between the checks
+
+
 def test_bad_setups() -> None:
     with pytest.raises(InvalidInputError, match="needs a Discrete or MultiDiscrete action space"):
         DQNAgent(gym.make("Pendulum-v1"))

@@ -178,6 +178,67 @@ def test_the_policy_computes_the_same_on_any_torch_thread_count() -> None:
         np.testing.assert_array_equal(a, b)
 
 
+@pytest.mark.parametrize("kind", ["slope", "step_up"])  # one network, an ensemble of three
+def test_the_traced_scores_are_the_networks_to_the_bit(kind: str) -> None:
+    """The greedy choice runs on a trace of the network and the joint scores: on every
+    observation of two greedy walks its scores and cells are the eager module's, bit for
+    bit (the same kernels, the convolutions on ATen's path), and the trace is the one kept."""
+    import torch
+
+    from hexplan.rl.dqn import _JointScores
+    from hexplan.rl.networks import aten_convolutions
+
+    pol = load_policy(kind)
+    eager = _JointScores(pol.network, pol._sizes, pol._table)
+    env = HexapodGaitEnv(kind, seed=5)
+    seen = 0
+    for seed in (5, 6):
+        obs, info = env.reset(seed=seed)
+        for _ in range(15):
+            x = torch.as_tensor(np.asarray(obs, dtype=np.float32).reshape(1, -1))
+            m = torch.as_tensor(info["action_mask"])[None]
+            with torch.inference_mode():
+                with aten_convolutions():
+                    want = eager(x, m)
+                got = pol._scores(pol.network, x, m)
+            assert pol._scores.traced
+            for a, b in zip(want, got, strict=True):
+                assert torch.equal(a, b)
+            seen += 1
+            obs, _, term, trunc, info = env.step(pol.act(obs, info))
+            if term or trunc:
+                break
+    assert seen >= 20
+
+
+def test_the_trace_follows_the_networks_weights_and_falls_back_without_torchscript(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """Weights loaded into the network after the trace are the trace's too; a new network
+    object is traced again; where ``torch.jit.trace`` fails, the module runs from Python
+    with the same choices."""
+    import torch
+
+    env = HexapodGaitEnv("slope", seed=7)
+    obs, info = env.reset(seed=7)
+    mask = info["action_mask"]
+    pol, other = load_policy("slope"), load_policy("flat")
+    want_slope, want_other = pol._ranked(obs, mask), other._ranked(obs, mask)
+    assert want_slope != want_other  # two networks that choose differently here
+    pol.network.load_state_dict(other.network.state_dict())
+    assert pol._ranked(obs, mask) == want_other
+    pol.network = load_policy("slope").network
+    assert pol._ranked(obs, mask) == want_slope
+
+    def no_trace(*args: object, **kwargs: object) -> None:
+        raise RuntimeError("TorchScript is not available")
+
+    monkeypatch.setattr(torch.jit, "trace", no_trace)
+    fresh = load_policy("slope")
+    assert fresh._ranked(obs, mask) == want_slope
+    assert not fresh._scores.traced
+
+
 def test_the_riser_rule_keeps_the_step_up_policys_feet_off_risers_bases() -> None:
     """Three step ups the step-up policy alone collided on with the plain mask (a lower leg
     against the riser): with the riser rule of the evaluation's environment it crosses
