@@ -33,6 +33,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from hexplan._jit import kernel
+from hexplan._lstsq import line_fit, lstsq
 from hexplan._validation import FloatArray
 from hexplan.errors import InvalidInputError
 from hexplan.model.geometry import BodyPose
@@ -60,6 +62,31 @@ def _median(values: Any) -> float:
     s: list[float] = sorted(v.tolist())
     m = len(s) // 2
     return s[m] if len(s) % 2 else (s[m - 1] + s[m]) / 2
+
+
+@kernel
+def _gauss_newton_system(
+    Uo: FloatArray,
+    Zo: FloatArray,
+    r: FloatArray,
+    du: FloatArray,
+    dz: FloatArray,
+    a: float,
+    m: float,
+    J: FloatArray,
+    minus_e: FloatArray,
+) -> None:
+    """One Gauss–Newton step's system for the plane z = a + m·u along the rays (origins Uo,
+    Zo, directions du, dz, measured ranges r (n,)): the Jacobian of r − t into J (n, 2) and
+    −(r − t) into ``minus_e`` (n,), t being each ray's range to the plane. In numpy's order,
+    element by element: ``den = dz − m·du``, ``t = (a + m·Uo − Zo) / den``, ``J = (−1 / den,
+    −(Uo·den + (a + m·Uo − Zo)·du) / den²)`` (``den**2`` is numpy's square, den·den)."""
+    for i in range(r.shape[0]):
+        den = dz[i] - m * du[i]
+        h = a + m * Uo[i] - Zo[i]
+        minus_e[i] = -(r[i] - h / den)
+        J[i, 0] = -1.0 / den  # d(r - t)/da
+        J[i, 1] = -(Uo[i] * den + h * du[i]) / (den * den)
 
 
 class TerrainKind(Enum):
@@ -357,7 +384,7 @@ class TerrainFeatureExtractor:
         near = bu <= bu[0] + c.near_length
         if near.sum() < 4:
             return None
-        g, a = np.polyfit(bu[near], bz[near], 1)
+        g, a = line_fit(bu[near], bz[near])
         if abs(math.atan(g)) < 2.0 * c.slope_threshold:  # level: no extrapolated gradient error
             g, a = 0.0, _median(bz[near])
         res = bz - (a + g * bu)
@@ -479,7 +506,7 @@ class TerrainFeatureExtractor:
         if len(low) < 3:
             return None
         if len(low) >= 6:
-            grad = float(np.polyfit(ua[sel], ra[sel], 1)[0])
+            grad = line_fit(ua[sel], ra[sel])[0]
             if abs(math.atan(grad + g)) > max(2.0 * c.slope_threshold, math.radians(5.0)):
                 # ground keeps falling past the shadow: a downhill slope seen over its top edge
                 angle = self._refine_along_rays(math.atan(grad + g), gap_end, gap_end + 0.25, scans)
@@ -521,7 +548,7 @@ class TerrainFeatureExtractor:
             g != 0.0
             and near_top.sum() >= 5
             and before.sum() >= 3
-            and abs(np.polyfit(u[near_top], z[near_top], 1)[0]) < math.tan(2.0 * c.slope_threshold)
+            and abs(line_fit(u[near_top], z[near_top])[0]) < math.tan(2.0 * c.slope_threshold)
             and _median(z[near_top]) - _median(z[before]) > c.jump_threshold
         )
         if level_top:
@@ -531,9 +558,9 @@ class TerrainFeatureExtractor:
         r_riser = rr[(u >= u0) & (u <= u0 + c.riser_length)]
         abrupt = len(r_riser) > 0 and np.max(np.abs(r_riser)) >= 0.75 * abs(r_far)
         # a level top: the points past the riser are flat relative to the reference
-        flat_top = near_top.sum() >= 5 and abs(
-            np.polyfit(u[near_top], rr[near_top], 1)[0]
-        ) < math.tan(2.0 * c.slope_threshold)
+        flat_top = near_top.sum() >= 5 and abs(line_fit(u[near_top], rr[near_top])[0]) < math.tan(
+            2.0 * c.slope_threshold
+        )
         if abrupt and flat_top and r_far > 0:
             top_pts = rr[near_top]
             H = float(np.mean(top_pts))  # eq. 1–2: heights above the ground, averaged
@@ -551,9 +578,7 @@ class TerrainFeatureExtractor:
             # a wall whose top the lidar cannot see: a step at least as high as seen
             H = float(np.max(rr[u >= u0]))
             return self._feature(TerrainKind.STEP_UP, height=H, distance=float(u0), scans=n_scans)
-        gs, as_ = np.polyfit(
-            bu[seg][: max(8, seg.sum() // 2)], bz[seg][: max(8, seg.sum() // 2)], 1
-        )
+        gs, as_ = line_fit(bu[seg][: max(8, seg.sum() // 2)], bz[seg][: max(8, seg.sum() // 2)])
         start = (as_ - a) / (g - gs) if abs(g - gs) > 1e-6 else float(u0)
         if abs(angle - math.atan(g)) < c.slope_threshold or abs(angle) < c.slope_threshold:
             return None
@@ -570,7 +595,7 @@ class TerrainFeatureExtractor:
         """
         c = self.config
         if len(bu) < 3:
-            return math.atan(float(np.polyfit(bu, bz, 1)[0])) if len(bu) >= 2 else 0.0
+            return math.atan(line_fit(bu, bz)[0]) if len(bu) >= 2 else 0.0
         step = c.slope_spacing
         edges = np.arange(bu[0], bu[-1] + step, step)
         idx = np.digitize(bu, edges) - 1
@@ -588,7 +613,7 @@ class TerrainFeatureExtractor:
                 angles.append(0.5 * (math.atan(dz1 / (xk - xj)) + math.atan(dz2 / (xl - xk))))
                 span = [min(span[0], xj), max(span[1], xl)]
         if not angles:
-            return math.atan(float(np.polyfit(bu, bz, 1)[0]))
+            return math.atan(line_fit(bu, bz)[0])
         eq5 = float(np.mean(angles))
         return self._refine_along_rays(eq5, span[0], span[1], scans)
 
@@ -610,14 +635,10 @@ class TerrainFeatureExtractor:
         if inner.sum() < 6:
             return angle
         Uo, Zo, r, du, dz = Uo[inner], Zo[inner], r[inner], du[inner], dz[inner]
+        J, minus_e = np.empty((len(r), 2)), np.empty(len(r))
         for _ in range(10):
-            den = dz - m * du
-            t = (a + m * Uo - Zo) / den
-            e = r - t
-            Ja = -1.0 / den  # d(r - t)/da
-            Jm = -(Uo * den + (a + m * Uo - Zo) * du) / den**2
-            J = np.stack((Ja, Jm), axis=1)
-            step, *_ = np.linalg.lstsq(J, -e, rcond=None)
+            _gauss_newton_system(Uo, Zo, r, du, dz, a, m, J, minus_e)
+            step = lstsq(J, minus_e)
             a += float(step[0])
             m += float(step[1])
             if abs(step[1]) < 1e-9:

@@ -251,3 +251,27 @@ def test_lasting_departures_are_the_sliding_windows(res: list[float], p: int) ->
     want = windows(big, p).all(axis=1) & (np.abs(windows(np.sign(r), p).sum(axis=1)) == p)
     got = features._all_in_windows(big & (r > 0), p) | features._all_in_windows(big & (r < 0), p)
     np.testing.assert_array_equal(got, want)
+
+
+@settings(max_examples=100, deadline=None)
+@given(st.integers(1, 300), st.integers(0, 2**32 - 1), st.floats(-2.0, 2.0), st.floats(-1.0, 1.0))
+def test_the_gauss_newton_system_is_numpys_to_the_bit(
+    n: int, seed: int, m: float, a: float
+) -> None:
+    """The refinement's compiled system (Jacobian and residuals along the rays) against the
+    numpy lines it stands for, bit for bit."""
+    from hexplan.terrain.features import _gauss_newton_system
+
+    rng = np.random.default_rng(seed)
+    Uo, Zo = rng.uniform(-0.2, 0.2, n), rng.uniform(0.1, 0.3, n)
+    r, du, dz = rng.uniform(0.05, 1.5, n), rng.uniform(0.3, 1.0, n), rng.uniform(-1.0, -0.05, n)
+    den = dz - m * du
+    t = (a + m * Uo - Zo) / den
+    e = r - t
+    Ja = -1.0 / den
+    Jm = -(Uo * den + (a + m * Uo - Zo) * du) / den**2
+    J, minus_e = np.empty((n, 2)), np.empty(n)
+    _gauss_newton_system(Uo, Zo, r, du, dz, a, m, J, minus_e)
+    np.testing.assert_array_equal(J, np.stack((Ja, Jm), axis=1), strict=True)
+    np.testing.assert_array_equal(minus_e, -e, strict=True)
+    assert np.array_equal(np.signbit(minus_e), np.signbit(-e))

@@ -1,0 +1,80 @@
+"""hexplan._lstsq: numpy's least squares and line fit, bit for bit, and numpy's errors."""
+
+from __future__ import annotations
+
+import warnings
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from hypothesis.extra.numpy import arrays
+
+from hexplan._lstsq import line_fit, lstsq
+
+finite = st.floats(-1e3, 1e3, allow_nan=False, allow_infinity=False)
+
+
+@settings(max_examples=200, deadline=None)
+@given(
+    st.integers(1, 40).flatmap(
+        lambda m: st.tuples(
+            arrays(np.float64, (m, 2), elements=finite), arrays(np.float64, (m,), elements=finite)
+        )
+    ),
+    st.sampled_from([None, 1e-10, 0.5]),
+)
+def test_lstsq_is_numpys_to_the_bit(ab: tuple[np.ndarray, np.ndarray], rcond: float | None) -> None:
+    a, b = ab
+    want = np.linalg.lstsq(a, b, rcond=rcond)[0]
+    np.testing.assert_array_equal(lstsq(a, b, rcond), want, strict=True)
+
+
+@settings(max_examples=200, deadline=None)
+@given(
+    st.integers(2, 60).flatmap(
+        lambda n: st.tuples(
+            arrays(np.float64, (n,), elements=finite), arrays(np.float64, (n,), elements=finite)
+        )
+    )
+)
+def test_line_fit_is_polyfit_to_the_bit(xy: tuple[np.ndarray, np.ndarray]) -> None:
+    x, y = xy
+    with warnings.catch_warnings(record=True) as theirs:
+        warnings.simplefilter("always")
+        try:
+            want = np.polyfit(x, y, 1)
+        except np.linalg.LinAlgError:  # (all x zero: a column scaled by 0)
+            with pytest.raises(np.linalg.LinAlgError):
+                line_fit(x, y)
+            return
+    with warnings.catch_warnings(record=True) as ours:
+        warnings.simplefilter("always")
+        got = line_fit(x, y)
+    assert got == (want[0], want[1])  # (floats: equal values, signs of zero aside)
+    assert np.array_equal(np.signbit(got), np.signbit(want))
+    assert [w.category for w in ours] == [w.category for w in theirs]  # the same RankWarning
+
+
+def test_degenerate_and_bad_problems_behave_as_numpys() -> None:
+    x = np.full(5, 0.3)  # all x equal: rank 1, polyfit's RankWarning and its least-norm fit
+    y = np.arange(5.0)
+    with pytest.warns(np.exceptions.RankWarning):
+        want = np.polyfit(x, y, 1)
+    with pytest.warns(np.exceptions.RankWarning):
+        assert line_fit(x, y) == (want[0], want[1])
+    assert line_fit(np.array([-0.0, 1.0]), np.array([0.0, 2.0])) == tuple(
+        np.polyfit(np.array([-0.0, 1.0]), np.array([0.0, 2.0]), 1)
+    )
+    with pytest.raises(TypeError, match="non-empty"):
+        line_fit(np.array([]), np.array([]))
+    with pytest.raises(TypeError, match="same length"):
+        line_fit(np.arange(3.0), np.arange(4.0))
+    bad = np.array([[1.0, np.nan], [2.0, 1.0], [3.0, 0.0]])
+    with pytest.raises(np.linalg.LinAlgError):
+        np.linalg.lstsq(bad, np.ones(3), rcond=None)
+    with pytest.raises(np.linalg.LinAlgError):
+        lstsq(bad, np.ones(3))
+    np.testing.assert_array_equal(  # an empty problem: numpy's own answer
+        lstsq(np.zeros((0, 2)), np.zeros(0)), np.linalg.lstsq(np.zeros((0, 2)), np.zeros(0))[0]
+    )
