@@ -406,7 +406,7 @@ class GaitPlanner:
         if kind not in self._policies:
             from hexplan.rl.policy import load_policy
 
-            self._policies[kind] = load_policy(kind)
+            self._policies[kind] = load_policy(kind).warm()  # traced now, not mid-walk
         return self._policies[kind]
 
     # ------------------------------------------------------------------ one cycle

@@ -191,6 +191,14 @@ class GaitPolicy:
         phases = [int(k) for k in np.argsort(-sc, kind="stable") if np.isfinite(sc[k])]
         return phases, [int(c) for c in best[0]]
 
+    def warm(self) -> GaitPolicy:
+        """Trace the network now (some 30-80 ms) rather than at the first choice; the
+        :class:`~hexplan.planner.GaitPlanner` does so as it loads a policy. Returns self."""
+        self._ranked(
+            np.zeros(self.layout.size, dtype=np.float32), np.ones(sum(self._sizes), dtype=bool)
+        )
+        return self
+
     def act(self, obs: Any, info: dict[str, Any]) -> NDArray[np.int64]:
         """The greedy environment action, honouring ``info["action_mask"]``.
 

@@ -233,6 +233,8 @@ def test_the_trace_follows_the_networks_weights_and_falls_back_without_torchscri
     def no_trace(*args: object, **kwargs: object) -> None:
         raise RuntimeError("TorchScript is not available")
 
+    warm = load_policy("slope").warm()  # traced before its first choice
+    assert warm._scores.traced and warm._ranked(obs, mask) == want_slope
     monkeypatch.setattr(torch.jit, "trace", no_trace)
     fresh = load_policy("slope")
     assert fresh._ranked(obs, mask) == want_slope
