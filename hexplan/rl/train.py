@@ -87,12 +87,14 @@ TRAIN_STEPS: dict[str, int] = {
 #: (kinds not listed: one network, seed 0). DQN's greedy policy rides on the seed: the same
 #: settings gave the step up 65-84 % alone on the evaluation terrains over seeds 0-3, the
 #: trench 67-90 % and the mixed course 47-53 % over seeds 0-2 (the plain action mask). The mean
-#: of three seeds' Q-values crossed 85, 95 and 83 % (docs/learning.md). The kinds whose single
-#: network reached 95 % alone (flat ground, the slope, the step down) keep one: an ensemble
-#: costs its size in training and in every greedy action.
+#: of three seeds' Q-values crossed 85, 95 and 83 % (docs/learning.md). The step down, trained
+#: with the riser rule, has three too: its networks alone crossed 99, 99 and 100 %, their mean
+#: 100 %. The kinds whose single network reached 100 % alone (flat ground, the slope) keep
+#: one: an ensemble costs its size in training and in every greedy action.
 TRAIN_SEEDS: dict[str, tuple[int, ...]] = {
     "trench": (0, 1, 2),
     "step_up": (0, 1, 2),
+    "step_down": (0, 1, 2),
     "mixed": (0, 1, 2),
 }
 
@@ -103,11 +105,14 @@ def train_seeds(kind: str) -> tuple[int, ...]:
 
 
 #: The environments ``make policies`` trains in, where not the default (the plain action
-#: mask): the mixed course learns with the riser rule it walks with
-#: (:attr:`~hexplan.rl.env.GaitEnvConfig.riser_radius`), which took its single networks
-#: from 47-53 % to 94-97 % alone on the evaluation terrains (docs/learning.md). The other
-#: kinds' networks were trained with the plain mask and walk with the rule.
+#: mask): the mixed course and the step down learn with the riser rule they walk with
+#: (:attr:`~hexplan.rl.env.GaitEnvConfig.riser_radius`). It took the mixed course's single
+#: networks from 47-53 % to 94-97 % alone on the evaluation terrains, and the step down from
+#: 98 % (one network) to 100 % (three; docs/learning.md). The step up retrained with it
+#: crossed 97 % against its plain-mask networks' 99 %, and keeps those. The other kinds'
+#: networks were trained with the plain mask and walk with the rule.
 TRAIN_ENV: dict[str, GaitEnvConfig] = {
+    "step_down": GaitEnvConfig(riser_radius=RISER_RADIUS),
     "mixed": GaitEnvConfig(riser_radius=RISER_RADIUS),
 }
 

@@ -152,9 +152,12 @@ def test_the_cli_trains_each_kinds_seeds(tmp_path: Path, monkeypatch: pytest.Mon
         ("flat", (3, 4)),
         ("step_up", (7,)),
     ]
-    main(["--terrain", "mixed", *args])
-    # the mixed course learns with the riser rule it walks with, the others with the plain mask
-    assert envs == [(k, 0.0) for k, _ in calls[:-1]] + [("mixed", RISER_RADIUS)]
+    main(["--terrain", "mixed", "--terrain", "step_down", *args])
+    # the mixed course and the step down learn with the riser rule they walk with, the
+    # others with the plain mask
+    ruled = [("mixed", RISER_RADIUS), ("step_down", RISER_RADIUS)]
+    assert envs == [(k, 0.0) for k, _ in calls[:-2]] + ruled
+    assert calls[-1] == ("step_down", (0, 1, 2))  # an ensemble of three
     assert train_env("mixed") is TRAIN_ENV["mixed"] and train_env("slope") == GaitEnvConfig()
 
 
