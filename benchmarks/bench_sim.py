@@ -1,19 +1,23 @@
 """Simulation and planning benchmarks: pybullet against real time (DESIGN.md: ≥ 10× real time
-for validation), one 240 Hz physics step, and the GaitPlanner's cycle (≤ 1 ms, from a point cloud)."""
+for validation), one 240 Hz physics step, and the GaitPlanner's cycle (≤ 1 ms, from a point cloud):
+at one state, part by part, and over every cycle of a course walk."""
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Callable
 
 import numpy as np
 from _harness import dump, per_call_us, report
 
-from hexplan.model import Hexapod
-from hexplan.planner import GaitPlanner, GaitPlannerConfig
+from hexplan.model import BodyPose, Hexapod
+from hexplan.model.backend import MockBackend
+from hexplan.planner import Episode, GaitPlanner, GaitPlannerConfig
 from hexplan.sim import RobotState
 from hexplan.sim.pybullet_world import PyBulletBackend, PyBulletWorld
 from hexplan.terrain import Terrain
+from hexplan.terrain.surface import Segment
 
 
 def main() -> None:
@@ -120,7 +124,97 @@ def main() -> None:
     print("the slope policy's cycle, part by part:")
     for name, fn in parts.items():
         print(f"{'  ' + name:<52} {per_call_us(fn, repeat=3) / 1e3:>12,.2f} ms", flush=True)
+    walked_cycles(robot)
     dump()
+
+
+def walked_cycles(robot: Hexapod) -> None:
+    """The cycle as a walk meets it: every plan_step of the course demo's walk (a 15° slope,
+    a trench, a step up and down) with the body and feet where each plan ends (perfect
+    tracking, no physics), its lidar scan taken before the clock starts. One state's cycle,
+    above, misses what the features cost: the recognizer's departures on a slope, the dry
+    runs of refused steps and of the fallbacks. The median is the budget's figure; the 90th
+    percentile and the slowest say how far it spreads, and where the time went."""
+    terrain = Terrain.course(
+        [
+            Segment("slope", length=0.5, angle=math.radians(15)),
+            Segment("flat", length=0.4),
+            Segment("trench", length=0.5, width=0.08, depth=0.2),
+            Segment("step", length=0.5, height=0.06),
+            Segment("step", length=0.5, height=-0.06),
+        ],
+        start=0.6,
+        x_range=(-0.6, 3.4),
+    )
+    for planner in ("tripod", "classical", "learned"):
+        _timed_walk(robot, terrain, planner)  # once untimed: every kernel compiled or loaded
+        ms, ep = _timed_walk(robot, terrain, planner)
+        report(
+            f"planning cycle over a course walk ({planner}), median",
+            float(np.median(ms[:, 0])),
+            1,
+            "ms",
+        )
+        slow = ms[ms[:, 0] >= np.percentile(ms[:, 0], 90)]
+        lines = {
+            f"  {len(ms)} cycles ({'crossed' if ep.success else ep.reason}): 90th percentile": (
+                f"{np.percentile(ms[:, 0], 90):>12,.2f} ms   (slowest {ms[:, 0].max():.1f} ms)"
+            ),
+            "  perception, median": f"{np.median(ms[:, 1]):>12,.2f} ms",
+            "  the slowest tenth: perception, dry runs, all": (
+                f"{slow[:, 1].mean():>12,.2f} ms + {slow[:, 2].mean():.2f} ms of "
+                f"{slow[:, 0].mean():.2f} ms"
+            ),
+        }
+        for name, value in lines.items():
+            print(f"{name:<52} {value}", flush=True)
+
+
+def _timed_walk(robot: Hexapod, terrain: Terrain, planner: str) -> tuple[np.ndarray, Episode]:
+    """(cycles, 3) each plan_step's time, and its perception's and dry runs' [ms], of one
+    perfectly tracked walk over ``terrain`` to x = 3.2 m; and the episode."""
+    gp = GaitPlanner(robot, terrain, GaitPlannerConfig(planner=planner))  # type: ignore[arg-type]
+    if planner == "learned":
+        for kind in ("slope", "trench", "step_up", "step_down"):
+            gp.policy(kind)  # loaded and traced before the walk, as a long walk has them
+    start = gp.sim.reset(0.0)
+    spent = {"perception": 0.0, "dry runs": 0.0}
+    cycles: list[tuple[float, float, float]] = []
+
+    def timed(obj: object, name: str, key: str) -> None:
+        raw = getattr(obj, name)
+
+        def run(*args: object, **kw: object) -> object:
+            t = time.perf_counter()
+            try:
+                return raw(*args, **kw)
+            finally:
+                spent[key] += time.perf_counter() - t
+
+        setattr(obj, name, run)
+
+    timed(gp, "perceive", "perception")
+    timed(gp.sim, "step", "dry runs")
+    plan_step = gp.plan_step
+
+    def cycle(state: RobotState, cloud: object = None) -> object:
+        scan = gp.lidar.scan(gp.terrain, state.body)
+        for k in spent:
+            spent[k] = 0.0
+        t = time.perf_counter()
+        plan = plan_step(state, scan)
+        cycles.append((time.perf_counter() - t, spent["perception"], spent["dry runs"]))
+        return plan
+
+    gp.plan_step = cycle  # type: ignore[assignment,method-assign]
+
+    def observe() -> tuple[BodyPose, np.ndarray]:
+        p = gp.last_plan
+        return (start.body, start.feet) if p is None else (p.body[-1], p.feet[-1])
+
+    mock = MockBackend(robot.lower, robot.upper, robot.neutral_configuration())
+    ep = gp.run(mock, observe, 3.2, max_steps=250)
+    return np.array(cycles) * 1e3, ep
 
 
 if __name__ == "__main__":
