@@ -4,7 +4,6 @@ at one state, part by part, and over every cycle of a course walk."""
 
 from __future__ import annotations
 
-import math
 import time
 from collections.abc import Callable
 
@@ -17,7 +16,6 @@ from hexplan.planner import Episode, GaitPlanner, GaitPlannerConfig
 from hexplan.sim import RobotState
 from hexplan.sim.pybullet_world import PyBulletBackend, PyBulletWorld
 from hexplan.terrain import Terrain
-from hexplan.terrain.surface import Segment
 
 
 def main() -> None:
@@ -135,17 +133,7 @@ def walked_cycles(robot: Hexapod) -> None:
     above, misses what the features cost: the recognizer's departures on a slope, the dry
     runs of refused steps and of the fallbacks. The median is the budget's figure; the 90th
     percentile and the slowest say how far it spreads, and where the time went."""
-    terrain = Terrain.course(
-        [
-            Segment("slope", length=0.5, angle=math.radians(15)),
-            Segment("flat", length=0.4),
-            Segment("trench", length=0.5, width=0.08, depth=0.2),
-            Segment("step", length=0.5, height=0.06),
-            Segment("step", length=0.5, height=-0.06),
-        ],
-        start=0.6,
-        x_range=(-0.6, 3.4),
-    )
+    terrain = Terrain.demo_course()
     for planner in ("tripod", "classical", "learned"):
         _timed_walk(robot, terrain, planner)  # once untimed: every kernel compiled or loaded
         ms, ep = _timed_walk(robot, terrain, planner)

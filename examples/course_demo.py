@@ -11,10 +11,9 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 
 from hexplan.demo import run_demo
-from hexplan.terrain import Segment, Terrain
+from hexplan.terrain import Terrain
 
 
 def main() -> int:
@@ -26,17 +25,7 @@ def main() -> int:
     ap.add_argument("--out", default="out")
     ap.add_argument("--seed", type=int, default=0)
     args = ap.parse_args()
-    terrain = Terrain.course(
-        [
-            Segment("slope", length=0.5, angle=math.radians(15)),
-            Segment("flat", length=0.4),
-            Segment("trench", length=0.5, width=0.08, depth=0.2),
-            Segment("step", length=0.5, height=0.06),
-            Segment("step", length=0.5, height=-0.06),
-        ],
-        start=0.6,
-        x_range=(-0.6, 3.4),
-    )
+    terrain = Terrain.demo_course()
     result = run_demo(
         "course",
         terrain,

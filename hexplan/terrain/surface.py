@@ -598,6 +598,24 @@ class Terrain:
         return cls(z, res, flat.origin, name="rough", features=(feat,))
 
     @classmethod
+    def demo_course(cls) -> Terrain:
+        """The course demo's terrain (``examples/course_demo.py``): from x = 0.6 m a 15° slope
+        0.5 m long, 0.4 m of flat, a trench 80 mm wide and 200 mm deep, a 60 mm step up and a
+        60 mm step down, each followed by 0.5 m of level ground; mapped over x in
+        [-0.6, 3.4] m, its goal at x = 3.2 m. The benchmarks and tests walk it too."""
+        return cls.course(
+            [
+                Segment("slope", length=0.5, angle=math.radians(15)),
+                Segment("flat", length=0.4),
+                Segment("trench", length=0.5, width=0.08, depth=0.2),
+                Segment("step", length=0.5, height=0.06),
+                Segment("step", length=0.5, height=-0.06),
+            ],
+            start=0.6,
+            x_range=(-0.6, 3.4),
+        )
+
+    @classmethod
     def course(cls, segments: Sequence[Segment], start: float = 0.6, **kw: Any) -> Terrain:
         """Features one after another along x, each followed by its flat ``length``.
 

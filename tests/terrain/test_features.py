@@ -172,17 +172,7 @@ def test_no_step_up_where_a_line_fitted_across_an_edge_slopes(
     # line. A level top is read against the line at the riser only where the ground rises
     # there in the world too; without that, four of these six lidar seeds read a 26-47 mm
     # step up on the flat 0.33-0.41 m ahead (the learned planner remembered one)
-    terrain = Terrain.course(
-        [
-            Segment("slope", length=0.5, angle=math.radians(15)),
-            Segment("flat", length=0.4),
-            Segment("trench", length=0.5, width=0.08, depth=0.2),
-            Segment("step", length=0.5, height=0.06),
-            Segment("step", length=0.5, height=-0.06),
-        ],
-        start=0.6,
-        x_range=(-0.6, 3.4),
-    )
+    terrain = Terrain.demo_course()
     poses = [  # x, y, z [m], roll, pitch, yaw [rad]
         (2.238, -0.022, 0.293, -0.002, -0.131, 0.019),
         (2.272, -0.021, 0.293, -0.002, -0.13, 0.014),

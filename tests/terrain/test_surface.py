@@ -100,6 +100,18 @@ def test_course_chains_features_and_carries_the_level() -> None:
     assert [f["kind"] for f in t.features] == ["step_up", "trench", "slope"]
 
 
+def test_demo_course_is_the_documented_sequence() -> None:
+    t = Terrain.demo_course()
+    assert [f["kind"] for f in t.features] == ["slope", "trench", "step_up", "step_down"]
+    top = 0.5 * math.tan(math.radians(15))
+    assert t.height_at(0.5, 0) == 0.0
+    assert t.height_at(1.1, 0) == pytest.approx(top)  # the slope's top
+    assert t.height_at(1.54, 0) == pytest.approx(top - 0.2)  # in the trench
+    assert t.height_at(2.3, 0) == pytest.approx(top + 0.06)  # on the step up
+    assert t.height_at(3.2, 0) == pytest.approx(top)  # the goal, past the step down
+    assert t.height_at(3.4, 0) == pytest.approx(top)  # the map reaches past the goal
+
+
 def test_save_and_load_round_trip(tmp_path: Path) -> None:
     t = Terrain.trench(0.1, start=0.4)
     t.save(tmp_path / "t.npz")
