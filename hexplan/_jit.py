@@ -27,6 +27,7 @@ and, where they differ, removes hexplan's cached kernels (:func:`drop_stale_kern
 from __future__ import annotations
 
 import hashlib
+import math
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any, TypeVar, cast
@@ -35,7 +36,7 @@ import numba
 from numba import types
 from numba.extending import intrinsic
 
-__all__ = ["fma", "helper", "kernel", "prefetch"]
+__all__ = ["fma", "helper", "kernel", "prefetch", "py_hypot"]
 
 _F = TypeVar("_F", bound=Callable[..., Any])
 
@@ -121,6 +122,66 @@ def fma(a: float, b: float, c: float) -> float:
     has it, the C library's fma elsewhere), inside kernels."""
     r: float = _fma_call(a, b, c)
     return r
+
+
+#: Veltkamp's splitting constant for doubles, 2**27 + 1.
+_T27 = 134217729.0
+
+
+@helper
+def _two_sum_into(csum: float, frac: float, x: float) -> tuple[float, float]:
+    """``csum += x`` with its rounding error added to ``frac`` (``vector_norm``'s steps)."""
+    s = csum + x
+    return s, frac + ((csum - s) + x)
+
+
+@helper
+def py_hypot(a: float, b: float) -> float:
+    """Python's ``math.hypot(a, b)`` to the bit, inside kernels: CPython 3.11's
+    ``vector_norm`` for two coordinates (Modules/mathmodule.c), in its operations and order.
+    The larger is scaled into [0.5, 1) by a power of two, each square is split by
+    Veltkamp-Dekker and summed with its rounding errors, and the square root gets one
+    differential correction; where the larger is subnormal, both are divided by it instead.
+    The C library's ``hypot`` (numba's ``math.hypot``) rounds otherwise in about one call of
+    170. An infinity wins over a NaN, as in Python. (CPython 3.12 changed the algorithm: the
+    tests hold this to the running interpreter's ``math.hypot``.)"""
+    x0, x1 = abs(a), abs(b)
+    big = 0.0
+    if x0 > big:
+        big = x0
+    if x1 > big:
+        big = x1
+    if math.isinf(big):
+        return big
+    if math.isnan(x0) or math.isnan(x1):
+        return math.nan
+    if big == 0.0:
+        return big
+    e = math.frexp(big)[1]
+    csum, frac1, frac2, frac3 = 1.0, 0.0, 0.0, 0.0
+    if e >= -1023:
+        scale = math.ldexp(1.0, -e)
+        for v in (x0, x1):
+            x = v * scale
+            t = x * _T27
+            hi = t - (t - x)
+            lo = x - hi
+            csum, frac1 = _two_sum_into(csum, frac1, hi * hi)
+            csum, frac2 = _two_sum_into(csum, frac2, 2.0 * hi * lo)
+            frac3 += lo * lo
+        h = math.sqrt(csum - 1.0 + (frac1 + frac2 + frac3))
+        t = h * _T27
+        hi = t - (t - h)
+        lo = h - hi
+        csum, frac1 = _two_sum_into(csum, frac1, -hi * hi)
+        csum, frac2 = _two_sum_into(csum, frac2, -2.0 * hi * lo)
+        csum, frac3 = _two_sum_into(csum, frac3, -lo * lo)
+        x = csum - 1.0 + (frac1 + frac2 + frac3)
+        return (h + x / (2.0 * h)) / scale
+    for v in (x0, x1):  # ldexp(1.0, -e) would overflow: divide by the larger instead
+        x = v / big
+        csum, frac1 = _two_sum_into(csum, frac1, x * x)
+    return big * math.sqrt(csum - 1.0 + frac1)
 
 
 @intrinsic

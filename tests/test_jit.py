@@ -1,4 +1,5 @@
-"""The compiled kernels' own intrinsics (hexplan._jit): fused multiply-add and prefetch."""
+"""The compiled kernels' own intrinsics (hexplan._jit): fused multiply-add, prefetch, and
+Python's hypot."""
 
 from __future__ import annotations
 
@@ -8,8 +9,10 @@ from pathlib import Path
 import numba
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
-from hexplan._jit import STAMP, drop_stale_kernels, fma, kernel, prefetch
+from hexplan._jit import STAMP, drop_stale_kernels, fma, kernel, prefetch, py_hypot
 
 
 @kernel
@@ -24,6 +27,43 @@ def _prefetched_sum(a: np.ndarray, ahead: int) -> float:
 @kernel
 def _fma_of(a: float, b: float, c: float) -> float:
     return fma(a, b, c)
+
+
+@kernel
+def _py_hypot_of(a: np.ndarray, b: np.ndarray, out: np.ndarray) -> None:
+    for i in range(a.size):
+        out[i] = py_hypot(a[i], b[i])
+
+
+def _hypot_pairs(a: np.ndarray, b: np.ndarray) -> None:
+    out = np.empty_like(a)
+    _py_hypot_of(a, b, out)
+    want = np.array([math.hypot(x, y) for x, y in zip(a.tolist(), b.tolist(), strict=True)])
+    np.testing.assert_array_equal(out, want)  # NaN where NaN
+    np.testing.assert_array_equal(np.signbit(out), np.signbit(want))
+
+
+@settings(deadline=None)  # the first example compiles the kernel
+@given(a=st.floats(allow_nan=True, allow_infinity=True), b=st.floats())
+def test_py_hypot_is_pythons_hypot(a: float, b: float) -> None:
+    _hypot_pairs(np.array([a, b]), np.array([b, a]))
+
+
+def test_py_hypot_is_pythons_hypot_where_the_c_library_is_not() -> None:
+    """Many pairs at every scale, subnormals and ratios to 1e-17 included: the C library's
+    hypot differs from Python's on some tens of them, this one on none."""
+    rng = np.random.default_rng(5)
+    a = rng.normal(size=60_000) * 10.0 ** rng.integers(-310, 300, size=60_000)
+    b = a * rng.normal(size=60_000) * 10.0 ** rng.integers(-17, 1, size=60_000)
+    libm = np.hypot(a, b)
+    assert (
+        libm != [math.hypot(x, y) for x, y in zip(a.tolist(), b.tolist(), strict=True)]
+    ).sum() > 10
+    _hypot_pairs(a, b)
+    specials = np.array([0.0, -0.0, 5e-324, 2.2250738585072014e-308, 3.0, 4.0, math.inf,
+                         -math.inf, math.nan, 1.7976931348623157e308])  # fmt: skip
+    x, y = np.meshgrid(specials, specials)
+    _hypot_pairs(x.ravel(), y.ravel())
 
 
 def test_prefetch_reads_nothing_into_the_kernel() -> None:

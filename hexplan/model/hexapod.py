@@ -170,7 +170,7 @@ class Hexapod:
     def foot_positions_in_body(self, q: Any) -> FloatArray:
         """(6, 3) joint angles [rad] → (6, 3) foot centres in the body frame [m]."""
         if self.analytic:
-            return self._kin.foot_positions_flat(_flat18("q", q))
+            return self._kin.foot_positions(_six_by_three("q", q), name="q")
         return self._pin.foot_positions(as_float_array("q", q, (6, 3)))
 
     def foot_positions(self, q: Any, body: BodyPose | None = None) -> FloatArray:
@@ -220,7 +220,7 @@ class Hexapod:
         ``q_init`` (6, 3) seeds the numerical solver (used only when the legs are not analytic).
         """
         if self.analytic:
-            q, status = self._kin.inverse_flat(_flat18("feet", feet))
+            q, status = self._kin.inverse(_six_by_three("feet", feet), name="feet")
             return _solution(q, status, "analytic")
         fa = as_float_array("feet", feet, (6, 3))
         q0 = (
@@ -327,6 +327,15 @@ class Hexapod:
         q = np.broadcast_to(self.neutral_configuration(), (n, 6, 3)).copy()
         q[:, leg] = gen.uniform(self._lower[leg], self._upper[leg], size=(n, 3))
         return self.foot_positions_batch(q)[:, leg]
+
+
+def _six_by_three(name: str, value: Any) -> FloatArray:
+    """A (6, 3) float64 array for the compiled scalar kinematics, cheaply on the hot path: a
+    float64 ndarray of that shape as it is (the compiled passes test that it is finite), any
+    other value through :func:`as_float_array`'s checks, with a message naming the argument."""
+    if type(value) is np.ndarray and value.shape == (6, 3) and value.dtype == np.float64:
+        return value
+    return as_float_array(name, value, (6, 3))
 
 
 def _flat18(name: str, value: Any) -> list[float]:

@@ -3,10 +3,13 @@
 For a leg mounted at m with yaw ψ (DESIGN.md, Conventions):
 ``foot = m + Rz(ψ+q0)·[c + f·cos q1 + t·cos(q1+q2), 0, −(f·sin q1 + t·sin(q1+q2))]``.
 
-Two code paths compute the same functions. The scalar path (plain ``math`` over six legs)
-serves one configuration: on small arrays every numpy call costs about a microsecond, so a
-six-leg loop of float arithmetic is several times faster. The vectorized path serves batches
-of N configurations. Tests check both against each other and against Pinocchio.
+Two code paths compute the same functions. The scalar path serves one configuration: the
+feet and the inverse are compiled passes over six legs (:func:`_feet_one`,
+:func:`_inverse_one`: on small arrays every numpy call costs about a microsecond), the
+arithmetic and order of the plain-``math`` loops they replaced, to the bit (the tests hold
+them to those loops; ``math.hypot`` is Python's, :func:`~hexplan._jit.py_hypot`). The
+vectorized path serves batches of N configurations. Tests check both against each other and
+against Pinocchio.
 """
 
 from __future__ import annotations
@@ -17,8 +20,8 @@ from enum import IntEnum
 
 import numpy as np
 
-from hexplan._jit import fma, kernel
-from hexplan._validation import FloatArray, StatusArray
+from hexplan._jit import fma, helper, kernel, py_hypot
+from hexplan._validation import FloatArray, StatusArray, as_float_array
 from hexplan.errors import ShapeError
 from hexplan.model.geometry import HexapodGeometry
 
@@ -49,8 +52,10 @@ class LegKinematics:
     lengths: FloatArray  # (6, 3) [m]
     lower: FloatArray  # (6, 3) [rad]
     upper: FloatArray  # (6, 3) [rad]
-    _legs: tuple[tuple[float, ...], ...]
     _fk: tuple[tuple[float, float, float, float, float, float, float], ...]
+    # the same constants as (6, 15) and (6, 7) arrays, for the compiled scalar passes
+    _leg_table: FloatArray
+    _fk_table: FloatArray
     # the batched inverse's constants, computed once (the same values it computed per call)
     _cos_yaw: FloatArray
     _sin_yaw: FloatArray
@@ -84,8 +89,9 @@ class LegKinematics:
             lengths,
             lower,
             upper,
-            legs,
             fk,
+            np.array(legs, dtype=float),
+            np.array(fk, dtype=float),
             np.cos(yaws),
             np.sin(yaws),
             f * f,
@@ -96,26 +102,14 @@ class LegKinematics:
         )
 
     # ---------------------------------------------------------------- one configuration
-    def foot_positions(self, q: FloatArray) -> FloatArray:
-        """(6, 3) joint angles [rad] → (6, 3) feet in the body frame [m]."""
-        return self.foot_positions_flat(q.ravel().tolist())
-
-    def foot_positions_flat(self, ql: list[float]) -> FloatArray:
-        """As :meth:`foot_positions`, from the 18 angles as a flat list (leg-major)."""
-        out: list[float] = []
-        ap = out.append
-        cos, sin = math.cos, math.sin
-        k = 0
-        for psi, c, f, t, mx, my, mz in self._fk:
-            q1 = ql[k + 1]
-            q12 = q1 + ql[k + 2]
-            a = psi + ql[k]
-            k += 3
-            r = c + f * cos(q1) + t * cos(q12)
-            ap(mx + cos(a) * r)
-            ap(my + sin(a) * r)
-            ap(mz - f * sin(q1) - t * sin(q12))
-        return np.array(out).reshape(6, 3)
+    def foot_positions(self, q: FloatArray, *, name: str = "q") -> FloatArray:
+        """(6, 3) joint angles [rad] → (6, 3) feet in the body frame [m], in one compiled pass
+        (:func:`_feet_one`); raises NonFiniteError naming ``name`` where an angle is not
+        finite."""
+        out = np.empty((6, 3))
+        if not _feet_one(q, self._fk_table, out):
+            as_float_array(name, q, (6, 3))  # raises: an angle is not finite
+        return out
 
     def joint_positions(self, q: FloatArray) -> FloatArray:
         """(6, 3) joint angles → (6, 4, 3): coxa, femur, tibia joints and foot, body frame [m]."""
@@ -139,57 +133,19 @@ class LegKinematics:
             out += (mx + ca * r2, my + sa * r2, z1 - t * sin(q12))
         return np.array(out).reshape(6, 4, 3)
 
-    def inverse(self, feet: FloatArray) -> tuple[FloatArray, StatusArray]:
+    def inverse(self, feet: FloatArray, *, name: str = "feet") -> tuple[FloatArray, StatusArray]:
         """(6, 3) feet in the body frame [m] → (q (6, 3) within limits [rad], status (6,) int).
 
         Up to four closed-form solutions are tried in order: coxa toward the foot or turned
         by π (foot behind the coxa axis), each with the tibia bent down (knee up) or up. The
         first within the joint limits wins; if none is, the first is returned clamped, with the
-        reason it failed.
+        reason it failed. One compiled pass (:func:`_inverse_one`); raises NonFiniteError
+        naming ``name`` where a coordinate is not finite.
         """
-        return self.inverse_flat(feet.ravel().tolist())
-
-    def inverse_flat(self, fl: list[float]) -> tuple[FloatArray, StatusArray]:
-        """As :meth:`inverse`, from the 18 target coordinates as a flat list (leg-major)."""
-        q_out: list[float] = []
-        status: list[int] = []
-        atan2, acos, hypot, sqrt, pi = math.atan2, math.acos, math.hypot, math.sqrt, math.pi
-        two_pi = 2.0 * pi
-        k = 0
-        for leg in self._legs:
-            _, cpsi, spsi, c, f, t, mx, my, mz, l0, l1, l2, u0, u1, u2 = leg
-            dx = fl[k] - mx
-            dy = fl[k + 1] - my
-            y = mz - fl[k + 2]  # depth below the mount [m], downward positive
-            k += 3
-            lx = cpsi * dx + spsi * dy
-            ly = cpsi * dy - spsi * dx
-            q0 = atan2(ly, lx)
-            rho = hypot(lx, ly)
-            # fast path: the first candidate (coxa toward the foot, knee up)
-            x = rho - c
-            D = (x * x + y * y - f * f - t * t) / (2.0 * f * t)
-            if -1.0 <= D <= 1.0:
-                q2 = acos(D)
-                q1 = atan2(y, x) - atan2(t * sqrt(1.0 - D * D), f + t * D)
-                if q1 < -pi:
-                    q1 += two_pi
-                if (
-                    l0 - _TOL <= q0 <= u0 + _TOL
-                    and l1 - _TOL <= q1 <= u1 + _TOL
-                    and l2 - _TOL <= q2 <= u2 + _TOL
-                ):
-                    # within the limits up to _TOL: clamp that slack away, inline (hot path)
-                    q0 = l0 if q0 < l0 else u0 if q0 > u0 else q0
-                    q1 = l1 if q1 < l1 else u1 if q1 > u1 else q1
-                    q2 = l2 if q2 < l2 else u2 if q2 > u2 else q2
-                    q_out += (q0, q1, q2)
-                    status.append(0)
-                    continue
-            st, qs = _inverse_leg_all_branches(q0, rho, y, leg)
-            q_out += qs
-            status.append(st)
-        return np.array(q_out).reshape(6, 3), np.array(status, dtype=np.int8)
+        q, status = np.empty((6, 3)), np.empty(6, dtype=np.int8)
+        if not _inverse_one(feet, self._leg_table, q, status):
+            as_float_array(name, feet, (6, 3))  # raises: a coordinate is not finite
+        return q, status
 
     # ---------------------------------------------------------------- batches
     def foot_positions_batch(self, q: FloatArray) -> FloatArray:
@@ -282,62 +238,131 @@ class LegKinematics:
         return J
 
 
-def _inverse_leg_all_branches(
-    q0: float, rho: float, y: float, leg: tuple[float, ...]
-) -> tuple[int, tuple[float, float, float]]:
-    """Every closed-form candidate of one leg, in order; (status, clamped angles)."""
-    _, _, _, c, f, t, _, _, _, l0, l1, l2, u0, u1, u2 = leg
-    first: tuple[int, float, float, float] | None = None
-    pi = math.pi
-    for qc, x in ((q0, rho - c), (q0 - pi if q0 > 0.0 else q0 + pi, -rho - c)):
-        D = (x * x + y * y - f * f - t * t) / (2.0 * f * t)
-        st = 0
-        if D > 1.0:
-            st, D = int(ReachStatus.TOO_FAR), 1.0
-        elif D < -1.0:
-            st, D = int(ReachStatus.TOO_CLOSE), -1.0
-        q2 = math.acos(D)
-        base = math.atan2(y, x)
-        off = math.atan2(t * math.sqrt(1.0 - D * D), f + t * D)
-        for q1, q2s in ((_wrap(base - off), q2), (_wrap(base + off), -q2)):
-            v = st or _limit_violation(qc, q1, q2s, l0, l1, l2, u0, u1, u2)
-            if v == 0:
-                return 0, (_clip(qc, l0, u0), _clip(q1, l1, u1), _clip(q2s, l2, u2))
-            if first is None:
-                first = (v, qc, q1, q2s)
-    if first is None:  # pragma: no cover - the loops above always run
-        raise RuntimeError("unreachable")
-    v, qc, q1, q2s = first
-    return v, (_clip(qc, l0, u0), _clip(q1, l1, u1), _clip(q2s, l2, u2))
+@kernel
+def _feet_one(q: FloatArray, fk: FloatArray, out: FloatArray) -> bool:
+    """:meth:`LegKinematics.foot_positions` of one configuration q (6, 3) into out (6, 3),
+    each leg ``m + Rz(ψ+q0)·[c + f·cos q1 + t·cos(q1+q2), 0, −(f·sin q1 + t·sin(q1+q2))]``
+    with ``fk`` (6, 7) its (ψ, c, f, t, mx, my, mz); False, with out unwritten, where an
+    angle is not finite."""
+    for leg in range(6):
+        for j in range(3):
+            if not math.isfinite(q[leg, j]):
+                return False
+    for leg in range(6):
+        psi, c, f, t = fk[leg, 0], fk[leg, 1], fk[leg, 2], fk[leg, 3]
+        q1 = q[leg, 1]
+        q12 = q1 + q[leg, 2]
+        a = psi + q[leg, 0]
+        r = c + f * math.cos(q1) + t * math.cos(q12)
+        out[leg, 0] = fk[leg, 4] + math.cos(a) * r
+        out[leg, 1] = fk[leg, 5] + math.sin(a) * r
+        out[leg, 2] = fk[leg, 6] - f * math.sin(q1) - t * math.sin(q12)
+    return True
 
 
-def _wrap(a: float) -> float:
-    """An angle in [-π, π) [rad]."""
-    return (a + math.pi) % (2.0 * math.pi) - math.pi
-
-
+@helper
 def _clip(v: float, lo: float, hi: float) -> float:
     return lo if v < lo else hi if v > hi else v
 
 
-def _limit_violation(
-    q0: float,
-    q1: float,
-    q2: float,
-    l0: float,
-    l1: float,
-    l2: float,
-    u0: float,
-    u1: float,
-    u2: float,
-) -> int:
-    if q0 < l0 - _TOL or q0 > u0 + _TOL:
-        return int(ReachStatus.COXA_LIMIT)
-    if q1 < l1 - _TOL or q1 > u1 + _TOL:
-        return int(ReachStatus.FEMUR_LIMIT)
-    if q2 < l2 - _TOL or q2 > u2 + _TOL:
-        return int(ReachStatus.TIBIA_LIMIT)
+@helper
+def _limit_violation(q0: float, q1: float, q2: float, legs: FloatArray, leg: int) -> int:
+    """The ReachStatus of angles against a leg's limits (``legs`` columns 9-14, with _TOL's
+    slack): the first joint out of them, coxa first, or 0."""
+    if q0 < legs[leg, 9] - _TOL or q0 > legs[leg, 12] + _TOL:
+        return 3  # ReachStatus.COXA_LIMIT
+    if q1 < legs[leg, 10] - _TOL or q1 > legs[leg, 13] + _TOL:
+        return 4  # ReachStatus.FEMUR_LIMIT
+    if q2 < legs[leg, 11] - _TOL or q2 > legs[leg, 14] + _TOL:
+        return 5  # ReachStatus.TIBIA_LIMIT
     return 0
+
+
+@kernel
+def _inverse_one(
+    feet: FloatArray, legs: FloatArray, q_out: FloatArray, status: StatusArray
+) -> bool:
+    """:meth:`LegKinematics.inverse` of one set of feet (6, 3) into q_out (6, 3) and status
+    (6,), ``legs`` (6, 15) each leg's (ψ, cos ψ, sin ψ, c, f, t, mount, lower, upper).
+
+    First the fast path: the first candidate (coxa toward the foot, knee up), taken where it
+    is within the limits up to _TOL and clamped. Else every candidate in order, the coxa
+    toward the foot or turned by π, each with the tibia bent down or up (its femur angle
+    wrapped into [-π, π)): the first within the limits, clamped, else the first, clamped,
+    with its reason. False, with nothing written, where a coordinate is not finite."""
+    for leg in range(6):
+        for j in range(3):
+            if not math.isfinite(feet[leg, j]):
+                return False
+    pi = math.pi
+    two_pi = 2.0 * pi
+    for leg in range(6):
+        cpsi, spsi, c, f, t = legs[leg, 1], legs[leg, 2], legs[leg, 3], legs[leg, 4], legs[leg, 5]
+        l0, l1, l2, u0, u1, u2 = (
+            legs[leg, 9], legs[leg, 10], legs[leg, 11], legs[leg, 12], legs[leg, 13], legs[leg, 14]
+        )  # fmt: skip
+        dx = feet[leg, 0] - legs[leg, 6]
+        dy = feet[leg, 1] - legs[leg, 7]
+        y = legs[leg, 8] - feet[leg, 2]  # depth below the mount [m], downward positive
+        lx = cpsi * dx + spsi * dy
+        ly = cpsi * dy - spsi * dx
+        q0 = math.atan2(ly, lx)
+        rho = py_hypot(lx, ly)
+        x = rho - c
+        D = (x * x + y * y - f * f - t * t) / (2.0 * f * t)
+        if -1.0 <= D and D <= 1.0:
+            q2 = math.acos(D)
+            q1 = math.atan2(y, x) - math.atan2(t * math.sqrt(1.0 - D * D), f + t * D)
+            if q1 < -pi:
+                q1 += two_pi
+            if (
+                l0 - _TOL <= q0 and q0 <= u0 + _TOL
+                and l1 - _TOL <= q1 and q1 <= u1 + _TOL
+                and l2 - _TOL <= q2 and q2 <= u2 + _TOL
+            ):  # fmt: skip
+                q_out[leg, 0], q_out[leg, 1], q_out[leg, 2] = (
+                    _clip(q0, l0, u0), _clip(q1, l1, u1), _clip(q2, l2, u2)
+                )  # fmt: skip
+                status[leg] = 0
+                continue
+        found, first = False, -1
+        fq0 = fq1 = fq2 = 0.0
+        for flip in range(2):
+            if flip == 0:
+                qc, x = q0, rho - c
+            else:
+                qc, x = (q0 - pi if q0 > 0.0 else q0 + pi), -rho - c
+            D = (x * x + y * y - f * f - t * t) / (2.0 * f * t)
+            st = 0
+            if D > 1.0:
+                st, D = 1, 1.0  # ReachStatus.TOO_FAR
+            elif D < -1.0:
+                st, D = 2, -1.0  # ReachStatus.TOO_CLOSE
+            q2 = math.acos(D)
+            base = math.atan2(y, x)
+            off = math.atan2(t * math.sqrt(1.0 - D * D), f + t * D)
+            for bend in range(2):
+                q1 = (base - off if bend == 0 else base + off) + pi
+                q1 = q1 % two_pi - pi  # Python's float modulo: the sign of 2π
+                q2s = q2 if bend == 0 else -q2
+                v = st if st != 0 else _limit_violation(qc, q1, q2s, legs, leg)
+                if v == 0:
+                    q_out[leg, 0], q_out[leg, 1], q_out[leg, 2] = (
+                        _clip(qc, l0, u0), _clip(q1, l1, u1), _clip(q2s, l2, u2)
+                    )  # fmt: skip
+                    status[leg] = 0
+                    found = True
+                    break
+                if first < 0:
+                    first, fq0, fq1, fq2 = v, qc, q1, q2s
+            if found:
+                break
+        if not found:
+            q_out[leg, 0], q_out[leg, 1], q_out[leg, 2] = (
+                _clip(fq0, l0, u0), _clip(fq1, l1, u1), _clip(fq2, l2, u2)
+            )  # fmt: skip
+            status[leg] = first
+    return True
 
 
 @kernel

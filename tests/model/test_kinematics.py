@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
@@ -267,3 +269,140 @@ def test_joints_in_the_world_refuse_mismatched_shapes(robot: Hexapod) -> None:
     kin = LegKinematics.from_geometry(robot.geometry)
     with pytest.raises(ShapeError, match="joint_positions_world needs"):
         kin.joint_positions_world(np.zeros((2, 6, 3)), np.zeros((1, 3, 3)), np.zeros((2, 3)))
+
+
+def _feet_by_python(kin: LegKinematics, q: np.ndarray) -> np.ndarray:
+    """The scalar FK in plain ``math`` over six legs (the loop the compiled pass replaced; it
+    must give it to the bit)."""
+    ql, out, k = q.ravel().tolist(), [], 0
+    for psi, c, f, t, mx, my, mz in kin._fk_table.tolist():
+        q1 = ql[k + 1]
+        q12 = q1 + ql[k + 2]
+        a = psi + ql[k]
+        k += 3
+        r = c + f * math.cos(q1) + t * math.cos(q12)
+        out += (
+            mx + math.cos(a) * r,
+            my + math.sin(a) * r,
+            mz - f * math.sin(q1) - t * math.sin(q12),
+        )
+    return np.array(out).reshape(6, 3)
+
+
+def _clip(v: float, lo: float, hi: float) -> float:
+    return lo if v < lo else hi if v > hi else v
+
+
+def _violation(q: tuple[float, float, float], leg: list[float]) -> int:
+    for j in range(3):  # coxa first
+        if q[j] < leg[9 + j] - 1e-9 or q[j] > leg[12 + j] + 1e-9:
+            return 3 + j
+    return 0
+
+
+def _all_candidates(
+    q0: float, rho: float, y: float, leg: list[float]
+) -> tuple[int, tuple[float, float, float]]:
+    """Every closed-form candidate of one leg in order: (status, clamped angles)."""
+    _, _, _, c, f, t, _, _, _, l0, l1, l2, u0, u1, u2 = leg
+    first = None
+    pi = math.pi
+    for qc, x in ((q0, rho - c), (q0 - pi if q0 > 0.0 else q0 + pi, -rho - c)):
+        D = (x * x + y * y - f * f - t * t) / (2.0 * f * t)
+        st = 0
+        if D > 1.0:
+            st, D = 1, 1.0
+        elif D < -1.0:
+            st, D = 2, -1.0
+        q2 = math.acos(D)
+        base = math.atan2(y, x)
+        off = math.atan2(t * math.sqrt(1.0 - D * D), f + t * D)
+        wrap = lambda a: (a + math.pi) % (2.0 * math.pi) - math.pi  # noqa: E731
+        for q1, q2s in ((wrap(base - off), q2), (wrap(base + off), -q2)):
+            v = st or _violation((qc, q1, q2s), leg)
+            if v == 0:
+                return 0, (_clip(qc, l0, u0), _clip(q1, l1, u1), _clip(q2s, l2, u2))
+            if first is None:
+                first = (v, qc, q1, q2s)
+    assert first is not None
+    v, qc, q1, q2s = first
+    return v, (_clip(qc, l0, u0), _clip(q1, l1, u1), _clip(q2s, l2, u2))
+
+
+def _inverse_by_python(kin: LegKinematics, feet: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The scalar IK in plain ``math`` over six legs (the loop the compiled pass replaced,
+    with Python's ``math.hypot`` and float modulo): the fast path (the first candidate, taken
+    within the limits), else the four candidates in order, each femur angle wrapped."""
+    fl, q_out, status, k = feet.ravel().tolist(), [], [], 0
+    pi = math.pi
+    for leg in kin._leg_table.tolist():
+        _, cpsi, spsi, c, f, t, mx, my, mz, l0, l1, l2, u0, u1, u2 = leg
+        dx, dy, y = fl[k] - mx, fl[k + 1] - my, mz - fl[k + 2]
+        k += 3
+        lx, ly = cpsi * dx + spsi * dy, cpsi * dy - spsi * dx
+        q0, rho = math.atan2(ly, lx), math.hypot(lx, ly)
+        x = rho - c
+        D = (x * x + y * y - f * f - t * t) / (2.0 * f * t)
+        if -1.0 <= D <= 1.0:
+            q2 = math.acos(D)
+            q1 = math.atan2(y, x) - math.atan2(t * math.sqrt(1.0 - D * D), f + t * D)
+            if q1 < -pi:
+                q1 += 2.0 * pi
+            if _violation((q0, q1, q2), leg) == 0:
+                q_out += (_clip(q0, l0, u0), _clip(q1, l1, u1), _clip(q2, l2, u2))
+                status.append(0)
+                continue
+        v, qs = _all_candidates(q0, rho, y, leg)
+        q_out += qs
+        status.append(v)
+    return np.array(q_out).reshape(6, 3), np.array(status, dtype=np.int8)
+
+
+@settings(
+    max_examples=200, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture]
+)
+@given(q=arrays(float, (6, 3), elements=st.floats(-4.0, 4.0)))
+def test_compiled_scalar_fk_is_the_python_loop(robot: Hexapod, q: np.ndarray) -> None:
+    """The one-configuration FK gives the plain-``math`` loop's feet to the bit."""
+    kin = LegKinematics.from_geometry(robot.geometry)
+    got = robot.foot_positions_in_body(q)
+    np.testing.assert_array_equal(got, _feet_by_python(kin, q))
+    np.testing.assert_array_equal(np.signbit(got), np.signbit(_feet_by_python(kin, q)))
+
+
+@settings(
+    max_examples=300, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture]
+)
+@given(
+    noise=arrays(float, (6, 3), elements=st.floats(-1.0, 1.0)),
+    scale=st.sampled_from([0.0, 1e-6, 0.005, 0.05, 0.15, 0.4, 3.0]),
+    height=st.sampled_from([0.06, 0.12, 0.2]),
+)
+def test_compiled_scalar_ik_is_the_python_loop(
+    robot: Hexapod, noise: np.ndarray, scale: float, height: float
+) -> None:
+    """The one-configuration IK gives the plain-``math`` loop's angles and reasons to the bit:
+    near the nominal stance (the fast path), at and past each joint's limit, too far, too
+    close, and behind the coxa axis (the other candidates)."""
+    kin = LegKinematics.from_geometry(robot.geometry)
+    feet = robot.neutral_feet_in_body(height) + scale * noise
+    sol = robot.inverse_kinematics_in_body(feet)
+    q, status = _inverse_by_python(kin, feet)
+    np.testing.assert_array_equal(sol.q, q)
+    np.testing.assert_array_equal(np.signbit(sol.q), np.signbit(q))
+    np.testing.assert_array_equal(sol.status, status)
+
+
+def test_compiled_scalar_ik_takes_every_candidate(robot: Hexapod) -> None:
+    """Targets that need each path (fast, a later candidate, none): the same as the loop."""
+    kin = LegKinematics.from_geometry(robot.geometry)
+    rng = np.random.default_rng(3)
+    seen = set()
+    for _ in range(3000):
+        feet = rng.uniform(-0.5, 0.5, size=(6, 3))
+        sol = robot.inverse_kinematics_in_body(feet)
+        q, status = _inverse_by_python(kin, feet)
+        np.testing.assert_array_equal(sol.q, q)
+        np.testing.assert_array_equal(sol.status, status)
+        seen.update(status.tolist())
+    assert {0, 1, 3, 4, 5} <= seen  # reachable, too far and each joint's limit
