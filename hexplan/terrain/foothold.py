@@ -297,6 +297,120 @@ def _grid_cells(
     return known
 
 
+@kernel
+def _cloud_candidates(
+    P: FloatArray,
+    allowed: NDArray[np.bool_],
+    centers: FloatArray,
+    cy: float,
+    sy: float,
+    cell: float,
+    n: int,
+    border: float,
+    reach: float,
+    out: FloatArray,
+) -> int:
+    """The points of a cloud P (N, 3) [m] that fall inside a cell of a leg's square, away
+    from its border, in numpy's order (leg by leg, the points in order): each as a row of
+    ``out`` (6N, 5) (leg, point index, cell id, the cell fractions along and across the
+    heading); returns how many. Only the points within ``reach`` of the squares' centres'
+    box count, and (where ``allowed`` is not empty) those it allows. The arithmetic is
+    :meth:`FootholdGridBuilder._select`'s numpy lines, in their order."""
+    lo0, lo1 = centers[0, 0], centers[0, 1]
+    hi0, hi1 = lo0, lo1
+    for leg in range(1, 6):
+        lo0, hi0 = min(lo0, centers[leg, 0]), max(hi0, centers[leg, 0])
+        lo1, hi1 = min(lo1, centers[leg, 1]), max(hi1, centers[leg, 1])
+    lo0, lo1, hi0, hi1 = lo0 - reach, lo1 - reach, hi0 + reach, hi1 + reach
+    half = n / 2
+    k = 0
+    for leg in range(6):
+        for p in range(P.shape[0]):
+            x, y = P[p, 0], P[p, 1]
+            if not (x >= lo0 and y >= lo1 and x <= hi0 and y <= hi1):
+                continue
+            if allowed.size and not allowed[p]:
+                continue
+            d0, d1 = x - centers[leg, 0], y - centers[leg, 1]
+            a = (cy * d0 + sy * d1) / cell + half
+            b = (-sy * d0 + cy * d1) / cell + half
+            ia, ib = math.floor(a), math.floor(b)
+            fa, fb = a - ia, b - ib
+            if not (ia >= 0 and ia < n and ib >= 0 and ib < n):
+                continue
+            if not (fa > border and fa < 1 - border and fb > border and fb < 1 - border):
+                continue
+            out[k, 0], out[k, 1] = leg, p
+            out[k, 2] = (leg * n + ia) * n + ib
+            out[k, 3], out[k, 4] = fa, fb
+            k += 1
+    return k
+
+
+@kernel
+def _cloud_pick(
+    P: FloatArray,
+    cand: FloatArray,
+    tie: FloatArray,
+    cell: float,
+    spread_quantum: float,
+    distance_quantum: float,
+    M: FloatArray,
+    valid: NDArray[np.bool_],
+) -> None:
+    """Each cell's candidate among ``cand`` (K, 5) (:func:`_cloud_candidates`' rows) into M
+    (6, 3, n, n) and valid (6, n, n): the paper's rule as :meth:`FootholdGridBuilder._select`
+    sorts it, the lowest (elevation spread from the cell's upper median height in
+    ``spread_quantum`` steps, distance from the cell centre in ``distance_quantum`` steps,
+    ``tie``), the first in order where all three are equal."""
+    n = M.shape[-1]
+    cells = 6 * n * n
+    K = cand.shape[0]
+    count = np.zeros(cells + 1, dtype=np.intp)
+    for k in range(K):
+        count[int(cand[k, 2]) + 1] += 1
+    for c in range(cells):
+        count[c + 1] += count[c]
+    order = np.empty(K, dtype=np.intp)  # the candidates by cell, each cell's in order
+    fill = count[:-1].copy()
+    for k in range(K):
+        c = int(cand[k, 2])
+        order[fill[c]] = k
+        fill[c] += 1
+    for c in range(cells):
+        s0, s1 = count[c], count[c + 1]
+        if s1 == s0:
+            continue
+        rank, med = (s1 - s0) // 2, 0.0  # the value the sorted heights hold at that rank
+        for s in range(s0, s1):
+            zs = P[int(cand[order[s], 1]), 2]
+            below = upto = 0
+            for r in range(s0, s1):
+                zr = P[int(cand[order[r], 1]), 2]
+                below += zr < zs
+                upto += zr <= zs
+            if below <= rank and rank < upto:
+                med = zs
+        best, bs, bd, bt = -1, 0.0, 0.0, 0.0
+        for s in range(s0, s1):
+            k = order[s]
+            spread = math.floor(abs(P[int(cand[k, 1]), 2] - med) / spread_quantum)
+            dist = math.floor(
+                math.hypot(cand[k, 3] - 0.5, cand[k, 4] - 0.5) * cell / distance_quantum
+            )
+            if (
+                best < 0
+                or spread < bs
+                or (spread == bs and (dist < bd or (dist == bd and tie[k] < bt)))
+            ):
+                best, bs, bd, bt = k, spread, dist, tie[k]
+        leg, rest = divmod(c, n * n)
+        i, j = divmod(rest, n)
+        p = int(cand[best, 1])
+        M[leg, 0, i, j], M[leg, 1, i, j], M[leg, 2, i, j] = P[p, 0], P[p, 1], P[p, 2]
+        valid[leg, i, j] = True
+
+
 @dataclass(frozen=True, slots=True, eq=False)
 class FootholdGrids:
     """The candidate footholds of all six legs.
@@ -618,48 +732,25 @@ class FootholdGridBuilder:
         centers = self.centers(body)
         yaw = float(body.rpy[2])
         cy, sy = math.cos(yaw), math.sin(yaw)
-        # only points near some square matter (its circumscribed circle)
+        # only points near some square matter (its circumscribed circle), and, with a step
+        # or trench recognized, those the terrain-aware priority allows
         reach = self.side * 0.7072
-        box_lo = centers[:, :2].min(axis=0) - reach
-        box_hi = centers[:, :2].max(axis=0) + reach
-        near = np.all((P[:, :2] >= box_lo) & (P[:, :2] <= box_hi), axis=1)
-        P = P[near]
-        if feature is not None:
-            P = P[self._allowed(P, feature, feature_body)]
-        d = P[None, :, :2] - centers[:, None, :2]  # (6, N, 2)
-        a = (cy * d[..., 0] + sy * d[..., 1]) / cell + n / 2
-        b = (-sy * d[..., 0] + cy * d[..., 1]) / cell + n / 2
-        ia, ib = np.floor(a), np.floor(b)
-        fa, fb = a - ia, b - ib
-        ok = (ia >= 0) & (ia < n) & (ib >= 0) & (ib < n)
-        ok &= (fa > cfg.border) & (fa < 1 - cfg.border) & (fb > cfg.border) & (fb < 1 - cfg.border)
-        leg, pt = np.nonzero(ok)
+        P = np.ascontiguousarray(P, dtype=float)
+        allowed = np.zeros(0, dtype=bool)
+        if feature is not None:  # the priority reads the near points, as they always were
+            box_lo = centers[:, :2].min(axis=0) - reach
+            box_hi = centers[:, :2].max(axis=0) + reach
+            near = np.all((P[:, :2] >= box_lo) & (P[:, :2] <= box_hi), axis=1)
+            allowed = np.zeros(len(P), dtype=bool)
+            allowed[near] = self._allowed(P[near], feature, feature_body)
+        cand = np.empty((6 * len(P), 5))
+        K = _cloud_candidates(P, allowed, centers, cy, sy, cell, n, cfg.border, reach, cand)
         M = np.zeros((6, 3, n, n))
         valid = np.zeros((6, n, n), dtype=bool)
-        if len(pt) == 0:
+        if K == 0:
             return FootholdGrids(M, valid, centers, yaw, self.side)
-        cid = (leg * n + ia[leg, pt].astype(np.intp)) * n + ib[leg, pt].astype(np.intp)
-        z = P[pt, 2]
-        # median height per cell
-        order = np.lexsort((z, cid))
-        counts = np.bincount(cid, minlength=6 * n * n)
-        starts = np.cumsum(counts) - counts
-        med = np.zeros(6 * n * n)
-        has = counts > 0
-        med[has] = z[order][starts[has] + counts[has] // 2]
-        spread_q = np.floor(np.abs(z - med[cid]) / cfg.spread_quantum)
-        dist = np.hypot(fa[leg, pt] - 0.5, fb[leg, pt] - 0.5) * cell
-        dist_q = np.floor(dist / cfg.distance_quantum)
-        tie = rng.random(len(pt))
-        best = np.lexsort((tie, dist_q, spread_q, cid))
-        cid_sorted = cid[best]
-        first = np.flatnonzero(np.r_[True, cid_sorted[1:] != cid_sorted[:-1]])
-        chosen_cell = cid_sorted[first]
-        chosen_pt = pt[best[first]]
-        legs, rest = np.divmod(chosen_cell, n * n)
-        ci, cj = np.divmod(rest, n)
-        M[legs, :, ci, cj] = P[chosen_pt]
-        valid[legs, ci, cj] = True
+        tie = rng.random(K)
+        _cloud_pick(P, cand[:K], tie, cell, cfg.spread_quantum, cfg.distance_quantum, M, valid)
         return FootholdGrids(M, valid, centers, yaw, self.side)
 
     def _allowed(self, P: FloatArray, feature: TerrainFeature, at: BodyPose) -> NDArray[np.bool_]:

@@ -413,3 +413,104 @@ def test_a_generator_shared_between_threads_loses_no_draws(builder: FootholdGrid
     ref.bit_generator.advance(rounds * (per_pass + 5_000))
     assert rng.bit_generator.state == ref.bit_generator.state
     assert len(grids) == rounds
+
+
+def _cloud_grids_by_numpy(
+    builder: FootholdGridBuilder,
+    P: np.ndarray,
+    body: BodyPose,
+    rng: np.random.Generator,
+    feature: TerrainFeature | None = None,
+    feature_body: BodyPose | None = None,
+) -> tuple[np.ndarray, np.ndarray]:
+    """The cloud path's rule read in numpy (the compiled passes must give it to the bit):
+    the points near the squares (and allowed by the priority), each in the cell of each leg's
+    square it falls in away from the border; per cell the lowest (spread from the upper
+    median height, distance from the centre, a random tie-breaker), stably sorted."""
+    cfg, n = builder.config, builder.config.cells
+    cell = builder.side / n
+    centers = builder.centers(body)
+    yaw = float(body.rpy[2])
+    cy, sy = np.cos(yaw), np.sin(yaw)
+    reach = builder.side * 0.7072
+    lo, hi = centers[:, :2].min(axis=0) - reach, centers[:, :2].max(axis=0) + reach
+    P = P[np.all((P[:, :2] >= lo) & (P[:, :2] <= hi), axis=1)]
+    if feature is not None:
+        P = P[builder._allowed(P, feature, feature_body or body)]
+    d = P[None, :, :2] - centers[:, None, :2]
+    a = (cy * d[..., 0] + sy * d[..., 1]) / cell + n / 2
+    b = (-sy * d[..., 0] + cy * d[..., 1]) / cell + n / 2
+    ia, ib = np.floor(a), np.floor(b)
+    fa, fb = a - ia, b - ib
+    ok = (ia >= 0) & (ia < n) & (ib >= 0) & (ib < n)
+    ok &= (fa > cfg.border) & (fa < 1 - cfg.border) & (fb > cfg.border) & (fb < 1 - cfg.border)
+    leg, pt = np.nonzero(ok)
+    M, valid = np.zeros((6, 3, n, n)), np.zeros((6, n, n), dtype=bool)
+    if len(pt) == 0:
+        return M, valid
+    cid = (leg * n + ia[leg, pt].astype(np.intp)) * n + ib[leg, pt].astype(np.intp)
+    z = P[pt, 2]
+    counts = np.bincount(cid, minlength=6 * n * n)
+    starts = np.cumsum(counts) - counts
+    med = np.zeros(6 * n * n)
+    has = counts > 0
+    med[has] = z[np.lexsort((z, cid))][starts[has] + counts[has] // 2]
+    spread_q = np.floor(np.abs(z - med[cid]) / cfg.spread_quantum)
+    dist_q = np.floor(np.hypot(fa[leg, pt] - 0.5, fb[leg, pt] - 0.5) * cell / cfg.distance_quantum)
+    best = np.lexsort((rng.random(len(pt)), dist_q, spread_q, cid))
+    first = np.flatnonzero(np.r_[True, cid[best][1:] != cid[best][:-1]])
+    legs, rest = np.divmod(cid[best][first], n * n)
+    ci, cj = np.divmod(rest, n)
+    M[legs, :, ci, cj] = P[pt[best[first]]]
+    valid[legs, ci, cj] = True
+    return M, valid
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    seed=st.integers(0, 2**31),
+    kind=st.sampled_from(["step", "trench", "slope", "rough"]),
+    ahead=st.floats(0.0, 0.5),
+    yaw=st.floats(-0.7, 0.7),
+    rounded=st.booleans(),
+    priority=st.sampled_from([None, "step", "trench"]),
+)
+def test_cloud_grids_are_the_rule_read_in_numpy(
+    builder: FootholdGridBuilder,
+    seed: int,
+    kind: str,
+    ahead: float,
+    yaw: float,
+    rounded: bool,
+    priority: str | None,
+) -> None:
+    """The compiled cloud path gives the numpy reading's grids to the bit, over lidar clouds
+    of four terrains, headings, ties (coordinates rounded to the millimetre) and the step and
+    trench priorities."""
+    terrain = {
+        "step": Terrain.step(0.08, start=0.5),
+        "trench": Terrain.trench(0.1, start=0.5),
+        "slope": Terrain.slope(0.4, start=0.3),
+        "rough": Terrain.rough(0.04, seed=3),
+    }[kind]
+    rng = np.random.default_rng(seed)
+    scan_at = BodyPose(position=(-0.3, 0.0, 0.12), rpy=(0.0, 0.0, yaw))
+    lidar = Lidar(LidarConfig(horizontal_fov=np.radians(110), azimuths=23), seed=seed)
+    P = lidar.scan(terrain, scan_at).to_world(scan_at)
+    if rounded:
+        P = np.round(P, 3)
+    body = BodyPose(position=(-0.3 + ahead, 0.0, 0.12), rpy=(0.0, 0.0, yaw))
+    feature = {
+        None: None,
+        "step": TerrainFeature(TerrainKind.STEP_UP, True, height=0.08, distance=0.8),
+        "trench": TerrainFeature(TerrainKind.TRENCH, True, width=0.1, depth=0.2, distance=0.8),
+    }[priority]
+    state = rng.bit_generator.state
+    got = builder.build(P, body, rng, feature=feature, feature_body=scan_at)
+    after = rng.bit_generator.state
+    rng.bit_generator.state = state
+    M, valid = _cloud_grids_by_numpy(builder, P, body, rng, feature, scan_at)
+    np.testing.assert_array_equal(got.M, M)
+    np.testing.assert_array_equal(np.signbit(got.M), np.signbit(M))
+    np.testing.assert_array_equal(got.valid, valid)
+    assert rng.bit_generator.state == after  # the same draws
