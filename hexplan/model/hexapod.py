@@ -183,7 +183,7 @@ class Hexapod:
     def joint_positions_in_body(self, q: Any) -> FloatArray:
         """(6, 3) joint angles → (6, 4, 3): coxa, femur, tibia joint origins and foot [m]."""
         if self.analytic:
-            return self._kin.joint_positions_flat(_flat18("q", q))
+            return self._kin.joint_positions(_six_by_three("q", q), name="q")
         return self._pin.joint_origins(as_float_array("q", q, (6, 3)))
 
     def joint_positions_batch(self, q: Any) -> FloatArray:
@@ -336,17 +336,6 @@ def _six_by_three(name: str, value: Any) -> FloatArray:
     if type(value) is np.ndarray and value.shape == (6, 3) and value.dtype == np.float64:
         return value
     return as_float_array(name, value, (6, 3))
-
-
-def _flat18(name: str, value: Any) -> list[float]:
-    """A validated (6, 3) array as a flat list of 18 floats, cheaply on the hot path."""
-    if type(value) is np.ndarray and value.shape == (6, 3) and value.dtype == np.float64:
-        flat: list[float] = value.ravel().tolist()
-        if math.isfinite(sum(flat)):
-            return flat
-    # slow path: full checks, with a message naming the argument
-    out: list[float] = as_float_array(name, value, (6, 3)).ravel().tolist()
-    return out
 
 
 def _fit_geometry(pmodel: PinocchioLegModel) -> HexapodGeometry:

@@ -45,15 +45,15 @@ _TOL = 1e-9  # [rad] slack on limit checks so a target at a limit counts as reac
 
 @dataclass(frozen=True, slots=True, eq=False)
 class LegKinematics:
-    """Per-leg constants of the analytic model, as arrays and as Python floats."""
+    """Per-leg constants of the analytic model, as arrays (the scalar passes read them as tables)."""
 
     mounts: FloatArray  # (6, 3) [m]
     yaws: FloatArray  # (6,) [rad]
     lengths: FloatArray  # (6, 3) [m]
     lower: FloatArray  # (6, 3) [rad]
     upper: FloatArray  # (6, 3) [rad]
-    _fk: tuple[tuple[float, float, float, float, float, float, float], ...]
-    # the same constants as (6, 15) and (6, 7) arrays, for the compiled scalar passes
+    # each leg's constants for the compiled scalar passes: (ψ, cos ψ, sin ψ, lengths, mount,
+    # lower, upper) (6, 15), and (ψ, lengths, mount) (6, 7)
     _leg_table: FloatArray
     _fk_table: FloatArray
     # the batched inverse's constants, computed once (the same values it computed per call)
@@ -89,7 +89,6 @@ class LegKinematics:
             lengths,
             lower,
             upper,
-            fk,
             np.array(legs, dtype=float),
             np.array(fk, dtype=float),
             np.cos(yaws),
@@ -111,27 +110,14 @@ class LegKinematics:
             as_float_array(name, q, (6, 3))  # raises: an angle is not finite
         return out
 
-    def joint_positions(self, q: FloatArray) -> FloatArray:
-        """(6, 3) joint angles → (6, 4, 3): coxa, femur, tibia joints and foot, body frame [m]."""
-        return self.joint_positions_flat(q.ravel().tolist())
-
-    def joint_positions_flat(self, ql: list[float]) -> FloatArray:
-        """As :meth:`joint_positions`, from the 18 angles as a flat list (leg-major)."""
-        out: list[float] = []
-        cos, sin = math.cos, math.sin
-        k = 0
-        for psi, c, f, t, mx, my, mz in self._fk:
-            q1 = ql[k + 1]
-            q12 = q1 + ql[k + 2]
-            a = psi + ql[k]
-            k += 3
-            ca, sa = cos(a), sin(a)
-            r1 = c + f * cos(q1)
-            z1 = mz - f * sin(q1)
-            r2 = r1 + t * cos(q12)
-            out += (mx, my, mz, mx + ca * c, my + sa * c, mz, mx + ca * r1, my + sa * r1, z1)
-            out += (mx + ca * r2, my + sa * r2, z1 - t * sin(q12))
-        return np.array(out).reshape(6, 4, 3)
+    def joint_positions(self, q: FloatArray, *, name: str = "q") -> FloatArray:
+        """(6, 3) joint angles → (6, 4, 3): coxa, femur, tibia joints and foot, body frame [m],
+        in one compiled pass (:func:`_joints_one`); raises NonFiniteError naming ``name``
+        where an angle is not finite."""
+        out = np.empty((6, 4, 3))
+        if not _joints_one(q, self._fk_table, out):
+            as_float_array(name, q, (6, 3))  # raises: an angle is not finite
+        return out
 
     def inverse(self, feet: FloatArray, *, name: str = "feet") -> tuple[FloatArray, StatusArray]:
         """(6, 3) feet in the body frame [m] → (q (6, 3) within limits [rad], status (6,) int).
@@ -257,6 +243,33 @@ def _feet_one(q: FloatArray, fk: FloatArray, out: FloatArray) -> bool:
         out[leg, 0] = fk[leg, 4] + math.cos(a) * r
         out[leg, 1] = fk[leg, 5] + math.sin(a) * r
         out[leg, 2] = fk[leg, 6] - f * math.sin(q1) - t * math.sin(q12)
+    return True
+
+
+@kernel
+def _joints_one(q: FloatArray, fk: FloatArray, out: FloatArray) -> bool:
+    """:meth:`LegKinematics.joint_positions` of one configuration q (6, 3) into out
+    (6, 4, 3): each leg's mount, femur and tibia joints and foot (``fk`` as
+    :func:`_feet_one`'s); False, with out unwritten, where an angle is not finite."""
+    for leg in range(6):
+        for j in range(3):
+            if not math.isfinite(q[leg, j]):
+                return False
+    for leg in range(6):
+        psi, c, f, t = fk[leg, 0], fk[leg, 1], fk[leg, 2], fk[leg, 3]
+        mx, my, mz = fk[leg, 4], fk[leg, 5], fk[leg, 6]
+        q1 = q[leg, 1]
+        q12 = q1 + q[leg, 2]
+        a = psi + q[leg, 0]
+        ca, sa = math.cos(a), math.sin(a)
+        r1 = c + f * math.cos(q1)
+        z1 = mz - f * math.sin(q1)
+        r2 = r1 + t * math.cos(q12)
+        out[leg, 0, 0], out[leg, 0, 1], out[leg, 0, 2] = mx, my, mz
+        out[leg, 1, 0], out[leg, 1, 1], out[leg, 1, 2] = mx + ca * c, my + sa * c, mz
+        out[leg, 2, 0], out[leg, 2, 1], out[leg, 2, 2] = mx + ca * r1, my + sa * r1, z1
+        out[leg, 3, 0], out[leg, 3, 1] = mx + ca * r2, my + sa * r2
+        out[leg, 3, 2] = z1 - t * math.sin(q12)
     return True
 
 

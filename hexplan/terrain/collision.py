@@ -71,6 +71,61 @@ def _tibia_end(p_knee: FloatArray, p_foot: FloatArray, exclusion: float) -> Floa
     return p_knee + d * max(L - exclusion, 1e-4) / max(L, 1e-12)
 
 
+@kernel
+def _fcl_capsules(
+    jp: FloatArray,
+    exclusion: float,
+    radius: FloatArray,
+    links: NDArray[np.intp],
+    T: KernelArrays,
+    broad: bool,
+    pts: FloatArray,
+    need: NDArray[np.bool_],
+) -> None:
+    """The capsules' end points pts (6, 4, 3) of legs whose joints are jp (6, 4, 3) in the
+    world [m] (the tibia stopped ``exclusion`` short of the foot), and need (6, 3): which of
+    ``links`` the narrow phase must test. With ``broad``, a link goes only where its capsule's
+    lowest point lies at or below the highest terrain under its box (first for the whole
+    leg, at its widest radius): elsewhere no link can touch. Without, every one of ``links``."""
+    for i in range(6):
+        for k in range(3):
+            for c in range(3):
+                pts[i, k, c] = jp[i, k, c]
+        kx, ky, kz = jp[i, 2, 0], jp[i, 2, 1], jp[i, 2, 2]
+        dx, dy, dz = jp[i, 3, 0] - kx, jp[i, 3, 1] - ky, jp[i, 3, 2] - kz
+        L = math.sqrt(dx * dx + dy * dy + dz * dz)
+        sc = max(L - exclusion, 1e-4) / max(L, 1e-12)
+        pts[i, 3, 0], pts[i, 3, 1], pts[i, 3, 2] = kx + dx * sc, ky + dy * sc, kz + dz * sc
+        for j in range(3):
+            need[i, j] = False
+        if broad:
+            r = max(max(radius[i, 0], radius[i, 1]), radius[i, 2])
+            x0, x1, y0, y1, z0 = (
+                pts[i, 0, 0],
+                pts[i, 0, 0],
+                pts[i, 0, 1],
+                pts[i, 0, 1],
+                pts[i, 0, 2],
+            )
+            for k in range(1, 4):
+                x0, x1 = min(x0, pts[i, k, 0]), max(x1, pts[i, k, 0])
+                y0, y1 = min(y0, pts[i, k, 1]), max(y1, pts[i, k, 1])
+                z0 = min(z0, pts[i, k, 2])
+            if z0 - r > box_max(T, 0, x0 - r, y0 - r, x1 + r, y1 + r):
+                continue
+        for j in links:
+            if broad:
+                rj = radius[i, j]
+                a, b = pts[i, j], pts[i, j + 1]
+                top = box_max(
+                    T, 0, min(a[0], b[0]) - rj, min(a[1], b[1]) - rj,
+                    max(a[0], b[0]) + rj, max(a[1], b[1]) + rj,
+                )  # fmt: skip
+                if min(a[2], b[2]) - rj > top:
+                    continue
+            need[i, j] = True
+
+
 class LegTerrainCollision:
     """Collision of the robot's legs and body with one terrain.
 
@@ -115,8 +170,8 @@ class LegTerrainCollision:
                 [FclShape.capsule(float(self._radius[i, j]), lengths[j]) for j in range(3)]
             )
         self._body = FclShape.box(g.body_length, g.body_width, g.body_height)
-        self._rmax = [float(max(self._radius[i])) for i in range(6)]
-        self._box_max = terrain.box_max_function()
+        self._links = np.array(self.links, dtype=np.intp)
+        self._heights: KernelArrays = terrain.batch().arrays
 
     def check(
         self, q: object, body: BodyPose | None = None, *, distance: bool = True
@@ -127,51 +182,27 @@ class LegTerrainCollision:
         collision test) and leaves ``distance`` NaN.
         """
         body = body or BodyPose.identity()
-        jp = body.points_to_world(self.robot.joint_positions_in_body(q)).tolist()  # (6, 4, 3)
+        jp = body.points_to_world(self.robot.joint_positions_in_body(q))  # (6, 4, 3)
+        pts, need = np.empty((6, 4, 3)), np.empty((6, 3), dtype=bool)
+        # the capsules, and (without distances) the broad phase: a link whose lowest point
+        # lies above the highest terrain under its box cannot touch
+        _fcl_capsules(
+            jp, self.foot_exclusion, self._radius, self._links, self._heights, not distance,
+            pts, need,
+        )  # fmt: skip
         links = np.zeros((6, 3), dtype=bool)
         dist = np.full(6, np.inf if distance else np.nan)
-        excl = self.foot_exclusion
-        height = self._box_max
-        for i in range(6):
-            pts = jp[i]
-            # the tibia stops `excl` short of the foot
-            (kx, ky, kz), (fx, fy, fz) = pts[2], pts[3]
-            dx, dy, dz = fx - kx, fy - ky, fz - kz
-            L = math.sqrt(dx * dx + dy * dy + dz * dz)
-            sc = max(L - excl, 1e-4) / max(L, 1e-12)
-            pts = [pts[0], pts[1], pts[2], [kx + dx * sc, ky + dy * sc, kz + dz * sc]]
-            r = self._rmax[i]
-            if not distance:
-                # broad phase, the whole leg: lowest capsule point above the highest terrain
-                # under the leg's footprint means no link can touch
-                xs = [p[0] for p in pts]
-                ys = [p[1] for p in pts]
-                bottom = min(p[2] for p in pts) - r
-                if bottom > height(min(xs) - r, min(ys) - r, max(xs) + r, max(ys) + r):
-                    continue
-            for j in self.links:
-                p0, p1 = pts[j], pts[j + 1]
-                rj = self._radius[i, j]
-                if not distance:
-                    lo_z = min(p0[2], p1[2]) - rj
-                    top = height(
-                        min(p0[0], p1[0]) - rj,
-                        min(p0[1], p1[1]) - rj,
-                        max(p0[0], p1[0]) + rj,
-                        max(p0[1], p1[1]) + rj,
-                    )
-                    if lo_z > top:
-                        continue
-                a0, a1 = np.array(p0), np.array(p1)
-                d = a1 - a0
-                shape = self._shapes[i][j]
-                shape.set_pose(
-                    0.5 * (a0 + a1), quaternion_z_to(d / max(float(np.linalg.norm(d)), 1e-12))
-                )
-                hit = shape.collides(self._terrain)
-                links[i, j] = hit
-                if distance:
-                    dist[i] = min(dist[i], 0.0 if hit else shape.distance(self._terrain))
+        for i, j in zip(*np.nonzero(need), strict=True):
+            a0, a1 = pts[i, j], pts[i, j + 1]
+            d = a1 - a0
+            shape = self._shapes[i][j]
+            shape.set_pose(
+                0.5 * (a0 + a1), quaternion_z_to(d / max(float(np.linalg.norm(d)), 1e-12))
+            )
+            hit = shape.collides(self._terrain)
+            links[i, j] = hit
+            if distance:
+                dist[i] = min(dist[i], 0.0 if hit else shape.distance(self._terrain))
         return CollisionReport(np.asarray(links.any(axis=1)), dist, links)
 
     def check_body(self, body: BodyPose) -> tuple[bool, float]:

@@ -406,3 +406,35 @@ def test_compiled_scalar_ik_takes_every_candidate(robot: Hexapod) -> None:
         np.testing.assert_array_equal(sol.status, status)
         seen.update(status.tolist())
     assert {0, 1, 3, 4, 5} <= seen  # reachable, too far and each joint's limit
+
+
+def _joints_by_python(kin: LegKinematics, q: np.ndarray) -> np.ndarray:
+    """The scalar joint positions in plain ``math`` over six legs (the loop the compiled pass
+    replaced)."""
+    ql, out, k = q.ravel().tolist(), [], 0
+    for psi, c, f, t, mx, my, mz in kin._fk_table.tolist():
+        q1 = ql[k + 1]
+        q12 = q1 + ql[k + 2]
+        a = psi + ql[k]
+        k += 3
+        ca, sa = math.cos(a), math.sin(a)
+        r1 = c + f * math.cos(q1)
+        z1 = mz - f * math.sin(q1)
+        r2 = r1 + t * math.cos(q12)
+        out += (mx, my, mz, mx + ca * c, my + sa * c, mz, mx + ca * r1, my + sa * r1, z1)
+        out += (mx + ca * r2, my + sa * r2, z1 - t * math.sin(q12))
+    return np.array(out).reshape(6, 4, 3)
+
+
+@settings(
+    max_examples=200, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture]
+)
+@given(q=arrays(float, (6, 3), elements=st.floats(-4.0, 4.0)))
+def test_compiled_scalar_joints_are_the_python_loop(robot: Hexapod, q: np.ndarray) -> None:
+    """The one-configuration joint positions give the plain-``math`` loop's to the bit."""
+    got = robot.joint_positions_in_body(q)
+    want = _joints_by_python(LegKinematics.from_geometry(robot.geometry), q)
+    np.testing.assert_array_equal(got, want)
+    np.testing.assert_array_equal(np.signbit(got), np.signbit(want))
+    with pytest.raises(NonFiniteError, match="q must be finite"):
+        robot.joint_positions_in_body(np.where(q == q[0, 0], np.inf, q))
