@@ -224,16 +224,24 @@ class LegKinematics:
         return J
 
 
+@helper
+def _finite(a: FloatArray) -> bool:
+    """Whether every entry of a (6, 3) array is finite."""
+    for leg in range(6):
+        for j in range(3):
+            if not math.isfinite(a[leg, j]):
+                return False
+    return True
+
+
 @kernel
 def _feet_one(q: FloatArray, fk: FloatArray, out: FloatArray) -> bool:
     """:meth:`LegKinematics.foot_positions` of one configuration q (6, 3) into out (6, 3),
     each leg ``m + Rz(ψ+q0)·[c + f·cos q1 + t·cos(q1+q2), 0, −(f·sin q1 + t·sin(q1+q2))]``
     with ``fk`` (6, 7) its (ψ, c, f, t, mx, my, mz); False, with out unwritten, where an
     angle is not finite."""
-    for leg in range(6):
-        for j in range(3):
-            if not math.isfinite(q[leg, j]):
-                return False
+    if not _finite(q):
+        return False
     for leg in range(6):
         psi, c, f, t = fk[leg, 0], fk[leg, 1], fk[leg, 2], fk[leg, 3]
         q1 = q[leg, 1]
@@ -251,10 +259,8 @@ def _joints_one(q: FloatArray, fk: FloatArray, out: FloatArray) -> bool:
     """:meth:`LegKinematics.joint_positions` of one configuration q (6, 3) into out
     (6, 4, 3): each leg's mount, femur and tibia joints and foot (``fk`` as
     :func:`_feet_one`'s); False, with out unwritten, where an angle is not finite."""
-    for leg in range(6):
-        for j in range(3):
-            if not math.isfinite(q[leg, j]):
-                return False
+    if not _finite(q):
+        return False
     for leg in range(6):
         psi, c, f, t = fk[leg, 0], fk[leg, 1], fk[leg, 2], fk[leg, 3]
         mx, my, mz = fk[leg, 4], fk[leg, 5], fk[leg, 6]
@@ -303,10 +309,8 @@ def _inverse_one(
     toward the foot or turned by π, each with the tibia bent down or up (its femur angle
     wrapped into [-π, π)): the first within the limits, clamped, else the first, clamped,
     with its reason. False, with nothing written, where a coordinate is not finite."""
-    for leg in range(6):
-        for j in range(3):
-            if not math.isfinite(feet[leg, j]):
-                return False
+    if not _finite(feet):
+        return False
     pi = math.pi
     two_pi = 2.0 * pi
     for leg in range(6):

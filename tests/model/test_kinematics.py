@@ -273,20 +273,8 @@ def test_joints_in_the_world_refuse_mismatched_shapes(robot: Hexapod) -> None:
 
 def _feet_by_python(kin: LegKinematics, q: np.ndarray) -> np.ndarray:
     """The scalar FK in plain ``math`` over six legs (the loop the compiled pass replaced; it
-    must give it to the bit)."""
-    ql, out, k = q.ravel().tolist(), [], 0
-    for psi, c, f, t, mx, my, mz in kin._fk_table.tolist():
-        q1 = ql[k + 1]
-        q12 = q1 + ql[k + 2]
-        a = psi + ql[k]
-        k += 3
-        r = c + f * math.cos(q1) + t * math.cos(q12)
-        out += (
-            mx + math.cos(a) * r,
-            my + math.sin(a) * r,
-            mz - f * math.sin(q1) - t * math.sin(q12),
-        )
-    return np.array(out).reshape(6, 3)
+    must give it to the bit): the joints' loop's last point, the same arithmetic."""
+    return _joints_by_python(kin, q)[:, 3].copy()
 
 
 def _clip(v: float, lo: float, hi: float) -> float:
