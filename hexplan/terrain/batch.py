@@ -20,7 +20,7 @@ from numpy.typing import NDArray
 from hexplan._jit import helper, kernel
 from hexplan._validation import FloatArray, finite_scalar
 from hexplan.errors import InvalidInputError
-from hexplan.terrain.surface import Terrain
+from hexplan.terrain.surface import Terrain, bilinear_clamped
 
 __all__ = [
     "KernelArrays",
@@ -145,21 +145,10 @@ def bilinear_at(
     y: float,
 ) -> float:
     """One point's bilinear height on its map, NaN off it: :meth:`TerrainBatch.height_at`
-    for one point, in :func:`~hexplan.terrain.surface.bilinear_flat`'s arithmetic."""
+    for one point (:func:`~hexplan.terrain.surface.bilinear_clamped` on the map)."""
     if not (x >= ox and x <= x_max and y >= oy and y <= y_max):
         return math.nan
-    u = min(max((x - ox) / res, 0.0), nx - 1.000001)
-    v = min(max((y - oy) / res, 0.0), ny - 1.000001)
-    fi, fj = math.floor(u), math.floor(v)
-    k = offset + int(fi) * ny + int(fj)
-    fu, fv = u - fi, v - fj
-    h: float = (
-        heights[k] * (1 - fu) * (1 - fv)
-        + heights[k + ny] * fu * (1 - fv)
-        + heights[k + 1] * (1 - fu) * fv
-        + heights[k + ny + 1] * fu * fv
-    )
-    return h
+    return bilinear_clamped(heights, offset, nx, ny, ox, oy, res, x, y)
 
 
 @helper

@@ -12,6 +12,7 @@ from hypothesis import strategies as st
 
 from hexplan.errors import InvalidInputError, NonFiniteError
 from hexplan.terrain import OutsideMapError, Segment, Terrain
+from hexplan.terrain.surface import _blend, cell_corners
 
 
 def test_flat_and_extents() -> None:
@@ -73,6 +74,44 @@ def test_vectorized_queries_and_outside_the_map() -> None:
     assert z[0] == pytest.approx(0.05) and np.isnan(z[1])
     with pytest.raises(InvalidInputError, match="must be finite"):
         t.height_at(float("nan"), 0.0)
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.integers(0, 10_000), st.sampled_from(["rough", "step", "trench", "course"]))
+def test_heights_are_numpys_bilinear_to_the_bit(seed: int, kind: str) -> None:
+    # the compiled interpolation against numpy's corners-and-blend arithmetic (ground_tests'):
+    # points anywhere, on the map's edges and its samples, and off it (clamped, or NaN)
+    t = {
+        "rough": lambda: Terrain.rough(0.05, seed=seed % 5),
+        "step": lambda: Terrain.step(0.08, start=0.3),
+        "trench": lambda: Terrain.trench(0.1, start=0.3),
+        "course": Terrain.demo_course,
+    }[kind]()
+    rng = np.random.default_rng(seed)
+    (x0, x1), (y0, y1) = t.x_range, t.y_range
+    x, y = rng.uniform(x0 - 0.1, x1 + 0.1, 400), rng.uniform(y0 - 0.1, y1 + 0.1, 400)
+    x[:100] = x0 + rng.integers(0, t.shape[0], 100) * t.resolution  # on the samples
+    y[:100] = y0 + rng.integers(0, t.shape[1], 100) * t.resolution
+    x[100:110], x[110:120], y[120:130], y[130:140] = x0, x1, y0, y1
+    nx, ny = t.shape
+    numpy = _blend(*cell_corners(t.heights.reshape(-1), 0, nx, ny, *t.origin, t.resolution, x, y))
+    np.testing.assert_array_equal(t._bilinear(x, y).view(np.uint64), numpy.view(np.uint64))
+    inside = t.contains(x, y)
+    assert inside.any() and not inside.all()
+    z = t.height_at(x, y, outside="nan")
+    np.testing.assert_array_equal(z[inside].view(np.uint64), numpy[inside].view(np.uint64))
+    assert np.isnan(z[~inside]).all()
+    # broadcast shapes, a scalar, and a NaN coordinate (NaN, not a read off the map)
+    grid = t.height_at(x[:5, None], y[None, :7], outside="nan")
+    assert grid.shape == (5, 7)
+    np.testing.assert_array_equal(grid[:, 0], t.height_at(x[:5], y[0], outside="nan"))
+    assert isinstance(t.height_at(float(x[0]), float(y[0])), float)
+    assert np.isnan(t._bilinear(np.array([np.nan, x[0]]), y[0])[0])
+
+
+def test_height_at_names_a_bad_outside() -> None:
+    with pytest.raises(InvalidInputError, match="outside is 'raise' or 'nan', got 'clamp'"):
+        Terrain.flat().height_at(0.0, 0.0, outside="clamp")  # type: ignore[arg-type]
 
 
 def test_rough_is_seeded() -> None:
