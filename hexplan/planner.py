@@ -754,11 +754,8 @@ class GaitPlanner:
         r = self.sim.foot_radius
         # the heightfield's own samples within the foot's square (the pyramid's bound would
         # reach the rim beside a foot hanging over a narrow trench), and the ground under it
-        _, _, H, inside = self.terrain.batch().samples_in_boxes(
-            np.zeros(6, dtype=np.intp), feet[:, :2] - r, feet[:, :2] + r
-        )
-        top = np.where(inside, H, -np.inf).max(axis=(1, 2))
-        top[~inside.any(axis=(1, 2))] = np.nan  # off the map: unknown ground, not hanging
+        # (NaN off the map: unknown ground, not hanging)
+        top = self.terrain.batch().top_samples_in_boxes(0, feet[:, :2] - r, feet[:, :2] + r)
         under = self.terrain.height_at(feet[:, 0], feet[:, 1], outside="nan")
         ground = np.fmax(top, under)
         with np.errstate(invalid="ignore"):

@@ -198,6 +198,34 @@ def _max_heights(
         out[b] = box_max(T, env[b], lo[b, 0], lo[b, 1], hi[b, 0], hi[b, 1])
 
 
+@kernel
+def _top_samples(
+    T: KernelArrays, env: IntArray, lo: FloatArray, hi: FloatArray, out: FloatArray
+) -> None:
+    """The highest heightfield sample inside each box lo, hi (B, 2) on terrains env (B,) into
+    out (B,): :meth:`TerrainBatch.samples_in_boxes`' samples and their maximum, NaN where a
+    box holds none (or a corner is NaN)."""
+    heights, params = T[0], T[1]
+    for b in range(env.shape[0]):
+        offset, nx, ny, ox, oy, res, _, _ = terrain_row(params, env[b])
+        out[b] = math.nan
+        lo0, lo1, hi0, hi1 = lo[b, 0], lo[b, 1], hi[b, 0], hi[b, 1]
+        if math.isnan(lo0) or math.isnan(lo1) or math.isnan(hi0) or math.isnan(hi1):
+            continue
+        i0 = max(math.ceil((lo0 - ox) / res), 0)
+        i1 = min(math.floor((hi0 - ox) / res), nx - 1)
+        j0 = max(math.ceil((lo1 - oy) / res), 0)
+        j1 = min(math.floor((hi1 - oy) / res), ny - 1)
+        if i1 < i0 or j1 < j0:
+            continue
+        top = -math.inf
+        for i in range(i0, i1 + 1):
+            row = offset + i * ny
+            for j in range(j0, j1 + 1):
+                top = max(top, heights[row + j])
+        out[b] = top
+
+
 @helper
 def _near_bend(
     near: NDArray[np.bool_],
@@ -601,6 +629,19 @@ class TerrainBatch:
                 (self.offset, self.nx, self.ny, self.ox, self.oy, self.res, self.x_max, self.y_max)
             ).astype(float)
         return self._params
+
+    def top_samples_in_boxes(self, env: Any, lo: Any, hi: Any) -> FloatArray:
+        """(B,) the highest heightfield sample inside each box [lo, hi] (B, 2) [m] on its
+        terrain, NaN where a box holds none: :meth:`samples_in_boxes`' samples' maximum, in
+        one compiled pass."""
+        lo2, hi2 = np.asarray(lo, dtype=float), np.asarray(hi, dtype=float)
+        if lo2.ndim != 2 or lo2.shape[1:] != (2,) or hi2.shape != lo2.shape:
+            raise InvalidInputError(f"boxes need lo, hi (B, 2), got {lo2.shape}, {hi2.shape}")
+        lo2, hi2 = np.ascontiguousarray(lo2), np.ascontiguousarray(hi2)
+        e = np.ascontiguousarray(np.broadcast_to(self.check_env(env), (len(lo2),)))
+        out = np.empty(len(lo2))
+        _top_samples(self.arrays, e, lo2, hi2, out)
+        return out
 
     def samples_in_boxes(
         self, env: IntArray, lo: FloatArray, hi: FloatArray

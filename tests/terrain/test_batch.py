@@ -62,6 +62,33 @@ def test_max_height_in_bounds_every_sample_in_the_box() -> None:
         np.testing.assert_allclose(np.sort(H[k][inside[k]]), np.sort(pts[ok, 2]))
 
 
+def test_top_samples_are_the_highest_sample_in_each_box() -> None:
+    batch = TerrainBatch(TERRAINS)
+    rng = np.random.default_rng(4)
+    env = rng.integers(len(TERRAINS), size=600)
+    lo = np.column_stack((rng.uniform(-1.3, 3.0, 600), rng.uniform(-0.9, 0.7, 600)))
+    hi = lo + rng.uniform(-0.005, 0.08, (600, 2))  # some boxes too small for any sample
+    lo[:20] = hi[:20] = [[0.3, 0.0]]  # a point on a sample of the flat and step maps
+    _, _, H, inside = batch.samples_in_boxes(env, lo, hi)
+    want = np.where(inside, H, -np.inf).max(axis=(1, 2))
+    want[~inside.any(axis=(1, 2))] = np.nan
+    got = batch.top_samples_in_boxes(env, lo, hi)
+    np.testing.assert_array_equal(got, want)
+    assert np.isnan(got).any() and np.isfinite(got).any()
+    single = TERRAINS[1].batch().top_samples_in_boxes(0, lo[:50], hi[:50])
+    np.testing.assert_array_equal(
+        single,
+        TerrainBatch([TERRAINS[1]]).top_samples_in_boxes(
+            np.zeros(50, dtype=np.intp), lo[:50], hi[:50]
+        ),
+    )
+    assert np.isnan(batch.top_samples_in_boxes(0, [[np.nan, 0.0]], [[0.1, 0.1]])).all()
+    with pytest.raises(InvalidInputError, match="boxes need lo, hi"):
+        batch.top_samples_in_boxes(0, lo[:3], hi[:2])
+    with pytest.raises(InvalidInputError, match="terrain indices"):
+        batch.top_samples_in_boxes(len(TERRAINS), lo[:3], hi[:3])
+
+
 def test_segment_collision_batch_is_each_configuration_alone(robot: Hexapod) -> None:
     rng = np.random.default_rng(2)
     batch = TerrainBatch(TERRAINS)
