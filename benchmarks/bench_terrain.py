@@ -28,6 +28,7 @@ def main() -> None:
     body = BodyPose(position=(0.0, 0.0, 0.12))
     flat = LegTerrainCollision(robot, Terrain.flat())
     near = LegTerrainCollision(robot, Terrain.step(0.08, start=0.26))  # front tibiae at the riser
+    into = LegTerrainCollision(robot, Terrain.step(0.08, start=0.2))  # front tibiae in it
     report(
         "leg–terrain collision, six legs, flat ground",
         per_call_us(lambda: flat.check(q, body, distance=False)),
@@ -37,6 +38,12 @@ def main() -> None:
     report(
         "leg–terrain collision, six legs, at a step riser",
         per_call_us(lambda: near.check(q, body, distance=False)),
+        25,
+        "µs",
+    )
+    report(
+        "  … two front tibiae in a riser (two FCL queries)",
+        per_call_us(lambda: into.check(q, body, distance=False)),
         25,
         "µs",
     )

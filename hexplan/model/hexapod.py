@@ -186,6 +186,16 @@ class Hexapod:
             return self._kin.joint_positions(_six_by_three("q", q), name="q")
         return self._pin.joint_origins(as_float_array("q", q, (6, 3)))
 
+    def joint_positions_in_world(self, q: Any, body: BodyPose) -> FloatArray:
+        """(6, 3) joint angles → (6, 4, 3) joint origins and feet in the world with the body
+        at ``body`` [m]: ``body.points_to_world(joint_positions_in_body(q))``'s numbers, in
+        one compiled pass for the analytic model."""
+        if not self.analytic:
+            return body.points_to_world(self.joint_positions_in_body(q))
+        return self._kin.joint_positions_in_world(
+            _six_by_three("q", q), body.rotation, body.position, name="q"
+        )
+
     def joint_positions_batch(self, q: Any) -> FloatArray:
         """(N, 6, 3) joint angles → (N, 6, 4, 3) joint origins and feet in the body frame [m]."""
         qa = as_float_array("q", q, (None, 6, 3))

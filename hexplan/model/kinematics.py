@@ -119,6 +119,18 @@ class LegKinematics:
             as_float_array(name, q, (6, 3))  # raises: an angle is not finite
         return out
 
+    def joint_positions_in_world(
+        self, q: FloatArray, R: FloatArray, p: FloatArray, *, name: str = "q"
+    ) -> FloatArray:
+        """(6, 3) joint angles with the body at p (3,) turned by R (3, 3) → (6, 4, 3) joints
+        and feet in the world [m]: :meth:`joint_positions`, then numpy's ``@ R.T + p``, in
+        one compiled pass (:func:`_joints_one_world`); raises NonFiniteError naming ``name``
+        where an angle is not finite."""
+        out = np.empty((6, 4, 3))
+        if not _joints_one_world(q, self._fk_table, R, p, out):
+            as_float_array(name, q, (6, 3))  # raises: an angle is not finite
+        return out
+
     def inverse(self, feet: FloatArray, *, name: str = "feet") -> tuple[FloatArray, StatusArray]:
         """(6, 3) feet in the body frame [m] → (q (6, 3) within limits [rad], status (6,) int).
 
@@ -276,6 +288,25 @@ def _joints_one(q: FloatArray, fk: FloatArray, out: FloatArray) -> bool:
         out[leg, 2, 0], out[leg, 2, 1], out[leg, 2, 2] = mx + ca * r1, my + sa * r1, z1
         out[leg, 3, 0], out[leg, 3, 1] = mx + ca * r2, my + sa * r2
         out[leg, 3, 2] = z1 - t * math.sin(q12)
+    return True
+
+
+@kernel
+def _joints_one_world(
+    q: FloatArray, fk: FloatArray, R: FloatArray, p: FloatArray, out: FloatArray
+) -> bool:
+    """:func:`_joints_one` of q (6, 3) moved to the world by R (3, 3) and p (3,) into out
+    (6, 4, 3), as numpy's ``joints @ R.T + p`` rounds it (:func:`~hexplan._jit.fma`'s chain,
+    as :func:`_joints_world`); False, with out unwritten, where an angle is not finite."""
+    body = np.empty((6, 4, 3))
+    if not _joints_one(q, fk, body):
+        return False
+    for leg in range(6):
+        for k in range(4):
+            for j in range(3):
+                acc = fma(body[leg, k, 0], R[j, 0], 0.0)
+                acc = fma(body[leg, k, 1], R[j, 1], acc)
+                out[leg, k, j] = fma(body[leg, k, 2], R[j, 2], acc) + p[j]
     return True
 
 

@@ -52,10 +52,12 @@ class FclShape:
         return cls(fcl.Box(x, y, z))
 
     def set_pose(
-        self, position: FloatArray, quaternion_wxyz: tuple[float, float, float, float]
+        self,
+        position: FloatArray,
+        quaternion_wxyz: FloatArray | tuple[float, float, float, float],
     ) -> None:
         self.object.setTranslation(position)
-        self.object.setQuatRotation(np.array(quaternion_wxyz))
+        self.object.setQuatRotation(np.asarray(quaternion_wxyz, dtype=float))
 
     def collides(self, terrain: FclTerrain) -> bool:
         return bool(fcl.collide(self.object, terrain.object, self._creq, fcl.CollisionResult()))

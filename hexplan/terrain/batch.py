@@ -189,6 +189,32 @@ def box_max(T: KernelArrays, t: int, lo0: float, lo1: float, hi0: float, hi1: fl
     return h
 
 
+#: The most samples :func:`cells_max` reads one by one (a box of some 16 × 16 samples).
+CELLS_MAX_SAMPLES = 256
+
+
+@helper
+def cells_max(T: KernelArrays, t: int, lo0: float, lo1: float, hi0: float, hi1: float) -> float:
+    """An upper bound of terrain ``t``'s surface over the box [lo, hi], tighter than
+    :func:`box_max`'s for a small box: the highest sample at the corners of the cells the
+    box touches (the surface, bilinear or the mesh's triangles, interpolates them), read one
+    by one up to :data:`CELLS_MAX_SAMPLES` of them, :func:`box_max` beyond."""
+    offset, nx, ny, ox, oy, res, _, _ = terrain_row(T[1], t)
+    i0 = min(max(math.floor((lo0 - ox) / res), 0), nx - 1)
+    j0 = min(max(math.floor((lo1 - oy) / res), 0), ny - 1)
+    i1 = min(max(math.ceil((hi0 - ox) / res), 0), nx - 1)
+    j1 = min(max(math.ceil((hi1 - oy) / res), 0), ny - 1)
+    if (i1 - i0 + 1) * (j1 - j0 + 1) > CELLS_MAX_SAMPLES:
+        return box_max(T, t, lo0, lo1, hi0, hi1)
+    heights = T[0]
+    h = -math.inf
+    for i in range(i0, i1 + 1):
+        row = offset + i * ny
+        for j in range(j0, j1 + 1):
+            h = max(h, heights[row + j])
+    return h
+
+
 @kernel
 def _max_heights(
     T: KernelArrays, env: IntArray, lo: FloatArray, hi: FloatArray, out: FloatArray

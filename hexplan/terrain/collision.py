@@ -21,8 +21,8 @@ from hexplan._validation import FloatArray, as_float_array
 from hexplan.errors import InvalidInputError
 from hexplan.model.geometry import BodyPose
 from hexplan.model.hexapod import Hexapod
-from hexplan.terrain._fcl import FclShape, FclTerrain, quaternion_z_to
-from hexplan.terrain.batch import KernelArrays, TerrainBatch, box_max, terrain_row
+from hexplan.terrain._fcl import FclShape, FclTerrain
+from hexplan.terrain.batch import KernelArrays, TerrainBatch, box_max, cells_max, terrain_row
 from hexplan.terrain.surface import Terrain
 
 __all__ = [
@@ -65,10 +65,22 @@ def default_foot_exclusion(robot: Hexapod) -> float:
     return 2 * max(leg.foot_radius for leg in g.legs) + max(leg.tibia_radius for leg in g.legs)
 
 
-def _tibia_end(p_knee: FloatArray, p_foot: FloatArray, exclusion: float) -> FloatArray:
-    d = p_foot - p_knee
-    L = float(np.linalg.norm(d))
-    return p_knee + d * max(L - exclusion, 1e-4) / max(L, 1e-12)
+@helper
+def _capsule_pose(a: FloatArray, b: FloatArray, pose: FloatArray) -> None:
+    """The pose (7,) of the capsule from a to b (3,): ``0.5 * (a + b)``, then
+    :func:`~hexplan.terrain._fcl.quaternion_z_to` of ``d / max(norm(d), 1e-12)`` for
+    d = b − a, numpy's norm of three (its dot product: the squares summed in order)."""
+    dx, dy, dz = b[0] - a[0], b[1] - a[1], b[2] - a[2]
+    L = max(math.sqrt((dx * dx + dy * dy) + dz * dz), 1e-12)
+    ux, uy, uz = dx / L, dy / L, dz / L
+    for c in range(3):
+        pose[c] = 0.5 * (a[c] + b[c])
+    w = 1.0 + uz
+    if w < 1e-9:  # the axis along -z: half a revolution about x
+        pose[3], pose[4], pose[5], pose[6] = 0.0, 1.0, 0.0, 0.0
+        return
+    n = math.sqrt((w * w + ux * ux) + uy * uy)
+    pose[3], pose[4], pose[5], pose[6] = w / n, -uy / n, ux / n, 0.0
 
 
 @kernel
@@ -81,12 +93,16 @@ def _fcl_capsules(
     broad: bool,
     pts: FloatArray,
     need: NDArray[np.bool_],
+    pose: FloatArray,
 ) -> None:
     """The capsules' end points pts (6, 4, 3) of legs whose joints are jp (6, 4, 3) in the
     world [m] (the tibia stopped ``exclusion`` short of the foot), and need (6, 3): which of
     ``links`` the narrow phase must test. With ``broad``, a link goes only where its capsule's
     lowest point lies at or below the highest terrain under its box (first for the whole
-    leg, at its widest radius): elsewhere no link can touch. Without, every one of ``links``."""
+    leg, at its widest radius): elsewhere no link can touch. Without, every one of ``links``.
+    Each needed link's capsule pose into pose (6, 3, 7): its centre, and the quaternion
+    (w, x, y, z) turning +z onto its axis (:func:`~hexplan.terrain._fcl.quaternion_z_to` of
+    the axis over numpy's norm, the same numbers)."""
     for i in range(6):
         for k in range(3):
             for c in range(3):
@@ -111,19 +127,20 @@ def _fcl_capsules(
                 x0, x1 = min(x0, pts[i, k, 0]), max(x1, pts[i, k, 0])
                 y0, y1 = min(y0, pts[i, k, 1]), max(y1, pts[i, k, 1])
                 z0 = min(z0, pts[i, k, 2])
-            if z0 - r > box_max(T, 0, x0 - r, y0 - r, x1 + r, y1 + r):
+            if z0 - r > cells_max(T, 0, x0 - r, y0 - r, x1 + r, y1 + r):
                 continue
         for j in links:
             if broad:
                 rj = radius[i, j]
                 a, b = pts[i, j], pts[i, j + 1]
-                top = box_max(
+                top = cells_max(
                     T, 0, min(a[0], b[0]) - rj, min(a[1], b[1]) - rj,
                     max(a[0], b[0]) + rj, max(a[1], b[1]) + rj,
                 )  # fmt: skip
                 if min(a[2], b[2]) - rj > top:
                     continue
             need[i, j] = True
+            _capsule_pose(pts[i, j], pts[i, j + 1], pose[i, j])
 
 
 class LegTerrainCollision:
@@ -182,23 +199,20 @@ class LegTerrainCollision:
         collision test) and leaves ``distance`` NaN.
         """
         body = body or BodyPose.identity()
-        jp = body.points_to_world(self.robot.joint_positions_in_body(q))  # (6, 4, 3)
+        jp = self.robot.joint_positions_in_world(q, body)  # (6, 4, 3)
         pts, need = np.empty((6, 4, 3)), np.empty((6, 3), dtype=bool)
+        pose = np.empty((6, 3, 7))
         # the capsules, and (without distances) the broad phase: a link whose lowest point
-        # lies above the highest terrain under its box cannot touch
+        # lies above the highest terrain under its box cannot touch; each needed capsule's pose
         _fcl_capsules(
             jp, self.foot_exclusion, self._radius, self._links, self._heights, not distance,
-            pts, need,
+            pts, need, pose,
         )  # fmt: skip
         links = np.zeros((6, 3), dtype=bool)
         dist = np.full(6, np.inf if distance else np.nan)
         for i, j in zip(*np.nonzero(need), strict=True):
-            a0, a1 = pts[i, j], pts[i, j + 1]
-            d = a1 - a0
             shape = self._shapes[i][j]
-            shape.set_pose(
-                0.5 * (a0 + a1), quaternion_z_to(d / max(float(np.linalg.norm(d)), 1e-12))
-            )
+            shape.set_pose(pose[i, j, :3], pose[i, j, 3:])
             hit = shape.collides(self._terrain)
             links[i, j] = hit
             if distance:

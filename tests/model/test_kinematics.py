@@ -426,3 +426,25 @@ def test_compiled_scalar_joints_are_the_python_loop(robot: Hexapod, q: np.ndarra
     np.testing.assert_array_equal(np.signbit(got), np.signbit(want))
     with pytest.raises(NonFiniteError, match="q must be finite"):
         robot.joint_positions_in_body(np.where(q == q[0, 0], np.inf, q))
+
+
+@settings(
+    max_examples=200, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture]
+)
+@given(
+    q=arrays(float, (6, 3), elements=st.floats(-4.0, 4.0)),
+    p=arrays(float, (3,), elements=st.floats(-5.0, 5.0)),
+    rpy=arrays(float, (3,), elements=st.floats(-3.2, 3.2)),
+)
+def test_one_configurations_joints_in_the_world_are_numpys_product(
+    robot: Hexapod, q: np.ndarray, p: np.ndarray, rpy: np.ndarray
+) -> None:
+    """``joint_positions_in_world`` gives ``body.points_to_world(joint_positions_in_body(q))``
+    to the bit, zeros' signs included, and names a non-finite angle."""
+    body = BodyPose(p, rpy)
+    got = robot.joint_positions_in_world(q, body)
+    want = body.points_to_world(robot.joint_positions_in_body(q))
+    np.testing.assert_array_equal(got, want)
+    np.testing.assert_array_equal(np.signbit(got), np.signbit(want))
+    with pytest.raises(NonFiniteError, match="q must be finite"):
+        robot.joint_positions_in_world(np.where(q == q[0, 0], np.nan, q), body)

@@ -14,8 +14,11 @@ from hypothesis import strategies as st
 from hexplan.errors import InvalidInputError, NonFiniteError
 from hexplan.model import BodyPose, Hexapod
 from hexplan.terrain import LegTerrainCollision, Terrain, segment_collision
-from hexplan.terrain.batch import TerrainBatch
+from hexplan.terrain._fcl import quaternion_z_to
+from hexplan.terrain.batch import CELLS_MAX_SAMPLES, TerrainBatch, box_max, cells_max
 from hexplan.terrain.collision import (
+    _capsule_pose,
+    _fcl_capsules,
     _leg_capsules,
     _segment_candidates,
     leg_collision_batch,
@@ -73,19 +76,109 @@ def test_swept_path_through_a_riser(robot: Hexapod) -> None:
         c.check_path(np.array(path), [BODY, BODY])
 
 
-def test_broad_phase_never_changes_the_answer(robot: Hexapod) -> None:
-    t = Terrain.rough(0.05, seed=2)
-    c = LegTerrainCollision(robot, t)
+@pytest.mark.parametrize(
+    "terrain",
+    [
+        Terrain.rough(0.05, seed=2),
+        Terrain.step(0.08, start=0.3),
+        Terrain.step(-0.08, start=0.3),
+        Terrain.trench(0.1, start=0.3),
+    ],
+    ids=["rough", "step up", "step down", "trench"],
+)
+def test_broad_phase_never_changes_the_answer(robot: Hexapod, terrain: Terrain) -> None:
+    # the broad phase (the samples' bound under each capsule's box) against FCL on every link
+    c = LegTerrainCollision(robot, terrain)
     rng = np.random.default_rng(0)
+    hits = skipped = 0
     for _ in range(150):
         q = rng.uniform(robot.lower, robot.upper)
         body = BodyPose(
-            position=(rng.uniform(-0.5, 2.0), rng.uniform(-0.2, 0.2), rng.uniform(0.05, 0.2))
+            position=(rng.uniform(-0.2, 0.8), rng.uniform(-0.2, 0.2), rng.uniform(0.03, 0.2)),
+            rpy=rng.uniform(-0.3, 0.3, 3),
         )
         fast = c.check(q, body, distance=False)
         full = c.check(q, body, distance=True)
         np.testing.assert_array_equal(fast.links, full.links)
         assert np.all((full.distance <= 0) == full.colliding)
+        hits += int(full.links.sum())
+        pts, need = np.empty((6, 4, 3)), np.empty((6, 3), dtype=bool)
+        _fcl_capsules(
+            robot.joint_positions_in_world(q, body), c.foot_exclusion, c._radius, c._links,
+            c._heights, True, pts, need, np.empty((6, 3, 7)),
+        )  # fmt: skip
+        skipped += 18 - int(need.sum())
+    assert hits > 20 and skipped > 150 * 9  # both sides of the answer, most links skipped
+
+
+def test_capsule_poses_are_the_python_readings(robot: Hexapod) -> None:
+    # each capsule's centre and quaternion from the compiled pass: quaternion_z_to of the
+    # axis over numpy's norm, to the bit
+    c = LegTerrainCollision(robot, Terrain.flat())
+    rng = np.random.default_rng(3)
+    for _ in range(200):
+        q = rng.uniform(robot.lower, robot.upper)
+        body = BodyPose(rng.uniform(-1.0, 1.0, 3), rng.uniform(-3.2, 3.2, 3))
+        pts, need, pose = np.empty((6, 4, 3)), np.empty((6, 3), dtype=bool), np.empty((6, 3, 7))
+        jp = robot.joint_positions_in_world(q, body)
+        _fcl_capsules(jp, c.foot_exclusion, c._radius, c._links, c._heights, False, pts, need, pose)
+        assert need.all()
+        for i in range(6):
+            np.testing.assert_array_equal(pts[i, :3], jp[i, :3])
+            d = jp[i, 3] - jp[i, 2]  # the tibia stops the foot's exclusion short of it
+            L = float(np.linalg.norm(d))
+            shorter = max(L - c.foot_exclusion, 1e-4) / max(L, 1e-12)
+            np.testing.assert_array_equal(pts[i, 3], jp[i, 2] + d * shorter)
+            for j in range(3):
+                a, b = pts[i, j], pts[i, j + 1]
+                d = b - a
+                want = (
+                    *(0.5 * (a + b)),
+                    *quaternion_z_to(d / max(float(np.linalg.norm(d)), 1e-12)),
+                )
+                np.testing.assert_array_equal(pose[i, j], want)
+    # an axis straight down takes half a revolution about x
+    out = np.empty(7)
+    _capsule_pose(np.array([0.0, 0.0, 1.0]), np.array([0.0, 0.0, 0.0]), out)
+    np.testing.assert_array_equal(out, [0.0, 0.0, 0.5, 0.0, 1.0, 0.0, 0.0])
+
+
+@settings(max_examples=30, deadline=None)
+@given(st.integers(0, 2**32 - 1))
+def test_cells_max_bounds_the_surface_within_box_max(seed: int) -> None:
+    terrains = [Terrain.rough(0.05, seed=4), Terrain.step(0.08, start=0.2)]
+    batch = TerrainBatch(terrains)
+    rng = np.random.default_rng(seed)
+    for _ in range(40):
+        t = int(rng.integers(2))
+        lo = np.array([rng.uniform(-1.1, 3.0), rng.uniform(-0.7, 0.6)])
+        hi = lo + rng.uniform(0.0, rng.choice([0.03, 0.3]), 2)
+        bound = cells_max(batch.arrays, t, lo[0], lo[1], hi[0], hi[1])
+        assert bound <= box_max(batch.arrays, t, lo[0], lo[1], hi[0], hi[1])
+        x, y = rng.uniform(lo[0], hi[0], 200), rng.uniform(lo[1], hi[1], 200)
+        z = batch.height_at(t, x, y)  # bilinear: within its rounding (an ulp or two) of it
+        assert np.all(np.isnan(z) | (z <= bound + 1e-12))
+        # a small box reads its cells' corners exactly: the highest of them
+        tr = terrains[t]
+        i = np.clip(
+            [
+                np.floor((lo[0] - tr.origin[0]) / tr.resolution),
+                np.ceil((hi[0] - tr.origin[0]) / tr.resolution),
+            ],
+            0,
+            tr.shape[0] - 1,
+        )
+        j = np.clip(
+            [
+                np.floor((lo[1] - tr.origin[1]) / tr.resolution),
+                np.ceil((hi[1] - tr.origin[1]) / tr.resolution),
+            ],
+            0,
+            tr.shape[1] - 1,
+        )
+        corners = tr.heights[int(i[0]) : int(i[1]) + 1, int(j[0]) : int(j[1]) + 1]
+        if corners.size <= CELLS_MAX_SAMPLES:
+            assert bound == corners.max()
 
 
 def test_fcl_and_eq18_mostly_agree(robot: Hexapod) -> None:
