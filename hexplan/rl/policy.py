@@ -188,8 +188,10 @@ class GaitPolicy:
             x = torch.as_tensor(np.asarray(obs, dtype=np.float32).reshape(1, -1))
             scores, best = self._scores(self.network, x, whole)
         sc = scores[0].numpy()
-        phases = [int(k) for k in np.argsort(-sc, kind="stable") if np.isfinite(sc[k])]
-        return phases, [int(c) for c in best[0]]
+        order = np.argsort(-sc, kind="stable")
+        phases: list[int] = order[np.isfinite(sc[order])].tolist()
+        cells: list[int] = best[0].tolist()
+        return phases, cells
 
     def warm(self) -> GaitPolicy:
         """Trace the network now (some 30-80 ms) rather than at the first choice; the
