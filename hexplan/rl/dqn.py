@@ -434,7 +434,7 @@ class DQNAgent:
         with torch.inference_mode():  # (greedy_actions of the branches, through the trace)
             x = torch.as_tensor(np.asarray(obs, dtype=np.float32).reshape(1, -1))
             scores, cells = self._scores(self.q, x, torch.as_tensor(np.concatenate(masks))[None])
-        return self._pack([int(scores[0].argmax()), *(int(v) for v in cells[0])])
+        return self._pack([int(scores[0].argmax()), *cells[0].tolist()])
 
     def act(self, obs: Any, info: dict[str, Any] | None, epsilon: float) -> Any:
         """ε-greedy among the allowed actions."""
