@@ -420,9 +420,11 @@ class BatchQuasiStaticSimulator:
 
         def fail(rows: NDArray[np.bool_], outcome: Outcome, why: Any) -> NDArray[np.bool_]:
             """Mark the still-live ``rows`` as failed; returns the robots still live."""
-            for i in np.flatnonzero(rows & live):
-                code[i] = _CODE[outcome]
-                reasons[i] = why(int(i))
+            hit = rows & live
+            if hit.any():  # (most steps fail no robot: no index list to make)
+                for i in np.flatnonzero(hit):
+                    code[i] = _CODE[outcome]
+                    reasons[i] = why(int(i))
             return live & ~rows
 
         live = np.ones(N, dtype=bool)
