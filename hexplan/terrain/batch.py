@@ -27,8 +27,11 @@ __all__ = [
     "TerrainBatch",
     "bilinear_at",
     "box_max",
+    "cells_around",
+    "cells_max",
     "height_on",
     "pyramid",
+    "samples_inside",
     "terrain_row",
 ]
 
@@ -169,12 +172,55 @@ def _heights(T: KernelArrays, env: IntArray, x: FloatArray, y: FloatArray, out: 
 def box_max(T: KernelArrays, t: int, lo0: float, lo1: float, hi0: float, hi1: float) -> float:
     """:meth:`TerrainBatch.max_height_in` of one box [lo, hi] on terrain ``t``: the four
     blocks that cover it at the level where it spans at most two."""
+    i0, i1, j0, j1 = cells_around(T, t, lo0, lo1, hi0, hi1)
+    return _pyramid_max(T, t, i0, i1, j0, j1)
+
+
+@helper
+def cells_around(
+    T: KernelArrays, t: int, lo0: float, lo1: float, hi0: float, hi1: float
+) -> tuple[int, int, int, int]:
+    """The samples (i0, i1, j0, j1), inclusive, at the corners of the cells the box [lo, hi]
+    touches on terrain ``t``, clamped to its map."""
     _, nx, ny, ox, oy, res, _, _ = terrain_row(T[1], t)
-    pyr, pyr_offset, pyr_ny, top = T[2], T[3], T[4], T[5]
     i0 = min(max(math.floor((lo0 - ox) / res), 0), nx - 1)
     j0 = min(max(math.floor((lo1 - oy) / res), 0), ny - 1)
     i1 = min(max(math.ceil((hi0 - ox) / res), 0), nx - 1)
     j1 = min(max(math.ceil((hi1 - oy) / res), 0), ny - 1)
+    return i0, i1, j0, j1
+
+
+@helper
+def samples_inside(
+    T: KernelArrays, t: int, lo0: float, lo1: float, hi0: float, hi1: float
+) -> tuple[int, int, int, int]:
+    """The samples (i0, i1, j0, j1), inclusive, that lie inside the box [lo, hi] on terrain
+    ``t`` (:meth:`TerrainBatch.samples_in_boxes`'; empty where i1 < i0 or j1 < j0)."""
+    _, nx, ny, ox, oy, res, _, _ = terrain_row(T[1], t)
+    i0 = max(math.ceil((lo0 - ox) / res), 0)
+    i1 = min(math.floor((hi0 - ox) / res), nx - 1)
+    j0 = max(math.ceil((lo1 - oy) / res), 0)
+    j1 = min(math.floor((hi1 - oy) / res), ny - 1)
+    return i0, i1, j0, j1
+
+
+@helper
+def _highest(T: KernelArrays, t: int, i0: int, i1: int, j0: int, j1: int) -> float:
+    """The highest of terrain ``t``'s samples i0..i1 × j0..j1 (−inf where none)."""
+    offset, _, ny, _, _, _, _, _ = terrain_row(T[1], t)
+    heights = T[0]
+    h = -math.inf
+    for i in range(i0, i1 + 1):
+        row = offset + i * ny
+        for j in range(j0, j1 + 1):
+            h = max(h, heights[row + j])
+    return h
+
+
+@helper
+def _pyramid_max(T: KernelArrays, t: int, i0: int, i1: int, j0: int, j1: int) -> float:
+    """:func:`box_max` of the samples i0..i1 × j0..j1 on terrain ``t``."""
+    pyr, pyr_offset, pyr_ny, top = T[2], T[3], T[4], T[5]
     span, k = max(i1 - i0, j1 - j0), 0
     while span > 0:  # its bit length: floor(log2(span)) + 1
         span >>= 1
@@ -199,20 +245,10 @@ def cells_max(T: KernelArrays, t: int, lo0: float, lo1: float, hi0: float, hi1: 
     :func:`box_max`'s for a small box: the highest sample at the corners of the cells the
     box touches (the surface, bilinear or the mesh's triangles, interpolates them), read one
     by one up to :data:`CELLS_MAX_SAMPLES` of them, :func:`box_max` beyond."""
-    offset, nx, ny, ox, oy, res, _, _ = terrain_row(T[1], t)
-    i0 = min(max(math.floor((lo0 - ox) / res), 0), nx - 1)
-    j0 = min(max(math.floor((lo1 - oy) / res), 0), ny - 1)
-    i1 = min(max(math.ceil((hi0 - ox) / res), 0), nx - 1)
-    j1 = min(max(math.ceil((hi1 - oy) / res), 0), ny - 1)
+    i0, i1, j0, j1 = cells_around(T, t, lo0, lo1, hi0, hi1)
     if (i1 - i0 + 1) * (j1 - j0 + 1) > CELLS_MAX_SAMPLES:
-        return box_max(T, t, lo0, lo1, hi0, hi1)
-    heights = T[0]
-    h = -math.inf
-    for i in range(i0, i1 + 1):
-        row = offset + i * ny
-        for j in range(j0, j1 + 1):
-            h = max(h, heights[row + j])
-    return h
+        return _pyramid_max(T, t, i0, i1, j0, j1)
+    return _highest(T, t, i0, i1, j0, j1)
 
 
 @kernel
@@ -231,25 +267,14 @@ def _top_samples(
     """The highest heightfield sample inside each box lo, hi (B, 2) on terrains env (B,) into
     out (B,): :meth:`TerrainBatch.samples_in_boxes`' samples and their maximum, NaN where a
     box holds none (or a corner is NaN)."""
-    heights, params = T[0], T[1]
     for b in range(env.shape[0]):
-        offset, nx, ny, ox, oy, res, _, _ = terrain_row(params, env[b])
         out[b] = math.nan
         lo0, lo1, hi0, hi1 = lo[b, 0], lo[b, 1], hi[b, 0], hi[b, 1]
         if math.isnan(lo0) or math.isnan(lo1) or math.isnan(hi0) or math.isnan(hi1):
             continue
-        i0 = max(math.ceil((lo0 - ox) / res), 0)
-        i1 = min(math.floor((hi0 - ox) / res), nx - 1)
-        j0 = max(math.ceil((lo1 - oy) / res), 0)
-        j1 = min(math.floor((hi1 - oy) / res), ny - 1)
-        if i1 < i0 or j1 < j0:
-            continue
-        top = -math.inf
-        for i in range(i0, i1 + 1):
-            row = offset + i * ny
-            for j in range(j0, j1 + 1):
-                top = max(top, heights[row + j])
-        out[b] = top
+        i0, i1, j0, j1 = samples_inside(T, env[b], lo0, lo1, hi0, hi1)
+        if i1 >= i0 and j1 >= j0:
+            out[b] = _highest(T, env[b], i0, i1, j0, j1)
 
 
 @helper

@@ -22,7 +22,14 @@ from hexplan.errors import InvalidInputError
 from hexplan.model.geometry import BodyPose
 from hexplan.model.hexapod import Hexapod
 from hexplan.terrain._fcl import FclShape, FclTerrain
-from hexplan.terrain.batch import KernelArrays, TerrainBatch, box_max, cells_max, terrain_row
+from hexplan.terrain.batch import (
+    KernelArrays,
+    TerrainBatch,
+    box_max,
+    cells_max,
+    samples_inside,
+    terrain_row,
+)
 from hexplan.terrain.surface import Terrain
 
 __all__ = [
@@ -392,16 +399,9 @@ def _capsule_hit(
     hi0, hi1 = max(a0, b0) + r, max(a1, b1) + r
     if not box_max(T, t, lo0, lo1, hi0, hi1) > min(a2, b2) - r:
         return False
-    offset, nx, ny, ox, oy, res, _, _ = terrain_row(T[1], t)
+    offset, _, ny, ox, oy, res, _, _ = terrain_row(T[1], t)
     heights = T[0]
-    i0, i1 = (
-        int(max(math.ceil((lo0 - ox) / res), 0)),
-        int(min(math.floor((hi0 - ox) / res), nx - 1)),
-    )
-    j0, j1 = (
-        int(max(math.ceil((lo1 - oy) / res), 0)),
-        int(min(math.floor((hi1 - oy) / res), ny - 1)),
-    )
+    i0, i1, j0, j1 = samples_inside(T, t, lo0, lo1, hi0, hi1)
     d0, d1 = b0 - a0, b1 - a1
     dd = d0 * d0 + d1 * d1
     for i in range(i0, i1 + 1):
