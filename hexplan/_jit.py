@@ -36,7 +36,7 @@ import numba
 from numba import types
 from numba.extending import intrinsic
 
-__all__ = ["fma", "helper", "kernel", "prefetch", "py_hypot"]
+__all__ = ["fma", "helper", "kernel", "prefetch", "py_hypot", "reassociating_kernel"]
 
 _F = TypeVar("_F", bound=Callable[..., Any])
 
@@ -91,6 +91,15 @@ def kernel(fn: _F) -> _F:
     """``numba.njit`` with the project's settings: cached, exact floating point, numpy's
     division semantics (a float divided by zero is ±inf or NaN, not an exception)."""
     return cast(_F, numba.njit(**_OPTIONS)(fn))
+
+
+def reassociating_kernel(fn: _F) -> _F:
+    """A :func:`kernel` that may reorder its sums and fuse its products (LLVM's ``reassoc``
+    and ``contract``: vectorized reductions and FMA), for a kernel whose results are *not*
+    held to numpy's or torch's bits: :mod:`hexplan.rl.inference`'s network pass, whose
+    rankings stand only where no round-off could change them. inf and NaN keep IEEE's
+    meaning (no ``nnan`` / ``ninf``)."""
+    return cast(_F, numba.njit(**_OPTIONS, fastmath={"reassoc", "contract"})(fn))
 
 
 def helper(fn: _F) -> _F:

@@ -39,6 +39,7 @@ from hexplan.rl.env import (
     active_branches,
     gait_observation,
 )
+from hexplan.rl.inference import CompiledScores, Ranking
 from hexplan.rl.networks import GaitQEnsemble, GaitQNetwork
 from hexplan.sim.quasistatic import FALL_MARGIN
 from hexplan.sim.scenarios import SCENARIO_KINDS
@@ -147,6 +148,8 @@ class GaitPolicy:
         self.riser_height = RISER_HEIGHT
         self._refusals = RefusalMemory(self.layout)  # act()'s memory of refused steps
         self._scores = TracedScores(self._sizes, self._table)  # the greedy choice's
+        self._swing = self._table[:, 1:].numpy()
+        self._compiled = CompiledScores(self._swing)  # and its compiled pass
 
     @classmethod
     def load(cls, path: str | Path, kind: str = "") -> GaitPolicy:
@@ -176,16 +179,40 @@ class GaitPolicy:
             x = torch.as_tensor(np.asarray(obs, dtype=np.float32).reshape(1, -1))
             return [q[0].numpy().astype(np.float64) for q in self.network(x)]
 
-    def _ranked(self, obs: Any, mask: NDArray[np.bool_]) -> tuple[list[int], list[int]]:
-        """Allowed phases best first (by the joint Q of each with its best cells), and each
-        leg's best allowed cell (on one torch thread, as :meth:`q_values`).
+    def _ranking(self, obs: Any, mask: NDArray[np.bool_]) -> Ranking:
+        """The network's ranking of the allowed phases (by the joint Q of each with its
+        best cells) and each leg's best allowed cell.
 
-        The scores come through a trace of the network (:class:`~hexplan.rl.dqn.
-        TracedScores`): the same bits as the network called from Python, in about half the
-        time."""
-        whole = torch.as_tensor(np.asarray(mask, dtype=bool))[None]
+        It is read from the network's compiled pass (:class:`~hexplan.rl.inference.
+        CompiledScores`, some 0.15 ms) as far as that ranking is clear, and beyond (a near
+        tie) from torch, through a trace of the network (:class:`~hexplan.rl.dqn.
+        TracedScores`: the same bits as the network called from Python, in about half the
+        time) on one torch thread, as :meth:`q_values`: either way the network's own."""
+        x = np.asarray(obs, dtype=np.float32).reshape(-1)
+        allowed = np.asarray(mask, dtype=bool).reshape(-1)
+
+        def exact() -> tuple[list[int], list[int]]:
+            return self._ranked_by_torch(x, allowed)
+
+        if not CompiledScores.supports(self.network):
+            phases, cells = exact()
+            return Ranking(
+                phases, cells, len(phases), np.ones(len(cells), bool), self._swing, exact
+            )
+        return self._compiled.rank(self.network, x, allowed, exact)
+
+    def _ranked(self, obs: Any, mask: NDArray[np.bool_]) -> tuple[list[int], list[int]]:
+        """The whole of :meth:`_ranking`: the allowed phases best first, each leg's best
+        allowed cell."""
+        return self._ranking(obs, mask).full()
+
+    def _ranked_by_torch(
+        self, obs: NDArray[np.float32], mask: NDArray[np.bool_]
+    ) -> tuple[list[int], list[int]]:
+        """:meth:`_ranked` from the traced network's scores."""
+        whole = torch.as_tensor(mask)[None]
         with torch.inference_mode(), one_torch_thread():
-            x = torch.as_tensor(np.asarray(obs, dtype=np.float32).reshape(1, -1))
+            x = torch.as_tensor(obs.reshape(1, -1))
             scores, best = self._scores(self.network, x, whole)
         sc = scores[0].numpy()
         order = np.argsort(-sc, kind="stable")
@@ -194,11 +221,14 @@ class GaitPolicy:
         return phases, cells
 
     def warm(self) -> GaitPolicy:
-        """Trace the network now (some 30-80 ms) rather than at the first choice; the
-        :class:`~hexplan.planner.GaitPlanner` does so as it loads a policy. Returns self."""
-        self._ranked(
-            np.zeros(self.layout.size, dtype=np.float32), np.ones(sum(self._sizes), dtype=bool)
-        )
+        """Trace the network now (some 30-80 ms) and load the compiled pass, rather than at
+        the first choice; the :class:`~hexplan.planner.GaitPlanner` does so as it loads a
+        policy. Returns self."""
+        obs = np.zeros(self.layout.size, dtype=np.float32)
+        mask = np.ones(sum(self._sizes), dtype=bool)
+        self._ranked_by_torch(obs, mask)
+        if CompiledScores.supports(self.network):
+            self._compiled.scores(self.network, obs, mask)
         return self
 
     def act(self, obs: Any, info: dict[str, Any]) -> NDArray[np.int64]:
@@ -211,10 +241,10 @@ class GaitPolicy:
         object's: give each environment a policy of its own.
         """
         x = np.asarray(obs, dtype=np.float32)
-        phases, cells = self._ranked(x, self._refusals.mask(x, info))
-        if not phases:
+        ranking = self._ranking(x, self._refusals.mask(x, info))
+        if not len(ranking):
             raise InvalidInputError('info["action_mask"] allows no phase')
-        action = np.array([phases[0], *cells], dtype=np.int64)
+        action = np.array(ranking.action(0, every_leg=True), dtype=np.int64)
         self._refusals.chose(x, action)
         return action
 
@@ -244,9 +274,9 @@ class GaitPolicy:
         if self.terrain is not None:
             blocked = _grid_riser_cells(self.terrain, grids, self.riser_radius, self.riser_height)
         mask = action_mask(grids, f, body, self.required_margin, blocked)
-        phases, cells = self._ranked(obs, mask)
-        for k in phases if check is not None else phases[:1]:
-            action = action_to_gait([k, *cells])
+        ranking = self._ranking(obs, mask)
+        for i in range(len(ranking) if check is not None else min(len(ranking), 1)):
+            action = action_to_gait(ranking.action(i))
             if check is None or check(action):
                 self.last_phase = action.phase
                 return action

@@ -1,0 +1,467 @@
+"""The gait network's greedy scores in one compiled pass, for the planner's cycle.
+
+A greedy choice through torch costs 0.7-0.9 ms for one network and 1.5-2 ms for a three-member
+ensemble on one observation, nearly all of it operator dispatch (the arithmetic, some 0.8 M
+multiply-adds a member, takes some 50 µs). :class:`CompiledScores` runs the same network
+(:class:`~hexplan.rl.networks.GaitQNetwork`, or a
+:class:`~hexplan.rl.networks.GaitQEnsemble` of them) as one numba kernel: the input images,
+the convolution as one matrix product, the heads, the members' mean and
+:func:`~hexplan.rl.dqn.joint_scores`, in float32 as torch computes them, with no BLAS call
+(a threaded BLAS beside another process on two cores ran it 3-6 times slower).
+
+Its sums are not torch's (MKL's matrix products add in an order of their own, and these
+are vectorized: :func:`~hexplan._jit.reassociating_kernel`), so its
+joint scores differ from torch's in their last bits: by at most 7.2e-6 on greedy walks,
+the scores being of order 1 to 10. A choice is only handed on where that cannot matter:
+where every two scores that the choice compares (each leg's best cell and its runner-up,
+and each phase and the next one in the ranking) lie at least :data:`MARGIN` apart, the
+compiled ranking is the network's own. Elsewhere (a near tie, or a score that is not a
+number) :meth:`CompiledScores.rank` returns None and the caller asks torch (the policy's
+:class:`~hexplan.rl.dqn.TracedScores`), so a greedy choice is always the one the trained
+network makes.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Sequence
+
+import numpy as np
+from numpy.typing import NDArray
+
+from hexplan._jit import kernel, reassociating_kernel
+from hexplan.errors import InvalidInputError
+from hexplan.rl.networks import GaitQEnsemble, GaitQNetwork
+
+__all__ = ["MARGIN", "CompiledScores", "Ranking"]
+
+#: The least difference between two compared scores for the compiled ranking to stand: 14
+#: times the largest difference from torch's joint scores measured (7.2e-6, over 872 states
+#: of greedy walks on every kind and a course walk; the differences are float32 round-off,
+#: spread some 2e-6). A choice could only part from torch's if two scores' differences
+#: together passed it. Near ties are rare above it: torch decides 3 % of the planner's
+#: first tries and 8 % of ``act``'s choices (every leg's cell), against 36 and 56 % at 1e-3.
+MARGIN = 1e-4
+
+# the order of one member's weights in the packed buffer (torch's names); each matrix is
+# stored transposed (inputs × outputs), the convolution as (9·3·3, width)
+_PARAMETERS = (
+    "context.0.weight",
+    "context.0.bias",
+    "context.2.weight",
+    "context.2.bias",
+    "conv.weight",
+    "conv.bias",
+    "cell_head.weight",
+    "cell_head.bias",
+    "tau.0.weight",
+    "tau.0.bias",
+    "trunk.0.weight",
+    "trunk.0.bias",
+    "value.weight",
+    "value.bias",
+    "phase_head.weight",
+    "phase_head.bias",
+)
+
+
+def _packed(net: GaitQNetwork) -> list[NDArray[np.float32]]:
+    """One member's parameters in :data:`_PARAMETERS`' order, as the kernel reads them."""
+    state = {k: v.detach().cpu().numpy() for k, v in net.state_dict().items()}
+    out = []
+    for name in _PARAMETERS:
+        a = state[name]
+        if name == "conv.weight":
+            a = a.reshape(a.shape[0], -1).T  # (out, 9, 3, 3) -> (81, out), im2col's columns
+        elif name == "cell_head.weight":
+            a = a.reshape(-1)
+        elif a.ndim == 2:
+            a = a.T
+        out.append(np.ascontiguousarray(a, dtype=np.float32).ravel())
+    return out
+
+
+@kernel
+def _images(obs: NDArray[np.float32], L: int, n: int, cols: NDArray[np.float32]) -> None:
+    """The nine input images of each leg (:meth:`GaitQNetwork.inputs`), unfolded: cols
+    (81, L·n·n) holds, for each cell (leg, row, column), its 3 × 3 neighbourhood (zero beyond
+    the grid) of every channel, in the order of a convolution weight's (channel, row,
+    column). Elementwise float32 arithmetic and maxima, as torch's: exact."""
+    g_end = L * 3 * n * n
+    v_end = g_end + L * n * n
+    m = n + 2
+    img = np.zeros((9, m, m), dtype=np.float32)
+    z = np.empty((n, n), dtype=np.float32)
+    rmax = np.empty((n, n), dtype=np.float32)
+    rmin = np.empty((n, n), dtype=np.float32)
+    for leg in range(L):
+        for c in range(3):
+            foot = obs[v_end + 6 + 3 * leg + c]
+            for i in range(n):
+                for j in range(n):
+                    g = obs[((leg * 3 + c) * n + i) * n + j]
+                    v = obs[g_end + (leg * n + i) * n + j]
+                    img[c, i + 1, j + 1] = g
+                    img[3 + c, i + 1, j + 1] = (g - foot) * v
+                    if c == 0:
+                        img[6, i + 1, j + 1] = v
+        for i in range(n):
+            for j in range(n):
+                z[i, j] = img[5, i + 1, j + 1]
+        for w in range(2):  # the height range over the 3 × 3 and the 7 × 7 cells around
+            r = 1 + 2 * w
+            for i in range(n):  # along the rows first, then along the columns
+                for j in range(n):
+                    hi, lo = -math.inf, math.inf
+                    for b in range(max(0, j - r), min(n, j + r + 1)):
+                        hi, lo = max(hi, z[i, b]), min(lo, z[i, b])
+                    rmax[i, j], rmin[i, j] = hi, lo
+            for i in range(n):
+                for j in range(n):
+                    hi, lo = -math.inf, math.inf
+                    for a in range(max(0, i - r), min(n, i + r + 1)):
+                        hi, lo = max(hi, rmax[a, j]), min(lo, rmin[a, j])
+                    img[7 + w, i + 1, j + 1] = hi - lo
+        for c in range(9):
+            for a in range(3):
+                for b in range(3):
+                    row = cols[(c * 3 + a) * 3 + b]
+                    for i in range(n):
+                        for j in range(n):
+                            row[(leg * n + i) * n + j] = img[c, i + a, j + b]
+
+
+@reassociating_kernel
+def _affine(x: NDArray[np.float32], w: NDArray[np.float32], b: NDArray[np.float32], relu: bool,
+            out: NDArray[np.float32]) -> None:  # fmt: skip
+    """out = x @ w + b (x (K,), w (K, O), b (O,)), through a ReLU where ``relu``."""
+    acc = b.copy()
+    for k in range(x.shape[0]):
+        a = x[k]
+        for o in range(w.shape[1]):
+            acc[o] += a * w[k, o]
+    for o in range(w.shape[1]):
+        out[o] = max(acc[o], np.float32(0.0)) if relu else acc[o]
+
+
+@reassociating_kernel
+def _product(cols: NDArray[np.float32], w: NDArray[np.float32], out: NDArray[np.float32]) -> None:
+    """out (O, R) = (cols.T @ w).T for cols (K, R), w (K, O): the convolution, four of its
+    taps at a time along the cells (the loops LLVM vectorizes)."""
+    K, R = cols.shape
+    for o in range(w.shape[1]):
+        row = out[o]
+        row[:] = 0.0
+        k = 0
+        while k + 3 < K:
+            b0, b1, b2, b3 = w[k, o], w[k + 1, o], w[k + 2, o], w[k + 3, o]
+            a0, a1, a2, a3 = cols[k], cols[k + 1], cols[k + 2], cols[k + 3]
+            for r in range(R):
+                row[r] += (b0 * a0[r] + b1 * a1[r]) + (b2 * a2[r] + b3 * a3[r])
+            k += 4
+        while k < K:
+            b, a = w[k, o], cols[k]
+            for r in range(R):
+                row[r] += b * a[r]
+            k += 1
+
+
+@reassociating_kernel
+def _member(
+    cols: NDArray[np.float32],
+    tau: NDArray[np.float32],
+    w: NDArray[np.float32],
+    at: NDArray[np.int64],
+    L: int,
+    n: int,
+    hidden: int,
+    width: int,
+    phases: int,
+    out0: NDArray[np.float32],
+    cells: NDArray[np.float32],
+) -> None:
+    """One member's branches (:meth:`GaitQNetwork.heads`) added into out0 (phases,) and
+    cells (L, n·n); ``w`` its packed weights, ``at`` (17,) where each starts."""
+    T = tau.shape[0]
+    c1w = w[at[0] : at[1]].reshape(T + L, hidden)
+    c1b, c2b = w[at[1] : at[2]], w[at[3] : at[4]]
+    c2w = w[at[2] : at[3]].reshape(hidden, width)
+    convw, convb = w[at[4] : at[5]].reshape(81, width), w[at[5] : at[6]]
+    cellw, cellb = w[at[6] : at[7]], w[at[7]]
+    t1w, t1b = w[at[8] : at[9]].reshape(T, hidden), w[at[9] : at[10]]
+    trw, trb = w[at[10] : at[11]].reshape(L * 2 * width + hidden, hidden), w[at[11] : at[12]]
+    vw, vb = w[at[12] : at[13]].reshape(hidden, 1), w[at[13] : at[14]]
+    pw, pb = w[at[14] : at[15]].reshape(hidden, phases), w[at[15] : at[16]]
+    nn = n * n
+    ctx_in = np.zeros(T + L, dtype=np.float32)
+    ctx_in[:T] = tau
+    hid = np.empty(hidden, dtype=np.float32)
+    ctx = np.empty((L, width), dtype=np.float32)
+    for leg in range(L):  # the context MLP of τ and the leg's identity, with the conv's bias
+        ctx_in[T + leg] = 1.0
+        _affine(ctx_in, c1w, c1b, True, hid)
+        _affine(hid, c2w, c2b, False, ctx[leg])
+        ctx_in[T + leg] = 0.0
+        for o in range(width):
+            ctx[leg, o] += convb[o]
+    pre = np.empty((width, L * nn), dtype=np.float32)
+    _product(cols, convw, pre)
+    feats = np.zeros(L * 2 * width + hidden, dtype=np.float32)  # (a ReLU's max is >= 0)
+    acc = np.empty(nn, dtype=np.float32)
+    for leg in range(L):
+        acc[:] = cellb
+        for o in range(width):
+            row, bias, wo = pre[o, leg * nn : (leg + 1) * nn], ctx[leg, o], cellw[o]
+            total, top = np.float32(0.0), np.float32(0.0)
+            for c in range(nn):
+                h = max(row[c] + bias, np.float32(0.0))
+                acc[c] += wo * h
+                total += h
+                top = max(top, h)
+            feats[leg * 2 * width + o] = total / nn
+            feats[leg * 2 * width + width + o] = top
+        cells[leg] = acc
+    _affine(tau, t1w, t1b, True, feats[L * 2 * width :])
+    z = np.empty(hidden, dtype=np.float32)
+    _affine(feats, trw, trb, True, z)
+    V = np.empty(1, dtype=np.float32)
+    _affine(z, vw, vb, False, V)
+    A = np.empty(phases, dtype=np.float32)
+    _affine(z, pw, pb, False, A)
+    mean = np.float32(A.sum() / phases)
+    for p in range(phases):
+        out0[p] += V[0] + A[p] - mean
+    for leg in range(L):
+        mean = np.float32(cells[leg].sum() / nn)
+        for c in range(nn):
+            cells[leg, c] = V[0] + cells[leg, c] - mean
+
+
+@kernel
+def _scores(
+    obs: NDArray[np.float32],
+    mask: NDArray[np.bool_],
+    w: NDArray[np.float32],
+    at: NDArray[np.int64],
+    swing: NDArray[np.bool_],
+    L: int,
+    n: int,
+    hidden: int,
+    width: int,
+    scores: NDArray[np.float64],
+    best: NDArray[np.int64],
+    gaps: NDArray[np.float64],
+) -> None:
+    """The joint scores (phases,) into ``scores``, each leg's best allowed cell into ``best``
+    (L,) (the first of equals; 0 where none is allowed, as torch's max) and how far its
+    runner-up lies below it into ``gaps`` (L,) (inf with fewer than two allowed; NaN where
+    a score is not a number), of the members whose weights ``w`` starts at ``at`` (members,
+    17), with the whole ``mask`` (phases + L·n·n); ``swing`` (phases, L) the legs each phase
+    moves."""
+    phases = swing.shape[0]
+    nn = n * n
+    cols = np.empty((81, L * nn), dtype=np.float32)
+    _images(obs, L, n, cols)
+    tau = obs[L * 4 * nn :].copy()
+    out0 = np.zeros(phases, dtype=np.float32)
+    cells = np.zeros((L, nn), dtype=np.float32)
+    one = np.empty((L, nn), dtype=np.float32)
+    M = at.shape[0]
+    for k in range(M):
+        _member(cols, tau, w, at[k], L, n, hidden, width, phases, out0, one)
+        cells += one
+    out0 /= np.float32(M)
+    cells /= np.float32(M)
+    V = np.float32(out0.sum() / phases)
+    top = np.empty(L, dtype=np.float64)
+    for leg in range(L):
+        b, first, second, nan = 0, -math.inf, -math.inf, False
+        for c in range(nn):
+            if not mask[phases + leg * nn + c]:
+                continue
+            v = float(cells[leg, c] - V)
+            nan |= math.isnan(v)
+            if v > first:
+                b, first, second = c, v, first
+            elif v > second:
+                second = v
+        best[leg], top[leg] = b, first
+        gaps[leg] = math.nan if nan else (math.inf if second == -math.inf else first - second)
+    for p in range(phases):
+        s = float(out0[p] - V) if mask[p] else -math.inf
+        for leg in range(L):
+            if swing[p, leg]:
+                s += top[leg]
+        scores[p] = s
+
+
+class CompiledScores:
+    """A gait network's greedy ranking in one compiled call (see the module).
+
+    Like :class:`~hexplan.rl.dqn.TracedScores` it is called with the network each time and
+    follows it: it packs the network's weights at the first call and again whenever the
+    network object, or any of its parameters (an optimizer's step, ``load_state_dict``:
+    torch counts each tensor's in-place changes), has changed since.
+
+    Args:
+        swing: (phases, legs) bool, the legs each phase swings (the branch table's columns
+            after the first).
+        margin: The least gap between compared scores for a ranking to stand.
+    """
+
+    def __init__(self, swing: NDArray[np.bool_], margin: float = MARGIN) -> None:
+        self.swing = np.ascontiguousarray(swing, dtype=bool)
+        if self.swing.ndim != 2:
+            raise InvalidInputError(f"swing must be (phases, legs), got {self.swing.shape}")
+        if not margin > 0:
+            raise InvalidInputError(f"margin must be > 0, got {margin}")
+        self.margin = float(margin)
+        self._key: tuple[int, tuple[int, ...]] | None = None
+        self._packed: _Packed | None = None
+
+    @staticmethod
+    def supports(network: object) -> bool:
+        """Whether ``network`` is one this pass computes (a GaitQNetwork, or an ensemble)."""
+        nets = network.networks if isinstance(network, GaitQEnsemble) else [network]
+        return bool(nets) and all(type(m) is GaitQNetwork for m in nets)
+
+    def _for(self, network: GaitQNetwork | GaitQEnsemble) -> _Packed:
+        key = (id(network), tuple(p._version for p in network.parameters()))
+        if self._packed is None or key != self._key:
+            self._packed = _Packed(network, self.swing)
+            self._key = key
+        return self._packed
+
+    def scores(
+        self,
+        network: GaitQNetwork | GaitQEnsemble,
+        obs: NDArray[np.float32],
+        mask: NDArray[np.bool_],
+    ) -> tuple[NDArray[np.float64], NDArray[np.int64], NDArray[np.float64]]:
+        """The joint scores (phases,), each leg's best allowed cell (legs,) and how far that
+        leg's runner-up lies below it (legs,; inf with fewer than two allowed, NaN where a
+        score is not a number) of ``network`` on one observation (size,) with its whole
+        mask (phases + legs·cells²,)."""
+        p = self._for(network)
+        o = np.ascontiguousarray(obs, dtype=np.float32).ravel()
+        m = np.ascontiguousarray(mask, dtype=bool).ravel()
+        if o.shape != (p.size,) or m.shape != (p.actions,):
+            raise InvalidInputError(
+                f"an observation of {p.size} and a mask of {p.actions} entries expected, "
+                f"got {o.shape} and {m.shape}"
+            )
+        sc, best = np.empty(self.swing.shape[0]), np.empty(p.legs, dtype=np.int64)
+        gaps = np.empty(p.legs)
+        _scores(
+            o, m, p.weights, p.starts, self.swing, p.legs, p.cells, p.hidden, p.width,
+            sc, best, gaps,
+        )  # fmt: skip
+        return sc, best, gaps
+
+    def rank(
+        self,
+        network: GaitQNetwork | GaitQEnsemble,
+        obs: NDArray[np.float32],
+        mask: NDArray[np.bool_],
+        exact: Callable[[], tuple[list[int], list[int]]],
+    ) -> Ranking:
+        """``network``'s ranking of one observation's allowed phases, read lazily: the
+        compiled pass's as far as it is clear, ``exact()`` (torch's ranking: the allowed
+        phases best first and each leg's best allowed cell) beyond."""
+        sc, best, gaps = self.scores(network, obs, mask)
+        order = np.argsort(-sc, kind="stable")
+        finite = order[np.isfinite(sc[order])]
+        if np.isnan(sc).any() or np.isnan(gaps).any():
+            return Ranking([], best.tolist(), 0, np.zeros(len(best), bool), self.swing, exact)
+        apart = np.diff(sc[finite]) <= -self.margin  # each from the next
+        certain = len(finite) if apart.all() else int(np.argmin(apart))  # the first too near
+        return Ranking(
+            finite.tolist(), best.tolist(), certain, gaps >= self.margin, self.swing, exact
+        )
+
+
+class Ranking:
+    """The allowed phases best first and each leg's best allowed cell, as a network ranks
+    them (:meth:`CompiledScores.rank`).
+
+    The compiled pass's order stands for its first ``certain`` phases (each at least the
+    margin above the next: torch's order begins the same), and a leg's cell where its
+    runner-up lies the margin below. Anything beyond comes from ``exact()``, asked once, the
+    first time it is needed.
+
+    Args:
+        phases: The compiled pass's allowed phases, best first.
+        cells: Its best allowed cell of each leg.
+        certain: How many of ``phases`` stand.
+        clear: (legs,) whose ``cells`` stand.
+        swing: (phases, legs) the legs each phase swings.
+        exact: torch's ranking (phases, cells).
+    """
+
+    def __init__(
+        self,
+        phases: list[int],
+        cells: list[int],
+        certain: int,
+        clear: NDArray[np.bool_],
+        swing: NDArray[np.bool_],
+        exact: Callable[[], tuple[list[int], list[int]]],
+    ) -> None:
+        self._phases, self._cells, self._certain = phases, cells, certain
+        self._clear, self._swing, self._exact = clear, swing, exact
+        self._full: tuple[list[int], list[int]] | None = None
+
+    def __len__(self) -> int:
+        """How many phases are allowed (their scores are finite)."""
+        return len(self.full()[0]) if self._certain == 0 else len(self._phases)
+
+    def full(self) -> tuple[list[int], list[int]]:
+        """The whole ranking (phases best first, each leg's best cell), the network's own:
+        the compiled pass's where all of it stands, else ``exact()``."""
+        if self._certain == len(self._phases) and self._clear.all() and self._certain > 0:
+            return self._phases, self._cells
+        if self._full is None:
+            self._full = self._exact()
+        return self._full
+
+    def action(self, i: int, *, every_leg: bool = False) -> list[int]:
+        """The i-th best phase with the cells (phase, then a cell per leg): the swing legs'
+        cells as the network chooses them (``every_leg``: every leg's)."""
+        if not 0 <= i < len(self):
+            raise IndexError(f"phase rank {i} is outside 0..{len(self) - 1}")
+        if self._full is None and i < self._certain:
+            k = self._phases[i]
+            legs = self._clear if every_leg else self._clear[self._swing[k]]
+            if legs.all():
+                return [k, *self._cells]
+        phases, cells = self.full()
+        return [phases[i], *cells]
+
+
+class _Packed:
+    """A network's weights as the kernel reads them: every member's parameters in
+    :data:`_PARAMETERS`' order in one float32 buffer, and where each starts."""
+
+    def __init__(self, network: GaitQNetwork | GaitQEnsemble, swing: NDArray[np.bool_]) -> None:
+        if not CompiledScores.supports(network):
+            raise InvalidInputError("CompiledScores computes a GaitQNetwork (or an ensemble)")
+        nets: Sequence[GaitQNetwork] = (
+            network.networks if isinstance(network, GaitQEnsemble) else [network]
+        )
+        first = nets[0]
+        self.legs, self.cells = int(first.legs), int(first.cells)
+        self.width = int(first.conv.out_channels)
+        self.hidden = int(first.value.in_features)
+        phases = int(first.phase_head.out_features)
+        if swing.shape != (phases, self.legs):
+            raise InvalidInputError(
+                f"swing must be ({phases}, {self.legs}) for this network, got {swing.shape}"
+            )
+        self.size = self.legs * 4 * self.cells**2 + int(first.tau_dim)
+        self.actions = phases + self.legs * self.cells**2
+        parts = [p for m in nets for p in _packed(m)]
+        ends = np.cumsum([p.size for p in parts])
+        starts = np.concatenate(([0], ends)).astype(np.int64)
+        k = len(_PARAMETERS)
+        self.starts = np.stack([starts[i * k : (i + 1) * k + 1] for i in range(len(nets))])
+        self.weights = np.concatenate(parts).astype(np.float32)
