@@ -13,6 +13,12 @@ and the tests hold each kernel to a numpy reading of its rule, to the bit. Where
   times a matrix, OpenBLAS's gemv) is the plain sum from zero, ``((0 + a0·b0) + a1·b1) +
   a2·b2``. Starting from zero matters only for the sign of a zero result.
 
+Two kinds of kernel stand apart. :func:`reassociating_kernel` may reorder sums (the gait
+network's compiled pass, :mod:`hexplan.rl.inference`, whose results are torch's only to
+rounding and are used only where rounding cannot matter). :func:`call_c` calls a C function
+by its address from a kernel: numpy's own LAPACK (:mod:`hexplan._lstsq`), so that a kernel
+solves a least-squares problem as ``np.linalg.lstsq`` does, to the bit.
+
 Kernels are compiled at their first call and cached beside their module (``__pycache__``,
 or numba's user-wide cache where that is read-only): some 25 s for them all on this 2-core
 machine, once per install; a process that finds the cache loads them in milliseconds.
@@ -36,7 +42,7 @@ import numba
 from numba import types
 from numba.extending import intrinsic
 
-__all__ = ["fma", "helper", "kernel", "prefetch", "py_hypot", "reassociating_kernel"]
+__all__ = ["call_c", "fma", "helper", "kernel", "prefetch", "py_hypot", "reassociating_kernel"]
 
 _F = TypeVar("_F", bound=Callable[..., Any])
 
@@ -233,3 +239,39 @@ def prefetch(array: Any, index: int) -> None:
     for the next square's heights while it works on this one: they come from the L3 cache
     instead of on demand."""
     _prefetch_call(array, index)
+
+
+@intrinsic
+def _call_c(typingctx: Any, address: Any, arrays: Any) -> Any:
+    if not isinstance(address, types.Integer) or not isinstance(arrays, types.BaseTuple):
+        return None
+    if not all(isinstance(a, types.Array) and a.layout in "CF" for a in arrays):  # type: ignore[attr-defined]
+        return None
+    sig = types.void(address, arrays)
+
+    def codegen(context: Any, builder: Any, signature: Any, args: Any) -> Any:
+        import llvmlite.ir as ir
+
+        byte_ptr = ir.IntType(8).as_pointer()
+        pointers = []
+        for k, ty in enumerate(signature.args[1]):
+            array = context.make_array(ty)(context, builder, builder.extract_value(args[1], k))
+            pointers.append(builder.bitcast(array.data, byte_ptr))
+        fnty = ir.FunctionType(ir.VoidType(), [byte_ptr] * len(pointers))
+        builder.call(builder.inttoptr(args[0], fnty.as_pointer()), pointers)
+        return context.get_dummy_value()
+
+    return sig, codegen
+
+
+_call_c_call = cast(Any, _call_c)
+
+
+@helper
+def call_c(address: int, arrays: tuple[Any, ...]) -> None:
+    """Call the C function at ``address`` (e.g. ``ctypes.cast(fn, c_void_p).value``, passed
+    in as an argument: a kernel that held a ctypes function as a global could not be
+    cached) with a pointer to each array's data (contiguous arrays), as Fortran's calling
+    convention passes every argument: LAPACK's routines, with their integers and scalars in
+    one-element arrays. The arrays stay alive through the call (they are its arguments)."""
+    _call_c_call(address, arrays)

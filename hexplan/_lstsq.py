@@ -7,20 +7,108 @@ spends some 20 µs of its ~35 µs on one such problem in its Python checks and c
 ``_umath_linalg.lstsq``. :func:`lstsq` and :func:`line_fit` call it with the same arrays and
 the same ``rcond``, so they return the same bits (the tests hold them to numpy's, on random
 and on degenerate problems); anything they do not cover goes to numpy's own functions.
+
+Where numpy's own LAPACK is found (the OpenBLAS its wheels bundle, ``numpy.libs``), the call
+goes to its ``dgelsd`` from a compiled kernel (:func:`gelsd`) instead of through the ufunc:
+the same routine with what the ufunc gives it (a column-major copy of ``a``, ``b`` in a
+buffer of max(m, n) rows, the workspace LAPACK's own query asks for), so the same bits, in
+half the time, and callable from other kernels (the recognizer's Gauss–Newton loop runs in
+one). The first use checks it against the ufunc on a few problems and keeps the ufunc if any
+bit differs; elsewhere (another numpy build) the ufunc is used.
 """
 
 from __future__ import annotations
 
+import ctypes
+import glob
+import os
 import warnings
 
 import numpy as np
 from numpy.linalg import _umath_linalg
 
+from hexplan._jit import call_c, kernel
 from hexplan._validation import FloatArray
 
-__all__ = ["line_fit", "lstsq"]
+__all__ = ["gelsd", "gelsd_address", "line_fit", "lstsq"]
 
 _EPS = float(np.finfo(np.float64).eps)
+
+
+def _find_gelsd() -> int:
+    """The address of numpy's bundled LAPACK ``dgelsd`` (64-bit integers), or 0."""
+    base = os.path.dirname(np.__file__)
+    paths = glob.glob(os.path.join(base, "..", "numpy.libs", "libscipy_openblas64_*"))
+    paths += glob.glob(os.path.join(base, ".dylibs", "libscipy_openblas64_*"))
+    for path in paths:
+        try:
+            fn = ctypes.CDLL(path).scipy_dgelsd_64_
+        except (OSError, AttributeError):
+            continue
+        return int(ctypes.cast(fn, ctypes.c_void_p).value or 0)
+    return 0
+
+
+@kernel
+def gelsd(address: int, a: FloatArray, b: FloatArray, rcond: float, x: FloatArray) -> int:
+    """LAPACK's ``dgelsd`` at ``address`` (:func:`gelsd_address`) on a (m, n) and b (m,), as
+    numpy's ufunc calls it: the least-squares solution into x (n,); returns the rank, or
+    -1 where LAPACK reports an error (numpy raises there)."""
+    m, n = a.shape
+    A = np.asfortranarray(a)  # a copy, column-major, as the ufunc linearizes it
+    B = np.zeros(max(m, n))
+    B[:m] = b
+    S = np.empty(max(min(m, n), 1))
+    ints = np.empty(8, dtype=np.int64)  # M, N, NRHS, LDA, LDB, RANK, LWORK, INFO
+    M, N, NRHS, LDA, LDB = ints[0:1], ints[1:2], ints[2:3], ints[3:4], ints[4:5]
+    RANK, LWORK, INFO = ints[5:6], ints[6:7], ints[7:8]
+    M[0], N[0], NRHS[0], LDA[0], LDB[0], LWORK[0] = m, n, 1, max(m, 1), max(m, n, 1), -1
+    RCOND = np.array([rcond])
+    size, isize = np.empty(1), np.empty(1, dtype=np.int64)
+    call_c(address, (M, N, NRHS, A, LDA, B, LDB, S, RCOND, RANK, size, LWORK, isize, INFO))
+    if INFO[0] != 0:
+        return -1
+    LWORK[0] = int(size[0])
+    work, iwork = np.empty(max(LWORK[0], 1)), np.empty(max(isize[0], 1), dtype=np.int64)
+    call_c(address, (M, N, NRHS, A, LDA, B, LDB, S, RCOND, RANK, work, LWORK, iwork, INFO))
+    if INFO[0] != 0:
+        return -1
+    x[:] = B[:n]
+    return int(RANK[0])
+
+
+_checked: list[int] = []  # the address once checked (0: the ufunc)
+
+
+def gelsd_address() -> int:
+    """The address :func:`gelsd` calls (numpy's own ``dgelsd``), or 0 where it is not found or
+    did not give the ufunc's bits on the first use's check problems (then the ufunc serves)."""
+    if not _checked:
+        address = _find_gelsd()
+        if address:
+            rng = np.random.default_rng(0)
+            for m, n in ((1, 2), (2, 2), (7, 2), (40, 2), (300, 2), (5, 3)):
+                a, b = rng.standard_normal((m, n)), rng.standard_normal(m)
+                if m == 7:
+                    a[:, 1] = 2.0 * a[:, 0]  # rank one
+                x = np.empty(n)
+                rank = gelsd(address, a, b, _EPS * max(m, n), x)
+                want = _ufunc(a, b, _EPS * max(m, n))
+                if want is None or rank != want[1] or x.tobytes() != want[0].tobytes():
+                    address = 0
+                    break
+        _checked.append(address)
+    return _checked[0]
+
+
+def _ufunc(a: FloatArray, b: FloatArray, rcond: float) -> tuple[FloatArray, int] | None:
+    """numpy's ufunc's solution and rank (None where it reports an error)."""
+    with np.errstate(all="ignore"):  # numpy's wrapper turns "invalid" into LinAlgError
+        x, _, rank, _ = _umath_linalg.lstsq(a, b[:, None], rcond, signature="ddd->ddid")
+    if not np.isfinite(x).all():
+        return None
+    out: FloatArray = x[:, 0]
+    return out, int(rank)
 
 
 def _solve(a: FloatArray, b: FloatArray, rcond: float) -> tuple[FloatArray, int] | None:
@@ -31,12 +119,14 @@ def _solve(a: FloatArray, b: FloatArray, rcond: float) -> tuple[FloatArray, int]
     m, n = a.shape
     if m == 0 or n == 0 or b.shape[0] != m:
         return None
-    with np.errstate(all="ignore"):  # numpy's wrapper turns "invalid" into LinAlgError
-        x, _, rank, _ = _umath_linalg.lstsq(a, b[:, None], rcond, signature="ddd->ddid")
-    if not np.isfinite(x).all():
+    address = gelsd_address()
+    if not address:
+        return _ufunc(a, b, rcond)
+    x = np.empty(n)
+    rank = gelsd(address, a, b, rcond, x)
+    if rank < 0 or not np.isfinite(x).all():
         return None  # (numpy's own call then raises, or returns what it returns)
-    out: FloatArray = x[:, 0]
-    return out, int(rank)
+    return x, rank
 
 
 def lstsq(a: FloatArray, b: FloatArray, rcond: float | None = None) -> FloatArray:

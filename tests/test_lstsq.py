@@ -10,7 +10,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
-from hexplan._lstsq import line_fit, lstsq
+from hexplan._lstsq import _EPS, _ufunc, gelsd, gelsd_address, line_fit, lstsq
 
 finite = st.floats(-1e3, 1e3, allow_nan=False, allow_infinity=False)
 
@@ -78,3 +78,47 @@ def test_degenerate_and_bad_problems_behave_as_numpys() -> None:
     np.testing.assert_array_equal(  # an empty problem: numpy's own answer
         lstsq(np.zeros((0, 2)), np.zeros(0)), np.linalg.lstsq(np.zeros((0, 2)), np.zeros(0))[0]
     )
+
+
+@settings(max_examples=150, deadline=None)
+@given(
+    st.tuples(st.integers(1, 600), st.integers(1, 3)).flatmap(
+        lambda mn: st.tuples(
+            arrays(np.float64, mn, elements=finite),
+            arrays(np.float64, (mn[0],), elements=finite),
+            st.booleans(),
+        )
+    ),
+    st.sampled_from([None, 1e-10, 0.5]),
+)
+def test_the_compiled_call_is_numpys_ufunc_to_the_bit(
+    abr: tuple[np.ndarray, np.ndarray, bool], rcond: float | None
+) -> None:
+    """numpy's own dgelsd called from a kernel: the ufunc's solution and rank, bit for bit,
+    on tall, square and wide problems, rank-deficient ones among them."""
+    address = gelsd_address()
+    if not address:
+        pytest.skip("numpy's bundled LAPACK not found: the ufunc serves")
+    a, b, deficient = abr
+    if deficient and a.shape[1] > 1:
+        a[:, -1] = 3.0 * a[:, 0]
+    rc = _EPS * max(a.shape) if rcond is None else rcond
+    want = _ufunc(a, b, rc)
+    x = np.empty(a.shape[1])
+    rank = gelsd(address, a, b, rc, x)
+    assert want is not None and rank == want[1]
+    np.testing.assert_array_equal(x, want[0], strict=True)
+
+
+def test_the_ufunc_serves_where_the_compiled_call_is_off(monkeypatch: pytest.MonkeyPatch) -> None:
+    """With no LAPACK address (another numpy build, or a failed first check) the ufunc gives
+    the same bits."""
+    rng = np.random.default_rng(4)
+    a, b = rng.standard_normal((50, 2)), rng.standard_normal(50)
+    x, y = rng.standard_normal(30), rng.standard_normal(30)
+    got = lstsq(a, b), line_fit(x, y)
+    monkeypatch.setattr("hexplan._lstsq._checked", [0])
+    assert gelsd_address() == 0
+    off = lstsq(a, b), line_fit(x, y)
+    np.testing.assert_array_equal(got[0], off[0], strict=True)
+    assert got[1] == off[1]

@@ -33,8 +33,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from hexplan._jit import kernel
-from hexplan._lstsq import line_fit, lstsq
+from hexplan._jit import helper, kernel
+from hexplan._lstsq import gelsd, gelsd_address, line_fit, lstsq
 from hexplan._validation import FloatArray
 from hexplan.errors import InvalidInputError
 from hexplan.model.geometry import BodyPose
@@ -55,13 +55,46 @@ __all__ = [
 def _median(values: Any) -> float:
     """``float(np.median(values))`` of a small 1-D array, bit for bit (the two middle values'
     mean for an even count, as numpy computes it), without numpy's overhead: the recognizer
-    takes several medians of a few points per scan, and ``np.median`` costs ~30 µs each."""
-    v = np.asarray(values, dtype=float).ravel()
-    if len(v) == 0 or np.isnan(v).any():
+    takes several medians a scan, of a few points and of a few thousand (the refinement's
+    starting plane), and ``np.median`` costs ~30 µs each. NaN where any value is NaN, or none
+    is given (numpy's answers)."""
+    return _sorted_median(np.asarray(values, dtype=float).ravel())
+
+
+@helper
+def _stable_kth(v: FloatArray, part: FloatArray, k: int) -> float:
+    """The k-th value of v (no NaN) in a stable sort, as Python's ``sorted`` orders it: the
+    k-th smallest (``part``, v partitioned at k), and where that is a zero, the zero of the
+    sign that stands k-th when the zeros keep their order (0.0 == -0.0 in a sort)."""
+    x = part[k]
+    if x != 0.0:
+        return x  # (equal non-zero floats are the same bits)
+    rank = k
+    for y in v:
+        rank -= y < 0.0
+    for y in v:
+        if y == 0.0:
+            if rank == 0:
+                return y
+            rank -= 1
+    return x
+
+
+@kernel
+def _sorted_median(v: FloatArray) -> float:
+    """:func:`_median` of a 1-D float array, from selections rather than a sort (O(n))."""
+    n = v.shape[0]
+    if n == 0:
         return math.nan
-    s: list[float] = sorted(v.tolist())
-    m = len(s) // 2
-    return s[m] if len(s) % 2 else (s[m - 1] + s[m]) / 2
+    for x in v:
+        if math.isnan(x):
+            return math.nan
+    m = n // 2
+    part = np.partition(v, m)
+    if n % 2:
+        return _stable_kth(v, part, m)
+    low = np.partition(v, m - 1) if n > 1 else part
+    return (_stable_kth(v, low, m - 1) + _stable_kth(v, part, m)) / 2
 
 
 @kernel
@@ -87,6 +120,40 @@ def _gauss_newton_system(
         minus_e[i] = -(r[i] - h / den)
         J[i, 0] = -1.0 / den  # d(r - t)/da
         J[i, 1] = -(Uo[i] * den + h * du[i]) / (den * den)
+
+
+@kernel
+def _gauss_newton(
+    address: int,
+    Uo: FloatArray,
+    Zo: FloatArray,
+    r: FloatArray,
+    du: FloatArray,
+    dz: FloatArray,
+    a: float,
+    m: float,
+    out: FloatArray,
+) -> bool:
+    """:meth:`TerrainFeatureExtractor._refine_along_rays`' Gauss–Newton loop in one pass:
+    each step's system (:func:`_gauss_newton_system`) solved by numpy's own LAPACK
+    (:func:`~hexplan._lstsq.gelsd` at ``address``, as ``lstsq(J, minus_e)`` solves it), the
+    plane (a, m) into ``out``. False where a solve reports an error or is not finite: the
+    loop in Python then takes numpy's path there."""
+    n = r.shape[0]
+    J, minus_e, step = np.empty((n, 2)), np.empty(n), np.empty(2)
+    rcond = 2.220446049250313e-16 * max(n, 2)  # lstsq's default, eps · max(m, n)
+    for _ in range(10):
+        _gauss_newton_system(Uo, Zo, r, du, dz, a, m, J, minus_e)
+        if gelsd(address, J, minus_e, rcond, step) < 0:
+            return False
+        if not (math.isfinite(step[0]) and math.isfinite(step[1])):
+            return False
+        a += step[0]
+        m += step[1]
+        if abs(step[1]) < 1e-9:
+            break
+    out[0], out[1] = a, m
+    return True
 
 
 class TerrainKind(Enum):
@@ -635,6 +702,10 @@ class TerrainFeatureExtractor:
         if inner.sum() < 6:
             return angle
         Uo, Zo, r, du, dz = Uo[inner], Zo[inner], r[inner], du[inner], dz[inner]
+        address = gelsd_address()
+        plane = np.empty(2)
+        if address and _gauss_newton(address, Uo, Zo, r, du, dz, a, m, plane):
+            return math.atan(plane[1])
         J, minus_e = np.empty((len(r), 2)), np.empty(len(r))
         for _ in range(10):
             _gauss_newton_system(Uo, Zo, r, du, dz, a, m, J, minus_e)

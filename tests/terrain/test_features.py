@@ -25,7 +25,7 @@ from hexplan.terrain import (
     features,
     walk_and_recognize,
 )
-from hexplan.terrain.features import along_heading
+from hexplan.terrain.features import TerrainFeature, along_heading
 
 
 @pytest.fixture(scope="module")
@@ -265,3 +265,59 @@ def test_the_gauss_newton_system_is_numpys_to_the_bit(
     np.testing.assert_array_equal(J, np.stack((Ja, Jm), axis=1), strict=True)
     np.testing.assert_array_equal(minus_e, -e, strict=True)
     assert np.array_equal(np.signbit(minus_e), np.signbit(-e))
+
+
+def test_the_compiled_gauss_newton_loop_is_the_python_loop(
+    robot: Hexapod, limits: RobotTerrainLimits, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Slope walks recognized with the refinement's loop in one kernel (numpy's own LAPACK
+    called from it) and with the Python loop it stands for: every estimate the same, bit for
+    bit (one kernel call, or the loop, per refinement)."""
+    from hexplan._lstsq import gelsd_address
+
+    if not gelsd_address():
+        pytest.skip("numpy's bundled LAPACK not found: the Python loop is the only one")
+
+    def walk() -> list[TerrainFeature | None]:
+        out = []
+        for angle, yaw, seed in ((math.radians(33), 0.0, 0), (math.radians(12), 0.2, 1)):
+            terrain = Terrain.slope(angle, start=0.5)
+            ex, lidar = TerrainFeatureExtractor(robot, limits=limits), Lidar(seed=seed)
+            for x in np.arange(0.0, 1.4, 0.02):
+                body = BodyPose(
+                    position=(x, 0.0, terrain.height_at(x, 0.0) + 0.12), rpy=(0, 0, yaw)
+                )
+                out.append(ex.update(lidar.scan(terrain, body), body))
+        return out
+
+    calls = []
+    raw = features._gauss_newton
+    monkeypatch.setattr(features, "_gauss_newton", lambda *a: calls.append(1) or raw(*a))
+    compiled = walk()
+    monkeypatch.setattr(features, "gelsd_address", lambda: 0)  # the Python loop
+    assert walk() == compiled
+    slopes = [f for f in compiled if f is not None and f.kind is TerrainKind.SLOPE]
+    assert len(calls) > 20 and len(slopes) > 20
+
+
+@settings(max_examples=300, deadline=None)
+@given(
+    st.one_of(
+        st.lists(st.sampled_from([-0.0, 0.0, 1.0, -1.0, 0.5]), max_size=40),
+        st.lists(st.floats(-1e6, 1e6, allow_nan=False), max_size=3000),
+        st.lists(st.floats(allow_nan=True, allow_infinity=True), max_size=20),
+    )
+)
+def test_the_median_is_sorteds_middle_and_numpys(values: list[float]) -> None:
+    """The recognizer's median (selections, O(n)) is the middle of Python's stable sort, to
+    the sign of a zero, and numpy's median's value; NaN where a value is NaN or none given."""
+    from hexplan.terrain.features import _median
+
+    got = _median(values)
+    if not values or any(math.isnan(v) for v in values):
+        assert math.isnan(got)
+        return
+    s, m = sorted(values), len(values) // 2
+    want = s[m] if len(s) % 2 else (s[m - 1] + s[m]) / 2
+    assert np.array([got]).tobytes() == np.array([want]).tobytes()
+    assert got == float(np.median(values)) or (math.isnan(want) and math.isnan(got))
