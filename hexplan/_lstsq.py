@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import ctypes
 import glob
+import math
 import os
 import warnings
 
@@ -138,12 +139,60 @@ def lstsq(a: FloatArray, b: FloatArray, rcond: float | None = None) -> FloatArra
     return got[0]
 
 
+@kernel
+def _line_fit(address: int, x: FloatArray, y: FloatArray, out: FloatArray) -> int:
+    """:func:`line_fit`'s numpy lines in one pass for float64 x and y (n,): polyfit's
+    Vandermonde matrix, its columns scaled by their norms (``(lhs * lhs).sum(axis=0)``: a
+    reduction across rows, which numpy adds in row order), LAPACK's solve (:func:`gelsd`) and
+    the unscaling, (slope, intercept) into ``out``. Returns the rank, or -1 where numpy's own
+    polyfit must answer (a column's norm not positive, LAPACK's error, a result not finite)."""
+    n = x.shape[0]
+    lhs = np.empty((n, 2))
+    b = np.empty(n)
+    s0, s1 = 0.0, 0.0
+    for i in range(n):
+        xi = x[i] + 0.0  # (polyfit's own conversion: -0.0 becomes +0.0)
+        lhs[i, 0], lhs[i, 1], b[i] = xi, 1.0, y[i] + 0.0
+        s0 += xi * xi
+        s1 += 1.0
+    scale0, scale1 = math.sqrt(s0), math.sqrt(s1)
+    if not (scale0 > 0.0 and scale1 > 0.0):
+        return -1
+    for i in range(n):
+        lhs[i, 0] /= scale0
+        lhs[i, 1] /= scale1
+    c = np.empty(2)
+    rank = gelsd(address, lhs, b, n * 2.220446049250313e-16, c)
+    if rank < 0 or not (math.isfinite(c[0]) and math.isfinite(c[1])):
+        return -1
+    out[0], out[1] = c[0] / scale0, c[1] / scale1
+    return rank
+
+
 def line_fit(x: FloatArray, y: FloatArray) -> tuple[float, float]:
     """``np.polyfit(x, y, 1)`` as (slope, intercept), bit for bit, for 1-D x and y of one
     length: the same Vandermonde matrix, column scaling and LAPACK call, and the same
     ``RankWarning`` when the fit is poorly conditioned (all x equal)."""
-    xa = np.asarray(x) + 0.0  # (polyfit's own conversion: -0.0 becomes +0.0)
-    ya = np.asarray(y) + 0.0
+    xa, ya = np.asarray(x), np.asarray(y)
+    address = gelsd_address()
+    if (
+        address
+        and xa.ndim == 1
+        and ya.ndim == 1
+        and xa.dtype == np.float64
+        and ya.dtype == np.float64
+        and 0 < len(xa) == len(ya)
+    ):
+        out = np.empty(2)
+        rank = _line_fit(address, xa, ya, out)
+        if rank >= 0:
+            if rank != 2:
+                warnings.warn(
+                    "Polyfit may be poorly conditioned", np.exceptions.RankWarning, stacklevel=2
+                )
+            return float(out[0]), float(out[1])
+    xa = xa + 0.0  # (polyfit's own conversion: -0.0 becomes +0.0)
+    ya = ya + 0.0
     if xa.ndim != 1 or ya.ndim != 1 or len(xa) == 0 or len(xa) != len(ya):
         c0, c1 = np.polyfit(xa, ya, 1)  # numpy's checks and errors
         return float(c0), float(c1)

@@ -66,16 +66,17 @@ def _stable_kth(v: FloatArray, part: FloatArray, k: int) -> float:
     """The k-th value of v (no NaN) in a stable sort, as Python's ``sorted`` orders it: the
     k-th smallest (``part``, v partitioned at k), and where that is a zero, the zero of the
     sign that stands k-th when the zeros keep their order (0.0 == -0.0 in a sort)."""
-    x = part[k]
+    x: float = part[k]
     if x != 0.0:
         return x  # (equal non-zero floats are the same bits)
     rank = k
     for y in v:
         rank -= y < 0.0
-    for y in v:
-        if y == 0.0:
+    for i in range(v.shape[0]):
+        if v[i] == 0.0:
             if rank == 0:
-                return y
+                zero: float = v[i]
+                return zero
             rank -= 1
     return x
 
