@@ -91,6 +91,15 @@ def main() -> None:
             "µs",
             reference="the planning cycle's 1 ms",
         )
+        # the compiled pass decides where its ranking is clear, torch's trace elsewhere
+        x = np.asarray(obs, dtype=np.float32)
+        clear = policy._ranking(x, mask)._full is None
+        torch_us = per_call_us(lambda p=policy, m=mask, x=x: p._ranked_by_torch(x, m), repeat=3)
+        print(
+            f"{'  (this observation: ' + ('the compiled pass' if clear else 'torch') + ')':<52}"
+            f" {'through torch alone':>12} {torch_us:,.1f} µs",
+            flush=True,
+        )
     upd = per_call_us(agent._update, repeat=3, min_time=1.0) / 1e3
     print(
         f"{'DQN update (batch 32, double, joint targets)':<52} {upd:>12,.1f} ms   "
