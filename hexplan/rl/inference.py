@@ -25,8 +25,10 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Sequence
+from typing import Any
 
 import numpy as np
+import torch
 from numpy.typing import NDArray
 
 from hexplan._jit import kernel, reassociating_kernel
@@ -43,8 +45,9 @@ __all__ = ["MARGIN", "CompiledScores", "Ranking"]
 #: first tries and 8 % of ``act``'s choices (every leg's cell), against 36 and 56 % at 1e-3.
 MARGIN = 1e-4
 
-# the order of one member's weights in the packed buffer (torch's names); each matrix is
-# stored transposed (inputs × outputs), the convolution as (9·3·3, width)
+# the order of one member's parameters as the kernel reads them (torch's names), each a flat
+# view of the parameter's own memory in torch's layout (a linear layer's (outputs, inputs),
+# the convolution's (width, 9·3·3): im2col's rows)
 _PARAMETERS = (
     "context.0.weight",
     "context.0.bias",
@@ -65,20 +68,26 @@ _PARAMETERS = (
 )
 
 
-def _packed(net: GaitQNetwork) -> list[NDArray[np.float32]]:
-    """One member's parameters in :data:`_PARAMETERS`' order, as the kernel reads them."""
-    state = {k: v.detach().cpu().numpy() for k, v in net.state_dict().items()}
-    out = []
+def _views(
+    net: GaitQNetwork,
+) -> tuple[tuple[NDArray[np.float32], ...], list[tuple[Any, str, Any, int]]] | None:
+    """One member's parameters in :data:`_PARAMETERS`' order as flat float32 views of the
+    tensors' memory (so the kernel reads the weights as they are now, however they were
+    changed in place), and where each came from (its module's parameter slots, its name
+    there, the tensor and its memory's address); None where one is not a contiguous float32
+    CPU tensor."""
+    views, slots = [], []
     for name in _PARAMETERS:
-        a = state[name]
-        if name == "conv.weight":
-            a = a.reshape(a.shape[0], -1).T  # (out, 9, 3, 3) -> (81, out), im2col's columns
-        elif name == "cell_head.weight":
-            a = a.reshape(-1)
-        elif a.ndim == 2:
-            a = a.T
-        out.append(np.ascontiguousarray(a, dtype=np.float32).ravel())
-    return out
+        owner, _, leaf = name.rpartition(".")
+        module = net.get_submodule(owner)
+        t = module._parameters.get(leaf)
+        if t is None or t.device.type != "cpu" or t.dtype != torch.float32:
+            return None
+        if not t.is_contiguous():
+            return None
+        views.append(t.detach().numpy().reshape(-1))
+        slots.append((module._parameters, leaf, t, t.data_ptr()))
+    return tuple(views), slots
 
 
 @kernel
@@ -134,33 +143,34 @@ def _images(obs: NDArray[np.float32], L: int, n: int, cols: NDArray[np.float32])
 @reassociating_kernel
 def _affine(x: NDArray[np.float32], w: NDArray[np.float32], b: NDArray[np.float32], relu: bool,
             out: NDArray[np.float32]) -> None:  # fmt: skip
-    """out = x @ w + b (x (K,), w (K, O), b (O,)), through a ReLU where ``relu``."""
-    acc = b.copy()
-    for k in range(x.shape[0]):
-        a = x[k]
-        for o in range(w.shape[1]):
-            acc[o] += a * w[k, o]
-    for o in range(w.shape[1]):
-        out[o] = max(acc[o], np.float32(0.0)) if relu else acc[o]
+    """out = w @ x + b (w (O, K) as torch's linear layer holds it, x (K,), b (O,)), through
+    a ReLU where ``relu``."""
+    for o in range(w.shape[0]):
+        acc = np.float32(0.0)
+        row = w[o]
+        for k in range(x.shape[0]):
+            acc += row[k] * x[k]
+        acc += b[o]
+        out[o] = max(acc, np.float32(0.0)) if relu else acc
 
 
 @reassociating_kernel
 def _product(cols: NDArray[np.float32], w: NDArray[np.float32], out: NDArray[np.float32]) -> None:
-    """out (O, R) = (cols.T @ w).T for cols (K, R), w (K, O): the convolution, four of its
-    taps at a time along the cells (the loops LLVM vectorizes)."""
+    """out (O, R) = w @ cols for cols (K, R), w (O, K): the convolution, four of its taps at
+    a time along the cells (the loops LLVM vectorizes)."""
     K, R = cols.shape
-    for o in range(w.shape[1]):
+    for o in range(w.shape[0]):
         row = out[o]
         row[:] = 0.0
         k = 0
         while k + 3 < K:
-            b0, b1, b2, b3 = w[k, o], w[k + 1, o], w[k + 2, o], w[k + 3, o]
+            b0, b1, b2, b3 = w[o, k], w[o, k + 1], w[o, k + 2], w[o, k + 3]
             a0, a1, a2, a3 = cols[k], cols[k + 1], cols[k + 2], cols[k + 3]
             for r in range(R):
                 row[r] += (b0 * a0[r] + b1 * a1[r]) + (b2 * a2[r] + b3 * a3[r])
             k += 4
         while k < K:
-            b, a = w[k, o], cols[k]
+            b, a = w[o, k], cols[k]
             for r in range(R):
                 row[r] += b * a[r]
             k += 1
@@ -170,8 +180,7 @@ def _product(cols: NDArray[np.float32], w: NDArray[np.float32], out: NDArray[np.
 def _member(
     cols: NDArray[np.float32],
     tau: NDArray[np.float32],
-    w: NDArray[np.float32],
-    at: NDArray[np.int64],
+    w: tuple[NDArray[np.float32], ...],
     L: int,
     n: int,
     hidden: int,
@@ -181,17 +190,16 @@ def _member(
     cells: NDArray[np.float32],
 ) -> None:
     """One member's branches (:meth:`GaitQNetwork.heads`) added into out0 (phases,) and
-    cells (L, n·n); ``w`` its packed weights, ``at`` (17,) where each starts."""
+    cells (L, n·n); ``w`` its parameters (:func:`_views`)."""
     T = tau.shape[0]
-    c1w = w[at[0] : at[1]].reshape(T + L, hidden)
-    c1b, c2b = w[at[1] : at[2]], w[at[3] : at[4]]
-    c2w = w[at[2] : at[3]].reshape(hidden, width)
-    convw, convb = w[at[4] : at[5]].reshape(81, width), w[at[5] : at[6]]
-    cellw, cellb = w[at[6] : at[7]], w[at[7]]
-    t1w, t1b = w[at[8] : at[9]].reshape(T, hidden), w[at[9] : at[10]]
-    trw, trb = w[at[10] : at[11]].reshape(L * 2 * width + hidden, hidden), w[at[11] : at[12]]
-    vw, vb = w[at[12] : at[13]].reshape(hidden, 1), w[at[13] : at[14]]
-    pw, pb = w[at[14] : at[15]].reshape(hidden, phases), w[at[15] : at[16]]
+    c1w, c1b = w[0].reshape(hidden, T + L), w[1]
+    c2w, c2b = w[2].reshape(width, hidden), w[3]
+    convw, convb = w[4].reshape(width, 81), w[5]
+    cellw, cellb = w[6], w[7][0]
+    t1w, t1b = w[8].reshape(hidden, T), w[9]
+    trw, trb = w[10].reshape(hidden, L * 2 * width + hidden), w[11]
+    vw, vb = w[12].reshape(1, hidden), w[13]
+    pw, pb = w[14].reshape(phases, hidden), w[15]
     nn = n * n
     ctx_in = np.zeros(T + L, dtype=np.float32)
     ctx_in[:T] = tau
@@ -241,8 +249,7 @@ def _member(
 def _scores(
     obs: NDArray[np.float32],
     mask: NDArray[np.bool_],
-    w: NDArray[np.float32],
-    at: NDArray[np.int64],
+    members: tuple[tuple[NDArray[np.float32], ...], ...],
     swing: NDArray[np.bool_],
     L: int,
     n: int,
@@ -255,9 +262,8 @@ def _scores(
     """The joint scores (phases,) into ``scores``, each leg's best allowed cell into ``best``
     (L,) (the first of equals; 0 where none is allowed, as torch's max) and how far its
     runner-up lies below it into ``gaps`` (L,) (inf with fewer than two allowed; NaN where
-    a score is not a number), of the members whose weights ``w`` starts at ``at`` (members,
-    17), with the whole ``mask`` (phases + L·n·n); ``swing`` (phases, L) the legs each phase
-    moves."""
+    a score is not a number), of the ``members``' (each's parameters, :func:`_views`), with
+    the whole ``mask`` (phases + L·n·n); ``swing`` (phases, L) the legs each phase moves."""
     phases = swing.shape[0]
     nn = n * n
     cols = np.empty((81, L * nn), dtype=np.float32)
@@ -266,9 +272,9 @@ def _scores(
     out0 = np.zeros(phases, dtype=np.float32)
     cells = np.zeros((L, nn), dtype=np.float32)
     one = np.empty((L, nn), dtype=np.float32)
-    M = at.shape[0]
-    for k in range(M):
-        _member(cols, tau, w, at[k], L, n, hidden, width, phases, out0, one)
+    M = len(members)
+    for w in members:
+        _member(cols, tau, w, L, n, hidden, width, phases, out0, one)
         cells += one
     out0 /= np.float32(M)
     cells /= np.float32(M)
@@ -299,9 +305,11 @@ class CompiledScores:
     """A gait network's greedy ranking in one compiled call (see the module).
 
     Like :class:`~hexplan.rl.dqn.TracedScores` it is called with the network each time and
-    follows it: it packs the network's weights at the first call and again whenever the
-    network object, or any of its parameters (an optimizer's step, ``load_state_dict``:
-    torch counts each tensor's in-place changes), has changed since.
+    follows it: the kernel reads the parameters' own memory (numpy views of the tensors), so
+    a change in place (an optimizer's step, ``load_state_dict``, ``.data``) is seen at the
+    next call, and the views are made again when the network object, a parameter tensor in
+    its module's slot, or the memory under one (``.to()``, ``.double()``) is not the one
+    seen last. Weights it cannot read (not float32 on the CPU) leave the choice to torch.
 
     Args:
         swing: (phases, legs) bool, the legs each phase swings (the branch table's columns
@@ -316,20 +324,32 @@ class CompiledScores:
         if not margin > 0:
             raise InvalidInputError(f"margin must be > 0, got {margin}")
         self.margin = float(margin)
-        self._key: tuple[int, tuple[int, ...]] | None = None
+        self._key: int | None = None  # the id of the network packed
         self._packed: _Packed | None = None
 
     @staticmethod
     def supports(network: object) -> bool:
-        """Whether ``network`` is one this pass computes (a GaitQNetwork, or an ensemble)."""
+        """Whether ``network`` is of the kind this pass computes (a GaitQNetwork, or an
+        ensemble of them); :meth:`usable` also asks for float32 weights on the CPU."""
         nets = network.networks if isinstance(network, GaitQEnsemble) else [network]
         return bool(nets) and all(type(m) is GaitQNetwork for m in nets)
 
-    def _for(self, network: GaitQNetwork | GaitQEnsemble) -> _Packed:
-        key = (id(network), tuple(p._version for p in network.parameters()))
-        if self._packed is None or key != self._key:
-            self._packed = _Packed(network, self.swing)
-            self._key = key
+    def usable(self, network: object) -> bool:
+        """Whether this pass can score ``network`` as it is now (:meth:`supports`, with
+        contiguous float32 weights on the CPU)."""
+        return self.supports(network) and self._for(network) is not None  # type: ignore[arg-type]
+
+    def _for(self, network: GaitQNetwork | GaitQEnsemble) -> _Packed | None:
+        """The network's parameters as the kernel reads them: views of its tensors' memory,
+        made again where the network object is not the one seen last, or one of its
+        parameters was replaced (a new tensor in a module's slot, or new memory under it:
+        ``.to()``, ``.double()``). A change in place needs nothing: the views see it. (The
+        check reads the slots the views came from: a submodule replaced wholesale is not
+        seen; give the policy the network again, ``policy.network = net``, after that.)"""
+        p = self._packed
+        if p is None or self._key != id(network) or not p.current():
+            self._packed = _Packed.of(network, self.swing)
+            self._key = id(network)
         return self._packed
 
     def scores(
@@ -343,6 +363,11 @@ class CompiledScores:
         score is not a number) of ``network`` on one observation (size,) with its whole
         mask (phases + legs·cells²,)."""
         p = self._for(network)
+        if p is None:
+            raise InvalidInputError(
+                "CompiledScores computes a GaitQNetwork (or an ensemble) with contiguous "
+                "float32 weights on the CPU"
+            )
         o = np.ascontiguousarray(obs, dtype=np.float32).ravel()
         m = np.ascontiguousarray(mask, dtype=bool).ravel()
         if o.shape != (p.size,) or m.shape != (p.actions,):
@@ -352,10 +377,7 @@ class CompiledScores:
             )
         sc, best = np.empty(self.swing.shape[0]), np.empty(p.legs, dtype=np.int64)
         gaps = np.empty(p.legs)
-        _scores(
-            o, m, p.weights, p.starts, self.swing, p.legs, p.cells, p.hidden, p.width,
-            sc, best, gaps,
-        )  # fmt: skip
+        _scores(o, m, p.members, self.swing, p.legs, p.cells, p.hidden, p.width, sc, best, gaps)
         return sc, best, gaps
 
     def rank(
@@ -439,16 +461,15 @@ class Ranking:
 
 
 class _Packed:
-    """A network's weights as the kernel reads them: every member's parameters in
-    :data:`_PARAMETERS`' order in one float32 buffer, and where each starts."""
+    """A network's parameters as the kernel reads them: each member's as flat views of the
+    tensors' own memory (:func:`_views`), so a change to the weights in place, by any means,
+    is read at the next call; :meth:`CompiledScores._for` makes a new one where the network
+    or a parameter tensor was replaced."""
 
-    def __init__(self, network: GaitQNetwork | GaitQEnsemble, swing: NDArray[np.bool_]) -> None:
-        if not CompiledScores.supports(network):
-            raise InvalidInputError("CompiledScores computes a GaitQNetwork (or an ensemble)")
-        nets: Sequence[GaitQNetwork] = (
-            network.networks if isinstance(network, GaitQEnsemble) else [network]
-        )
-        first = nets[0]
+    def __init__(
+        self, members: tuple[tuple[NDArray[np.float32], ...], ...], first: GaitQNetwork,
+        swing: NDArray[np.bool_],
+    ) -> None:  # fmt: skip
         self.legs, self.cells = int(first.legs), int(first.cells)
         self.width = int(first.conv.out_channels)
         self.hidden = int(first.value.in_features)
@@ -459,9 +480,26 @@ class _Packed:
             )
         self.size = self.legs * 4 * self.cells**2 + int(first.tau_dim)
         self.actions = phases + self.legs * self.cells**2
-        parts = [p for m in nets for p in _packed(m)]
-        ends = np.cumsum([p.size for p in parts])
-        starts = np.concatenate(([0], ends)).astype(np.int64)
-        k = len(_PARAMETERS)
-        self.starts = np.stack([starts[i * k : (i + 1) * k + 1] for i in range(len(nets))])
-        self.weights = np.concatenate(parts).astype(np.float32)
+        self.members = members
+        self.slots: list[tuple[Any, str, Any, int]] = []
+
+    def current(self) -> bool:
+        """Whether every parameter is still the tensor its view was made from, over the
+        same memory."""
+        return all(d.get(k) is t and t.data_ptr() == ptr for d, k, t, ptr in self.slots)
+
+    @classmethod
+    def of(cls, network: object, swing: NDArray[np.bool_]) -> _Packed | None:
+        """The network's parameters, or None where the pass cannot read them (not a
+        GaitQNetwork or an ensemble of them, or weights not contiguous float32 on the CPU)."""
+        if not CompiledScores.supports(network):
+            return None
+        nets: Sequence[GaitQNetwork] = (
+            network.networks if isinstance(network, GaitQEnsemble) else [network]  # type: ignore[list-item]
+        )
+        read = [_views(m) for m in nets]
+        if any(r is None for r in read):
+            return None
+        packed = cls(tuple(r[0] for r in read if r is not None), nets[0], swing)
+        packed.slots = [slot for r in read if r is not None for slot in r[1]]
+        return packed

@@ -184,7 +184,7 @@ class GaitPolicy:
         best cells) and each leg's best allowed cell.
 
         It is read from the network's compiled pass (:class:`~hexplan.rl.inference.
-        CompiledScores`, some 0.15 ms) as far as that ranking is clear, and beyond (a near
+        CompiledScores`, 0.1-0.25 ms) as far as that ranking is clear, and beyond (a near
         tie) from torch, through a trace of the network (:class:`~hexplan.rl.dqn.
         TracedScores`: the same bits as the network called from Python, in about half the
         time) on one torch thread, as :meth:`q_values`: either way the network's own."""
@@ -194,7 +194,7 @@ class GaitPolicy:
         def exact() -> tuple[list[int], list[int]]:
             return self._ranked_by_torch(x, allowed)
 
-        if not CompiledScores.supports(self.network):
+        if not self._compiled.usable(self.network):
             phases, cells = exact()
             return Ranking(
                 phases, cells, len(phases), np.ones(len(cells), bool), self._swing, exact
@@ -227,7 +227,7 @@ class GaitPolicy:
         obs = np.zeros(self.layout.size, dtype=np.float32)
         mask = np.ones(sum(self._sizes), dtype=bool)
         self._ranked_by_torch(obs, mask)
-        if CompiledScores.supports(self.network):
+        if self._compiled.usable(self.network):
             self._compiled.scores(self.network, obs, mask)
         return self
 

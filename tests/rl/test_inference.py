@@ -124,6 +124,13 @@ def test_it_follows_the_networks_weights_and_refuses_what_it_cannot_read() -> No
     after = cs.scores(pol.network, obs, m)[0]
     np.testing.assert_array_equal(after, CompiledScores(pol._swing).scores(flat.network, obs, m)[0])
     assert not np.array_equal(before, after)
+    with torch.no_grad():  # through .data, which torch's version counter does not see
+        pol.network.phase_head.weight.data.mul_(2.0)
+    doubled = cs.scores(pol.network, obs, m)[0]
+    np.testing.assert_array_equal(
+        doubled, CompiledScores(pol._swing).scores(pol.network, obs, m)[0]
+    )
+    assert not np.array_equal(doubled, after)
     with pytest.raises(InvalidInputError, match="observation"):
         cs.scores(pol.network, obs[:-1], m)
     with pytest.raises(InvalidInputError, match="swing"):
@@ -142,3 +149,38 @@ def test_a_score_that_is_not_a_number_is_left_to_torch() -> None:
     ranking = pol._ranking(bad, info["action_mask"])
     assert ranking._certain == 0
     assert ranking.full() == pol._ranked_by_torch(bad, info["action_mask"])
+
+
+def test_weights_it_cannot_read_are_left_to_torch() -> None:
+    """A network in float64 (or off the CPU) is scored by torch alone, with the same
+    choices as ever."""
+    pol = load_policy("slope")
+    env = HexapodGaitEnv("slope", seed=9)
+    obs, info = env.reset(seed=9)
+    m = info["action_mask"]
+    want = pol._ranked(obs, m)
+    pol.network.double()
+    assert not pol._compiled.usable(pol.network)
+    with pytest.raises(InvalidInputError, match="float32"):
+        pol._compiled.scores(pol.network, obs, m)
+    pol.network.float()
+    assert pol._compiled.usable(pol.network) and pol._ranked(obs, m) == want
+
+
+def test_it_sees_a_parameter_replaced_or_moved() -> None:
+    """A new tensor in a parameter's slot, or new memory under it (``.data =``), is read
+    again: the scores are a fresh pass's."""
+    pol = load_policy("slope")
+    env = HexapodGaitEnv("slope", seed=5)
+    obs, info = env.reset(seed=5)
+    m = info["action_mask"]
+    cs = CompiledScores(pol._swing)
+    before = cs.scores(pol.network, obs, m)[0].copy()
+    head = pol.network.phase_head
+    head.weight = torch.nn.Parameter(head.weight.detach() * 3.0)
+    replaced = cs.scores(pol.network, obs, m)[0].copy()
+    trunk = pol.network.trunk[0]
+    trunk.bias.data = trunk.bias.detach() + 0.5  # (the heads' biases cancel in the scores)
+    moved = cs.scores(pol.network, obs, m)[0].copy()
+    assert not np.array_equal(replaced, before) and not np.array_equal(moved, replaced)
+    np.testing.assert_array_equal(moved, CompiledScores(pol._swing).scores(pol.network, obs, m)[0])
