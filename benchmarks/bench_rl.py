@@ -93,7 +93,7 @@ def main() -> None:
         )
         # the compiled pass decides where its ranking is clear, torch's trace elsewhere
         x = np.asarray(obs, dtype=np.float32)
-        clear = policy._ranking(x, mask)._full is None
+        clear = not policy._ranking(x, mask).asked_torch
         torch_us = per_call_us(lambda p=policy, m=mask, x=x: p._ranked_by_torch(x, m), repeat=3)
         print(
             f"{'  (this observation: ' + ('the compiled pass' if clear else 'torch') + ')':<52}"

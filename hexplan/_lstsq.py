@@ -31,9 +31,10 @@ from numpy.linalg import _umath_linalg
 from hexplan._jit import call_c, kernel
 from hexplan._validation import FloatArray
 
-__all__ = ["gelsd", "gelsd_address", "line_fit", "lstsq"]
+__all__ = ["EPS", "gelsd", "gelsd_address", "line_fit", "lstsq"]
 
-_EPS = float(np.finfo(np.float64).eps)
+#: float64's machine epsilon (numpy's lstsq and polyfit scale their ``rcond`` by it).
+EPS = float(np.finfo(np.float64).eps)
 
 
 def _find_gelsd() -> int:
@@ -93,8 +94,8 @@ def gelsd_address() -> int:
                 if m == 7:
                     a[:, 1] = 2.0 * a[:, 0]  # rank one
                 x = np.empty(n)
-                rank = gelsd(address, a, b, _EPS * max(m, n), x)
-                want = _ufunc(a, b, _EPS * max(m, n))
+                rank = gelsd(address, a, b, EPS * max(m, n), x)
+                want = _ufunc(a, b, EPS * max(m, n))
                 if want is None or rank != want[1] or x.tobytes() != want[0].tobytes():
                     address = 0
                     break
@@ -132,7 +133,7 @@ def _solve(a: FloatArray, b: FloatArray, rcond: float) -> tuple[FloatArray, int]
 
 def lstsq(a: FloatArray, b: FloatArray, rcond: float | None = None) -> FloatArray:
     """``np.linalg.lstsq(a, b, rcond)[0]``, bit for bit, for a (m, n) and b (m,)."""
-    rc = _EPS * max(a.shape[-2:], default=0) if rcond is None else float(rcond)
+    rc = EPS * max(a.shape[-2:], default=0) if rcond is None else float(rcond)
     got = _solve(a, b, rc)
     if got is None:
         return np.asarray(np.linalg.lstsq(a, b, rcond=rcond)[0], dtype=np.float64)
@@ -162,7 +163,7 @@ def _line_fit(address: int, x: FloatArray, y: FloatArray, out: FloatArray) -> in
         lhs[i, 0] /= scale0
         lhs[i, 1] /= scale1
     c = np.empty(2)
-    rank = gelsd(address, lhs, b, n * 2.220446049250313e-16, c)
+    rank = gelsd(address, lhs, b, n * EPS, c)
     if rank < 0 or not (math.isfinite(c[0]) and math.isfinite(c[1])):
         return -1
     out[0], out[1] = c[0] / scale0, c[1] / scale1
@@ -204,7 +205,7 @@ def line_fit(x: FloatArray, y: FloatArray) -> tuple[float, float]:
         c0, c1 = np.polyfit(xa, ya, 1)
         return float(c0), float(c1)
     lhs /= scale
-    got = _solve(lhs, ya, len(xa) * _EPS)
+    got = _solve(lhs, ya, len(xa) * EPS)
     if got is None:
         c0, c1 = np.polyfit(xa, ya, 1)
         return float(c0), float(c1)

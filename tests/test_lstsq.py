@@ -10,7 +10,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
-from hexplan._lstsq import _EPS, _ufunc, gelsd, gelsd_address, line_fit, lstsq
+from hexplan._lstsq import EPS, _ufunc, gelsd, gelsd_address, line_fit, lstsq
 
 finite = st.floats(-1e3, 1e3, allow_nan=False, allow_infinity=False)
 
@@ -102,7 +102,7 @@ def test_the_compiled_call_is_numpys_ufunc_to_the_bit(
     a, b, deficient = abr
     if deficient and a.shape[1] > 1:
         a[:, -1] = 3.0 * a[:, 0]
-    rc = _EPS * max(a.shape) if rcond is None else rcond
+    rc = EPS * max(a.shape) if rcond is None else rcond
     want = _ufunc(a, b, rc)
     x = np.empty(a.shape[1])
     rank = gelsd(address, a, b, rc, x)

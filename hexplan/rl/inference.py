@@ -368,6 +368,11 @@ class CompiledScores:
                 "CompiledScores computes a GaitQNetwork (or an ensemble) with contiguous "
                 "float32 weights on the CPU"
             )
+        return self._scores_of(p, obs, mask)
+
+    def _scores_of(
+        self, p: _Packed, obs: NDArray[np.float32], mask: NDArray[np.bool_]
+    ) -> tuple[NDArray[np.float64], NDArray[np.int64], NDArray[np.float64]]:
         o = np.ascontiguousarray(obs, dtype=np.float32).ravel()
         m = np.ascontiguousarray(mask, dtype=bool).ravel()
         if o.shape != (p.size,) or m.shape != (p.actions,):
@@ -382,15 +387,19 @@ class CompiledScores:
 
     def rank(
         self,
-        network: GaitQNetwork | GaitQEnsemble,
+        network: object,
         obs: NDArray[np.float32],
         mask: NDArray[np.bool_],
         exact: Callable[[], tuple[list[int], list[int]]],
-    ) -> Ranking:
+    ) -> Ranking | None:
         """``network``'s ranking of one observation's allowed phases, read lazily: the
         compiled pass's as far as it is clear, ``exact()`` (torch's ranking: the allowed
-        phases best first and each leg's best allowed cell) beyond."""
-        sc, best, gaps = self.scores(network, obs, mask)
+        phases best first and each leg's best allowed cell) beyond; None where this pass
+        cannot read the network (:meth:`usable`)."""
+        p = self._for(network) if self.supports(network) else None  # type: ignore[arg-type]
+        if p is None:
+            return None
+        sc, best, gaps = self._scores_of(p, obs, mask)
         order = np.argsort(-sc, kind="stable")
         finite = order[np.isfinite(sc[order])]
         if np.isnan(sc).any() or np.isnan(gaps).any():
@@ -433,6 +442,11 @@ class Ranking:
         self._clear, self._swing, self._exact = clear, swing, exact
         self._full: tuple[list[int], list[int]] | None = None
 
+    @property
+    def asked_torch(self) -> bool:
+        """Whether ``exact()`` (torch) has been asked so far."""
+        return self._full is not None
+
     def __len__(self) -> int:
         """How many phases are allowed (their scores are finite)."""
         return len(self.full()[0]) if self._certain == 0 else len(self._phases)
@@ -467,8 +481,8 @@ class _Packed:
     or a parameter tensor was replaced."""
 
     def __init__(
-        self, members: tuple[tuple[NDArray[np.float32], ...], ...], first: GaitQNetwork,
-        swing: NDArray[np.bool_],
+        self, members: tuple[tuple[NDArray[np.float32], ...], ...],
+        slots: list[tuple[Any, str, Any, int]], first: GaitQNetwork, swing: NDArray[np.bool_],
     ) -> None:  # fmt: skip
         self.legs, self.cells = int(first.legs), int(first.cells)
         self.width = int(first.conv.out_channels)
@@ -480,8 +494,7 @@ class _Packed:
             )
         self.size = self.legs * 4 * self.cells**2 + int(first.tau_dim)
         self.actions = phases + self.legs * self.cells**2
-        self.members = members
-        self.slots: list[tuple[Any, str, Any, int]] = []
+        self.members, self.slots = members, slots  # the views, and where each came from
 
     def current(self) -> bool:
         """Whether every parameter is still the tensor its view was made from, over the
@@ -497,9 +510,7 @@ class _Packed:
         nets: Sequence[GaitQNetwork] = (
             network.networks if isinstance(network, GaitQEnsemble) else [network]  # type: ignore[list-item]
         )
-        read = [_views(m) for m in nets]
-        if any(r is None for r in read):
+        read = [r for r in (_views(m) for m in nets) if r is not None]
+        if len(read) != len(nets):
             return None
-        packed = cls(tuple(r[0] for r in read if r is not None), nets[0], swing)
-        packed.slots = [slot for r in read if r is not None for slot in r[1]]
-        return packed
+        return cls(tuple(v for v, _ in read), [s for _, sl in read for s in sl], nets[0], swing)

@@ -194,12 +194,13 @@ class GaitPolicy:
         def exact() -> tuple[list[int], list[int]]:
             return self._ranked_by_torch(x, allowed)
 
-        if not self._compiled.usable(self.network):
+        ranking = self._compiled.rank(self.network, x, allowed, exact)
+        if ranking is None:  # weights the compiled pass cannot read: torch's ranking
             phases, cells = exact()
             return Ranking(
                 phases, cells, len(phases), np.ones(len(cells), bool), self._swing, exact
             )
-        return self._compiled.rank(self.network, x, allowed, exact)
+        return ranking
 
     def _ranked(self, obs: Any, mask: NDArray[np.bool_]) -> tuple[list[int], list[int]]:
         """The whole of :meth:`_ranking`: the allowed phases best first, each leg's best

@@ -34,7 +34,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from hexplan._jit import helper, kernel
-from hexplan._lstsq import gelsd, gelsd_address, line_fit, lstsq
+from hexplan._lstsq import EPS, gelsd, gelsd_address, line_fit, lstsq
 from hexplan._validation import FloatArray
 from hexplan.errors import InvalidInputError
 from hexplan.model.geometry import BodyPose
@@ -142,7 +142,7 @@ def _gauss_newton(
     loop in Python then takes numpy's path there."""
     n = r.shape[0]
     J, minus_e, step = np.empty((n, 2)), np.empty(n), np.empty(2)
-    rcond = 2.220446049250313e-16 * max(n, 2)  # lstsq's default, eps · max(m, n)
+    rcond = EPS * max(n, 2)  # lstsq's default, eps · max(m, n)
     for _ in range(10):
         _gauss_newton_system(Uo, Zo, r, du, dz, a, m, J, minus_e)
         if gelsd(address, J, minus_e, rcond, step) < 0:

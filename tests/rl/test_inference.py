@@ -84,7 +84,7 @@ def test_every_choice_of_a_walk_is_torchs(kind: str) -> None:
                 got = ranking.action(i)
                 want = action_to_gait([phases[i], *cells])
                 assert got[0] == phases[i] and action_to_gait(got).cells == want.cells
-            compiled += ranking._full is None
+            compiled += not ranking.asked_torch
             total += 1
             assert ranking.action(0, every_leg=True) == [phases[0], *cells]
             obs, _, term, trunc, info = env.step(pol.act(obs, info))
