@@ -26,7 +26,7 @@ from hexplan._validation import FloatArray, as_float_array
 from hexplan.errors import InvalidInputError
 from hexplan.model.geometry import BodyPose
 from hexplan.model.hexapod import NOMINAL_BODY_HEIGHT, Hexapod
-from hexplan.terrain.batch import TerrainBatch, TerrainRow, bilinear_at, terrain_row
+from hexplan.terrain.batch import TerrainBatch, TerrainRow, terrain_row
 from hexplan.terrain.elevation import ElevationMap
 from hexplan.terrain.features import TerrainFeature, TerrainKind, along_heading
 from hexplan.terrain.lidar import EmptyPointCloudError, PointCloud
@@ -38,150 +38,6 @@ __all__ = [
     "FootholdGrids",
     "leg_reach_square",
 ]
-
-
-@helper
-def _sample(
-    heights: FloatArray,
-    terrain: TerrainRow,
-    cx: float,
-    cy: float,
-    cos_yaw: float,
-    sin_yaw: float,
-    a: float,
-    b: float,
-) -> tuple[float, float, float]:
-    """The point (a, b) [m] along and across the heading from a square's centre (cx, cy) on
-    a ``terrain`` (:func:`~hexplan.terrain.batch.terrain_row`): its x, y and height (NaN off the map)."""
-    px = cx + cos_yaw * a - sin_yaw * b
-    py = cy + sin_yaw * a + cos_yaw * b
-    offset, nx, ny, ox, oy, res, x_max, y_max = terrain
-    return px, py, bilinear_at(heights, offset, nx, ny, ox, oy, res, x_max, y_max, px, py)
-
-
-@helper
-def _steps(x: float, quantum: float) -> float:
-    """``floor(x / quantum)`` for x ≥ 0, as the division rounds it, in a product: x times
-    the reciprocal lies within two ulps of the quotient, so its floor is the quotient's
-    wherever it is more than 1e-9 (relative) from a whole step; there the division decides.
-    (A division costs some 13 cycles, a product 3: this halves the grid pass's divisions.)"""
-    if x == 0.0:
-        return 0.0
-    y = x * (1.0 / quantum)
-    f: float = math.floor(y)
-    if min(y - f, f + 1.0 - y) < 1e-9 * (1.0 + y):
-        f = math.floor(x / quantum)
-    return f
-
-
-@helper
-def _key(
-    z: float,
-    med: float,
-    fa: float,
-    fb: float,
-    tie: float,
-    quanta: tuple[float, float, float, float],
-) -> float:
-    """A sample's rank in its cell (lower wins): its elevation spread from the median ``med``
-    in ``spread_quantum`` steps, then its distance from the cell centre (fractions fa, fb
-    along and across) in ``distance_quantum`` steps, then ``tie``; ``quanta`` holds the
-    cell's side, the two quanta and the distance steps per spread step (``span``)."""
-    cell, spread_quantum, distance_quantum, span = quanta
-    spread_q = _steps(abs(z - med), spread_quantum)
-    a, b = fa - 0.5, fb - 0.5
-    # the distance's steps as numpy's hypot rounds them, by :func:`_steps`'s rule: away from
-    # a step's edge the square root's, in a product; near one hypot's (some 20 ns, a square
-    # root 1: the two differ by an ulp or so, which moves a step only there)
-    d = math.sqrt(a * a + b * b) * cell * (1.0 / distance_quantum)
-    steps = math.floor(d)
-    if min(d - steps, steps + 1.0 - d) < 1e-9 * (1.0 + d):
-        steps = math.floor(math.hypot(a, b) * cell / distance_quantum)
-    key: float = spread_q * span + steps + tie
-    return key
-
-
-@helper
-def _ordered(a: float, b: float) -> tuple[float, float]:
-    return (a, b) if a <= b else (b, a)
-
-
-@helper
-def _pick4(
-    z: FloatArray,
-    frac: FloatArray,
-    tie: FloatArray,
-    cell: float,
-    spread_quantum: float,
-    distance_quantum: float,
-    span: float,
-) -> int:
-    """:func:`_pick` of four samples (the default), in straight lines: the median from a
-    five-comparator sorting network, then the four ranks."""
-    z0, z1, z2, z3 = z[0], z[1], z[2], z[3]
-    n0, n1, n2, n3 = math.isnan(z0), math.isnan(z1), math.isnan(z2), math.isnan(z3)
-    cnt = 4 - (n0 + n1 + n2 + n3)
-    if cnt == 0:
-        return -1
-    a, b = _ordered(math.inf if n0 else z0, math.inf if n1 else z1)  # unknown: last, as inf
-    c, d = _ordered(math.inf if n2 else z2, math.inf if n3 else z3)
-    a, c = _ordered(a, c)
-    b, d = _ordered(b, d)
-    b, c = _ordered(b, c)
-    med = a if cnt // 2 == 0 else b if cnt // 2 == 1 else c
-    q = (cell, spread_quantum, distance_quantum, span)
-    k0 = math.inf if n0 else _key(z0, med, frac[0, 0], frac[0, 1], tie[0], q)
-    k1 = math.inf if n1 else _key(z1, med, frac[1, 0], frac[1, 1], tie[1], q)
-    k2 = math.inf if n2 else _key(z2, med, frac[2, 0], frac[2, 1], tie[2], q)
-    k3 = math.inf if n3 else _key(z3, med, frac[3, 0], frac[3, 1], tie[3], q)
-    pick, best = (1, k1) if k1 < k0 else (0, k0)  # the first of the lowest
-    pick, best = (2, k2) if k2 < best else (pick, best)
-    return 3 if k3 < best else pick
-
-
-@helper
-def _pick(
-    z: FloatArray,
-    frac: FloatArray,
-    tie: FloatArray,
-    cell: float,
-    spread_quantum: float,
-    distance_quantum: float,
-    span: float,
-    buf: FloatArray,
-) -> int:
-    """The paper's rule on one cell's k samples: of the points on the map (z (k,) not NaN),
-    the lowest elevation spread (distance from the cell's upper median height, in
-    ``spread_quantum`` steps), then the closest to the cell centre (``frac`` (k, 2) its
-    fractions; ``distance_quantum`` steps), then the lowest ``tie`` (k,) (:func:`_key`); the
-    sample's index, or -1 where none is on the map. ``buf`` (k,) is scratch."""
-    k = z.shape[0]
-    if k == 4:
-        return _pick4(z, frac, tie, cell, spread_quantum, distance_quantum, span)
-    cnt = 0
-    for s in range(k):  # unknown heights sort last, as inf
-        known = not math.isnan(z[s])
-        buf[s] = z[s] if known else math.inf
-        cnt += known
-    if cnt == 0:
-        return -1
-    rank, med = cnt // 2, math.inf  # the value the sorted samples hold at index cnt // 2:
-    for s in range(k):  # the one with at most ``rank`` below it and more up to it
-        below = upto = 0
-        for t in range(k):
-            below += buf[t] < buf[s]
-            upto += buf[t] <= buf[s]
-        if below <= rank < upto:
-            med = buf[s]
-    best, pick = math.inf, 0
-    q = (cell, spread_quantum, distance_quantum, span)
-    for s in range(k):
-        if math.isnan(z[s]):
-            continue
-        key = _key(z[s], med, frac[s, 0], frac[s, 1], tie[s], q)
-        if key < best:
-            best, pick = key, s
-    return pick
 
 
 @helper
@@ -202,6 +58,160 @@ def _prefetch_square(
         row = offset + i * ny
         for j in range(j0, j1 + 8, 8):
             prefetch(heights, row + min(j, j1))
+
+
+@helper
+def _place(
+    terrain: TerrainRow,
+    cx: float,
+    cy: float,
+    cos_yaw: float,
+    sin_yaw: float,
+    rows: FloatArray,
+    cols: FloatArray,
+    FA: FloatArray,
+    FB: FloatArray,
+    cell: float,
+    half_side: float,
+    X: FloatArray,
+    Y: FloatArray,
+    U: FloatArray,
+    V: FloatArray,
+    inside: NDArray[np.bool_],
+) -> None:
+    """The samples of one square, centred at (cx, cy) [m] and turned by the heading, in
+    loops the compiler vectorizes: sample q at (rows[q] + FA[q], cols[q] + FB[q]) cells along and
+    across the heading, its x and y into X, Y, whether it lies on the terrain's map into
+    ``inside``, and its map coordinates, clamped, into U, V: the arithmetic of
+    :func:`~hexplan.terrain.batch.bilinear_at` (and ``bilinear_clamped``) in its order."""
+    _, nx, ny, ox, oy, res, x_max, y_max = terrain
+    u_hi, v_hi = nx - 1.000001, ny - 1.000001
+    for q in range(X.shape[0]):
+        a = (rows[q] + FA[q]) * cell - half_side
+        b = (cols[q] + FB[q]) * cell - half_side
+        px = cx + cos_yaw * a - sin_yaw * b
+        py = cy + sin_yaw * a + cos_yaw * b
+        X[q], Y[q] = px, py
+        inside[q] = px >= ox and px <= x_max and py >= oy and py <= y_max
+        U[q] = min(max((px - ox) / res, 0.0), u_hi)
+        V[q] = min(max((py - oy) / res, 0.0), v_hi)
+
+
+@helper
+def _heights_at(
+    heights: FloatArray,
+    terrain: TerrainRow,
+    U: FloatArray,
+    V: FloatArray,
+    inside: NDArray[np.bool_],
+    corners: FloatArray,
+    Z: FloatArray,
+) -> None:
+    """Each sample's bilinear height from its map coordinates U, V (:func:`_place`) into Z,
+    NaN off the map: the four corners' heights read one by one into ``corners`` (4, S), then
+    blended in a loop the compiler vectorizes, as ``bilinear_clamped`` blends them."""
+    offset, _, ny, _, _, _, _, _ = terrain
+    S = Z.shape[0]
+    for q in range(S):
+        k = offset + math.floor(U[q]) * ny + math.floor(V[q]) if inside[q] else offset
+        corners[0, q], corners[1, q] = heights[k], heights[k + ny]
+        corners[2, q], corners[3, q] = heights[k + 1], heights[k + ny + 1]
+    for q in range(S):
+        fu, fv = U[q] - np.floor(U[q]), V[q] - np.floor(V[q])
+        h = (
+            corners[0, q] * (1 - fu) * (1 - fv)
+            + corners[1, q] * fu * (1 - fv)
+            + corners[2, q] * (1 - fu) * fv
+            + corners[3, q] * fu * fv
+        )
+        Z[q] = h if inside[q] else math.nan
+
+
+@helper
+def _choose(
+    Z: FloatArray,
+    FA: FloatArray,
+    FB: FloatArray,
+    tie: FloatArray,
+    k: int,
+    quanta: tuple[float, float, float, float],
+    med: FloatArray,
+    spread: FloatArray,
+    key: FloatArray,
+    count: NDArray[np.intp],
+    choice: NDArray[np.intp],
+) -> None:
+    """The paper's rule on the k samples of each of nn cells (sample s of cell c at
+    s·nn + c of Z (heights, NaN unknown), FA and FB (its fractions along and across) and
+    ``tie``): of the samples on the map, the lowest elevation spread (distance from the cell's
+    upper median height, in ``spread_quantum`` steps), then the closest to the cell centre (in
+    ``distance_quantum`` steps), then the lowest ``tie``, the first of them where all three are
+    equal; its s into ``choice`` (nn,), or -1 where no sample is on the map. ``quanta`` holds
+    the cell's side, the two quanta and the distance steps per spread step (``span``); the
+    samples' known heights are counted into ``count`` (nn,); ``med`` (nn,), ``spread``
+    and ``key`` (S,) are scratch.
+
+    The medians of four samples (the default) come from a five-comparator sorting network,
+    any other count's from ranks; the keys are numpy's ``floor(|z − med| / spread_quantum)
+    · span + floor(hypot(fa − ½, fb − ½) · cell / distance_quantum) + tie`` to the bit, the
+    distance's steps from a square root in a product away from a step's edge (hypot costs
+    some 20 ns, a square root 1; the two differ by an ulp or so, which moves a step only
+    there) and from hypot within 1e-9 of one."""
+    cell, spread_quantum, distance_quantum, span = quanta
+    nn = choice.shape[0]
+    for c in range(nn):
+        count[c] = 0
+    for s in range(k):
+        for c in range(nn):
+            count[c] += not math.isnan(Z[s * nn + c])
+    if k == 4:  # unknown heights sort last, as inf
+        for c in range(nn):
+            z0 = Z[c] if not math.isnan(Z[c]) else math.inf
+            z1 = Z[nn + c] if not math.isnan(Z[nn + c]) else math.inf
+            z2 = Z[2 * nn + c] if not math.isnan(Z[2 * nn + c]) else math.inf
+            z3 = Z[3 * nn + c] if not math.isnan(Z[3 * nn + c]) else math.inf
+            lo0, hi0 = min(z0, z1), max(z0, z1)
+            lo1, hi1 = min(z2, z3), max(z2, z3)
+            a, x = min(lo0, lo1), max(lo0, lo1)
+            b = min(hi0, hi1)
+            b, x = min(b, x), max(b, x)
+            rank = count[c] // 2
+            med[c] = a if rank == 0 else b if rank == 1 else x
+    else:  # the value the sorted samples hold at index count // 2: the one with at most
+        for c in range(nn):  # that many below it and more up to it
+            for s in range(k):
+                z = Z[s * nn + c]
+                key[s] = z if not math.isnan(z) else math.inf  # scratch
+            rank, med[c] = count[c] // 2, math.inf
+            for s in range(k):
+                below = upto = 0
+                for t in range(k):
+                    below += key[t] < key[s]
+                    upto += key[t] <= key[s]
+                if below <= rank < upto:
+                    med[c] = key[s]
+    S = nn * k
+    for s in range(k):  # the spreads' steps, and the distances in steps before the floor
+        for c in range(nn):
+            q = s * nn + c
+            spread[q] = np.floor(abs(Z[q] - med[c]) / spread_quantum) * span
+            fa, fb = FA[q] - 0.5, FB[q] - 0.5
+            key[q] = math.sqrt(fa * fa + fb * fb) * cell * (1.0 / distance_quantum)
+    for q in range(S):
+        d = key[q]
+        steps = np.floor(d)
+        if min(d - steps, steps + 1.0 - d) < 1e-9 * (1.0 + d):
+            steps = np.floor(math.hypot(FA[q] - 0.5, FB[q] - 0.5) * cell / distance_quantum)
+        known = not math.isnan(Z[q])
+        key[q] = spread[q] + steps + tie[q] if known else math.inf
+    for c in range(nn):
+        choice[c] = 0 if count[c] > 0 else -1
+        med[c] = key[c]  # the lowest key so far
+    for s in range(1, k):
+        for c in range(nn):
+            better = key[s * nn + c] < med[c]
+            choice[c] = s if better else choice[c]
+            med[c] = key[s * nn + c] if better else med[c]
 
 
 @kernel
@@ -229,7 +239,7 @@ def _grid_cells(
     """Every cell of N bodies' squares sampled at ``frac`` (N, 6, n, n, k, 2) on the
     terrains (``params``: :attr:`TerrainBatch.params`; body b on terrain ``env[b]``), its samples
     into ``points`` (N, 6, n, n, k, 3) (x, y [m] and the height, NaN off the map) and its
-    candidate (:func:`_pick`, with the tie-breakers ``tie`` (N, 6, n, n, k)) into M
+    candidate (:func:`_choose`, with the tie-breakers ``tie`` (N, 6, n, n, k)) into M
     (N, 6, 3, n, n) and valid (N, 6, n, n), zero where a cell has no point on the map. An
     empty ``points`` or M is not written (nor is ``tie`` read without M). Returns how many
     samples lie on the map.
@@ -240,15 +250,29 @@ def _grid_cells(
     low) and at the tie-breakers' (state high, low), and gets both end states back. The
     numbers are those :meth:`FootholdGridBuilder._fractions` and ``rng.random`` give, in the
     same order: the fractions ``border + u·((1 − border) − border)`` (N, 6, n, n, k, 2),
-    then the tie-breakers (N, 6, n, n, k). ``k`` is the samples per cell."""
+    then the tie-breakers (N, 6, n, n, k). ``k`` is the samples per cell.
+
+    A square's samples go through in passes over arrays (:func:`_place`,
+    :func:`_heights_at`, :func:`_choose`), sample s of cell c at s·n² + c, so that the
+    compiler vectorizes the arithmetic: half the time of a pass cell by cell."""
     N, L, n = centers.shape[0], centers.shape[1], M.shape[-1] if M.size else points.shape[2]
     keep, pick, drawn = points.size > 0, M.size > 0, draws.size > 0
-    xs, ys, zs = np.empty(k), np.empty(k), np.empty(k)
-    buf, fc, tc = np.empty(k), np.empty((k, 2)), np.empty(k)
+    nn = n * n
+    S = nn * k
+    rows, cols = np.empty(S), np.empty(S)  # each sample's cell, along and across
+    for s in range(k):
+        for c in range(nn):
+            rows[s * nn + c], cols[s * nn + c] = c // n, c % n
+    FA, FB, TC = np.empty(S), np.empty(S), np.zeros(S)
+    X, Y, Z, U, V = np.empty(S), np.empty(S), np.empty(S), np.empty(S), np.empty(S)
+    inside = np.empty(S, dtype=np.bool_)
+    corners, med, spread, key = np.empty((4, S)), np.empty(nn), np.empty(S), np.empty(S)
+    count, choice = np.empty(nn, dtype=np.intp), np.empty(nn, dtype=np.intp)
     words = draws if drawn else np.zeros(6, dtype=np.uint64)
     a_hi, a_lo, inc_hi, inc_lo = words[0], words[1], words[2], words[3]
     b_hi, b_lo = words[4], words[5]
     width = (1.0 - border) - border
+    quanta = (cell, spread_quantum, distance_quantum, span)
     known = 0
     for b in range(N):
         terrain = terrain_row(params, env[b])
@@ -260,38 +284,50 @@ def _grid_cells(
                     heights, terrain_row(params, env[nb]), centers[nb, nl, 0],
                     centers[nb, nl, 1], extent,
                 )  # fmt: skip
-            for i in range(n):
-                for j in range(n):
+            if drawn:  # the draws in the cells' order
+                for c in range(nn):
                     for s in range(k):
-                        if drawn:
-                            u, a_hi, a_lo = next_double(a_hi, a_lo, inc_hi, inc_lo)
-                            fc[s, 0] = u * width + border
-                            u, a_hi, a_lo = next_double(a_hi, a_lo, inc_hi, inc_lo)
-                            fc[s, 1] = u * width + border
-                            if pick:
-                                tc[s], b_hi, b_lo = next_double(b_hi, b_lo, inc_hi, inc_lo)
-                        else:
-                            fc[s, 0], fc[s, 1] = frac[b, leg, i, j, s, 0], frac[b, leg, i, j, s, 1]
-                            if pick:
-                                tc[s] = tie[b, leg, i, j, s]
+                        u, a_hi, a_lo = next_double(a_hi, a_lo, inc_hi, inc_lo)
+                        FA[s * nn + c] = u * width + border
+                        u, a_hi, a_lo = next_double(a_hi, a_lo, inc_hi, inc_lo)
+                        FB[s * nn + c] = u * width + border
+                if pick:
+                    for c in range(nn):
+                        for s in range(k):
+                            TC[s * nn + c], b_hi, b_lo = next_double(b_hi, b_lo, inc_hi, inc_lo)
+            else:
+                for c in range(nn):
+                    i, j = c // n, c % n
                     for s in range(k):
-                        xs[s], ys[s], zs[s] = _sample(
-                            heights, terrain, centers[b, leg, 0], centers[b, leg, 1],
-                            cos_yaw[b], sin_yaw[b],
-                            (i + fc[s, 0]) * cell - half_side, (j + fc[s, 1]) * cell - half_side,
-                        )  # fmt: skip
-                        known += not math.isnan(zs[s])
-                        if keep:
-                            points[b, leg, i, j, s, 0] = xs[s]
-                            points[b, leg, i, j, s, 1] = ys[s]
-                            points[b, leg, i, j, s, 2] = zs[s]
-                    if not pick:
-                        continue
-                    q = _pick(zs, fc, tc, cell, spread_quantum, distance_quantum, span, buf)
-                    valid[b, leg, i, j] = q >= 0
-                    M[b, leg, 0, i, j] = xs[q] if q >= 0 else 0.0
-                    M[b, leg, 1, i, j] = ys[q] if q >= 0 else 0.0
-                    M[b, leg, 2, i, j] = zs[q] if q >= 0 else 0.0
+                        FA[s * nn + c] = frac[b, leg, i, j, s, 0]
+                        FB[s * nn + c] = frac[b, leg, i, j, s, 1]
+                        TC[s * nn + c] = tie[b, leg, i, j, s] if pick else 0.0
+            _place(
+                terrain, centers[b, leg, 0], centers[b, leg, 1], cos_yaw[b], sin_yaw[b],
+                rows, cols, FA, FB, cell, half_side, X, Y, U, V, inside,
+            )  # fmt: skip
+            _heights_at(heights, terrain, U, V, inside, corners, Z)
+            for q in range(S):
+                known += not math.isnan(Z[q])
+            if keep:
+                for c in range(nn):
+                    i, j = c // n, c % n
+                    for s in range(k):
+                        q = s * nn + c
+                        points[b, leg, i, j, s, 0] = X[q]
+                        points[b, leg, i, j, s, 1] = Y[q]
+                        points[b, leg, i, j, s, 2] = Z[q]
+            if not pick:
+                continue
+            _choose(Z, FA, FB, TC, k, quanta, med, spread, key, count, choice)
+            for c in range(nn):
+                i, j = c // n, c % n
+                q = choice[c] * nn + c
+                ok = choice[c] >= 0
+                valid[b, leg, i, j] = ok
+                M[b, leg, 0, i, j] = X[q] if ok else 0.0
+                M[b, leg, 1, i, j] = Y[q] if ok else 0.0
+                M[b, leg, 2, i, j] = Z[q] if ok else 0.0
     if drawn:
         draws[0], draws[1], draws[4], draws[5] = a_hi, a_lo, b_hi, b_lo
     return known

@@ -291,6 +291,25 @@ def builder_robot() -> Hexapod:
     return Hexapod()
 
 
+def _choose(
+    z: np.ndarray, frac: np.ndarray, tie: np.ndarray, quanta: tuple[float, float, float, float]
+) -> tuple[int, np.ndarray]:
+    """:func:`foothold._choose` on one cell of k samples: its choice and the samples' keys."""
+    k = len(z)
+    med, key = np.empty(1), np.empty(k)
+    count, choice = np.empty(1, dtype=np.intp), np.empty(1, dtype=np.intp)
+    args = (np.asarray(z, dtype=float), frac[:, 0].copy(), frac[:, 1].copy(), tie)
+    foothold._choose(*args, k, quanta, med, np.empty(k), key, count, choice)
+    assert count[0] == (~np.isnan(z)).sum()
+    return int(choice[0]), key
+
+
+def _choice(
+    z: np.ndarray, frac: np.ndarray, tie: np.ndarray, quanta: tuple[float, float, float, float]
+) -> int:
+    return _choose(z, frac, tie, quanta)[0]
+
+
 @settings(max_examples=300, deadline=None)
 @given(
     z=arrays(
@@ -302,8 +321,9 @@ def builder_robot() -> Hexapod:
     cell=st.sampled_from([0.01, 0.0125, 0.02, 0.0137]),
 )
 def test_one_cells_pick_is_the_rule(z: np.ndarray, data: st.DataObject, cell: float) -> None:
-    """The kernel's per-cell choice (any samples_per_cell, unknown heights, ties in spread and
-    in distance, distances on a step's edge) is the rule's argmin."""
+    """The kernel's per-cell choice (any samples_per_cell: the four-sample network and the
+    ranks, unknown heights, ties in spread and in distance, distances on a step's edge) is the
+    rule's argmin."""
     k = len(z)
     on_edge = st.sampled_from([0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9])  # hypot 0.1, 0.5 ...
     frac = np.array(
@@ -314,7 +334,7 @@ def test_one_cells_pick_is_the_rule(z: np.ndarray, data: st.DataObject, cell: fl
     tie = np.array(data.draw(st.lists(st.floats(0.0, 0.999), min_size=k, max_size=k)))
     sq, dq = 0.002, 0.001
     span = float(np.floor(0.71 * cell / dq) + 1)
-    got = foothold._pick(z, frac, tie, cell, sq, dq, span, np.empty(k))
+    got = _choice(z, frac, tie, (cell, sq, dq, span))
     known = ~np.isnan(z)
     if not known.any():
         assert got == -1
@@ -331,18 +351,38 @@ def _nudged(x: float, ulps: int) -> float:
     return x
 
 
-@settings(max_examples=400, deadline=None)
-@given(
-    k=st.integers(0, 400),
-    ulps=st.integers(-3, 3),
-    fraction=st.one_of(st.just(0.0), st.floats(0.0, 1.0)),
-    quantum=st.sampled_from([0.002, 0.001, 0.003, 0.0007, 0.01]),
-)
-def test_steps_are_the_division(k: int, ulps: int, fraction: float, quantum: float) -> None:
-    """The product with a fallback floors as the division does, on a step's edge (a few ulps
-    either side of k quanta) and between edges."""
-    x = max(_nudged((k + fraction) * quantum, ulps), 0.0)
-    assert foothold._steps(x, quantum) == np.floor(x / quantum)
+@pytest.mark.parametrize("k", [1, 2, 3, 4, 5, 7])
+def test_a_squares_choices_are_the_rule(k: int) -> None:
+    """:func:`_choose` over many cells at once (sample s of cell c at s·nn + c): every cell's
+    choice is numpy's argmin of the rule, with unknown heights, equal heights, spreads and
+    distances tied, and cells with no known sample."""
+    rng = np.random.default_rng(k)
+    nn, cell, sq, dq = 400, 0.016873989198356867, 0.002, 0.001
+    span = float(np.floor(0.71 * cell / dq) + 1)
+    z = np.round(rng.uniform(-0.03, 0.03, (k, nn)), 3)  # many equal heights and spreads
+    z[rng.random((k, nn)) < 0.25] = np.nan
+    z[:, :10] = np.nan  # cells off the map
+    frac = rng.choice([0.3, 0.5, 0.7, 0.2], (k, nn, 2))  # equal distances, some on an edge
+    free = rng.random(nn) < 0.3  # and anywhere in the cell
+    frac[:, free] = rng.uniform(0.05, 0.95, (k, int(free.sum()), 2))
+    tie = rng.choice([0.1, 0.2, 0.3], (k, nn))  # and equal tie-breakers
+    med, key = np.empty(nn), np.empty(k * nn)
+    count, choice = np.empty(nn, dtype=np.intp), np.empty(nn, dtype=np.intp)
+    fa, fb = frac[..., 0].ravel(), frac[..., 1].ravel()
+    foothold._choose(
+        z.ravel(), fa, fb, tie.ravel(), k, (cell, sq, dq, span), med, np.empty(k * nn), key,
+        count, choice,
+    )  # fmt: skip
+    known = ~np.isnan(z)
+    upper = np.sort(np.where(known, z, np.inf), axis=0)[known.sum(axis=0) // 2, np.arange(nn)]
+    dist_q = np.floor(np.hypot(frac[..., 0] - 0.5, frac[..., 1] - 0.5) * cell / dq)
+    with np.errstate(invalid="ignore"):
+        want = np.floor(np.abs(z - upper) / sq) * span + dist_q + tie
+    want = np.where(known, want, np.inf)
+    np.testing.assert_array_equal(count, known.sum(axis=0))
+    np.testing.assert_array_equal(key, want.ravel())
+    np.testing.assert_array_equal(choice, np.where(known.any(axis=0), want.argmin(axis=0), -1))
+    assert (choice == -1).sum() >= 10
 
 
 @settings(max_examples=600, deadline=None)
@@ -366,13 +406,13 @@ def test_a_samples_key_is_the_rule(
     tie: float,
     cell: float,
 ) -> None:
-    """:func:`_key` (products, divisions only near a step's edge) is numpy's reading of the
-    rule to the bit: spreads on and about whole steps, and a sample either anywhere in its
+    """A sample's key in :func:`_choose` (the distance's square root in a product, hypot only
+    near a step's edge) is numpy's reading of the rule to the bit: spreads on and about whole steps, and a sample either anywhere in its
     cell or on a distance step's edge (``ring`` quanta from the centre, where a product, a
     division, a square root and hypot can floor differently)."""
     sq, dq = 0.002, 0.001
     span = float(np.floor(0.71 * cell / dq) + 1)
-    z = med + _nudged(k * sq, ulps)
+    z = med - max(_nudged(k * sq, ulps), 0.0)  # at or below the other sample: the median
     if free is None:
         fa = 0.5 + ring * dq / cell * np.cos(angle)
         fb = 0.5 + ring * dq / cell * np.sin(angle)
@@ -383,7 +423,9 @@ def test_a_samples_key_is_the_rule(
         + np.floor(np.hypot(fa - 0.5, fb - 0.5) * cell / dq)
         + tie
     )
-    assert foothold._key(z, med, fa, fb, tie, (cell, sq, dq, span)) == want
+    frac = np.array([[0.5, 0.5], [fa, fb]])
+    _, key = _choose(np.array([med, z]), frac, np.array([0.0, tie]), (cell, sq, dq, span))
+    assert key[1] == want
 
 
 def test_a_generator_shared_between_threads_loses_no_draws(builder: FootholdGridBuilder) -> None:
