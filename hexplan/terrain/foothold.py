@@ -284,17 +284,21 @@ def _grid_cells(
                     heights, terrain_row(params, env[nb]), centers[nb, nl, 0],
                     centers[nb, nl, 1], extent,
                 )  # fmt: skip
-            if drawn:  # the draws in the cells' order
+            if drawn and pick:  # the draws in the cells' order, both sequences side by side
                 for c in range(nn):
                     for s in range(k):
                         u, a_hi, a_lo = next_double(a_hi, a_lo, inc_hi, inc_lo)
                         FA[s * nn + c] = u * width + border
                         u, a_hi, a_lo = next_double(a_hi, a_lo, inc_hi, inc_lo)
                         FB[s * nn + c] = u * width + border
-                if pick:
-                    for c in range(nn):
-                        for s in range(k):
-                            TC[s * nn + c], b_hi, b_lo = next_double(b_hi, b_lo, inc_hi, inc_lo)
+                        TC[s * nn + c], b_hi, b_lo = next_double(b_hi, b_lo, inc_hi, inc_lo)
+            elif drawn:
+                for c in range(nn):
+                    for s in range(k):
+                        u, a_hi, a_lo = next_double(a_hi, a_lo, inc_hi, inc_lo)
+                        FA[s * nn + c] = u * width + border
+                        u, a_hi, a_lo = next_double(a_hi, a_lo, inc_hi, inc_lo)
+                        FB[s * nn + c] = u * width + border
             else:
                 for c in range(nn):
                     i, j = c // n, c % n
