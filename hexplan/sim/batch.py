@@ -10,6 +10,11 @@ reach along the motion, every leg's reach at every swing sample, the lower legs 
 terrain at every sample (eq. 18, or FCL) and the hips and thighs (capsules), the body's
 underside. Only the posture optimizer runs
 per robot (one warm OSQP workspace, for the robots whose margin is thin).
+
+A step whose checks all pass without the posture optimizer, the common case, runs in one
+compiled pass (:func:`_clear_steps`: the same kernels on the same numbers, in the same
+order); the numpy step takes every other robot and says why its step fails. A planner's dry
+run of one robot costs some 80 µs that way instead of 600.
 """
 
 from __future__ import annotations
@@ -22,19 +27,21 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from hexplan._jit import fma, kernel
+from hexplan._jit import fma, helper, kernel
 from hexplan._validation import FloatArray
 from hexplan.errors import InvalidInputError
 from hexplan.model.geometry import BodyPose, rotation_into, rotations_from_rpy
 from hexplan.model.hexapod import Hexapod
-from hexplan.model.kinematics import ReachStatus
+from hexplan.model.kinematics import ReachStatus, _inverse_legs, _joints_world
 from hexplan.phase.posture import PostureConfig, PostureOptimizer
-from hexplan.phase.stability import GRAVITY, stability_margins
-from hexplan.phase.swing import swing_paths
+from hexplan.phase.stability import GRAVITY, _margins, stability_margins
+from hexplan.phase.swing import _path_ground, _profile, _shape, swing_paths
 from hexplan.sim.quasistatic import Outcome, QuasiStaticConfig, RobotState
 from hexplan.terrain.batch import KernelArrays, TerrainBatch, height_on
 from hexplan.terrain.collision import (
     LegTerrainCollision,
+    _legs_hit,
+    default_foot_exclusion,
     leg_collision_batch,
     leg_penetration_batch,
 )
@@ -45,6 +52,7 @@ __all__ = ["OUTCOMES", "BatchQuasiStaticSimulator", "BatchState", "BatchStepResu
 #: Outcome codes of a batch: ``OUTCOMES[code]``.
 OUTCOMES: tuple[Outcome, ...] = tuple(Outcome)
 _CODE = {o: np.int8(i) for i, o in enumerate(OUTCOMES)}
+_Profile = tuple[FloatArray, FloatArray, FloatArray]
 _FAILED = np.array([o.failed for o in OUTCOMES])
 
 
@@ -175,6 +183,218 @@ def _level_pose(
         rpy[m, 0] = min(max(math.atan(across), -limit), limit)
         rpy[m, 1] = min(max(-math.atan(along), -limit), limit)
         rpy[m, 2] = yaw[m]
+
+
+@helper
+def _projected_margins(
+    feet: FloatArray,
+    com: FloatArray,
+    S: NDArray[np.bool_],
+    p: FloatArray,
+    q: FloatArray,
+    out: FloatArray,
+) -> None:
+    """:func:`~hexplan.phase.stability.stability_margins` under the default gravity of K
+    stances (feet (K, 6, 3), centres of mass (K, 3), supports (K, 6)) into out (K,): the
+    projection onto the ground plane is ``@ _DEFAULT_BASIS`` ((1, 0, 0) and (−0, 1, 0) as
+    columns), whose products round as x + 0 and y + 0 in OpenBLAS's sums (from zero, a
+    fused chain or a plain one), then :func:`~hexplan.phase.stability._margins`; p (K, 6, 2)
+    and q (K, 2) are scratch."""
+    for k in range(feet.shape[0]):
+        for leg in range(6):
+            p[k, leg, 0], p[k, leg, 1] = feet[k, leg, 0] + 0.0, feet[k, leg, 1] + 0.0
+        q[k, 0], q[k, 1] = com[k, 0] + 0.0, com[k, 1] + 0.0
+    _margins(p, q, S, out)
+
+
+@kernel
+def _clear_steps(
+    T: KernelArrays,
+    box: tuple[FloatArray, FloatArray, FloatArray, FloatArray],
+    kin: tuple[FloatArray, ...],
+    feet: FloatArray,
+    pos: FloatArray,
+    rpy: FloatArray,
+    S: NDArray[np.bool_],
+    F: FloatArray,
+    settings: FloatArray,
+    ts: FloatArray,
+    halfway: int,
+    profile: tuple[FloatArray, FloatArray, FloatArray],
+    radius: FloatArray,
+    tolerate: NDArray[np.bool_],
+    underside: FloatArray,
+    done: NDArray[np.bool_],
+    B_pos: FloatArray,
+    B_rpy: FloatArray,
+    margin: FloatArray,
+    touching: NDArray[np.bool_],
+    paths: FloatArray,
+    new_feet: FloatArray,
+    q_new: FloatArray,
+) -> None:
+    """:meth:`BatchQuasiStaticSimulator.step` for the robots whose step passes every check
+    without the posture optimizer (``done`` (N,) True for them, their results written): the
+    same checks on the same numbers, in one pass. A robot it leaves (False) fails a check,
+    needs the posture optimizer, has a foot on a line or a held leg pressed into the
+    terrain, or asks for the stance legs' reach halfway without a sample there; the numpy
+    step takes it, and writes its reason.
+
+    ``box``: each terrain's x and y bounds (ox, oy, x_max, y_max (N,)); ``kin``:
+    :func:`~hexplan.model.kinematics._inverse_legs`' and ``_joints_world``'s leg arrays;
+    ``settings``: max pitch, rise, posture (0 never, 1 when needed, 2 always), posture margin,
+    required margin, collision (0 none, 1 segment), the foot exclusion, swing clearance,
+    set-down, the last sample before it, tolerance (0 none, 1 the start's, 2 the given legs
+    ``tolerate`` (N, 6)); ``profile``: the swing's s, h and fine (:func:`_profile`); the
+    outputs as :class:`BatchStepResult` holds them (``paths`` (N, 6, n, 3) NaN where no path).
+    """
+    mounts, cos_yaw, sin_yaw, lengths, ff, tt, ft2, lower, upper, lo_tol, up_tol, yaws = kin
+    ox, oy, x_max, y_max = box
+    s, h, fine = profile
+    max_pitch, rise, posture, posture_margin, required = (
+        settings[0], settings[1], int(settings[2]), settings[3], settings[4]
+    )  # fmt: skip
+    collide, exclusion, clearance, set_down = (
+        settings[5] > 0, settings[6], settings[7], settings[8]
+    )  # fmt: skip
+    last, tol_mode = int(settings[9]), int(settings[10])
+    n = ts.shape[0]
+    N = pos.shape[0]
+    nf = np.empty((1, 6, 3))
+    c, g, ok = np.empty((1, 3)), np.empty((1, 2)), np.empty(1, dtype=np.bool_)
+    yaw, bp, br = np.empty(1), np.empty((1, 3)), np.empty((1, 3))
+    two_feet, two_com = np.empty((2, 6, 3)), np.empty((2, 3))
+    two_S = np.empty((2, 6), dtype=np.bool_)
+    p2, q2, m2 = np.empty((2, 6, 2)), np.empty((2, 2)), np.empty(2)
+    a, b = np.empty((1, 3)), np.empty((1, 3))
+    ground, path = np.empty((1, fine.shape[0])), np.empty((1, n, 3))
+    env1 = np.empty(1, dtype=np.intp)
+    P, rp = np.empty((1, n, 3)), np.empty((1, n, 3))
+    R, in_body = np.empty((1, n, 3, 3)), np.empty((1, n, 6, 3))
+    qs, status = np.empty((n, 6, 3)), np.empty((n, 6), dtype=np.int8)
+    world, hits = np.empty((n, 6, 4, 3)), np.empty((n, 6), dtype=np.bool_)
+    envn = np.empty(n, dtype=np.intp)
+    gap = np.empty(1)
+    fb, q1, st1 = np.empty((1, 6, 3)), np.empty((1, 6, 3)), np.empty((1, 6), dtype=np.int8)
+    all_S = np.ones((1, 6), dtype=np.bool_)
+    p1, qq1, m1 = np.empty((1, 6, 2)), np.empty((1, 2)), np.empty(1)
+    for m in range(N):
+        done[m] = False
+        finite = True  # (the numpy step says what is not)
+        for j in range(3):
+            finite = finite and math.isfinite(pos[m, j]) and math.isfinite(rpy[m, j])
+            for leg in range(6):
+                finite = finite and math.isfinite(feet[m, leg, j])
+        if not finite:
+            continue
+        # the action: every swing leg on a finite foothold on its map
+        clear = True
+        for leg in range(6):
+            if S[m, leg]:
+                for j in range(3):
+                    nf[0, leg, j] = feet[m, leg, j]
+                continue
+            x, y, z = F[m, leg, 0], F[m, leg, 1], F[m, leg, 2]
+            if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(z)):
+                clear = False
+            elif not (x >= ox[m] and x <= x_max[m] and y >= oy[m] and y <= y_max[m]):
+                clear = False
+            nf[0, leg, 0], nf[0, leg, 1], nf[0, leg, 2] = x, y, z
+        if not clear:
+            continue
+        # the body over the new feet
+        _plane_fit(nf, c, g, ok)
+        if not ok[0]:
+            continue
+        yaw[0] = rpy[m, 2]
+        _level_pose(c, g, yaw, max_pitch, rise, bp, br)
+        # the margins at both ends, the old feet and supports
+        for j in range(3):
+            two_com[0, j], two_com[1, j] = pos[m, j], bp[0, j]
+        for leg in range(6):
+            two_S[0, leg] = two_S[1, leg] = S[m, leg]
+            for j in range(3):
+                two_feet[0, leg, j] = two_feet[1, leg, j] = feet[m, leg, j]
+        _projected_margins(two_feet, two_com, two_S, p2, q2, m2)
+        least = min(m2[0], m2[1])
+        if posture == 2 or (posture == 1 and least < posture_margin):
+            continue
+        if least < required:
+            continue
+        # the swing paths
+        for leg in range(6):
+            for k in range(n):
+                for j in range(3):
+                    paths[m, leg, k, j] = math.nan
+        env1[0] = m
+        for leg in range(6):
+            if S[m, leg]:
+                continue
+            for j in range(3):
+                a[0, j], b[0, j] = feet[m, leg, j], nf[0, leg, j]
+            _path_ground(T, env1, a, b, fine, ground)
+            _shape(a, b, s, h, ground, clearance, set_down, last, path)
+            for k in range(n):
+                for j in range(3):
+                    paths[m, leg, k, j] = path[0, k, j]
+        # every foot in the body along the motion; their inverse kinematics
+        _sample_poses(
+            pos[m : m + 1], bp, rpy[m : m + 1], br, ts, feet[m : m + 1], paths[m : m + 1],
+            ~S[m : m + 1], P, rp, R, in_body,
+        )  # fmt: skip
+        _inverse_legs(
+            in_body[0], mounts, cos_yaw, sin_yaw, lengths, ff, tt, ft2, lower, upper, lo_tol,
+            up_tol, qs, status,
+        )  # fmt: skip
+        reach = True
+        for k in range(n):
+            for leg in range(6):
+                reach = reach and status[k, leg] == 0
+        if not reach or halfway < 0:
+            continue
+        # the links against the terrain at every sample
+        if collide:
+            _joints_world(qs, mounts, yaws, lengths, R[0], P[0], world)
+            for k in range(n):
+                envn[k] = m
+            _legs_hit(T, envn, world, radius, 3, True, exclusion, hits)
+            for leg in range(6):
+                touching[m, leg] = hits[0, leg]
+            held = False
+            for leg in range(6):
+                tol = hits[0, leg] if tol_mode == 1 else tol_mode == 2 and tolerate[m, leg]
+                if tol:
+                    hits[0, leg] = False
+                    held = held or S[m, leg]
+            if held:
+                continue
+            hit = False
+            for k in range(n):
+                for leg in range(6):
+                    hit = hit or hits[k, leg]
+            if hit:
+                continue
+        else:
+            for leg in range(6):
+                touching[m, leg] = False
+        # the underside
+        _underside_gaps(T, env1, bp, br, underside, gap)
+        if gap[0] < 0.0:
+            continue
+        # the new state
+        _into_body(nf, bp, br, fb)
+        _inverse_legs(
+            fb, mounts, cos_yaw, sin_yaw, lengths, ff, tt, ft2, lower, upper, lo_tol, up_tol,
+            q1, st1,
+        )  # fmt: skip
+        _projected_margins(nf, bp, all_S, p1, qq1, m1)
+        margin[m] = min(least, m1[0])
+        for j in range(3):
+            B_pos[m, j], B_rpy[m, j] = bp[0, j], br[0, j]
+        for leg in range(6):
+            for j in range(3):
+                new_feet[m, leg, j], q_new[m, leg, j] = nf[0, leg, j], q1[0, leg, j]
+        done[m] = True
 
 
 @dataclass(frozen=True, slots=True, eq=False)
@@ -310,9 +530,49 @@ class BatchQuasiStaticSimulator:
         # reads its IK from the swing samples' (else it has its own)
         mid = int(np.argmin(np.abs(self._ts - 0.5)))
         self._halfway: int | None = mid if self._ts[mid] == 0.5 else None
+        self._clear = self._clear_setup()
 
     def __len__(self) -> int:
         return len(self.terrains)
+
+    def _clear_setup(
+        self,
+    ) -> tuple[FloatArray, tuple[FloatArray, ...], _Profile, FloatArray] | None:
+        """What :func:`_clear_steps` takes beside the robots (settings, the legs' kinematic
+        arrays, the swing's profile, the links' radii); None where the numpy step must take
+        every robot: FCL's leg checks, Pinocchio's kinematics, swing samples without t = ½,
+        or a swing clearance that is not a finite, non-negative number (its error is the
+        numpy step's)."""
+        cfg, robot = self.config, self.robot
+        clearance = cfg.swing.clearance
+        if not robot.analytic or cfg.collision == "fcl" or self._halfway is None:
+            return None
+        if not (isinstance(clearance, int | float) and math.isfinite(clearance) and clearance >= 0):
+            return None
+        k = robot._kin
+        kin = (
+            k.mounts, k._cos_yaw, k._sin_yaw, k.lengths, k._ff, k._tt, k._ft2, k.lower,
+            k.upper, k._lower_tol, k._upper_tol, k.yaws,
+        )  # fmt: skip
+        s, h, fine, last = _profile(int(cfg.swing.samples), float(cfg.swing.set_down))
+        legs, extra = robot.geometry.legs, cfg.leg_clearance
+        radius = np.array(
+            [
+                [leg.coxa_radius + extra for leg in legs],
+                [leg.femur_radius + extra for leg in legs],
+                [leg.tibia_radius + extra for leg in legs],
+            ]
+        )
+        posture = {"never": 0, "when_needed": 1, "always": 2}[cfg.posture]
+        settings = np.array(
+            [
+                cfg.max_pitch, cfg.body_height - self.foot_radius, posture, cfg.posture_margin,
+                cfg.required_margin, cfg.collision == "segment", default_foot_exclusion(robot),
+                clearance, cfg.swing.set_down, last, 0.0,
+            ],
+            dtype=float,
+        )  # fmt: skip
+        return settings, kin, (s, h, fine), radius
 
     def replace_terrain(self, i: int, terrain: Terrain) -> None:
         """Robot ``i`` walks on ``terrain`` from now on (same grid shape as before)."""
@@ -407,13 +667,75 @@ class BatchQuasiStaticSimulator:
         tx = np.broadcast_to(
             np.asarray(cfg.target_x if target_x is None else target_x, dtype=float), (N,)
         )
+        if isinstance(tolerate, str) and tolerate != "start":
+            raise InvalidInputError(f"tolerate takes legs (N, 6) or 'start', got {tolerate!r}")
+        given = None
+        if tolerate is not None and not isinstance(tolerate, str):
+            given = np.asarray(tolerate, dtype=bool).reshape(N, 6)
+        if self._clear is None:  # FCL, Pinocchio's kinematics or no halfway sample
+            return self._step(state, S, F, tx, given if given is not None else tolerate)
+        # the robots whose step passes every check without the posture optimizer, in one
+        # pass; the numpy step takes the others, and says why theirs fails
+        n = len(self._ts)
+        done = np.empty(N, dtype=bool)
+        B_pos, B_rpy, margin = np.empty((N, 3)), np.empty((N, 3)), np.empty(N)
+        touching = np.zeros((N, 6), dtype=bool)
+        paths, new_feet, q = np.empty((N, 6, n, 3)), np.empty((N, 6, 3)), np.empty((N, 6, 3))
+        settings, kin, profile, radius = self._clear
+        settings = settings.copy()
+        settings[-1] = 0 if tolerate is None else 2 if given is not None else 1
+        t, c = self.terrains, np.ascontiguousarray
+        _clear_steps(
+            t.arrays, (t.ox, t.oy, t.x_max, t.y_max), kin, c(state.feet, dtype=float),
+            c(state.position, dtype=float), c(state.rpy, dtype=float), c(S), c(F), settings,
+            self._ts, -1 if self._halfway is None else self._halfway, profile, radius,
+            np.zeros((N, 6), dtype=bool) if given is None else c(given), self._underside,
+            done, B_pos, B_rpy, margin, touching, paths, new_feet, q,
+        )  # fmt: skip
+        rest = np.flatnonzero(~done)
+        if len(rest) == N:
+            return self._step(state, S, F, tx, given if given is not None else tolerate)
+        steps = state.steps + done
+        code = np.where(B_pos[:, 0] >= tx, _CODE[Outcome.REACHED], _CODE[Outcome.OK])
+        progress = np.where(done, B_pos[:, 0] - state.position[:, 0], 0.0)
+        reasons = [""] * N
+        new = BatchState(B_pos.copy(), B_rpy.copy(), new_feet, q, steps)
+        if len(rest):
+            part = BatchState(
+                state.position[rest], state.rpy[rest], state.feet[rest], state.q[rest],
+                state.steps[rest],
+            )  # fmt: skip
+            held = given[rest] if given is not None else tolerate
+            sub = self._step(part, S[rest], F[rest], tx[rest], held, env=rest)
+            for name in ("position", "rpy", "feet", "q", "steps"):
+                getattr(new, name)[rest] = getattr(sub.state, name)
+            code[rest], margin[rest], progress[rest] = sub.outcome, sub.margin, sub.progress
+            B_pos[rest], B_rpy[rest] = sub.planned_position, sub.planned_rpy
+            touching[rest], paths[rest] = sub.touching, sub.swing_paths
+            for i, why in zip(rest.tolist(), sub.reasons, strict=True):
+                reasons[i] = why
+        return BatchStepResult(
+            new, code.astype(np.int8), margin, progress, B_pos, B_rpy, reasons, touching, paths
+        )
+
+    def _step(
+        self,
+        state: BatchState,
+        S: NDArray[Any],
+        F: NDArray[Any],
+        tx: NDArray[Any],
+        tolerate: Any,
+        env: NDArray[np.intp] | None = None,
+    ) -> BatchStepResult:
+        """:meth:`step` in numpy, every check on every robot and each failure's reason;
+        robot i on terrain ``env[i]`` (default i)."""
+        cfg = self.config
+        N = len(state)
         swing = ~S
         from_start = isinstance(tolerate, str)
-        if from_start and tolerate != "start":
-            raise InvalidInputError(f"tolerate takes legs (N, 6) or 'start', got {tolerate!r}")
         touching = np.zeros((N, 6), dtype=bool)
         swing_out = np.full((N, 6, len(self._ts), 3), np.nan)
-        env = np.arange(N)
+        env = np.arange(N) if env is None else env
         code = np.full(N, _CODE[Outcome.OK])
         reasons = [""] * N
         margin = np.full(N, -math.inf)
@@ -489,7 +811,7 @@ class BatchQuasiStaticSimulator:
             if len(si):
                 e_sw = idx[si]
                 _, paths = swing_paths(
-                    state.feet[e_sw, sl], new_feet[e_sw, sl], (self.terrains, e_sw), cfg.swing
+                    state.feet[e_sw, sl], new_feet[e_sw, sl], (self.terrains, env[e_sw]), cfg.swing
                 )
                 swing_out[e_sw, sl] = paths
             # the body's poses along its motion (M, n, 3), (M, n, 3, 3) and every foot in it
@@ -548,7 +870,7 @@ class BatchQuasiStaticSimulator:
             if cfg.collision != "none":
                 keep = live[idx]
                 hits = self._leg_hits(
-                    idx[keep], q_samples[keep], P[keep], R[keep], rp[keep]
+                    env[idx[keep]], q_samples[keep], P[keep], R[keep], rp[keep]
                 )  # (K, n, 6)
                 touching[idx[keep]] = hits[:, 0]
                 if tolerate is not None:
@@ -561,7 +883,7 @@ class BatchQuasiStaticSimulator:
                     held = tol & S[idx[keep]]  # tolerated and standing: may not go deeper
                     if held.any():
                         hits = self._deepening(
-                            idx[keep], q_samples[keep], P[keep], R[keep], hits, held
+                            env[idx[keep]], q_samples[keep], P[keep], R[keep], hits, held
                         )
                 checked = idx[keep]  # ascending, as idx
                 hit_any = np.zeros(N, dtype=bool)
@@ -579,7 +901,7 @@ class BatchQuasiStaticSimulator:
         if len(idx):
             t = self.terrains
             gap = np.empty(len(idx))
-            _underside_gaps(t.arrays, idx, B_pos[idx], B_rpy[idx], self._underside, gap)
+            _underside_gaps(t.arrays, env[idx], B_pos[idx], B_rpy[idx], self._underside, gap)
             low = np.zeros(N, dtype=bool)
             low[idx] = gap < 0.0
             under = idx

@@ -285,3 +285,60 @@ def test_some_robots_reset_as_in_the_whole_batch(robot: Hexapod) -> None:
         sim.reset(0.0, env=[N])
     with pytest.raises(InvalidInputError, match="2 rows but 3 robots"):
         whole.put_rows(np.array([0, 1]), part)
+
+
+def _same(a: np.ndarray, b: np.ndarray) -> bool:
+    """The same shape, dtype and bytes (NaNs and the signs of zeros included)."""
+    a, b = np.asarray(a), np.asarray(b)
+    return a.shape == b.shape and a.dtype == b.dtype and a.tobytes() == b.tobytes()
+
+
+@pytest.mark.parametrize(
+    "settings",
+    [
+        {},
+        {"posture": "never", "max_pitch": 0.3},
+        {"posture": "always"},
+        {"collision": "none", "required_margin": 0.02},
+        {"leg_clearance": 0.01, "swing": SwingConfig(clearance=0.05, set_down=0.0)},
+    ],
+)
+def test_the_one_pass_step_is_the_numpy_step(robot: Hexapod, settings: dict) -> None:
+    """``step`` runs the robots whose step passes every check without the posture optimizer
+    in one compiled pass (:func:`_clear_steps`) and the rest in numpy: every field of the
+    result is the numpy step's for every robot, to the bit, with no tolerance, the start's
+    and given legs; and both paths are taken. (Two simulators, each with its own warm
+    posture optimizer: the one pass leaves the same robots to it, in the same order.)"""
+    cfg = QuasiStaticConfig(target_x=0.3, **settings)
+    terrains = [sample_scenario(SCENARIO_KINDS[i % 6], 60 + i).terrain for i in range(12)]
+    batch, numpy_only = (BatchQuasiStaticSimulator(robot, terrains, cfg) for _ in range(2))
+    numpy_only._clear = None
+    singles = [QuasiStaticSimulator(robot, t, cfg) for t in terrains]
+    numpy_step = batch._step
+    sent = [0]
+
+    def spy(state: BatchState, *args: object, **kw: object) -> object:
+        sent[0] += len(state)
+        return numpy_step(state, *args, **kw)  # type: ignore[arg-type]
+
+    batch._step = spy  # type: ignore[method-assign,assignment]
+    rng = np.random.default_rng(7)
+    steps = touched = 0
+    for k in range(12):
+        if k % 6 == 0:  # from the start, then where some legs touch a riser already
+            state = batch.reset(0.0 if k == 0 else 0.75)
+            touched += int(batch.contacts(state).sum())
+        S, F, _ = _random_actions(singles, state, rng)
+        for tol in (None, "start", rng.random((len(terrains), 6)) < 0.3):
+            got = batch.step(state, S, F, tolerate=tol)
+            want = numpy_only.step(state, S, F, tolerate=tol)
+            steps += len(terrains)
+            for name in ("position", "rpy", "feet", "q", "steps"):
+                assert _same(getattr(got.state, name), getattr(want.state, name)), name
+            for name in ("outcome", "margin", "progress", "planned_position", "planned_rpy"):
+                assert _same(getattr(got, name), getattr(want, name)), name
+            assert _same(got.touching, want.touching) and _same(got.swing_paths, want.swing_paths)
+            assert got.reasons == want.reasons
+        state = state.replace_rows(~got.failed, got.state)
+    assert 0 < sent[0] < steps if cfg.posture != "always" else sent[0] == steps
+    assert touched > 0 or cfg.collision == "none"
