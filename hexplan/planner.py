@@ -16,6 +16,7 @@ trajectory is sent one control period at a time, and the episode record keeps th
 
 from __future__ import annotations
 
+import functools
 import math
 from collections import Counter, deque
 from collections.abc import Callable, Iterable
@@ -25,10 +26,11 @@ from typing import Any, Literal
 import numpy as np
 from numpy.typing import NDArray
 
+from hexplan._jit import fma, helper, kernel
 from hexplan._validation import FloatArray, finite_scalar
 from hexplan.errors import InvalidInputError
 from hexplan.model.backend import JointBackend
-from hexplan.model.geometry import BodyPose, rotations_from_rpy
+from hexplan.model.geometry import BodyPose, rotation_into
 from hexplan.model.hexapod import Hexapod
 from hexplan.phase.action import GaitAction
 from hexplan.phase.free_gait import FreeGaitPlanner
@@ -320,6 +322,86 @@ class Episode:
     @property
     def distance(self) -> float:
         return float(self.body[-1].position[0] - self.body[0].position[0]) if self.body else 0.0
+
+
+@functools.lru_cache(maxsize=16)
+def _unit_grid(n: int) -> FloatArray:
+    """``np.linspace(0.0, 1.0, n)``, read-only, once per n."""
+    out = np.linspace(0.0, 1.0, n)
+    out.setflags(write=False)
+    return out
+
+
+@helper
+def _interp(x: float, xp: FloatArray, fp: FloatArray) -> float:
+    """``np.interp(x, xp, fp)`` for increasing xp: numpy's rules and arithmetic (its
+    ``arr_interp``: the ends held, an exact knot's own value, the slope form)."""
+    n = xp.shape[0]
+    if math.isnan(x):
+        return x
+    if x < xp[0]:
+        return float(fp[0])
+    if x > xp[n - 1]:
+        return float(fp[n - 1])
+    lo, hi = 0, n  # the last j with xp[j] <= x
+    while lo < hi:
+        mid = (lo + hi) // 2
+        if x >= xp[mid]:
+            lo = mid + 1
+        else:
+            hi = mid
+    j = lo - 1
+    if j == n - 1 or xp[j] == x:
+        return float(fp[j])
+    slope = (fp[j + 1] - fp[j]) / (xp[j + 1] - xp[j])
+    y: float = slope * (x - xp[j]) + fp[j]
+    if math.isnan(y):  # NaN one way: the other
+        y = slope * (x - xp[j + 1]) + fp[j + 1]
+        if math.isnan(y) and fp[j] == fp[j + 1]:
+            y = fp[j]
+    return y
+
+
+@kernel
+def _joint_targets(
+    ts: FloatArray,
+    knots: FloatArray,
+    P: FloatArray,
+    A: FloatArray,
+    feet: FloatArray,
+    legs: NDArray[np.intp],
+    s: FloatArray,
+    paths: FloatArray,
+    Pt: FloatArray,
+    At: FloatArray,
+    F: FloatArray,
+    R: FloatArray,
+    in_body: FloatArray,
+) -> None:
+    """A step's targets at the times ts (k,) in [0, 1]: the body along its path (positions
+    P and rpy A (K, 3) at ``knots`` (K,), piecewise linear) into Pt, At (k, 3) and its
+    rotations into R (k, 3, 3); the feet (6, 3), the swing ``legs`` (L,) along their
+    ``paths`` (L, S, 3) at ``s`` (S,), into F (k, 6, 3); and F in the body into in_body
+    (k, 6, 3). numpy's ``np.interp`` per coordinate, ``rotations_from_rpy`` and
+    ``(F - Pt[:, None]) @ R`` (:func:`~hexplan._jit.fma`'s chain), in one pass."""
+    for t in range(ts.shape[0]):
+        x = ts[t]
+        for j in range(3):
+            Pt[t, j] = _interp(x, knots, P[:, j])
+            At[t, j] = _interp(x, knots, A[:, j])
+        rotation_into(At[t, 0], At[t, 1], At[t, 2], R[t])
+        for leg in range(6):
+            for j in range(3):
+                F[t, leg, j] = feet[leg, j]
+        for i in range(legs.shape[0]):
+            for j in range(3):
+                F[t, legs[i], j] = _interp(x, s, paths[i, :, j])
+        for leg in range(6):
+            v0, v1, v2 = F[t, leg, 0] - Pt[t, 0], F[t, leg, 1] - Pt[t, 1], F[t, leg, 2] - Pt[t, 2]
+            for j in range(3):
+                in_body[t, leg, j] = fma(
+                    v2, R[t, 2, j], fma(v1, R[t, 1, j], fma(v0, R[t, 0, j], 0.0))
+                )
 
 
 def _tally(results: Iterable[StepResult]) -> tuple[str, ...]:
@@ -799,18 +881,15 @@ class GaitPlanner:
     ) -> StepPlan:
         cfg = self.config
         k = max(2, round(cfg.step_time / cfg.control_period))
-        ts = np.linspace(0.0, 1.0, k + 1)[1:]  # the targets after each control period
+        ts = _unit_grid(k + 1)[1:]  # the targets after each control period
         path = res.body_path or (state.body, res.state.body)
-        # the body along its path (piecewise linear through the dry run's poses)
-        knots = np.linspace(0.0, 1.0, len(path))
+        # the body along its path (piecewise linear through the dry run's poses), the swing
+        # feet along theirs, and the feet in the body, in one pass (_joint_targets)
         P = np.array([p.position for p in path])
         R = np.array([p.rpy for p in path])
-        Pt = np.column_stack([np.interp(ts, knots, P[:, d]) for d in range(3)])
-        Rt = np.column_stack([np.interp(ts, knots, R[:, d]) for d in range(3)])
-        bodies = BodyPose.sequence(Pt, Rt)
-        feet = np.broadcast_to(state.feet, (k, 6, 3)).copy()
         swing_cfg = replace(cfg.sim.swing, samples=max(cfg.sim.swing.samples, 9))
         legs = list(action.phase.swing_legs)
+        pts = np.zeros((0, 2, 3))
         if legs:
             pts = res.swing_paths[legs]  # (L, S, 3): the dry run's, when it has the shape
             if swing_cfg != cfg.sim.swing or not np.isfinite(pts).all():
@@ -820,13 +899,15 @@ class GaitPlanner:
                     lambda x, y: self.terrain.height_at(x, y, outside="nan"),
                     swing_cfg,
                 )
-            s = np.linspace(0.0, 1.0, pts.shape[1])
-            for i, leg in enumerate(legs):
-                feet[:, leg] = np.column_stack([np.interp(ts, s, pts[i, :, d]) for d in range(3)])
-        Rb = rotations_from_rpy(Rt)  # (k, 3, 3) body → world: the bodies' own rotations
-        in_body = (feet - Pt[:, None]) @ Rb
-        sol = self.robot.inverse_kinematics_batch(in_body)
-        q = self.robot.clamp_to_limits(sol.q)
+        Pt, Rt, feet = np.empty((k, 3)), np.empty((k, 3)), np.empty((k, 6, 3))
+        in_body = np.empty((k, 6, 3))
+        _joint_targets(
+            ts, _unit_grid(len(path)), P, R, np.ascontiguousarray(state.feet, dtype=float),
+            np.array(legs, dtype=np.intp), _unit_grid(pts.shape[1]),
+            np.ascontiguousarray(pts, dtype=float), Pt, Rt, feet, np.empty((k, 3, 3)), in_body,
+        )  # fmt: skip
+        bodies = BodyPose.sequence(Pt, Rt)
+        q = self.robot.clamped_inverse_batch(in_body)
         return StepPlan(
             action,
             who,

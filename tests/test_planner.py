@@ -8,10 +8,14 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
+from hexplan import planner as planner_module
 from hexplan.errors import InvalidInputError
 from hexplan.model import BodyPose, Hexapod
 from hexplan.model.backend import MockBackend
+from hexplan.model.geometry import rotations_from_rpy
 from hexplan.phase.tripod import TripodPlanner
 from hexplan.planner import (
     REFUSED_EDGE,
@@ -734,3 +738,52 @@ def test_a_policy_that_plans_forward_but_stays_in_place_gives_way(
         assert gp.refusals == {REFUSED_STALL: 1}
     else:
         assert who == ["learned:slope"] * 5 and not gp.refusals
+
+
+@settings(max_examples=300, deadline=None)
+@given(
+    xp=st.lists(st.floats(-2.0, 2.0), min_size=2, max_size=9, unique=True).map(sorted),
+    fp=st.lists(st.floats(-1e3, 1e3) | st.just(np.inf) | st.just(np.nan), min_size=9, max_size=9),
+    data=st.data(),
+)
+def test_interpolation_is_numpys(xp: list[float], fp: list[float], data: st.DataObject) -> None:
+    """The trajectory pass's ``_interp`` is ``np.interp`` to the bit: between knots, on them,
+    past both ends, at NaN, and over infinite or NaN values (numpy's retries)."""
+    x = np.array(xp)
+    f = np.array(fp[: len(xp)])
+    at = data.draw(
+        st.lists(
+            st.sampled_from(xp) | st.floats(-3.0, 3.0) | st.just(np.nan), min_size=1, max_size=8
+        )
+    )
+    want = np.interp(np.array(at), x, f)
+    got = np.array([planner_module._interp(v, x, f) for v in at])
+    assert got.tobytes() == want.tobytes()
+
+
+def test_a_steps_joint_targets_are_the_numpy_lines(robot: Hexapod) -> None:
+    """``_joint_targets`` gives what the trajectory's numpy lines gave, to the bit: the body
+    along its path, the swing feet along theirs, the rotations and the feet in the body."""
+    rng = np.random.default_rng(5)
+    for k, K, S, legs in ((25, 3, 9, [0, 2, 4]), (7, 2, 12, [1]), (40, 5, 9, [])):
+        ts = np.linspace(0.0, 1.0, k + 1)[1:]
+        knots, s = np.linspace(0.0, 1.0, K), np.linspace(0.0, 1.0, S)
+        P, A = rng.normal(0, 0.3, (K, 3)), rng.normal(0, 0.4, (K, 3))
+        feet, paths = rng.normal(0, 0.2, (6, 3)), rng.normal(0, 0.2, (len(legs), S, 3))
+        Pt, At, F = np.empty((k, 3)), np.empty((k, 3)), np.empty((k, 6, 3))
+        R, in_body = np.empty((k, 3, 3)), np.empty((k, 6, 3))
+        planner_module._joint_targets(
+            ts, knots, P, A, feet, np.array(legs, dtype=np.intp), s,
+            paths.reshape(len(legs), S, 3), Pt, At, F, R, in_body,
+        )  # fmt: skip
+        want_P = np.column_stack([np.interp(ts, knots, P[:, d]) for d in range(3)])
+        want_A = np.column_stack([np.interp(ts, knots, A[:, d]) for d in range(3)])
+        want_F = np.broadcast_to(feet, (k, 6, 3)).copy()
+        for i, leg in enumerate(legs):
+            want_F[:, leg] = np.column_stack([np.interp(ts, s, paths[i, :, d]) for d in range(3)])
+        want_R = rotations_from_rpy(want_A)
+        for got, want in (
+            (Pt, want_P), (At, want_A), (F, want_F), (R, want_R),
+            (in_body, (want_F - want_P[:, None]) @ want_R),
+        ):  # fmt: skip
+            assert got.tobytes() == want.tobytes()

@@ -272,6 +272,15 @@ class Hexapod:
         ok = (qa >= self._lower) & (qa <= self._upper)
         return ok if batched else ok[0]
 
+    def clamped_inverse_batch(self, feet: Any) -> FloatArray:
+        """(N, 6, 3) foot targets in the body frame [m] → (N, 6, 3) joint angles within the
+        limits: :meth:`clamp_to_limits` of :meth:`inverse_kinematics_batch`'s ``q`` (one
+        compiled pass for closed-form legs)."""
+        fa = as_float_array("feet", feet, (None, 6, 3))
+        if self.analytic:
+            return self._kin.inverse_clamped(fa, self._lower, self._upper)
+        return self.clamp_to_limits(self.inverse_kinematics_batch(fa).q)
+
     def clamp_to_limits(self, q: Any) -> FloatArray:
         """Joint angles clipped into their limits [rad]."""
         qa, batched = as_batch_array("q", q, (6, 3))

@@ -213,6 +213,19 @@ class LegKinematics:
         )  # fmt: skip
         return q.reshape(f.shape), status.reshape(f.shape[:-1])
 
+    def inverse_clamped(self, feet: FloatArray, lower: FloatArray, upper: FloatArray) -> FloatArray:
+        """``np.clip(inverse_batch(feet)[0], lower, upper)`` for feet (M, 6, 3) in the body
+        frame [m], in one compiled pass (:func:`_inverse_clamped`): a trajectory's joint
+        targets, never outside the limits."""
+        f = np.ascontiguousarray(feet, dtype=float).reshape(-1, 6, 3)
+        q = np.empty(f.shape)
+        arrays = (
+            self.mounts, self._cos_yaw, self._sin_yaw, self.lengths, self._ff, self._tt,
+            self._ft2, self.lower, self.upper, self._lower_tol, self._upper_tol,
+        )  # fmt: skip
+        _inverse_clamped(f, arrays, lower, upper, q, np.empty(f.shape[:2], dtype=np.int8))
+        return q.reshape(np.shape(feet))
+
     def jacobians(self, q: FloatArray) -> FloatArray:
         """(..., 6, 3) joint angles → (..., 6, 3, 3) d foot (body frame) / d q, per leg."""
         c, f, t = self.lengths[:, 0], self.lengths[:, 1], self.lengths[:, 2]
@@ -510,3 +523,37 @@ def _inverse_legs(
                         break
                 if found:
                     break
+
+
+@helper
+def np_clip(v: float, lo: float, hi: float) -> float:
+    """``np.clip`` of one float: numpy's maximum with ``lo``, then minimum with ``hi``, a NaN
+    kept (``_NPY_CLIP``'s order and ties)."""
+    if math.isnan(v):
+        return v
+    t = v if v > lo else lo
+    if math.isnan(t):
+        return t
+    return t if t < hi else hi
+
+
+@kernel
+def _inverse_clamped(
+    feet: FloatArray,
+    arrays: tuple[FloatArray, ...],
+    lower: FloatArray,
+    upper: FloatArray,
+    q: FloatArray,
+    status: StatusArray,
+) -> None:
+    """:func:`_inverse_legs` of feet (M, 6, 3) (its arrays in ``arrays``, as
+    :meth:`LegKinematics.clamped_batch` gives them) into q (M, 6, 3), then ``np.clip(q,
+    lower, upper)`` (6, 3) in place; the status into ``status`` (M, 6)."""
+    mounts, cos_yaw, sin_yaw, lengths, ff, tt, ft2, lo, up, lo_tol, up_tol = arrays
+    _inverse_legs(
+        feet, mounts, cos_yaw, sin_yaw, lengths, ff, tt, ft2, lo, up, lo_tol, up_tol, q, status
+    )
+    for m in range(q.shape[0]):
+        for leg in range(6):
+            for j in range(3):
+                q[m, leg, j] = np_clip(q[m, leg, j], lower[leg, j], upper[leg, j])

@@ -448,3 +448,31 @@ def test_one_configurations_joints_in_the_world_are_numpys_product(
     np.testing.assert_array_equal(np.signbit(got), np.signbit(want))
     with pytest.raises(NonFiniteError, match="q must be finite"):
         robot.joint_positions_in_world(np.where(q == q[0, 0], np.nan, q), body)
+
+
+def test_clamped_inverse_is_the_clipped_inverse(robot: Hexapod) -> None:
+    """``clamped_inverse_batch`` (the trajectory's joint targets, one compiled pass) is
+    ``clamp_to_limits(inverse_kinematics_batch(...).q)`` to the bit: reachable and
+    unreachable feet, and feet that drive a joint past its limit."""
+    rng = np.random.default_rng(3)
+    nominal = robot.neutral_feet_in_body()
+    feet = nominal + rng.normal(0.0, 0.06, (400, 6, 3))
+    feet[::7] *= 3.0  # far out of reach
+    got = robot.clamped_inverse_batch(feet)
+    want = robot.clamp_to_limits(robot.inverse_kinematics_batch(feet).q)
+    assert got.tobytes() == want.tobytes()
+    assert (~robot.inverse_kinematics_batch(feet).reachable).any()
+
+
+@settings(max_examples=300, deadline=None)
+@given(
+    v=st.floats(allow_nan=True) | st.sampled_from([0.0, -0.0, 1.0, -1.0]),
+    lo=st.sampled_from([-1.0, 0.0, -0.0, -np.inf, np.nan]),
+    hi=st.sampled_from([1.0, 0.0, -0.0, np.inf, np.nan]),
+)
+def test_one_floats_clip_is_numpys(v: float, lo: float, hi: float) -> None:
+    """The kernels' ``np_clip`` is ``np.clip`` of one float, signed zeros and NaNs included."""
+    from hexplan.model.kinematics import np_clip
+
+    want = np.clip(np.array([v]), np.array([lo]), np.array([hi]))[0]
+    assert np.array([np_clip(v, lo, hi)]).tobytes() == np.array([want]).tobytes()
