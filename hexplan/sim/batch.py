@@ -53,6 +53,7 @@ __all__ = ["OUTCOMES", "BatchQuasiStaticSimulator", "BatchState", "BatchStepResu
 OUTCOMES: tuple[Outcome, ...] = tuple(Outcome)
 _CODE = {o: np.int8(i) for i, o in enumerate(OUTCOMES)}
 _Profile = tuple[FloatArray, FloatArray, FloatArray]
+_ClearArgs = tuple[FloatArray, tuple[FloatArray, ...], _Profile, FloatArray]
 _FAILED = np.array([o.failed for o in OUTCOMES])
 
 
@@ -219,7 +220,6 @@ def _clear_steps(
     F: FloatArray,
     settings: FloatArray,
     ts: FloatArray,
-    halfway: int,
     profile: tuple[FloatArray, FloatArray, FloatArray],
     radius: FloatArray,
     tolerate: NDArray[np.bool_],
@@ -236,9 +236,9 @@ def _clear_steps(
     """:meth:`BatchQuasiStaticSimulator.step` for the robots whose step passes every check
     without the posture optimizer (``done`` (N,) True for them, their results written): the
     same checks on the same numbers, in one pass. A robot it leaves (False) fails a check,
-    needs the posture optimizer, has a foot on a line or a held leg pressed into the
-    terrain, or asks for the stance legs' reach halfway without a sample there; the numpy
-    step takes it, and writes its reason.
+    needs the posture optimizer, or has its feet on a line or a held leg touching the
+    terrain; the numpy step takes it, and writes its reason. The samples ``ts`` hold t = ½
+    (the stance legs' reach halfway is read from them).
 
     ``box``: each terrain's x and y bounds (ox, oy, x_max, y_max (N,)); ``kin``:
     :func:`~hexplan.model.kinematics._inverse_legs`' and ``_joints_world``'s leg arrays;
@@ -350,7 +350,7 @@ def _clear_steps(
         for k in range(n):
             for leg in range(6):
                 reach = reach and status[k, leg] == 0
-        if not reach or halfway < 0:
+        if not reach:
             continue
         # the links against the terrain at every sample
         if collide:
@@ -530,19 +530,24 @@ class BatchQuasiStaticSimulator:
         # reads its IK from the swing samples' (else it has its own)
         mid = int(np.argmin(np.abs(self._ts - 0.5)))
         self._halfway: int | None = mid if self._ts[mid] == 0.5 else None
-        self._clear = self._clear_setup()
+        self._clear_config: QuasiStaticConfig | None = None
+        self._clear_args: _ClearArgs | None = None
 
     def __len__(self) -> int:
         return len(self.terrains)
 
-    def _clear_setup(
-        self,
-    ) -> tuple[FloatArray, tuple[FloatArray, ...], _Profile, FloatArray] | None:
+    @property
+    def _clear(self) -> _ClearArgs | None:
         """What :func:`_clear_steps` takes beside the robots (settings, the legs' kinematic
-        arrays, the swing's profile, the links' radii); None where the numpy step must take
-        every robot: FCL's leg checks, Pinocchio's kinematics, swing samples without t = ½,
-        or a swing clearance that is not a finite, non-negative number (its error is the
-        numpy step's)."""
+        arrays, the swing's profile, the links' radii), made once per config; None where the
+        numpy step must take every robot: FCL's leg checks, Pinocchio's kinematics, swing
+        samples without t = ½, or a swing clearance that is not a finite, non-negative
+        number (its error is the numpy step's)."""
+        if self._clear_config is not self.config:
+            self._clear_config, self._clear_args = self.config, self._clear_setup()
+        return self._clear_args
+
+    def _clear_setup(self) -> _ClearArgs | None:
         cfg, robot = self.config, self.robot
         clearance = cfg.swing.clearance
         if not robot.analytic or cfg.collision == "fcl" or self._halfway is None:
@@ -688,7 +693,7 @@ class BatchQuasiStaticSimulator:
         _clear_steps(
             t.arrays, (t.ox, t.oy, t.x_max, t.y_max), kin, c(state.feet, dtype=float),
             c(state.position, dtype=float), c(state.rpy, dtype=float), c(S), c(F), settings,
-            self._ts, -1 if self._halfway is None else self._halfway, profile, radius,
+            self._ts, profile, radius,
             np.zeros((N, 6), dtype=bool) if given is None else c(given), self._underside,
             done, B_pos, B_rpy, margin, touching, paths, new_feet, q,
         )  # fmt: skip

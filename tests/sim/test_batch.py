@@ -312,7 +312,7 @@ def test_the_one_pass_step_is_the_numpy_step(robot: Hexapod, settings: dict) -> 
     cfg = QuasiStaticConfig(target_x=0.3, **settings)
     terrains = [sample_scenario(SCENARIO_KINDS[i % 6], 60 + i).terrain for i in range(12)]
     batch, numpy_only = (BatchQuasiStaticSimulator(robot, terrains, cfg) for _ in range(2))
-    numpy_only._clear = None
+    numpy_only._clear_config, numpy_only._clear_args = cfg, None  # the numpy step alone
     singles = [QuasiStaticSimulator(robot, t, cfg) for t in terrains]
     numpy_step = batch._step
     sent = [0]
