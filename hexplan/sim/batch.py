@@ -222,6 +222,7 @@ def _clear_steps(
     ts: FloatArray,
     profile: tuple[FloatArray, FloatArray, FloatArray],
     radius: FloatArray,
+    tol_mode: int,
     tolerate: NDArray[np.bool_],
     underside: FloatArray,
     done: NDArray[np.bool_],
@@ -244,8 +245,8 @@ def _clear_steps(
     :func:`~hexplan.model.kinematics._inverse_legs`' and ``_joints_world``'s leg arrays;
     ``settings``: max pitch, rise, posture (0 never, 1 when needed, 2 always), posture margin,
     required margin, collision (0 none, 1 segment), the foot exclusion, swing clearance,
-    set-down, the last sample before it, tolerance (0 none, 1 the start's, 2 the given legs
-    ``tolerate`` (N, 6)); ``profile``: the swing's s, h and fine (:func:`_profile`); the
+    set-down, the last sample before it; ``tol_mode``: the legs tolerated (0 none, 1 those the
+    check finds at the start, 2 the given legs ``tolerate`` (N, 6)); ``profile``: the swing's s, h and fine (:func:`_profile`); the
     outputs as :class:`BatchStepResult` holds them (``paths`` (N, 6, n, 3) NaN where no path).
     """
     mounts, cos_yaw, sin_yaw, lengths, ff, tt, ft2, lower, upper, lo_tol, up_tol, yaws = kin
@@ -257,7 +258,7 @@ def _clear_steps(
     collide, exclusion, clearance, set_down = (
         settings[5] > 0, settings[6], settings[7], settings[8]
     )  # fmt: skip
-    last, tol_mode = int(settings[9]), int(settings[10])
+    last = int(settings[9])
     n = ts.shape[0]
     N = pos.shape[0]
     nf = np.empty((1, 6, 3))
@@ -573,7 +574,7 @@ class BatchQuasiStaticSimulator:
             [
                 cfg.max_pitch, cfg.body_height - self.foot_radius, posture, cfg.posture_margin,
                 cfg.required_margin, cfg.collision == "segment", default_foot_exclusion(robot),
-                clearance, cfg.swing.set_down, last, 0.0,
+                clearance, cfg.swing.set_down, last,
             ],
             dtype=float,
         )  # fmt: skip
@@ -687,13 +688,11 @@ class BatchQuasiStaticSimulator:
         touching = np.zeros((N, 6), dtype=bool)
         paths, new_feet, q = np.empty((N, 6, n, 3)), np.empty((N, 6, 3)), np.empty((N, 6, 3))
         settings, kin, profile, radius = self._clear
-        settings = settings.copy()
-        settings[-1] = 0 if tolerate is None else 2 if given is not None else 1
         t, c = self.terrains, np.ascontiguousarray
         _clear_steps(
             t.arrays, (t.ox, t.oy, t.x_max, t.y_max), kin, c(state.feet, dtype=float),
             c(state.position, dtype=float), c(state.rpy, dtype=float), c(S), c(F), settings,
-            self._ts, profile, radius,
+            self._ts, profile, radius, 0 if tolerate is None else 2 if given is not None else 1,
             np.zeros((N, 6), dtype=bool) if given is None else c(given), self._underside,
             done, B_pos, B_rpy, margin, touching, paths, new_feet, q,
         )  # fmt: skip

@@ -292,7 +292,7 @@ def _grid_cells(
                         u, a_hi, a_lo = next_double(a_hi, a_lo, inc_hi, inc_lo)
                         FB[s * nn + c] = u * width + border
                         TC[s * nn + c], b_hi, b_lo = next_double(b_hi, b_lo, inc_hi, inc_lo)
-            elif drawn:
+            elif drawn:  # (the same without the tie-breakers: one loop with a test costs 3 %)
                 for c in range(nn):
                     for s in range(k):
                         u, a_hi, a_lo = next_double(a_hi, a_lo, inc_hi, inc_lo)
