@@ -31,7 +31,7 @@ from numpy.linalg import _umath_linalg
 from hexplan._jit import call_c, kernel
 from hexplan._validation import FloatArray
 
-__all__ = ["EPS", "gelsd", "gelsd_address", "line_fit", "lstsq"]
+__all__ = ["EPS", "gelsd", "gelsd_address", "line_fit", "line_fit_into", "lstsq"]
 
 #: float64's machine epsilon (numpy's lstsq and polyfit scale their ``rcond`` by it).
 EPS = float(np.finfo(np.float64).eps)
@@ -141,7 +141,7 @@ def lstsq(a: FloatArray, b: FloatArray, rcond: float | None = None) -> FloatArra
 
 
 @kernel
-def _line_fit(address: int, x: FloatArray, y: FloatArray, out: FloatArray) -> int:
+def line_fit_into(address: int, x: FloatArray, y: FloatArray, out: FloatArray) -> int:
     """:func:`line_fit`'s numpy lines in one pass for float64 x and y (n,): polyfit's
     Vandermonde matrix, its columns scaled by their norms (``(lhs * lhs).sum(axis=0)``: a
     reduction across rows, which numpy adds in row order), LAPACK's solve (:func:`gelsd`) and
@@ -185,7 +185,7 @@ def line_fit(x: FloatArray, y: FloatArray) -> tuple[float, float]:
         and 0 < len(xa) == len(ya)
     ):
         out = np.empty(2)
-        rank = _line_fit(address, xa, ya, out)
+        rank = line_fit_into(address, xa, ya, out)
         if rank >= 0:
             if rank != 2:
                 warnings.warn(

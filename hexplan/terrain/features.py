@@ -34,7 +34,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from hexplan._jit import helper, kernel
-from hexplan._lstsq import EPS, gelsd, gelsd_address, line_fit, lstsq
+from hexplan._lstsq import EPS, gelsd, gelsd_address, line_fit, line_fit_into, lstsq
 from hexplan._validation import FloatArray
 from hexplan.errors import InvalidInputError
 from hexplan.model.geometry import BodyPose
@@ -155,6 +155,339 @@ def _gauss_newton(
             break
     out[0], out[1] = a, m
     return True
+
+
+@helper
+def _pairwise_block(a: FloatArray, lo: int, n: int) -> float:
+    """numpy's pairwise sum of ``a[lo:lo + n]`` for n ≤ 128 (one block of its
+    ``pairwise_sum``): a plain sum from zero below eight values, else eight running sums,
+    added pairwise, then the rest in order."""
+    res: float = 0.0
+    if n < 8:
+        for i in range(lo, lo + n):
+            res += a[i]
+        return res
+    r0, r1, r2, r3 = a[lo], a[lo + 1], a[lo + 2], a[lo + 3]
+    r4, r5, r6, r7 = a[lo + 4], a[lo + 5], a[lo + 6], a[lo + 7]
+    i = 8
+    while i < n - n % 8:
+        j = lo + i
+        r0 += a[j]
+        r1 += a[j + 1]
+        r2 += a[j + 2]
+        r3 += a[j + 3]
+        r4 += a[j + 4]
+        r5 += a[j + 5]
+        r6 += a[j + 6]
+        r7 += a[j + 7]
+        i += 8
+    res = ((r0 + r1) + (r2 + r3)) + ((r4 + r5) + (r6 + r7))
+    while i < n:
+        res += a[lo + i]
+        i += 1
+    return res
+
+
+@helper
+def _pairwise_half(n: int) -> int:
+    """Where numpy's pairwise sum splits n > 128 values: half, down to a multiple of 8."""
+    n2 = n // 2
+    return n2 - n2 % 8
+
+
+@helper
+def _pairwise_sum(a: FloatArray) -> float:
+    """numpy's pairwise sum of a 1-D float64 array (``pairwise_sum`` in its loops, which
+    ``np.add.reduce`` of a contiguous float64 array calls): blocks of at most 128
+    (:func:`_pairwise_block`), and above that the sum of the two halves' sums. The halves'
+    tree is walked depth first on a stack of its own: numba's cached kernels cannot
+    recurse."""
+    n = a.shape[0]
+    if n <= 128:
+        return _pairwise_block(a, 0, n)
+    los, ns = np.empty(64, dtype=np.intp), np.empty(64, dtype=np.intp)
+    lefts, right = np.empty(64), np.zeros(64, dtype=np.bool_)
+    los[0], ns[0], right[0] = 0, n, False
+    top = 1
+    while True:
+        t = top - 1
+        if ns[t] > 128:  # its left half first
+            los[top], ns[top], right[top] = los[t], _pairwise_half(ns[t]), False
+            top += 1
+            continue
+        value = _pairwise_block(a, los[t], ns[t])
+        top -= 1
+        while top > 0:
+            p = top - 1
+            if not right[p]:  # the left half's sum is in: now its right half
+                lefts[p], right[p] = value, True
+                n2 = _pairwise_half(ns[p])
+                los[top], ns[top], right[top] = los[p] + n2, ns[p] - n2, False
+                top += 1
+                break
+            value = lefts[p] + value  # both halves in
+            top -= 1
+        if top == 0:
+            return value
+
+
+@helper
+def _np_mean(a: FloatArray) -> float:
+    """``np.mean`` of a 1-D float64 array of at least one value, bit for bit: the reduction
+    from 0.0 (so a sum of negative zeros is +0.0), then the division by the count."""
+    n: int = a.shape[0]
+    return (0.0 + _pairwise_sum(a)) / n
+
+
+@helper
+def _np_arange(start: float, stop: float, step: float) -> FloatArray:
+    """``np.arange(start, stop, step)`` for finite floats and step > 0, bit for bit: numpy's
+    length ``ceil((stop − start) / step)``, its first two values ``start`` and ``start +
+    step``, and its fill, ``start + i·delta`` with ``delta`` their difference."""
+    n = max(math.ceil((stop - start) / step), 0)
+    out = np.empty(n)
+    if n > 0:
+        out[0] = start
+    if n > 1:
+        second = start + step
+        out[1] = second
+        delta = second - start
+        for i in range(2, n):
+            out[i] = start + i * delta
+    return out
+
+
+@kernel
+def _slope_angle_pass(
+    address: int,
+    bu: FloatArray,
+    bz: FloatArray,
+    spacing: float,
+    planarity: float,
+    U: FloatArray,
+    Uo: FloatArray,
+    Zo: FloatArray,
+    r: FloatArray,
+    du: FloatArray,
+    dz: FloatArray,
+    out: FloatArray,
+) -> int:
+    """:meth:`TerrainFeatureExtractor._slope_angle_numpy` on a profile of at least three
+    bins, and its refinement along the rays (``U`` … ``dz``: :attr:`_Scans.rays`), in one
+    pass, each numpy line in numpy's arithmetic and order: the resampling (``np.arange``,
+    ``np.digitize``, the bins' sums in point order), eq. 4–5's triples, their mean
+    (:func:`_np_mean`), the selections, the first-guess median and the Gauss–Newton loop
+    (:func:`_gauss_newton`); where no triple passes eq. 4, the angle of the line fit
+    (:func:`~hexplan._lstsq.line_fit_into`). Returns 0 with the angle in ``out[0]``; 1 where that
+    fit is rank-deficient (numpy's polyfit warns); 2 where a Gauss–Newton solve needs numpy's own
+    path (``out[:3]``: the eq. 5 angle and the span to refine it over); 3 where numpy would
+    raise or the input is not what the pass covers (a spacing not positive, a bin behind the
+    first)."""
+    n = bu.shape[0]
+    if not (spacing > 0.0) or n < 3:
+        return 3
+    for i in range(n):
+        if not (math.isfinite(bu[i]) and math.isfinite(bz[i])):
+            return 3
+    edges = _np_arange(bu[0], bu[n - 1] + spacing, spacing)
+    ne = edges.shape[0]
+    # np.digitize(bu, edges) - 1 (increasing edges: searchsorted's right side), then the
+    # bins' counts and sums in point order, as np.bincount adds them
+    idx = np.empty(n, dtype=np.intp)
+    nb = 0
+    for i in range(n):
+        lo, hi = 0, ne
+        while lo < hi:
+            mid = (lo + hi) // 2
+            if bu[i] < edges[mid]:
+                hi = mid
+            else:
+                lo = mid + 1
+        if lo < 1:
+            return 3  # a bin before the first edge: np.bincount raises on -1
+        idx[i] = lo - 1
+        nb = max(nb, lo)
+    cnt = np.zeros(nb, dtype=np.intp)
+    su, sz = np.zeros(nb), np.zeros(nb)
+    for i in range(n):
+        cnt[idx[i]] += 1
+        su[idx[i]] += bu[i]
+        sz[idx[i]] += bz[i]
+    xs, zs = np.empty(nb), np.empty(nb)
+    m = 0
+    for b in range(nb):
+        if cnt[b] > 0:
+            xs[m] = su[b] / cnt[b]
+            zs[m] = sz[b] / cnt[b]
+            m += 1
+    angles = np.empty(max(m - 2, 1))
+    na = 0
+    span0, span1 = math.inf, -math.inf
+    for j in range(m - 2):
+        xj, xk, xl = xs[j], xs[j + 1], xs[j + 2]
+        dz1, dz2 = zs[j + 1] - zs[j], zs[j + 2] - zs[j + 1]
+        if abs(dz1 - dz2) < planarity:  # eq. 4
+            angles[na] = 0.5 * (math.atan(dz1 / (xk - xj)) + math.atan(dz2 / (xl - xk)))
+            na += 1
+            span0 = xj if xj < span0 else span0  # (Python's min and max: the first of ties)
+            span1 = xl if xl > span1 else span1
+    if na == 0:  # the angle of the line fit (numpy's polyfit), where it has full rank
+        fit = np.empty(2)
+        if line_fit_into(address, bu, bz, fit) != 2:
+            return 1
+        out[0] = math.atan(fit[0])
+        return 0
+    eq5 = _np_mean(angles[:na])
+    out[0], out[1], out[2] = eq5, span0, span1
+    # the refinement along the rays over [span0, span1]
+    lo_u, hi_u = span0 - 0.03, span1 + 0.03
+    keep = np.empty(U.shape[0], dtype=np.intp)
+    k = 0
+    for i in range(U.shape[0]):
+        if U[i] >= lo_u and U[i] <= hi_u:
+            keep[k] = i
+            k += 1
+    if k < 6:
+        return 0
+    slope = math.tan(eq5)
+    w = np.empty(k)
+    for q in range(k):
+        i = keep[q]
+        pu, pz = Uo[i] + r[i] * du[i], Zo[i] + r[i] * dz[i]
+        w[q] = pz - slope * pu
+    a = _sorted_median(w)
+    lo_t, hi_t = span0 + 0.01, span1 - 0.01
+    inner = np.empty(k, dtype=np.intp)
+    ni = 0
+    for q in range(k):
+        i = keep[q]
+        t0 = (a + slope * Uo[i] - Zo[i]) / (dz[i] - slope * du[i])
+        hit = Uo[i] + t0 * du[i]
+        if hit >= lo_t and hit <= hi_t:
+            inner[ni] = i
+            ni += 1
+    if ni < 6:
+        return 0
+    sel = inner[:ni]
+    plane = np.empty(2)
+    if not _gauss_newton(address, Uo[sel], Zo[sel], r[sel], du[sel], dz[sel], a, slope, plane):
+        return 2
+    out[0] = math.atan(plane[1])
+    return 0
+
+
+@helper
+def _fit_slope(address: int, x: FloatArray, y: FloatArray) -> float:
+    """The slope of :func:`~hexplan._lstsq.line_fit` (numpy's polyfit) of x and y; NaN where
+    numpy's own polyfit must answer (a fit short of full rank warns there)."""
+    fit = np.empty(2)
+    if x.shape[0] == 0 or line_fit_into(address, x, y, fit) != 2:
+        return math.nan
+    slope: float = fit[0]
+    return slope
+
+
+#: The rise pass's answers (:func:`_rise_pass`).
+_NONE, _STEP_UP, _SLOPE, _IN_NUMPY = 0, 1, 2, -1
+
+
+@kernel
+def _rise_pass(
+    address: int,
+    u: FloatArray,
+    z: FloatArray,
+    bu: FloatArray,
+    bz: FloatArray,
+    res_last: float,
+    k: int,
+    a: float,
+    g: float,
+    cfg: FloatArray,
+    U: FloatArray,
+    Uo: FloatArray,
+    Zo: FloatArray,
+    R: FloatArray,
+    DU: FloatArray,
+    DZ: FloatArray,
+    out: FloatArray,
+) -> int:
+    """:meth:`TerrainFeatureExtractor._rise_numpy` in one pass, each numpy line in numpy's
+    arithmetic and order (the arrays' expressions element by element, the line fits by
+    :func:`_fit_slope`, the medians by :func:`_sorted_median`, the mean by :func:`_np_mean`,
+    the slope by :func:`_slope_angle_pass`). ``cfg``: :meth:`TerrainFeatureExtractor._rise_cfg`;
+    ``res_last``: the last bin's residual. Returns :data:`_NONE`; :data:`_STEP_UP` (height,
+    distance in ``out[:2]``); :data:`_SLOPE` (angle, distance); or :data:`_IN_NUMPY` where
+    numpy must answer (a line fit short of full rank, which warns; a slope the slope pass
+    hands back)."""
+    riser, slope_thr, jump, spacing, planarity = cfg[0], cfg[1], cfg[2], cfg[3], cfg[4]
+    tan2, steep = cfg[5], cfg[6]
+    u0 = bu[k]
+    rr = z - (a + g * u)
+    near_top = (u >= u0 + riser) & (u <= u0 + 0.25)
+    n_top = near_top.sum()
+    if n_top < 5 and ((bu >= u0) & (bu <= u0 + 0.12)).sum() < 5:
+        return _NONE
+    before = (u >= u0 - 0.05) & (u < u0)
+    level_top = False
+    if g != 0.0 and n_top >= 5 and before.sum() >= 3:
+        fit = _fit_slope(address, u[near_top], z[near_top])
+        if math.isnan(fit):
+            return _IN_NUMPY
+        if abs(fit) < tan2:
+            level_top = _sorted_median(z[near_top]) - _sorted_median(z[before]) > jump
+    if level_top:
+        rr = rr + g * (u - u0)
+    far = rr[(u >= u0 + riser) & (u <= u0 + 0.12)]
+    r_far = _sorted_median(far) if far.shape[0] else res_last
+    r_riser = rr[(u >= u0) & (u <= u0 + riser)]
+    abrupt = r_riser.shape[0] > 0 and np.max(np.abs(r_riser)) >= 0.75 * abs(r_far)
+    flat_top = False
+    if n_top >= 5:
+        fit = _fit_slope(address, u[near_top], rr[near_top])
+        if math.isnan(fit):
+            return _IN_NUMPY
+        flat_top = abs(fit) < tan2
+    if abrupt and flat_top and r_far > 0:
+        H = _np_mean(rr[near_top])
+        riser_pts = (rr > 0.25 * H) & (rr < 0.75 * H) & (u < u0 + riser + 0.02)
+        edge = _sorted_median(u[riser_pts]) if riser_pts.sum() >= 3 else u0
+        if level_top:
+            H -= g * (edge - u0)
+        if H < jump:
+            return _NONE
+        out[0], out[1] = H, edge
+        return _STEP_UP
+    seg = bu >= u0
+    su, sz = bu[seg], bz[seg]
+    ns = su.shape[0]
+    if ns >= 3:
+        got = np.empty(3)
+        if _slope_angle_pass(address, su, sz, spacing, planarity, U, Uo, Zo, R, DU, DZ, got):
+            return _IN_NUMPY
+        angle = got[0]
+    elif ns == 2:
+        fit = _fit_slope(address, su, sz)
+        if math.isnan(fit):
+            return _IN_NUMPY
+        angle = math.atan(fit)
+    else:
+        angle = 0.0
+    if abrupt and r_far > 0 and angle > steep:
+        wall = rr[u >= u0]
+        if wall.shape[0] == 0:
+            return _IN_NUMPY  # (np.max raises)
+        out[0], out[1] = np.max(wall), u0
+        return _STEP_UP
+    half = max(8, ns // 2)
+    fit2 = np.empty(2)
+    if line_fit_into(address, su[:half], sz[:half], fit2) != 2:
+        return _IN_NUMPY
+    gs, as_ = fit2[0], fit2[1]
+    start = (as_ - a) / (g - gs) if abs(g - gs) > 1e-6 else u0
+    if abs(angle - math.atan(g)) < slope_thr or abs(angle) < slope_thr:
+        return _NONE
+    out[0], out[1] = angle, start
+    return _SLOPE
 
 
 class TerrainKind(Enum):
@@ -352,6 +685,7 @@ class TerrainFeatureExtractor:
         # not depend on the pose the estimate is taken relative to
         self._rays: deque[tuple[FloatArray, FloatArray]] = deque(maxlen=self.config.scans)
         self._poses: deque[BodyPose] = deque(maxlen=self.config.scans)
+        self._cfg: tuple[FeatureConfig | None, FloatArray] = (None, np.empty(0))
 
     @property
     def last_pose(self) -> BodyPose | None:
@@ -600,7 +934,55 @@ class TerrainFeatureExtractor:
         g: float,
         n_scans: int,
     ) -> TerrainFeature | None:
-        """A lasting departure at bin k without a shadow: a step up (abrupt) or a slope."""
+        """A lasting departure at bin k without a shadow: a step up (abrupt) or a slope.
+
+        One compiled pass (:func:`_rise_pass`) computes what :meth:`_rise_numpy`'s lines do,
+        to the bit; what it hands back (a line fit short of full rank, a slope solve numpy
+        must make) is answered in numpy."""
+        address = gelsd_address()
+        if address:
+            out = np.empty(2)
+            found = _rise_pass(
+                address, u, z, bu, bz, float(res[-1]), k, a, g, self._rise_cfg(), *scans.rays, out
+            )
+            if found == _NONE:
+                return None
+            if found == _STEP_UP:
+                return self._feature(
+                    TerrainKind.STEP_UP, height=float(out[0]), distance=float(out[1]), scans=n_scans
+                )
+            if found == _SLOPE:
+                return self._feature(
+                    TerrainKind.SLOPE, angle=float(out[0]), distance=float(out[1]), scans=n_scans
+                )
+        return self._rise_numpy(scans, u, z, bu, bz, res, k, a, g, n_scans)
+
+    def _rise_cfg(self) -> FloatArray:
+        """The thresholds :func:`_rise_pass` reads, made once per config object: the riser
+        length, the slope threshold, the jump threshold, the slope spacing, the planarity
+        bound, tan(2 · slope threshold), 60° (the steepest slope before a wall)."""
+        c = self.config
+        if self._cfg[0] is not c:
+            t = c.slope_threshold
+            values = (c.riser_length, t, c.jump_threshold, c.slope_spacing, c.planarity)
+            self._cfg = (c, np.array([*values, math.tan(2.0 * t), math.radians(60.0)]))
+        return self._cfg[1]
+
+    def _rise_numpy(
+        self,
+        scans: _Scans,
+        u: FloatArray,
+        z: FloatArray,
+        bu: FloatArray,
+        bz: FloatArray,
+        res: FloatArray,
+        k: int,
+        a: float,
+        g: float,
+        n_scans: int,
+    ) -> TerrainFeature | None:
+        """:meth:`_rise` in numpy, line by line: the reading the compiled pass is held to, and
+        the path for what it hands back."""
         c = self.config
         u0 = bu[k]
         rr = z - (a + g * u)  # raw points' height above the reference line
@@ -638,7 +1020,7 @@ class TerrainFeatureExtractor:
                 H -= g * (edge - u0)
             if H < c.jump_threshold:
                 return None
-            return self._feature(TerrainKind.STEP_UP, height=H, distance=edge, scans=n_scans)
+            return self._feature(TerrainKind.STEP_UP, height=float(H), distance=edge, scans=n_scans)
         # slope: the run from u0 to the next break
         seg = bu >= u0
         angle = self._slope_angle(bu[seg], bz[seg], scans)
@@ -660,7 +1042,29 @@ class TerrainFeatureExtractor:
         of z against the (noisy) u low by up to a degree at 30°; so the plane through the
         triples' span is refitted to the measured ranges along the rays (Gauss–Newton, the
         maximum-likelihood fit for Gaussian range noise), starting from the eq. 5 angle.
+
+        One compiled pass (:func:`_slope_angle_pass`) computes what
+        :meth:`_slope_angle_numpy`'s lines do, to the bit; the cases it hands back (no
+        triple on one plane, a solve numpy must make, input numpy rejects) finish in numpy.
         """
+        c = self.config
+        address = gelsd_address()
+        if address and len(bu) >= 3:
+            out = np.empty(3)
+            code = _slope_angle_pass(
+                address, bu, bz, c.slope_spacing, c.planarity, *scans.rays, out
+            )
+            if code == 0:
+                return float(out[0])
+            if code == 1:
+                return math.atan(line_fit(bu, bz)[0])
+            if code == 2:
+                return self._refine_along_rays(float(out[0]), out[1], out[2], scans)
+        return self._slope_angle_numpy(bu, bz, scans)
+
+    def _slope_angle_numpy(self, bu: FloatArray, bz: FloatArray, scans: _Scans) -> float:
+        """:meth:`_slope_angle` in numpy, line by line: the reading the compiled pass is held
+        to, and the path for what it hands back."""
         c = self.config
         if len(bu) < 3:
             return math.atan(line_fit(bu, bz)[0]) if len(bu) >= 2 else 0.0

@@ -271,8 +271,8 @@ def test_the_compiled_gauss_newton_loop_is_the_python_loop(
     robot: Hexapod, limits: RobotTerrainLimits, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     """Slope walks recognized with the refinement's loop in one kernel (numpy's own LAPACK
-    called from it) and with the Python loop it stands for: every estimate the same, bit for
-    bit (one kernel call, or the loop, per refinement)."""
+    called from it; the rise and slope passes run it within them) and with the numpy lines
+    and the Python loop they stand for: every estimate the same, bit for bit."""
     from hexplan._lstsq import gelsd_address
 
     if not gelsd_address():
@@ -291,8 +291,9 @@ def test_the_compiled_gauss_newton_loop_is_the_python_loop(
         return out
 
     calls = []
-    raw = features._gauss_newton
-    monkeypatch.setattr(features, "_gauss_newton", lambda *a: calls.append(1) or raw(*a))
+    for name in ("_gauss_newton", "_rise_pass", "_slope_angle_pass"):
+        raw = getattr(features, name)
+        monkeypatch.setattr(features, name, lambda *a, raw=raw: calls.append(1) or raw(*a))
     compiled = walk()
     monkeypatch.setattr(features, "gelsd_address", lambda: 0)  # the Python loop
     assert walk() == compiled
@@ -321,3 +322,92 @@ def test_the_median_is_sorteds_middle_and_numpys(values: list[float]) -> None:
     want = s[m] if len(s) % 2 else (s[m - 1] + s[m]) / 2
     assert np.array([got]).tobytes() == np.array([want]).tobytes()
     assert got == float(np.median(values)) or (math.isnan(want) and math.isnan(got))
+
+
+def _bits(f: TerrainFeature | float | None) -> object:
+    """A feature's (or an angle's) every number as its float64 bytes, its kind by value."""
+    if f is None or isinstance(f, float):
+        return None if f is None else np.float64(f).tobytes()
+    numbers = (f.angle, f.height, f.width, f.depth, f.distance)
+    return (f.kind, f.traversable, f.scans, *(np.float64(v).tobytes() for v in numbers))
+
+
+def test_the_compiled_rise_and_slope_passes_are_the_numpy_lines(
+    robot: Hexapod, limits: RobotTerrainLimits, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Walks over slopes up and down, steps up and down, a trench and the demo course, the
+    body pitched and turned: every departure the recognizer reads without a shadow (``_rise``)
+    and every slope angle it measures (``_slope_angle``), by the compiled pass and by the
+    numpy lines it stands for, the same to the bit, type and all; the passes answer nearly
+    all of them and each of their answers is met."""
+    from hexplan._lstsq import gelsd_address
+
+    if not gelsd_address():
+        pytest.skip("numpy's bundled LAPACK not found: the numpy lines are the only path")
+    E = TerrainFeatureExtractor
+    seen: dict[str, list[object]] = {"rise": [], "slope": []}
+    rise, slope = E._rise, E._slope_angle
+    rise_pass, slope_pass = features._rise_pass, features._slope_angle_pass
+
+    def both_rise(self: TerrainFeatureExtractor, *args: object) -> TerrainFeature | None:
+        got, want = rise(self, *args), self._rise_numpy(*args)  # type: ignore[arg-type]
+        assert _bits(got) == _bits(want) and type(got) is type(want)
+        return want
+
+    def both_slope(self: TerrainFeatureExtractor, *args: object) -> float:
+        got, want = slope(self, *args), self._slope_angle_numpy(*args)  # type: ignore[arg-type]
+        assert _bits(got) == _bits(want) and type(got) is type(want) is float
+        return want
+
+    def counted(raw, key):  # type: ignore[no-untyped-def]
+        return lambda *a: seen[key].append(raw(*a)) or seen[key][-1]
+
+    monkeypatch.setattr(E, "_rise", both_rise)
+    monkeypatch.setattr(E, "_slope_angle", both_slope)
+    monkeypatch.setattr(features, "_rise_pass", counted(rise_pass, "rise"))
+    monkeypatch.setattr(features, "_slope_angle_pass", counted(slope_pass, "slope"))
+    terrains = [
+        Terrain.slope(math.radians(33), start=0.7),
+        Terrain.slope(math.radians(-20), start=0.7),
+        Terrain.step(0.08, start=0.7),
+        Terrain.step(-0.08, start=0.7),
+        Terrain.trench(0.1, start=0.7),
+        Terrain.demo_course(),
+    ]
+    for k, terrain in enumerate(terrains):
+        ex, lidar = TerrainFeatureExtractor(robot, limits=limits), Lidar(seed=k)
+        pitch, yaw = (0.08, 0.05) if k % 2 else (0.0, 0.0)
+        for x in np.arange(-0.2, 1.6 if k < 5 else 3.0, 0.03):
+            z = terrain.height_at(x, 0.0) + 0.12
+            body = BodyPose(position=(x, 0.0, z), rpy=(0.0, pitch, yaw))
+            cloud = lidar.scan(terrain, body)
+            if len(cloud.points):
+                ex.update(cloud, body)
+    rises, slopes = seen["rise"], seen["slope"]
+    answers = {features._NONE, features._STEP_UP, features._SLOPE}
+    assert answers <= set(rises) and len(rises) > 200
+    assert sum(code == features._IN_NUMPY for code in rises) < len(rises) // 20
+    assert len(slopes) > 20 and 0 in slopes  # (the rise pass's own slopes are counted there)
+
+
+@settings(max_examples=300, deadline=None)
+@given(
+    st.one_of(
+        st.lists(st.sampled_from([-0.0, 0.0, 1.0, -1e-3, 2.5]), min_size=1, max_size=300),
+        st.lists(st.floats(-1e6, 1e6, allow_nan=False), min_size=1, max_size=700),
+    )
+)
+def test_the_compiled_mean_is_numpys(values: list[float]) -> None:
+    """The passes' mean (numpy's pairwise sum, in blocks of 128 and halves above) is
+    ``np.mean``'s, to the bit and the sign of a zero."""
+    a = np.array(values)
+    assert np.float64(features._np_mean(a)).tobytes() == np.mean(a).tobytes()
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.floats(-2.0, 2.0), st.floats(0.0, 3.0), st.floats(1e-3, 0.5))
+def test_the_compiled_arange_is_numpys(start: float, length: float, step: float) -> None:
+    """The slope pass's resampling edges are ``np.arange``'s, every bit and the count."""
+    want = np.arange(start, start + length + step, step)
+    got = features._np_arange(start, start + length + step, step)
+    assert got.shape == want.shape and got.tobytes() == want.tobytes()
