@@ -339,8 +339,30 @@ def _slope_angle_pass(
         return 0
     eq5 = _np_mean(angles[:na])
     out[0], out[1], out[2] = eq5, span0, span1
-    # the refinement along the rays over [span0, span1]
-    lo_u, hi_u = span0 - 0.03, span1 + 0.03
+    return _refine_pass(address, eq5, span0, span1, U, Uo, Zo, r, du, dz, out)
+
+
+@kernel
+def _refine_pass(
+    address: int,
+    angle: float,
+    u_lo: float,
+    u_hi: float,
+    U: FloatArray,
+    Uo: FloatArray,
+    Zo: FloatArray,
+    r: FloatArray,
+    du: FloatArray,
+    dz: FloatArray,
+    out: FloatArray,
+) -> int:
+    """:meth:`TerrainFeatureExtractor._refine_along_rays` in one pass (the rays ``U`` …
+    ``dz``: :attr:`_Scans.rays`): the selections, the first-guess median and the
+    Gauss–Newton loop (:func:`_gauss_newton`), in numpy's arithmetic and order. Returns 0
+    with the angle in ``out[0]``, or 2 where a solve needs numpy's own path (``out[0]``
+    then ``angle``)."""
+    out[0] = angle
+    lo_u, hi_u = u_lo - 0.03, u_hi + 0.03
     keep = np.empty(U.shape[0], dtype=np.intp)
     k = 0
     for i in range(U.shape[0]):
@@ -349,14 +371,14 @@ def _slope_angle_pass(
             k += 1
     if k < 6:
         return 0
-    slope = math.tan(eq5)
+    slope = math.tan(angle)
     w = np.empty(k)
     for q in range(k):
         i = keep[q]
         pu, pz = Uo[i] + r[i] * du[i], Zo[i] + r[i] * dz[i]
         w[q] = pz - slope * pu
     a = _sorted_median(w)
-    lo_t, hi_t = span0 + 0.01, span1 - 0.01
+    lo_t, hi_t = u_lo + 0.01, u_hi - 0.01
     inner = np.empty(k, dtype=np.intp)
     ni = 0
     for q in range(k):
@@ -414,7 +436,7 @@ def _rise_pass(
     """:meth:`TerrainFeatureExtractor._rise_numpy` in one pass, each numpy line in numpy's
     arithmetic and order (the arrays' expressions element by element, the line fits by
     :func:`_fit_slope`, the medians by :func:`_sorted_median`, the mean by :func:`_np_mean`,
-    the slope by :func:`_slope_angle_pass`). ``cfg``: :meth:`TerrainFeatureExtractor._rise_cfg`;
+    the slope by :func:`_slope_angle_pass`). ``cfg``: :meth:`TerrainFeatureExtractor._pass_cfg`'s first;
     ``res_last``: the last bin's residual. Returns :data:`_NONE`; :data:`_STEP_UP` (height,
     distance in ``out[:2]``); :data:`_SLOPE` (angle, distance); or :data:`_IN_NUMPY` where
     numpy must answer (a line fit short of full rank, which warns; a slope the slope pass
@@ -488,6 +510,293 @@ def _rise_pass(
         return _NONE
     out[0], out[1] = angle, start
     return _SLOPE
+
+
+@helper
+def _sort_by_key(keys: FloatArray, idx: NDArray[np.intp]) -> None:
+    """Sort ``keys`` ascending in place and ``idx`` along with them. A scan's points come
+    channel by channel, each channel's a few centimetres across: nearly in order, which an
+    insertion sort puts right in a few moves a point (a tenth of a sort's time); past 16
+    moves a point (a riser seen by many channels at once) the rest is sorted outright. Ties
+    keep no particular order (the caller finds them)."""
+    n = keys.shape[0]
+    budget = 16 * n + 64
+    for i in range(1, n):
+        key, j = keys[i], i
+        at = idx[i]
+        while j > 0 and keys[j - 1] > key:
+            keys[j], idx[j] = keys[j - 1], idx[j - 1]
+            j -= 1
+        keys[j], idx[j] = key, at
+        budget -= i - j
+        if budget < 0:
+            order = np.argsort(keys)
+            keys[:] = keys[order]
+            idx[:] = idx[order]
+            return
+
+
+@kernel
+def _pool_pass(
+    u_all: FloatArray,
+    lens: NDArray[np.intp],
+    lo: float,
+    hi: float,
+    pts: FloatArray,
+    dirs: FloatArray,
+    ray_u: FloatArray,
+    ranges: FloatArray,
+    channels: NDArray[np.intp],
+    counts: NDArray[np.intp],
+    out: FloatArray,
+    out_channels: NDArray[np.intp],
+) -> int:
+    """:meth:`TerrainFeatureExtractor._pool_numpy`'s selection and gathers in one pass: each
+    scan's points (``lens`` of them each, in ``u_all``'s order) with u in [lo, hi], ordered
+    by u, their count per scan into ``counts``, and, in that order, their u, z, ray u, ray z
+    and range into the rows of ``out`` (5, N) and their channels into ``out_channels``.
+    Returns how many points it took, or -1 where two of a scan's u are equal (or NaN):
+    ``np.argsort``'s order among ties is its own algorithm's, and numpy must order them."""
+    n = 0
+    start = 0
+    for s in range(lens.shape[0]):
+        end = start + lens[s]
+        first = n
+        for i in range(start, end):
+            if u_all[i] >= lo and u_all[i] <= hi:
+                out_channels[n] = i  # (the point's index, for now)
+                n += 1
+        picked = out_channels[first:n].copy()
+        keys = u_all[picked]
+        _sort_by_key(keys, picked)
+        for q in range(keys.shape[0] - 1):
+            if not keys[q] < keys[q + 1]:
+                return -1  # a tie, or NaN: numpy's argsort must say the order
+        for q in range(picked.shape[0]):
+            i = picked[q]
+            j = first + q
+            out[0, j], out[1, j], out[2, j] = u_all[i], pts[i, 2], ray_u[i]
+            out[3, j], out[4, j], out_channels[j] = dirs[i, 2], ranges[i], channels[i]
+        counts[s] = n - first
+        start = end
+    return n
+
+
+#: The profile pass's flags per bin (:func:`_profile_pass`).
+_GAP, _RUN = 1, 2
+
+
+@kernel
+def _profile_pass(
+    address: int,
+    u: FloatArray,
+    z: FloatArray,
+    cfg: FloatArray,
+    persistence: int,
+    bu: FloatArray,
+    bz: FloatArray,
+    res: FloatArray,
+    flags: NDArray[np.int8],
+    out: FloatArray,
+) -> int:
+    """:meth:`TerrainFeatureExtractor._profile_numpy`'s lines in one pass, in numpy's
+    arithmetic and order: the points binned (``np.floor``, ``np.bincount``'s sums in point
+    order), the reference line (:func:`~hexplan._lstsq.line_fit_into`, or level at the near
+    bins' median), the residuals, and per bin whether a gap follows it (:data:`_GAP`) or a
+    lasting departure starts there (:data:`_RUN`). ``cfg``: bin size, near length, slope
+    threshold, jump threshold, gap threshold. The bins' u, z and residuals go into ``bu``,
+    ``bz``, ``res`` (len(u) each, the first nb used), the flags into ``flags`` (nb − 1), the
+    line's gradient and intercept into ``out``. Returns nb; 0 where too few bins lie near
+    (no estimate); -1 where numpy must answer (a bin size not positive, a line fit short of
+    full rank, which warns)."""
+    bin_size, near_length, slope_thr, jump, gap_thr = cfg[0], cfg[1], cfg[2], cfg[3], cfg[4]
+    n = u.shape[0]
+    if not bin_size > 0.0 or n == 0:
+        return -1
+    lo = u[0]
+    for i in range(n):
+        lo = u[i] if u[i] < lo else lo
+    idx = np.empty(n, dtype=np.intp)
+    nb = 0
+    for i in range(n):
+        idx[i] = math.floor((u[i] - lo) / bin_size)
+        nb = max(nb, idx[i] + 1)
+    cnt = np.zeros(nb, dtype=np.intp)
+    su, sz = np.zeros(nb), np.zeros(nb)
+    for i in range(n):
+        cnt[idx[i]] += 1
+        su[idx[i]] += u[i]
+        sz[idx[i]] += z[i]
+    m = 0
+    for b in range(nb):
+        if cnt[b] > 0:
+            bu[m], bz[m] = su[b] / cnt[b], sz[b] / cnt[b]
+            m += 1
+    near = 0
+    limit = bu[0] + near_length
+    for b in range(m):
+        if bu[b] <= limit:
+            near += 1
+    if near < 4:
+        return 0
+    nu, nz = bu[:m][bu[:m] <= limit], bz[:m][bu[:m] <= limit]
+    fit = np.empty(2)
+    if line_fit_into(address, nu, nz, fit) != 2:
+        return -1
+    g, a = fit[0], fit[1]
+    if abs(math.atan(g)) < 2.0 * slope_thr:  # level
+        g, a = 0.0, _sorted_median(nz)
+    for b in range(m):
+        res[b] = bz[b] - (a + g * bu[b])
+    p = persistence
+    for b in range(m - 1):
+        gap = bu[b + 1] - bu[b] > gap_thr and abs(res[b]) <= jump
+        run = False
+        if b + p <= m:  # p bins from b on, all beyond the threshold on one side
+            up = down = True
+            for q in range(b, b + p):
+                big = abs(res[q]) > jump
+                up = up and big and res[q] > 0
+                down = down and big and res[q] < 0
+            run = up or down
+        flags[b] = _GAP if gap else (_RUN if run else 0)
+    out[0], out[1] = g, a
+    return m
+
+
+@kernel
+def _shadow_pass(
+    u: FloatArray, counts: NDArray[np.intp], u_a: float, u_b: float, gap: float
+) -> bool:
+    """:meth:`TerrainFeatureExtractor._is_shadow_numpy` in one pass over the pooled u (each
+    scan's ``counts[s]`` points, ordered by u), in its arithmetic: per scan the points at or
+    before ``u_a`` and at or after ``u_b``, the median of the last four spacings before the
+    hole (:func:`_sorted_median`), the scan's vote, then the majority."""
+    votes, yes, start = 0, 0, 0
+    for s in range(counts.shape[0]):
+        end = start + counts[s]
+        su = u[start:end]
+        start = end
+        before = su[su <= u_a + 1e-9]
+        after = su[su >= u_b - 1e-9]
+        nb = before.shape[0]
+        if nb < 4 or after.shape[0] == 0:
+            continue
+        tail = before[max(nb - 5, 0) :]
+        spacing = _sorted_median(tail[1:] - tail[:-1])
+        wide = 2.0 * spacing
+        votes += 1
+        if after[0] - before[nb - 1] > (wide if wide > gap else gap):  # (Python's max)
+            yes += 1
+    return votes > 0 and 2 * yes > votes
+
+
+#: The drop pass's answers (:func:`_drop_pass`), besides :data:`_NONE`, :data:`_SLOPE` and
+#: :data:`_IN_NUMPY`.
+_TRENCH, _STEP_DOWN = 3, 4
+
+
+@kernel
+def _drop_pass(
+    address: int,
+    scans_u: FloatArray,
+    scans_z: FloatArray,
+    counts: NDArray[np.intp],
+    origin_u: FloatArray,
+    origin_z: FloatArray,
+    bu: FloatArray,
+    res: FloatArray,
+    k: int,
+    a: float,
+    g: float,
+    cfg: FloatArray,
+    U: FloatArray,
+    Uo: FloatArray,
+    Zo: FloatArray,
+    R: FloatArray,
+    DU: FloatArray,
+    DZ: FloatArray,
+    out: FloatArray,
+) -> int:
+    """:meth:`TerrainFeatureExtractor._drop_numpy` in one pass, each numpy line in numpy's
+    arithmetic and order (the rays ``U`` … ``DZ``: :attr:`_Scans.rays`, whose ray u and z
+    per point are ``DU`` and ``DZ``). ``cfg``: the jump threshold, the bin size, the slope
+    threshold, max(2 · slope threshold, 5°). Returns :data:`_TRENCH` (width, depth, distance
+    in ``out[:3]``), :data:`_STEP_DOWN` (height, distance), :data:`_SLOPE` (angle,
+    distance), :data:`_NONE`, or :data:`_IN_NUMPY` where numpy must answer (a line fit short
+    of full rank, which warns; a solve the refinement hands back; a bound of exactly zero,
+    whose sign np.min leaves to its own loop)."""
+    jump, bin_size, bend = cfg[0], cfg[1], cfg[3]
+    gap_start, gap_end = bu[k], bu[k + 1]
+    after = bu > gap_start
+    ra, ua = res[after], bu[after]
+    rl = ra + g * (ua - gap_start)
+    level = (np.abs(ra) <= jump) | (np.abs(rl) <= jump)
+    back = -1
+    for i in range(ra.shape[0] - 2):
+        if level[i] and level[i + 1] and level[i + 2]:
+            back = i
+            break
+    lowest = 0.0  # (np.min with initial 0.0, then Python's min(0.0, ·): -0.0 where none < 0)
+    for x in ra[: back if back >= 0 else ra.shape[0]]:
+        lowest = x if x < lowest else lowest
+    depth = -lowest
+    A, n_a = math.inf, 0
+    B_k = np.empty(counts.shape[0])
+    n_b = 0
+    start = 0
+    for s in range(counts.shape[0]):
+        end = start + counts[s]
+        su, sz = scans_u[start:end], scans_z[start:end]
+        du_s, dz_s = DU[start:end], DZ[start:end]
+        start = end
+        r = sz - (a + g * su)
+        beyond = su >= gap_end - bin_size
+        if not beyond.any():
+            continue
+        du, dz = du_s[beyond], dz_s[beyond]
+        down = dz < -1e-6
+        if down.any():
+            t = (a + g * origin_u[s] - origin_z[s]) / (dz[down] - g * du[down])
+            bound = np.min(origin_u[s] + t * du[down])
+            if bound == 0.0 or math.isnan(bound):
+                return _IN_NUMPY
+            A = bound if bound < A else A
+            n_a += 1
+        if back >= 0:
+            rim = np.abs(r + g * (su - gap_start)) <= jump
+            far = su[beyond & ((np.abs(r) <= jump) | rim)]
+            if far.shape[0]:
+                B_k[n_b] = _sorted_median(np.sort(far)[:5])
+                n_b += 1
+    if n_a == 0:
+        return _NONE
+    if back >= 0 and n_b:
+        B = _sorted_median(B_k[:n_b])
+        out[0], out[1], out[2] = B - A, depth, A
+        return _TRENCH
+    sel = (ua > gap_end) & (ua < gap_end + 0.25)
+    low = ra[sel]
+    if low.shape[0] < 3:
+        return _NONE
+    if low.shape[0] >= 6:
+        fit = np.empty(2)
+        if line_fit_into(address, ua[sel], ra[sel], fit) != 2:
+            return _IN_NUMPY
+        grad = fit[0]
+        if abs(math.atan(grad + g)) > bend:
+            # ground keeps falling past the shadow: a downhill slope seen over its top edge
+            got = np.empty(3)
+            angle = math.atan(grad + g)
+            if _refine_pass(address, angle, gap_end, gap_end + 0.25, U, Uo, Zo, R, DU, DZ, got):
+                return _IN_NUMPY
+            out[0], out[1] = got[0], A
+            return _SLOPE
+    H = _sorted_median(low + g * (ua[sel] - A))
+    if H > -jump:
+        return _NONE
+    out[0], out[1] = H, A
+    return _STEP_DOWN
 
 
 class TerrainKind(Enum):
@@ -650,21 +959,33 @@ class _Scan:
 
 
 class _Scans(list[_Scan]):
-    """The scans pooled for one estimate, with every point's ray data concatenated once
-    (the slope refit selects points from all of them, several times per estimate)."""
+    """The scans pooled for one estimate: each scan, and every point's data in one array
+    each, in the scans' order (the profile reads all the points at once, and the slope refit
+    selects points from all of them, several times per estimate)."""
+
+    def __init__(
+        self,
+        scans: list[_Scan],
+        u: FloatArray,
+        z: FloatArray,
+        ranges: FloatArray,
+        ray_u: FloatArray,
+        ray_z: FloatArray,
+    ) -> None:
+        super().__init__(scans)
+        self.u, self.z = u, z
+        self._pooled = (ranges, ray_u, ray_z)
+        self.counts = np.array([len(s.u) for s in scans], dtype=np.intp)  # points per scan
+        self.origins = (
+            np.array([s.origin_u for s in scans]),
+            np.array([s.origin_z for s in scans]),
+        )
 
     @functools.cached_property
     def rays(self) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray, FloatArray]:
         """Per point of all the scans, in order: u, the sensor's u and z, range, ray_u, ray_z."""
-        n = [len(s.u) for s in self]
-        return (
-            np.concatenate([s.u for s in self]),
-            np.repeat([s.origin_u for s in self], n),
-            np.repeat([s.origin_z for s in self], n),
-            np.concatenate([s.ranges for s in self]),
-            np.concatenate([s.ray_u for s in self]),
-            np.concatenate([s.ray_z for s in self]),
-        )
+        ou, oz = self.origins
+        return (self.u, np.repeat(ou, self.counts), np.repeat(oz, self.counts), *self._pooled)
 
 
 class TerrainFeatureExtractor:
@@ -685,7 +1006,14 @@ class TerrainFeatureExtractor:
         # not depend on the pose the estimate is taken relative to
         self._rays: deque[tuple[FloatArray, FloatArray]] = deque(maxlen=self.config.scans)
         self._poses: deque[BodyPose] = deque(maxlen=self.config.scans)
-        self._cfg: tuple[FeatureConfig | None, FloatArray] = (None, np.empty(0))
+        # the thresholds the compiled passes read, per config object (see _pass_cfg)
+        none = np.empty(0)
+        self._cfg: tuple[FeatureConfig | None, FloatArray, FloatArray, FloatArray] = (
+            None,
+            none,
+            none,
+            none,
+        )
 
     @property
     def last_pose(self) -> BodyPose | None:
@@ -732,29 +1060,31 @@ class TerrainFeatureExtractor:
         ref = body or self._poses[-1]
         yaw = float(ref.rpy[2])
         head = np.array([math.cos(yaw), math.sin(yaw)])
-        scans = _Scans()
-        lo, hi = self.config.window
         # every scan's points and rays in one array each: one product each for all of them
         # (numpy's matrix-vector product gives each row the same value however many rows)
         pts = np.concatenate(self._points)
         dirs = np.concatenate([d for _, d in self._rays])
         u_all = along_heading(pts, ref.position, head)
         ray_u = dirs[:, :2] @ head
-        picks, start = [], 0
-        keep = np.flatnonzero((u_all >= lo) & (u_all <= hi))  # the points in the window
-        ends = np.searchsorted(keep, np.cumsum([len(p) for p in self._points]))
-        for end in ends.tolist():  # per scan, its points in the window by distance ahead
-            k = keep[start:end]
-            picks.append(k[np.argsort(u_all[k])])
-            start = end
-        sel = np.concatenate(picks)
-        u_sel, z_sel, ray_u, ray_z = u_all[sel], pts[sel, 2], ray_u[sel], dirs[sel, 2]
-        ranges = np.concatenate([r for r, _ in self._rays])[sel]
-        channels = np.concatenate(self._channels)[sel]
-        start = 0
-        for pick, org in zip(picks, self._origins, strict=True):
-            part = slice(start, start + len(pick))
-            start += len(pick)
+        ranges = np.concatenate([r for r, _ in self._rays])
+        channels = np.concatenate(self._channels)
+        lens = np.array([len(p) for p in self._points], dtype=np.intp)
+        lo, hi = self.config.window
+        # per scan, its points in the window by distance ahead: u, z, ray u, ray z, range
+        pooled, chans, counts = np.empty((5, len(u_all))), np.empty(len(u_all), np.intp), lens * 0
+        n = _pool_pass(
+            u_all, lens, lo, hi, pts, dirs, ray_u, ranges, channels, counts, pooled, chans
+        )
+        if n < 0:  # two points of a scan equally far ahead: numpy's argsort orders them
+            n = self._pool_numpy(
+                u_all, lens, pts, dirs, ray_u, ranges, channels, counts, pooled, chans
+            )
+        u_sel, z_sel, ray_u, ray_z, ranges = pooled[:, :n]
+        channels = chans[:n]
+        scans, start = [], 0
+        for count, org in zip(counts.tolist(), self._origins, strict=True):
+            part = slice(start, start + count)
+            start += count
             scans.append(
                 _Scan(
                     u=u_sel[part],
@@ -767,16 +1097,97 @@ class TerrainFeatureExtractor:
                     channels=channels[part],
                 )
             )
-        return self._classify(scans)
+        return self._classify(_Scans(scans, u_sel, z_sel, ranges, ray_u, ray_z))
+
+    def _pool_numpy(
+        self,
+        u_all: FloatArray,
+        lens: NDArray[np.intp],
+        pts: FloatArray,
+        dirs: FloatArray,
+        ray_u: FloatArray,
+        ranges: FloatArray,
+        channels: NDArray[np.intp],
+        counts: NDArray[np.intp],
+        pooled: FloatArray,
+        chans: NDArray[np.intp],
+    ) -> int:
+        """:func:`_pool_pass` in numpy (each scan's points in the window ordered by
+        ``np.argsort``): the reading the pass is held to, and the path where a scan has two
+        points equally far ahead, which numpy's sort orders by its own algorithm."""
+        lo, hi = self.config.window
+        picks, start = [], 0
+        keep = np.flatnonzero((u_all >= lo) & (u_all <= hi))  # the points in the window
+        ends = np.searchsorted(keep, np.cumsum(lens))
+        for end in ends.tolist():
+            k = keep[start:end]
+            picks.append(k[np.argsort(u_all[k])])
+            start = end
+        counts[:] = [len(p) for p in picks]
+        sel = np.concatenate(picks)
+        n = len(sel)
+        pooled[:, :n] = u_all[sel], pts[sel, 2], ray_u[sel], dirs[sel, 2], ranges[sel]
+        chans[:n] = channels[sel]
+        return n
 
     # ------------------------------------------------------------------ the recognizer
     def _classify(self, scans: _Scans) -> TerrainFeature | None:
         c = self.config
         n_scans = len(scans)
-        u = np.concatenate([s.u for s in scans])
-        z = np.concatenate([s.z for s in scans])
+        u, z = scans.u, scans.z
         if len(u) < 10:
             return None
+        address = gelsd_address()
+        nb = -1
+        if address:
+            bu, bz, res = np.empty(len(u)), np.empty(len(u)), np.empty(len(u))
+            flags, out = np.empty(len(u), dtype=np.int8), np.empty(2)
+            cfg = self._pass_cfg()[1]
+            nb = _profile_pass(address, u, z, cfg, c.persistence, bu, bz, res, flags, out)
+        if nb < 0:  # (where the pass cannot answer)
+            got = self._profile_numpy(u, z)
+            if got is None:
+                return None
+            bu, bz, res, flags, g, a = got
+        elif nb == 0:
+            return None
+        else:
+            bu, bz, res, flags = bu[:nb], bz[:nb], res[:nb], flags[: nb - 1]
+            g, a = float(out[0]), float(out[1])
+        p = c.persistence
+        # the bins in order, from one with a gap or a run to the next (a run that is not a
+        # feature skips its p bins)
+        k = 0
+        for e in np.flatnonzero(flags).tolist():
+            if e < k:
+                continue
+            k = e
+            if flags[k] == _GAP:
+                if self._is_shadow(scans, bu[k], bu[k + 1]):
+                    # a shadow means a drop: what lies past it, or unknown — never flat
+                    return self._drop(scans, bu, res, k, a, g, n_scans)
+                k += 1
+            else:
+                found = self._rise(scans, u, z, bu, bz, res, k, a, g, n_scans)
+                if found is not None:
+                    return found
+                k += p
+        if bu[-1] < c.window[1] - 0.15 and np.all(np.abs(res[-3:]) <= c.jump_threshold):
+            return None  # level ground ends well inside the window: a drop too deep to see
+        if g != 0.0:
+            ang = self._slope_angle(bu, bz, scans)
+            if abs(ang) > c.slope_threshold:
+                return self._feature(TerrainKind.SLOPE, angle=ang, distance=0.0, scans=n_scans)
+        return self._feature(TerrainKind.FLAT, scans=n_scans)
+
+    def _profile_numpy(
+        self, u: FloatArray, z: FloatArray
+    ) -> tuple[FloatArray, FloatArray, FloatArray, NDArray[np.int8], float, float] | None:
+        """:func:`_profile_pass` in numpy, line by line (the reading the pass is held to,
+        and the path for what it hands back): the bins' u, z and residuals, each bin's flag
+        (:data:`_GAP`, :data:`_RUN` or 0; one fewer than the bins), the reference line's
+        gradient and intercept; None where too few bins lie near."""
+        c = self.config
         lo = float(u.min())
         idx = np.floor((u - lo) / c.bin_size).astype(np.intp)
         cnt = np.bincount(idx)
@@ -803,37 +1214,20 @@ class TerrainFeatureExtractor:
             # all big and below it (a big residual is never zero)
             lasting = _all_in_windows(big & (res > 0), p) | _all_in_windows(big & (res < 0), p)
             run[: len(lasting)] = lasting[: len(run)]
-        # the bins in order, from one with a gap or a run to the next (a run that is not a
-        # feature skips its p bins)
-        k = 0
-        for e in np.flatnonzero(gap | run).tolist():
-            if e < k:
-                continue
-            k = e
-            if gap[k]:
-                if self._is_shadow(scans, bu[k], bu[k + 1]):
-                    # a shadow means a drop: what lies past it, or unknown — never flat
-                    return self._drop(scans, bu, res, k, a, g, n_scans)
-                k += 1
-            else:
-                found = self._rise(scans, u, z, bu, bz, res, k, a, g, n_scans)
-                if found is not None:
-                    return found
-                k += p
-        if bu[-1] < c.window[1] - 0.15 and np.all(np.abs(res[-3:]) <= c.jump_threshold):
-            return None  # level ground ends well inside the window: a drop too deep to see
-        if g != 0.0:
-            ang = self._slope_angle(bu, bz, scans)
-            if abs(ang) > c.slope_threshold:
-                return self._feature(TerrainKind.SLOPE, angle=ang, distance=0.0, scans=n_scans)
-        return self._feature(TerrainKind.FLAT, scans=n_scans)
+        flags = np.where(gap, _GAP, np.where(run, _RUN, 0)).astype(np.int8)
+        return bu, bz, res, flags, g, a
 
     def _is_shadow(self, scans: _Scans, u_a: float, u_b: float) -> bool:
         """Whether the hole (u_a, u_b) in the pooled data is a shadow, not sparse rays.
 
         In each scan that sees past it, the hole must be wider than twice that scan's own ray
-        spacing just before it; a majority of such scans must agree.
+        spacing just before it; a majority of such scans must agree. One compiled pass
+        (:func:`_shadow_pass`) computes what :meth:`_is_shadow_numpy`'s lines do.
         """
+        return bool(_shadow_pass(scans.u, scans.counts, u_a, u_b, float(self.config.gap_threshold)))
+
+    def _is_shadow_numpy(self, scans: _Scans, u_a: float, u_b: float) -> bool:
+        """:meth:`_is_shadow` in numpy, line by line: the reading the pass is held to."""
         votes = []
         for s in scans:
             before = s.u[s.u <= u_a + 1e-9]
@@ -854,7 +1248,44 @@ class TerrainFeatureExtractor:
         g: float,
         n_scans: int,
     ) -> TerrainFeature | None:
-        """A shadow after bin k: trench if the ground comes back to the reference level."""
+        """A shadow after bin k: trench if the ground comes back to the reference level.
+
+        One compiled pass (:func:`_drop_pass`) computes what :meth:`_drop_numpy`'s lines do,
+        to the bit; what it hands back is answered in numpy."""
+        address = gelsd_address()
+        if address:
+            out = np.zeros(3)
+            cfg = self._pass_cfg()[2]
+            ou, oz = scans.origins
+            found = _drop_pass(
+                address, scans.u, scans.z, scans.counts, ou, oz, bu, res, k, a, g, cfg,
+                *scans.rays, out,
+            )  # fmt: skip
+            if found == _NONE:
+                return None
+            w, d, x = float(out[0]), float(out[1]), float(out[2])
+            if found == _TRENCH:
+                return self._feature(
+                    TerrainKind.TRENCH, width=w, depth=d, distance=x, scans=n_scans
+                )
+            if found == _STEP_DOWN:
+                return self._feature(TerrainKind.STEP_DOWN, height=w, distance=d, scans=n_scans)
+            if found == _SLOPE:
+                return self._feature(TerrainKind.SLOPE, angle=w, distance=d, scans=n_scans)
+        return self._drop_numpy(scans, bu, res, k, a, g, n_scans)
+
+    def _drop_numpy(
+        self,
+        scans: _Scans,
+        bu: FloatArray,
+        res: FloatArray,
+        k: int,
+        a: float,
+        g: float,
+        n_scans: int,
+    ) -> TerrainFeature | None:
+        """:meth:`_drop` in numpy, line by line: the reading the compiled pass is held to, and
+        the path for what it hands back."""
         c = self.config
         gap_start, gap_end = bu[k], bu[k + 1]
         after = bu > gap_start
@@ -943,7 +1374,18 @@ class TerrainFeatureExtractor:
         if address:
             out = np.empty(2)
             found = _rise_pass(
-                address, u, z, bu, bz, float(res[-1]), k, a, g, self._rise_cfg(), *scans.rays, out
+                address,
+                u,
+                z,
+                bu,
+                bz,
+                float(res[-1]),
+                k,
+                a,
+                g,
+                self._pass_cfg()[0],
+                *scans.rays,
+                out,
             )
             if found == _NONE:
                 return None
@@ -957,16 +1399,27 @@ class TerrainFeatureExtractor:
                 )
         return self._rise_numpy(scans, u, z, bu, bz, res, k, a, g, n_scans)
 
-    def _rise_cfg(self) -> FloatArray:
-        """The thresholds :func:`_rise_pass` reads, made once per config object: the riser
-        length, the slope threshold, the jump threshold, the slope spacing, the planarity
-        bound, tan(2 · slope threshold), 60° (the steepest slope before a wall)."""
+    def _pass_cfg(self) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """The thresholds the passes read, made once per config object.
+
+        :func:`_rise_pass`'s: the riser length, the slope threshold, the jump threshold, the
+        slope spacing, the planarity bound, tan(2 · slope threshold), 60° (the steepest
+        slope before a wall). :func:`_profile_pass`'s: the bin size, the near length, the
+        slope, jump and gap thresholds. :func:`_drop_pass`'s: the jump threshold, the bin
+        size, the slope threshold, max(2 · slope threshold, 5°)."""
         c = self.config
         if self._cfg[0] is not c:
             t = c.slope_threshold
-            values = (c.riser_length, t, c.jump_threshold, c.slope_spacing, c.planarity)
-            self._cfg = (c, np.array([*values, math.tan(2.0 * t), math.radians(60.0)]))
-        return self._cfg[1]
+            rise = (c.riser_length, t, c.jump_threshold, c.slope_spacing, c.planarity)
+            profile = (c.bin_size, c.near_length, t, c.jump_threshold, c.gap_threshold)
+            drop = (c.jump_threshold, c.bin_size, t, max(2.0 * t, math.radians(5.0)))
+            self._cfg = (
+                c,
+                np.array([*rise, math.tan(2.0 * t), math.radians(60.0)]),
+                np.array(profile),
+                np.array(drop),
+            )
+        return self._cfg[1], self._cfg[2], self._cfg[3]
 
     def _rise_numpy(
         self,

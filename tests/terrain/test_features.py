@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 import sys
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -290,10 +291,11 @@ def test_the_compiled_gauss_newton_loop_is_the_python_loop(
                 out.append(ex.update(lidar.scan(terrain, body), body))
         return out
 
-    calls = []
-    for name in ("_gauss_newton", "_rise_pass", "_slope_angle_pass"):
-        raw = getattr(features, name)
-        monkeypatch.setattr(features, name, lambda *a, raw=raw: calls.append(1) or raw(*a))
+    calls = []  # the refinements' callers (kernels call kernels: those are not patched)
+    for name in ("_rise", "_slope_angle", "_drop"):
+        raw = getattr(TerrainFeatureExtractor, name)
+        wrapped = lambda *a, raw=raw: calls.append(1) or raw(*a)  # noqa: E731
+        monkeypatch.setattr(TerrainFeatureExtractor, name, wrapped)
     compiled = walk()
     monkeypatch.setattr(features, "gelsd_address", lambda: 0)  # the Python loop
     assert walk() == compiled
@@ -324,48 +326,25 @@ def test_the_median_is_sorteds_middle_and_numpys(values: list[float]) -> None:
     assert got == float(np.median(values)) or (math.isnan(want) and math.isnan(got))
 
 
-def _bits(f: TerrainFeature | float | None) -> object:
-    """A feature's (or an angle's) every number as its float64 bytes, its kind by value."""
-    if f is None or isinstance(f, float):
-        return None if f is None else np.float64(f).tobytes()
-    numbers = (f.angle, f.height, f.width, f.depth, f.distance)
-    return (f.kind, f.traversable, f.scans, *(np.float64(v).tobytes() for v in numbers))
+def _bits(f: object) -> object:
+    """A feature's (or a number's, an array's, a tuple's) every number as its bytes, with
+    its type: what "the same to the bit" compares."""
+    if isinstance(f, TerrainFeature):
+        numbers = (f.angle, f.height, f.width, f.depth, f.distance)
+        kinds = tuple(type(v) for v in numbers)
+        return (f.kind, f.traversable, f.scans, kinds, *(np.float64(v).tobytes() for v in numbers))
+    if isinstance(f, tuple):
+        return tuple(_bits(v) for v in f)
+    if isinstance(f, np.ndarray):
+        return (f.dtype, f.shape, f.tobytes())
+    if isinstance(f, float):
+        return (type(f), np.float64(f).tobytes())
+    return (type(f), f)
 
 
-def test_the_compiled_rise_and_slope_passes_are_the_numpy_lines(
-    robot: Hexapod, limits: RobotTerrainLimits, monkeypatch: pytest.MonkeyPatch
-) -> None:
-    """Walks over slopes up and down, steps up and down, a trench and the demo course, the
-    body pitched and turned: every departure the recognizer reads without a shadow (``_rise``)
-    and every slope angle it measures (``_slope_angle``), by the compiled pass and by the
-    numpy lines it stands for, the same to the bit, type and all; the passes answer nearly
-    all of them and each of their answers is met."""
-    from hexplan._lstsq import gelsd_address
-
-    if not gelsd_address():
-        pytest.skip("numpy's bundled LAPACK not found: the numpy lines are the only path")
-    E = TerrainFeatureExtractor
-    seen: dict[str, list[object]] = {"rise": [], "slope": []}
-    rise, slope = E._rise, E._slope_angle
-    rise_pass, slope_pass = features._rise_pass, features._slope_angle_pass
-
-    def both_rise(self: TerrainFeatureExtractor, *args: object) -> TerrainFeature | None:
-        got, want = rise(self, *args), self._rise_numpy(*args)  # type: ignore[arg-type]
-        assert _bits(got) == _bits(want) and type(got) is type(want)
-        return want
-
-    def both_slope(self: TerrainFeatureExtractor, *args: object) -> float:
-        got, want = slope(self, *args), self._slope_angle_numpy(*args)  # type: ignore[arg-type]
-        assert _bits(got) == _bits(want) and type(got) is type(want) is float
-        return want
-
-    def counted(raw, key):  # type: ignore[no-untyped-def]
-        return lambda *a: seen[key].append(raw(*a)) or seen[key][-1]
-
-    monkeypatch.setattr(E, "_rise", both_rise)
-    monkeypatch.setattr(E, "_slope_angle", both_slope)
-    monkeypatch.setattr(features, "_rise_pass", counted(rise_pass, "rise"))
-    monkeypatch.setattr(features, "_slope_angle_pass", counted(slope_pass, "slope"))
+def _walk_the_terrains(robot: Hexapod, limits: RobotTerrainLimits) -> None:
+    """Slopes up and down, steps up and down, a trench and the demo course, walked with
+    scans every 3 cm, the body pitched and turned on every other terrain."""
     terrains = [
         Terrain.slope(math.radians(33), start=0.7),
         Terrain.slope(math.radians(-20), start=0.7),
@@ -383,11 +362,103 @@ def test_the_compiled_rise_and_slope_passes_are_the_numpy_lines(
             cloud = lidar.scan(terrain, body)
             if len(cloud.points):
                 ex.update(cloud, body)
-    rises, slopes = seen["rise"], seen["slope"]
-    answers = {features._NONE, features._STEP_UP, features._SLOPE}
-    assert answers <= set(rises) and len(rises) > 200
-    assert sum(code == features._IN_NUMPY for code in rises) < len(rises) // 20
-    assert len(slopes) > 20 and 0 in slopes  # (the rise pass's own slopes are counted there)
+
+
+def test_the_compiled_passes_are_the_numpy_lines(
+    robot: Hexapod, limits: RobotTerrainLimits, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Over walks of every kind of terrain, each step of the recognizer by its compiled pass
+    and by the numpy lines it stands for, the same to the bit, type and all: the scans
+    pooled (``_pool_pass``), the profile (``_profile_pass``), the shadow vote, the drop, the
+    rise and the slope angle. The passes answer nearly every call themselves, and every kind
+    of answer is met."""
+    from hexplan._lstsq import gelsd_address
+
+    if not gelsd_address():
+        pytest.skip("numpy's bundled LAPACK not found: the numpy lines are the only path")
+    E = TerrainFeatureExtractor
+    methods = ("_is_shadow", "_drop", "_rise", "_slope_angle")
+    answers: dict[str, list[object]] = {name: [] for name in ("_pool", "_profile", *methods)}
+    handed_back = dict.fromkeys(answers, 0)  # the calls of the numpy lines from the passes
+
+    def checked(name: str, compiled, numpy_lines):  # type: ignore[no-untyped-def]
+        def run(self: TerrainFeatureExtractor, *args: object) -> object:
+            got, want = compiled(self, *args), numpy_lines(self, *args)
+            if name == "_is_shadow":
+                want = bool(want)  # (the numpy lines' vote is numpy's bool)
+            assert _bits(got) == _bits(want), name
+            answers[name].append(got)
+            return want
+
+        return run
+
+    def counted(name: str, numpy_lines):  # type: ignore[no-untyped-def]
+        def run(self: TerrainFeatureExtractor, *args: object) -> object:
+            handed_back[name] += 1
+            return numpy_lines(self, *args)
+
+        return run
+
+    for name in methods:
+        numpy_lines = getattr(E, name + "_numpy")
+        monkeypatch.setattr(E, name, checked(name, getattr(E, name), numpy_lines))
+        monkeypatch.setattr(E, name + "_numpy", counted(name, numpy_lines))
+    pool_numpy, profile_numpy, classify = E._pool_numpy, E._profile_numpy, E._classify
+    monkeypatch.setattr(E, "_pool_numpy", counted("_pool", pool_numpy))
+
+    def classify_checked(self: TerrainFeatureExtractor, scans: features._Scans) -> object:
+        # the pooled scans against the numpy pooling of the same scans (their order by u)
+        u_all, lens = scans.u, scans.counts
+        n = len(u_all)
+        pooled, chans, counts = np.empty((5, n)), np.empty(n, np.intp), lens * 0
+        ranges, ray_u, ray_z = scans._pooled
+        pts = np.stack((u_all, u_all, scans.z), axis=1)
+        dirs = np.stack((ray_u, ray_z, ray_z), axis=1)
+        shuffled = np.random.default_rng(n).permutation  # each scan's points out of order
+        order = np.concatenate(
+            [start + shuffled(c) for start, c in zip(np.cumsum(lens) - lens, lens, strict=True)]
+        )
+        args = (u_all[order], lens, pts[order], dirs[order], ray_u[order], ranges[order])
+        want = pool_numpy(self, *args, np.arange(n)[order], counts, pooled, chans)
+        lo, hi = self.config.window
+        got_pooled, got_chans, got_counts = np.empty((5, n)), np.empty(n, np.intp), lens * 0
+        got = features._pool_pass(
+            args[0], lens, lo, hi, args[2], args[3], args[4], args[5],
+            np.arange(n)[order], got_counts, got_pooled, got_chans,
+        )  # fmt: skip
+        assert got == want and _bits(got_counts) == _bits(counts)
+        assert _bits(got_pooled[:, :got]) == _bits(pooled[:, :want])
+        assert _bits(got_chans[:got]) == _bits(chans[:want])
+        answers["_pool"].append(got)
+        # the profile against its numpy lines
+        bu, bz, res = np.empty(n), np.empty(n), np.empty(n)
+        flags, out = np.empty(n, dtype=np.int8), np.empty(2)
+        cfg = self._pass_cfg()[1]
+        address = gelsd_address()
+        nb = features._profile_pass(
+            address, u_all, scans.z, cfg, self.config.persistence, bu, bz, res, flags, out
+        )
+        expected = profile_numpy(self, u_all, scans.z)
+        if nb <= 0:
+            assert nb == 0 and expected is None
+        else:
+            got_profile = (bu[:nb], bz[:nb], res[:nb], flags[: nb - 1], *map(float, out))
+            assert _bits(got_profile) == _bits(expected)
+        answers["_profile"].append(nb)
+        return classify(self, scans)
+
+    monkeypatch.setattr(E, "_classify", classify_checked)
+    _walk_the_terrains(robot, limits)
+    kinds = {
+        name: {f.kind if isinstance(f, TerrainFeature) else type(f) for f in answers[name]}
+        for name in ("_drop", "_rise")
+    }
+    assert kinds["_rise"] == {type(None), TerrainKind.STEP_UP, TerrainKind.SLOPE}
+    assert {TerrainKind.TRENCH, TerrainKind.STEP_DOWN} <= kinds["_drop"]
+    assert set(map(bool, answers["_is_shadow"])) == {True, False}
+    for name, calls in answers.items():
+        assert len(calls) > 20, name
+        assert handed_back[name] <= len(calls) // 20, name
 
 
 @settings(max_examples=300, deadline=None)
@@ -411,3 +482,90 @@ def test_the_compiled_arange_is_numpys(start: float, length: float, step: float)
     want = np.arange(start, start + length + step, step)
     got = features._np_arange(start, start + length + step, step)
     assert got.shape == want.shape and got.tobytes() == want.tobytes()
+
+
+def _random_scans(rng: np.random.Generator, n_scans: int) -> features._Scans:
+    """Pooled scans of random points (each scan's ordered by u), rays and sensor origins: the
+    passes' arithmetic on input no walk gives (ground well below the line, gaps anywhere)."""
+    scans = []
+    for _ in range(n_scans):
+        n = int(rng.integers(0, 60))
+        u = np.sort(rng.uniform(0.12, 0.9, n))
+        if n > 10 and rng.random() < 0.7:  # a hole
+            lo = rng.uniform(0.2, 0.6)
+            u = u[(u < lo) | (u > lo + rng.uniform(0.0, 0.15))]
+        n = len(u)
+        z = rng.choice([0.0, -0.05, 0.03], n) + rng.normal(0.0, 0.01, n) * rng.integers(0, 2)
+        scans.append(
+            features._Scan(
+                u=u,
+                z=z,
+                origin_u=float(rng.uniform(-0.1, 0.1)),
+                origin_z=float(rng.uniform(0.1, 0.3)),
+                ranges=rng.uniform(0.1, 1.0, n),
+                ray_u=rng.uniform(0.3, 1.0, n),
+                ray_z=rng.uniform(-1.0, 0.1, n),
+                channels=np.zeros(n, dtype=np.intp),
+            )
+        )
+    cat = [np.concatenate([getattr(s, f) for s in scans]) for f in ("u", "z", "ranges")]
+    rays = [np.concatenate([getattr(s, f) for s in scans]) for f in ("ray_u", "ray_z")]
+    return features._Scans(scans, *cat, *rays)
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.integers(0, 2**32 - 1), st.integers(1, 8))
+def test_the_shadow_and_drop_passes_are_the_numpy_lines_on_any_scans(
+    robot: Hexapod, limits: RobotTerrainLimits, seed: int, n_scans: int
+) -> None:
+    """On random scans, profiles and holes, the shadow vote and the drop's answer by their
+    compiled passes and by the numpy lines, the same to the bit."""
+    from hexplan._lstsq import gelsd_address
+
+    if not gelsd_address():
+        pytest.skip("numpy's bundled LAPACK not found: the numpy lines are the only path")
+    rng = np.random.default_rng(seed)
+    scans = _random_scans(rng, n_scans)
+    ex = TerrainFeatureExtractor(robot, limits=limits)
+    m = int(rng.integers(6, 60))
+    bu = np.sort(rng.uniform(0.12, 0.9, m))
+    res = rng.choice([0.0, -0.03, -0.08, 0.02], m) + rng.normal(0.0, 0.005, m)
+    k = int(rng.integers(0, m - 1))
+    a, g = float(rng.uniform(-0.05, 0.05)), float(rng.choice([0.0, rng.uniform(-0.3, 0.3)]))
+    u_a, u_b = float(bu[k]), float(bu[k + 1])
+    assert ex._is_shadow(scans, u_a, u_b) == bool(ex._is_shadow_numpy(scans, u_a, u_b))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", np.exceptions.RankWarning)
+        got = ex._drop(scans, bu, res, k, a, g, n_scans)
+        want = ex._drop_numpy(scans, bu, res, k, a, g, n_scans)
+    assert _bits(got) == _bits(want)
+
+
+def test_points_equally_far_ahead_are_pooled_by_numpys_sort(
+    robot: Hexapod, limits: RobotTerrainLimits, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Two points of one scan equally far ahead (here every point twice): the compiled
+    pooling hands the scans to numpy's argsort, whose order among ties is its own, and the
+    estimate is what it is without the duplicates' tie order mattering to it."""
+    terrain = Terrain.slope(math.radians(15), start=0.5)
+    lidar = Lidar(seed=3)
+    ex = TerrainFeatureExtractor(robot, limits=limits)
+    numpy_pooled = []
+    raw = TerrainFeatureExtractor._pool_numpy
+    monkeypatch.setattr(
+        TerrainFeatureExtractor,
+        "_pool_numpy",
+        lambda self, *a: numpy_pooled.append(1) or raw(self, *a),
+    )
+    for x in np.arange(0.0, 0.3, 0.03):
+        body = BodyPose(position=(x, 0.0, terrain.height_at(x, 0.0) + 0.12))
+        scan = lidar.scan(terrain, body)
+        twice = PointCloud(
+            points=np.concatenate([scan.points, scan.points]),
+            origin=scan.origin,
+            channels=np.concatenate([scan.channels, scan.channels]),
+        )
+        f = ex.update(twice, body)
+    assert len(numpy_pooled) == 8  # every estimate (from the third scan on)
+    assert f is not None and f.kind is TerrainKind.SLOPE
+    assert abs(math.degrees(f.angle) - 15.0) < 1.0
