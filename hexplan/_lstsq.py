@@ -31,18 +31,35 @@ from numpy.linalg import _umath_linalg
 from hexplan._jit import call_c, kernel
 from hexplan._validation import FloatArray
 
-__all__ = ["EPS", "gelsd", "gelsd_address", "line_fit", "line_fit_into", "lstsq"]
+__all__ = ["EPS", "gelsd", "gelsd_address", "line_fit", "line_fit_into", "lstsq", "openblas_core"]
 
 #: float64's machine epsilon (numpy's lstsq and polyfit scale their ``rcond`` by it).
 EPS = float(np.finfo(np.float64).eps)
 
 
-def _find_gelsd() -> int:
-    """The address of numpy's bundled LAPACK ``dgelsd`` (64-bit integers), or 0."""
+def _openblas_paths() -> list[str]:
+    """Where numpy's wheels keep their bundled OpenBLAS (Linux, then macOS)."""
     base = os.path.dirname(np.__file__)
     paths = glob.glob(os.path.join(base, "..", "numpy.libs", "libscipy_openblas64_*"))
-    paths += glob.glob(os.path.join(base, ".dylibs", "libscipy_openblas64_*"))
-    for path in paths:
+    return paths + glob.glob(os.path.join(base, ".dylibs", "libscipy_openblas64_*"))
+
+
+def openblas_core() -> str:
+    """The CPU kernels numpy's bundled OpenBLAS runs here ("Haswell", "SkylakeX", ...), or ""
+    where it is not found: the kernels decide how its matrix products round."""
+    for path in _openblas_paths():
+        try:
+            fn = ctypes.CDLL(path).scipy_openblas_get_corename64_
+        except (OSError, AttributeError):
+            continue
+        fn.restype = ctypes.c_char_p
+        return bytes(fn() or b"").decode()
+    return ""
+
+
+def _find_gelsd() -> int:
+    """The address of numpy's bundled LAPACK ``dgelsd`` (64-bit integers), or 0."""
+    for path in _openblas_paths():
         try:
             fn = ctypes.CDLL(path).scipy_dgelsd_64_
         except (OSError, AttributeError):

@@ -33,7 +33,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from hexplan._jit import helper, kernel
+from hexplan._jit import fma, helper, kernel
 from hexplan._lstsq import EPS, gelsd, gelsd_address, line_fit, line_fit_into, lstsq
 from hexplan._validation import FloatArray
 from hexplan.errors import InvalidInputError
@@ -534,6 +534,114 @@ def _sort_by_key(keys: FloatArray, idx: NDArray[np.intp]) -> None:
             keys[:] = keys[order]
             idx[:] = idx[order]
             return
+
+
+@kernel
+def _ingest_pass(
+    points: FloatArray,
+    channels: NDArray[np.intp],
+    band: float,
+    R: FloatArray,
+    p: FloatArray,
+    origin: FloatArray,
+) -> tuple[FloatArray, NDArray[np.intp], FloatArray, FloatArray, FloatArray]:
+    """:meth:`TerrainFeatureExtractor._ingest_numpy` in one pass, for a cloud of at least two
+    points: the points within ``band`` of the centre line into the world (numpy's matrix
+    product of two or more rows by R.T, :func:`~hexplan._jit.fma`'s chain from zero, plus
+    the position), the sensor into the world (one row by R.T, as OpenBLAS's Haswell gemv
+    sums it: the second product, the first fused onto it, then the third), each ray's
+    range (``np.linalg.norm``'s sum of squares in order, then the root) and unit direction.
+    Returns the points, their channels, the sensor, the ranges and the directions."""
+    n = 0
+    for i in range(points.shape[0]):
+        if abs(points[i, 1]) <= band:
+            n += 1
+    pts, chans = np.empty((n, 3)), np.empty(n, dtype=np.intp)
+    org = np.empty(3)
+    for j in range(3):
+        acc = fma(origin[0], R[j, 0], origin[1] * R[j, 1])
+        org[j] = fma(origin[2], R[j, 2], acc) + p[j]
+    rng, dirs = np.empty(n), np.empty((n, 3))
+    k = 0
+    for i in range(points.shape[0]):
+        if not abs(points[i, 1]) <= band:
+            continue
+        x, y, z = points[i, 0], points[i, 1], points[i, 2]
+        for j in range(3):
+            pts[k, j] = fma(z, R[j, 2], fma(y, R[j, 1], fma(x, R[j, 0], 0.0))) + p[j]
+        chans[k] = channels[i]
+        d0, d1, d2 = pts[k, 0] - org[0], pts[k, 1] - org[1], pts[k, 2] - org[2]
+        r = math.sqrt((d0 * d0 + d1 * d1) + d2 * d2)
+        rng[k] = r
+        m = r if r > 1e-12 else 1e-12  # (np.maximum: NaN stays NaN)
+        if math.isnan(r):
+            m = r
+        dirs[k, 0], dirs[k, 1], dirs[k, 2] = d0 / m, d1 / m, d2 / m
+        k += 1
+    return pts, chans, org, rng, dirs
+
+
+@kernel
+def _heading_pass(
+    pts: FloatArray,
+    dirs: FloatArray,
+    origins: FloatArray,
+    ref: FloatArray,
+    head: FloatArray,
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """The estimate's products with the heading in one pass: each point's u (``(pts[:, :2] −
+    ref[:2]) @ head``, :func:`along_heading`), each ray's u (``dirs[:, :2] @ head``), both
+    as numpy's matrix-vector product of two or more rows computes each row (``0 + fma(x0,
+    h0, x1·h1)``), and each sensor's u (``(origin[:2] − ref[:2]) @ head``: numpy's dot of
+    two, ``(0 + x0·h0) + x1·h1``)."""
+    n = pts.shape[0]
+    u, ray_u = np.empty(n), np.empty(n)
+    h0, h1 = head[0], head[1]
+    for i in range(n):
+        u[i] = 0.0 + fma(pts[i, 0] - ref[0], h0, (pts[i, 1] - ref[1]) * h1)
+        ray_u[i] = 0.0 + fma(dirs[i, 0], h0, dirs[i, 1] * h1)
+    ou = np.empty(origins.shape[0])
+    for s in range(origins.shape[0]):
+        ou[s] = (0.0 + (origins[s, 0] - ref[0]) * h0) + (origins[s, 1] - ref[1]) * h1
+    return u, ray_u, ou
+
+
+_AGREE: list[bool] = []  # the one check's answer (_products_agree)
+
+
+def _products_agree() -> bool:
+    """Whether numpy's matrix products here round as :func:`_ingest_pass` and
+    :func:`_heading_pass` compute them (OpenBLAS picks its kernels by the CPU; hexplan.pinned
+    holds them to Haswell's, whose products those passes follow): checked once, against
+    :meth:`TerrainFeatureExtractor._ingest_numpy` and the estimate's numpy products on random
+    poses and clouds, signed zeros among them. Where any bit differs, the numpy lines serve."""
+    if not _AGREE:
+        rng = np.random.default_rng(0)
+        ok = True
+        ex = TerrainFeatureExtractor.__new__(TerrainFeatureExtractor)
+        ex.config = FeatureConfig(band=math.inf)
+        for k in range(60):
+            n = (2, 3, 9, 40, 333)[k % 5]
+            points = rng.standard_normal((n, 3)) * rng.uniform(0.01, 2.0)
+            points[rng.random((n, 3)) < 0.1] = -0.0
+            origin, position = rng.standard_normal(3), rng.standard_normal(3)
+            origin[rng.random(3) < 0.2], position[rng.random(3) < 0.2] = -0.0, 0.0
+            cloud = PointCloud(points, np.arange(n), origin)
+            body = BodyPose(position, rng.uniform(-0.6, 0.6, 3) * (rng.random(3) < 0.8))
+            want = ex._ingest_numpy(cloud, body)
+            got = _ingest_pass(
+                points, cloud.channels, math.inf, body.rotation, body.position, cloud.origin
+            )
+            ok = ok and all(a.tobytes() == b.tobytes() for a, b in zip(got, want, strict=True))
+            pts, dirs, origins = want[0], want[4], points[: min(n, 8)]
+            head = np.array([math.cos(body.rpy[2]), math.sin(body.rpy[2])])
+            u, ray_u, ou = _heading_pass(pts, dirs, origins, body.position, head)
+            ok = ok and u.tobytes() == along_heading(pts, body.position, head).tobytes()
+            ok = ok and ray_u.tobytes() == (dirs[:, :2] @ head).tobytes()
+            dots = [(o[:2] - body.position[:2]) @ head for o in origins]
+            ok = ok and ou.tobytes() == np.array(dots).tobytes()
+        _AGREE.append(bool(ok))
+    return _AGREE[0]
 
 
 @kernel
@@ -1039,15 +1147,18 @@ class TerrainFeatureExtractor:
         if not isinstance(body, BodyPose):
             raise InvalidInputError(f"update() takes a BodyPose, got {type(body).__name__}")
         cloud.require_points("TerrainFeatureExtractor.update")
-        band = np.abs(cloud.points[:, 1]) <= self.config.band
-        pts = cloud.to_world(body)[band]
-        org = body.points_to_world(cloud.origin)
-        ray = pts - org
-        rng = np.linalg.norm(ray, axis=1)
+        if len(cloud.points) >= 2 and _products_agree():
+            band = float(self.config.band)
+            R, p = body.rotation, body.position
+            pts, chans, org, rng, dirs = _ingest_pass(
+                cloud.points, cloud.channels, band, R, p, cloud.origin
+            )
+        else:
+            pts, chans, org, rng, dirs = self._ingest_numpy(cloud, body)
         self._points.append(pts)
-        self._channels.append(cloud.channels[band])
+        self._channels.append(chans)
         self._origins.append(org)
-        self._rays.append((rng, ray / np.maximum(rng, 1e-12)[:, None]))
+        self._rays.append((rng, dirs))
         self._poses.append(body)
         if len(self._points) < self.config.min_scans:
             return None
@@ -1064,8 +1175,12 @@ class TerrainFeatureExtractor:
         # (numpy's matrix-vector product gives each row the same value however many rows)
         pts = np.concatenate(self._points)
         dirs = np.concatenate([d for _, d in self._rays])
-        u_all = along_heading(pts, ref.position, head)
-        ray_u = dirs[:, :2] @ head
+        origins = np.array(self._origins)
+        if len(pts) >= 2 and _products_agree():
+            u_all, ray_u, origin_u = _heading_pass(pts, dirs, origins, ref.position, head)
+        else:
+            u_all, ray_u = along_heading(pts, ref.position, head), dirs[:, :2] @ head
+            origin_u = np.array([(org[:2] - ref.position[:2]) @ head for org in origins])
         ranges = np.concatenate([r for r, _ in self._rays])
         channels = np.concatenate(self._channels)
         lens = np.array([len(p) for p in self._points], dtype=np.intp)
@@ -1082,14 +1197,14 @@ class TerrainFeatureExtractor:
         u_sel, z_sel, ray_u, ray_z, ranges = pooled[:, :n]
         channels = chans[:n]
         scans, start = [], 0
-        for count, org in zip(counts.tolist(), self._origins, strict=True):
+        for count, ou, org in zip(counts.tolist(), origin_u.tolist(), origins, strict=True):
             part = slice(start, start + count)
             start += count
             scans.append(
                 _Scan(
                     u=u_sel[part],
                     z=z_sel[part],
-                    origin_u=float((org[:2] - ref.position[:2]) @ head),
+                    origin_u=ou,
                     origin_z=float(org[2]),
                     ranges=ranges[part],
                     ray_u=ray_u[part],
@@ -1098,6 +1213,19 @@ class TerrainFeatureExtractor:
                 )
             )
         return self._classify(_Scans(scans, u_sel, z_sel, ranges, ray_u, ray_z))
+
+    def _ingest_numpy(
+        self, cloud: PointCloud, body: BodyPose
+    ) -> tuple[FloatArray, NDArray[np.intp], FloatArray, FloatArray, FloatArray]:
+        """:func:`_ingest_pass` in numpy: the reading the pass is held to, and the path for a
+        cloud of one point (a product of one row, which numpy computes otherwise) or where
+        :func:`_products_agree` says no."""
+        band = np.abs(cloud.points[:, 1]) <= self.config.band
+        pts = cloud.to_world(body)[band]
+        org = body.points_to_world(cloud.origin)
+        ray = pts - org
+        rng = np.linalg.norm(ray, axis=1)
+        return pts, cloud.channels[band], org, rng, ray / np.maximum(rng, 1e-12)[:, None]
 
     def _pool_numpy(
         self,

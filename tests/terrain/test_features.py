@@ -374,8 +374,8 @@ def test_the_compiled_passes_are_the_numpy_lines(
     of answer is met."""
     from hexplan._lstsq import gelsd_address
 
-    if not gelsd_address():
-        pytest.skip("numpy's bundled LAPACK not found: the numpy lines are the only path")
+    if not (gelsd_address() and features._products_agree()):
+        pytest.skip("numpy's LAPACK or products are not the passes': the numpy lines serve")
     E = TerrainFeatureExtractor
     methods = ("_is_shadow", "_drop", "_rise", "_slope_angle")
     answers: dict[str, list[object]] = {name: [] for name in ("_pool", "_profile", *methods)}
@@ -448,6 +448,20 @@ def test_the_compiled_passes_are_the_numpy_lines(
         return classify(self, scans)
 
     monkeypatch.setattr(E, "_classify", classify_checked)
+    update = E.update
+
+    def update_checked(self: TerrainFeatureExtractor, cloud: PointCloud, body: BodyPose) -> object:
+        # the scan taken in (world points, channels, sensor, ranges, directions)
+        band = float(self.config.band)
+        got = features._ingest_pass(
+            cloud.points, cloud.channels, band, body.rotation, body.position, cloud.origin
+        )
+        assert _bits(got) == _bits(self._ingest_numpy(cloud, body))
+        answers["_ingest"].append(len(got[0]))
+        return update(self, cloud, body)
+
+    answers["_ingest"] = []
+    monkeypatch.setattr(E, "update", update_checked)
     _walk_the_terrains(robot, limits)
     kinds = {
         name: {f.kind if isinstance(f, TerrainFeature) else type(f) for f in answers[name]}
@@ -458,7 +472,7 @@ def test_the_compiled_passes_are_the_numpy_lines(
     assert set(map(bool, answers["_is_shadow"])) == {True, False}
     for name, calls in answers.items():
         assert len(calls) > 20, name
-        assert handed_back[name] <= len(calls) // 20, name
+        assert handed_back.get(name, 0) <= len(calls) // 20, name
 
 
 @settings(max_examples=300, deadline=None)
@@ -569,3 +583,51 @@ def test_points_equally_far_ahead_are_pooled_by_numpys_sort(
     assert len(numpy_pooled) == 8  # every estimate (from the third scan on)
     assert f is not None and f.kind is TerrainKind.SLOPE
     assert abs(math.degrees(f.angle) - 15.0) < 1.0
+
+
+@settings(max_examples=200, deadline=None)
+@given(
+    st.integers(0, 2**32 - 1),
+    st.integers(2, 400),
+    st.tuples(*[st.floats(-0.6, 0.6)] * 3),
+    st.floats(0.0, 0.2),
+)
+def test_the_ingest_and_heading_passes_are_numpys_products(
+    robot: Hexapod, seed: int, n: int, rpy: tuple[float, float, float], band: float
+) -> None:
+    """A scan taken in (the band's points and the sensor into the world, the rays' ranges and
+    directions) and the estimate's products with the heading, by their compiled passes and
+    by numpy's matrix products, the same to the bit, signed zeros among the coordinates."""
+    if not features._products_agree():
+        pytest.skip("numpy's matrix products here are not the passes': numpy's serve")
+    rng = np.random.default_rng(seed)
+    points = rng.normal(0.0, 0.3, (n, 3))
+    points[rng.random((n, 3)) < 0.1] = -0.0
+    origin = rng.normal(0.0, 0.1, 3)
+    origin[rng.random(3) < 0.3] = 0.0
+    cloud = PointCloud(points, rng.integers(0, 16, n), origin)
+    body = BodyPose(rng.normal(0.0, 1.0, 3), rpy)
+    ex = TerrainFeatureExtractor(robot, features.FeatureConfig(band=band))
+    want = ex._ingest_numpy(cloud, body)
+    got = features._ingest_pass(
+        points, cloud.channels, band, body.rotation, body.position, cloud.origin
+    )
+    assert _bits(got) == _bits(want)
+    pts, dirs = np.concatenate([want[0], points]), np.concatenate([want[4], points])
+    head = np.array([math.cos(rpy[2]), math.sin(rpy[2])])
+    u, ray_u, origin_u = features._heading_pass(pts, dirs, points[:8], body.position, head)
+    assert _bits(u) == _bits(along_heading(pts, body.position, head))
+    assert _bits(ray_u) == _bits(dirs[:, :2] @ head)
+    dots = [(o[:2] - body.position[:2]) @ head for o in points[:8]]
+    assert _bits(origin_u) == _bits(np.array(dots))
+
+
+def test_the_passes_take_the_scans_in_where_openblas_runs_haswells_kernels() -> None:
+    """With OpenBLAS's Haswell kernels (this machine's, and every machine's under
+    hexplan.pinned) numpy's matrix products are the passes' own: the check finds no bit
+    apart, and the scans are taken in by the compiled passes."""
+    from hexplan._lstsq import openblas_core
+
+    if openblas_core() != "Haswell":
+        pytest.skip(f"OpenBLAS runs its {openblas_core() or 'unknown'} kernels here")
+    assert features._products_agree()
