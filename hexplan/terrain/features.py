@@ -257,6 +257,39 @@ def _np_arange(start: float, stop: float, step: float) -> FloatArray:
     return out
 
 
+@helper
+def _within(
+    u: FloatArray, counts: NDArray[np.intp], lo: float, hi: float, open_hi: bool
+) -> NDArray[np.intp]:
+    """The indices of the pooled u (scan by scan, ``counts[s]`` values each, each scan's in
+    ascending order) with lo ≤ u ≤ hi (u < hi where ``open_hi``), in pooled order: the
+    points the mask ``(u >= lo) & (u <= hi)`` selects, each scan's run of them found by
+    bisection instead of a test of every point."""
+    idx = np.empty(u.shape[0], dtype=np.intp)
+    n, start = 0, 0
+    for s in range(counts.shape[0]):
+        end = start + counts[s]
+        a, b = start, end
+        while a < b:  # the first at or above lo
+            m = (a + b) // 2
+            if u[m] >= lo:
+                b = m
+            else:
+                a = m + 1
+        first, b = a, end
+        while a < b:  # the first beyond hi
+            m = (a + b) // 2
+            if (u[m] >= hi) if open_hi else (u[m] > hi):
+                b = m
+            else:
+                a = m + 1
+        for i in range(first, a):
+            idx[n] = i
+            n += 1
+        start = end
+    return idx[:n]
+
+
 @kernel
 def _slope_angle_pass(
     address: int,
@@ -264,6 +297,7 @@ def _slope_angle_pass(
     bz: FloatArray,
     spacing: float,
     planarity: float,
+    counts: NDArray[np.intp],
     U: FloatArray,
     Uo: FloatArray,
     Zo: FloatArray,
@@ -339,7 +373,7 @@ def _slope_angle_pass(
         return 0
     eq5 = _np_mean(angles[:na])
     out[0], out[1], out[2] = eq5, span0, span1
-    return _refine_pass(address, eq5, span0, span1, U, Uo, Zo, r, du, dz, out)
+    return _refine_pass(address, eq5, span0, span1, counts, U, Uo, Zo, r, du, dz, out)
 
 
 @kernel
@@ -348,6 +382,7 @@ def _refine_pass(
     angle: float,
     u_lo: float,
     u_hi: float,
+    counts: NDArray[np.intp],
     U: FloatArray,
     Uo: FloatArray,
     Zo: FloatArray,
@@ -362,13 +397,8 @@ def _refine_pass(
     with the angle in ``out[0]``, or 2 where a solve needs numpy's own path (``out[0]``
     then ``angle``)."""
     out[0] = angle
-    lo_u, hi_u = u_lo - 0.03, u_hi + 0.03
-    keep = np.empty(U.shape[0], dtype=np.intp)
-    k = 0
-    for i in range(U.shape[0]):
-        if U[i] >= lo_u and U[i] <= hi_u:
-            keep[k] = i
-            k += 1
+    keep = _within(U, counts, u_lo - 0.03, u_hi + 0.03, False)
+    k = keep.shape[0]
     if k < 6:
         return 0
     slope = math.tan(angle)
@@ -409,6 +439,22 @@ def _fit_slope(address: int, x: FloatArray, y: FloatArray) -> float:
     return slope
 
 
+@helper
+def _rr(
+    u: FloatArray, z: FloatArray, idx: NDArray[np.intp], a: float, g: float, u0: float, top: bool
+) -> FloatArray:
+    """The rise's ``rr`` at the points ``idx``: their heights above the reference line,
+    ``z − (a + g·u)``, and where ``top`` (a level top past a slope) that ``+ g·(u − u0)``,
+    as the numpy lines compute it for every point."""
+    out = np.empty(idx.shape[0])
+    for q in range(idx.shape[0]):
+        i = idx[q]
+        out[q] = z[i] - (a + g * u[i])
+        if top:
+            out[q] = out[q] + g * (u[i] - u0)
+    return out
+
+
 #: The rise pass's answers (:func:`_rise_pass`).
 _NONE, _STEP_UP, _SLOPE, _IN_NUMPY = 0, 1, 2, -1
 
@@ -425,6 +471,7 @@ def _rise_pass(
     a: float,
     g: float,
     cfg: FloatArray,
+    counts: NDArray[np.intp],
     U: FloatArray,
     Uo: FloatArray,
     Zo: FloatArray,
@@ -444,35 +491,37 @@ def _rise_pass(
     riser, slope_thr, jump, spacing, planarity = cfg[0], cfg[1], cfg[2], cfg[3], cfg[4]
     tan2, steep = cfg[5], cfg[6]
     u0 = bu[k]
-    rr = z - (a + g * u)
-    near_top = (u >= u0 + riser) & (u <= u0 + 0.25)
-    n_top = near_top.sum()
+    # the points the numpy lines' masks select, scan by scan (:func:`_within`), and their
+    # heights above the reference line (``rr``), where they are needed
+    near_top = _within(u, counts, u0 + riser, u0 + 0.25, False)
+    n_top = near_top.shape[0]
     if n_top < 5 and ((bu >= u0) & (bu <= u0 + 0.12)).sum() < 5:
         return _NONE
-    before = (u >= u0 - 0.05) & (u < u0)
+    before = _within(u, counts, u0 - 0.05, u0, True)
     level_top = False
-    if g != 0.0 and n_top >= 5 and before.sum() >= 3:
+    if g != 0.0 and n_top >= 5 and before.shape[0] >= 3:
         fit = _fit_slope(address, u[near_top], z[near_top])
         if math.isnan(fit):
             return _IN_NUMPY
         if abs(fit) < tan2:
             level_top = _sorted_median(z[near_top]) - _sorted_median(z[before]) > jump
-    if level_top:
-        rr = rr + g * (u - u0)
-    far = rr[(u >= u0 + riser) & (u <= u0 + 0.12)]
+    far = _rr(u, z, _within(u, counts, u0 + riser, u0 + 0.12, False), a, g, u0, level_top)
     r_far = _sorted_median(far) if far.shape[0] else res_last
-    r_riser = rr[(u >= u0) & (u <= u0 + riser)]
+    r_riser = _rr(u, z, _within(u, counts, u0, u0 + riser, False), a, g, u0, level_top)
     abrupt = r_riser.shape[0] > 0 and np.max(np.abs(r_riser)) >= 0.75 * abs(r_far)
     flat_top = False
+    rr_top = _rr(u, z, near_top, a, g, u0, level_top)
     if n_top >= 5:
-        fit = _fit_slope(address, u[near_top], rr[near_top])
+        fit = _fit_slope(address, u[near_top], rr_top)
         if math.isnan(fit):
             return _IN_NUMPY
         flat_top = abs(fit) < tan2
     if abrupt and flat_top and r_far > 0:
-        H = _np_mean(rr[near_top])
-        riser_pts = (rr > 0.25 * H) & (rr < 0.75 * H) & (u < u0 + riser + 0.02)
-        edge = _sorted_median(u[riser_pts]) if riser_pts.sum() >= 3 else u0
+        H = _np_mean(rr_top)
+        low = _within(u, counts, -math.inf, u0 + riser + 0.02, True)
+        rr_low = _rr(u, z, low, a, g, u0, level_top)
+        riser_pts = low[(rr_low > 0.25 * H) & (rr_low < 0.75 * H)]
+        edge = _sorted_median(u[riser_pts]) if riser_pts.shape[0] >= 3 else u0
         if level_top:
             H -= g * (edge - u0)
         if H < jump:
@@ -484,7 +533,8 @@ def _rise_pass(
     ns = su.shape[0]
     if ns >= 3:
         got = np.empty(3)
-        if _slope_angle_pass(address, su, sz, spacing, planarity, U, Uo, Zo, R, DU, DZ, got):
+        rays = (counts, U, Uo, Zo, R, DU, DZ)
+        if _slope_angle_pass(address, su, sz, spacing, planarity, *rays, got):
             return _IN_NUMPY
         angle = got[0]
     elif ns == 2:
@@ -495,7 +545,7 @@ def _rise_pass(
     else:
         angle = 0.0
     if abrupt and r_far > 0 and angle > steep:
-        wall = rr[u >= u0]
+        wall = _rr(u, z, _within(u, counts, u0, math.inf, False), a, g, u0, level_top)
         if wall.shape[0] == 0:
             return _IN_NUMPY  # (np.max raises)
         out[0], out[1] = np.max(wall), u0
@@ -896,7 +946,8 @@ def _drop_pass(
             # ground keeps falling past the shadow: a downhill slope seen over its top edge
             got = np.empty(3)
             angle = math.atan(grad + g)
-            if _refine_pass(address, angle, gap_end, gap_end + 0.25, U, Uo, Zo, R, DU, DZ, got):
+            span = (angle, gap_end, gap_end + 0.25)
+            if _refine_pass(address, *span, counts, U, Uo, Zo, R, DU, DZ, got):
                 return _IN_NUMPY
             out[0], out[1] = got[0], A
             return _SLOPE
@@ -1512,6 +1563,7 @@ class TerrainFeatureExtractor:
                 a,
                 g,
                 self._pass_cfg()[0],
+                scans.counts,
                 *scans.rays,
                 out,
             )
@@ -1633,7 +1685,7 @@ class TerrainFeatureExtractor:
         if address and len(bu) >= 3:
             out = np.empty(3)
             code = _slope_angle_pass(
-                address, bu, bz, c.slope_spacing, c.planarity, *scans.rays, out
+                address, bu, bz, c.slope_spacing, c.planarity, scans.counts, *scans.rays, out
             )
             if code == 0:
                 return float(out[0])
