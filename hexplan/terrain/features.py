@@ -564,11 +564,11 @@ def _rise_pass(
 
 @helper
 def _sort_by_key(keys: FloatArray, idx: NDArray[np.intp]) -> None:
-    """Sort ``keys`` ascending in place and ``idx`` along with them. A scan's points come
-    channel by channel, each channel's a few centimetres across: nearly in order, which an
-    insertion sort puts right in a few moves a point (a tenth of a sort's time); past 16
-    moves a point (a riser seen by many channels at once) the rest is sorted outright. Ties
-    keep no particular order (the caller finds them)."""
+    """Sort ``keys`` ascending in place and ``idx`` along with them: an insertion sort, for
+    keys nearly in order already (a scan's points ordered by how far ahead of the body that
+    took it they lay, read from a pose a step on), which it puts right in a move or two a
+    point; past 16 moves a point the rest is sorted outright. Ties keep no particular order
+    (the caller finds them)."""
     n = keys.shape[0]
     budget = 16 * n + 64
     for i in range(1, n):
@@ -594,14 +594,17 @@ def _ingest_pass(
     R: FloatArray,
     p: FloatArray,
     origin: FloatArray,
-) -> tuple[FloatArray, NDArray[np.intp], FloatArray, FloatArray, FloatArray]:
+    head: FloatArray,
+) -> tuple[FloatArray, NDArray[np.intp], FloatArray, FloatArray, FloatArray, NDArray[np.intp]]:
     """:meth:`TerrainFeatureExtractor._ingest_numpy` in one pass, for a cloud of at least two
     points: the points within ``band`` of the centre line into the world (numpy's matrix
     product of two or more rows by R.T, :func:`~hexplan._jit.fma`'s chain from zero, plus
     the position), the sensor into the world (one row by R.T, as OpenBLAS's Haswell gemv
     sums it: the second product, the first fused onto it, then the third), each ray's
     range (``np.linalg.norm``'s sum of squares in order, then the root) and unit direction.
-    Returns the points, their channels, the sensor, the ranges and the directions."""
+    Returns the points, their channels, the sensor, the ranges, the directions, and the
+    points' order by how far ahead along ``head`` (the body's heading) they lie: the order
+    :func:`_pool_pass` starts its sort from."""
     n = 0
     for i in range(points.shape[0]):
         if abs(points[i, 1]) <= band:
@@ -628,7 +631,12 @@ def _ingest_pass(
             m = r
         dirs[k, 0], dirs[k, 1], dirs[k, 2] = d0 / m, d1 / m, d2 / m
         k += 1
-    return pts, chans, org, rng, dirs
+    order = np.arange(n)
+    ahead = np.empty(n)
+    for i in range(n):
+        ahead[i] = (pts[i, 0] - p[0]) * head[0] + (pts[i, 1] - p[1]) * head[1]
+    _sort_by_key(ahead, order)
+    return pts, chans, org, rng, dirs, order
 
 
 @kernel
@@ -679,12 +687,12 @@ def _products_agree() -> bool:
             cloud = PointCloud(points, np.arange(n), origin)
             body = BodyPose(position, rng.uniform(-0.6, 0.6, 3) * (rng.random(3) < 0.8))
             want = ex._ingest_numpy(cloud, body)
+            head = np.array([math.cos(body.rpy[2]), math.sin(body.rpy[2])])
             got = _ingest_pass(
-                points, cloud.channels, math.inf, body.rotation, body.position, cloud.origin
-            )
+                points, cloud.channels, math.inf, body.rotation, body.position, cloud.origin, head
+            )[:5]
             ok = ok and all(a.tobytes() == b.tobytes() for a, b in zip(got, want, strict=True))
             pts, dirs, origins = want[0], want[4], points[: min(n, 8)]
-            head = np.array([math.cos(body.rpy[2]), math.sin(body.rpy[2])])
             u, ray_u, ou = _heading_pass(pts, dirs, origins, body.position, head)
             ok = ok and u.tobytes() == along_heading(pts, body.position, head).tobytes()
             ok = ok and ray_u.tobytes() == (dirs[:, :2] @ head).tobytes()
@@ -705,6 +713,7 @@ def _pool_pass(
     ray_u: FloatArray,
     ranges: FloatArray,
     channels: NDArray[np.intp],
+    hint: NDArray[np.intp],
     counts: NDArray[np.intp],
     out: FloatArray,
     out_channels: NDArray[np.intp],
@@ -713,14 +722,18 @@ def _pool_pass(
     scan's points (``lens`` of them each, in ``u_all``'s order) with u in [lo, hi], ordered
     by u, their count per scan into ``counts``, and, in that order, their u, z, ray u, ray z
     and range into the rows of ``out`` (5, N) and their channels into ``out_channels``.
-    Returns how many points it took, or -1 where two of a scan's u are equal (or NaN):
-    ``np.argsort``'s order among ties is its own algorithm's, and numpy must order them."""
+    ``hint``: each scan's points in an order near the one by u (each scan's own, from 0: as
+    they lay ahead of the body that took it), which the sort starts from; any order gives
+    the same result. Returns how many points it took, or -1 where two of a scan's u are
+    equal (or NaN): ``np.argsort``'s order among ties is its own algorithm's, and numpy must
+    order them."""
     n = 0
     start = 0
     for s in range(lens.shape[0]):
         end = start + lens[s]
         first = n
-        for i in range(start, end):
+        for q in range(start, end):
+            i = start + hint[q]
             if u_all[i] >= lo and u_all[i] <= hi:
                 out_channels[n] = i  # (the point's index, for now)
                 n += 1
@@ -1165,6 +1178,8 @@ class TerrainFeatureExtractor:
         # not depend on the pose the estimate is taken relative to
         self._rays: deque[tuple[FloatArray, FloatArray]] = deque(maxlen=self.config.scans)
         self._poses: deque[BodyPose] = deque(maxlen=self.config.scans)
+        # each scan's points ordered by how far ahead of its body they lay (a sorting hint)
+        self._orders: deque[NDArray[np.intp]] = deque(maxlen=self.config.scans)
         # the thresholds the compiled passes read, per config object (see _pass_cfg)
         none = np.empty(0)
         self._cfg: tuple[FeatureConfig | None, FloatArray, FloatArray, FloatArray] = (
@@ -1186,6 +1201,7 @@ class TerrainFeatureExtractor:
         self._origins.clear()
         self._rays.clear()
         self._poses.clear()
+        self._orders.clear()
 
     def update(self, cloud: PointCloud, body: BodyPose) -> TerrainFeature | None:
         """Add one scan taken at ``body`` (world pose) and return the current estimate.
@@ -1201,12 +1217,15 @@ class TerrainFeatureExtractor:
         if len(cloud.points) >= 2 and _products_agree():
             band = float(self.config.band)
             R, p = body.rotation, body.position
-            pts, chans, org, rng, dirs = _ingest_pass(
-                cloud.points, cloud.channels, band, R, p, cloud.origin
+            head = np.array([math.cos(body.rpy[2]), math.sin(body.rpy[2])])
+            pts, chans, org, rng, dirs, order = _ingest_pass(
+                cloud.points, cloud.channels, band, R, p, cloud.origin, head
             )
         else:
             pts, chans, org, rng, dirs = self._ingest_numpy(cloud, body)
+            order = np.arange(len(pts))
         self._points.append(pts)
+        self._orders.append(order)
         self._channels.append(chans)
         self._origins.append(org)
         self._rays.append((rng, dirs))
@@ -1238,8 +1257,9 @@ class TerrainFeatureExtractor:
         lo, hi = self.config.window
         # per scan, its points in the window by distance ahead: u, z, ray u, ray z, range
         pooled, chans, counts = np.empty((5, len(u_all))), np.empty(len(u_all), np.intp), lens * 0
+        hint = np.concatenate(self._orders)
         n = _pool_pass(
-            u_all, lens, lo, hi, pts, dirs, ray_u, ranges, channels, counts, pooled, chans
+            u_all, lens, lo, hi, pts, dirs, ray_u, ranges, channels, hint, counts, pooled, chans
         )
         if n < 0:  # two points of a scan equally far ahead: numpy's argsort orders them
             n = self._pool_numpy(

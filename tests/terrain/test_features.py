@@ -422,9 +422,10 @@ def test_the_compiled_passes_are_the_numpy_lines(
         want = pool_numpy(self, *args, np.arange(n)[order], counts, pooled, chans)
         lo, hi = self.config.window
         got_pooled, got_chans, got_counts = np.empty((5, n)), np.empty(n, np.intp), lens * 0
+        hint = np.concatenate([shuffled(c) for c in lens])  # any order to start from
         got = features._pool_pass(
             args[0], lens, lo, hi, args[2], args[3], args[4], args[5],
-            np.arange(n)[order], got_counts, got_pooled, got_chans,
+            np.arange(n)[order], hint, got_counts, got_pooled, got_chans,
         )  # fmt: skip
         assert got == want and _bits(got_counts) == _bits(counts)
         assert _bits(got_pooled[:, :got]) == _bits(pooled[:, :want])
@@ -453,10 +454,12 @@ def test_the_compiled_passes_are_the_numpy_lines(
     def update_checked(self: TerrainFeatureExtractor, cloud: PointCloud, body: BodyPose) -> object:
         # the scan taken in (world points, channels, sensor, ranges, directions)
         band = float(self.config.band)
-        got = features._ingest_pass(
-            cloud.points, cloud.channels, band, body.rotation, body.position, cloud.origin
+        head = np.array([math.cos(body.rpy[2]), math.sin(body.rpy[2])])
+        *got, hint = features._ingest_pass(
+            cloud.points, cloud.channels, band, body.rotation, body.position, cloud.origin, head
         )
-        assert _bits(got) == _bits(self._ingest_numpy(cloud, body))
+        assert _bits(tuple(got)) == _bits(self._ingest_numpy(cloud, body))
+        assert sorted(hint.tolist()) == list(range(len(got[0])))
         answers["_ingest"].append(len(got[0]))
         return update(self, cloud, body)
 
@@ -609,12 +612,14 @@ def test_the_ingest_and_heading_passes_are_numpys_products(
     body = BodyPose(rng.normal(0.0, 1.0, 3), rpy)
     ex = TerrainFeatureExtractor(robot, features.FeatureConfig(band=band))
     want = ex._ingest_numpy(cloud, body)
-    got = features._ingest_pass(
-        points, cloud.channels, band, body.rotation, body.position, cloud.origin
-    )
-    assert _bits(got) == _bits(want)
-    pts, dirs = np.concatenate([want[0], points]), np.concatenate([want[4], points])
     head = np.array([math.cos(rpy[2]), math.sin(rpy[2])])
+    *got, hint = features._ingest_pass(
+        points, cloud.channels, band, body.rotation, body.position, cloud.origin, head
+    )
+    assert _bits(tuple(got)) == _bits(want)
+    ahead = along_heading(want[0], body.position, head)[hint]  # the hint: ordered ahead
+    assert np.all(np.diff(ahead) >= -1e-12)
+    pts, dirs = np.concatenate([want[0], points]), np.concatenate([want[4], points])
     u, ray_u, origin_u = features._heading_pass(pts, dirs, points[:8], body.position, head)
     assert _bits(u) == _bits(along_heading(pts, body.position, head))
     assert _bits(ray_u) == _bits(dirs[:, :2] @ head)
