@@ -1130,34 +1130,68 @@ class _Scan:
     channels: NDArray[np.intp]  # (N,) lidar channel of each point
 
 
-class _Scans(list[_Scan]):
-    """The scans pooled for one estimate: each scan, and every point's data in one array
-    each, in the scans' order (the profile reads all the points at once, and the slope refit
-    selects points from all of them, several times per estimate)."""
+class _Scans:
+    """The scans pooled for one estimate: every point's data in one array each, scan by scan
+    (``counts[s]`` points each, each scan's ordered by u), and each scan's sensor (u, z). The
+    compiled passes read the pooled arrays; the numpy lines iterate over :attr:`each`."""
 
     def __init__(
         self,
-        scans: list[_Scan],
         u: FloatArray,
         z: FloatArray,
         ranges: FloatArray,
         ray_u: FloatArray,
         ray_z: FloatArray,
+        channels: NDArray[np.intp],
+        counts: NDArray[np.intp],
+        origins: tuple[FloatArray, FloatArray],
     ) -> None:
-        super().__init__(scans)
         self.u, self.z = u, z
-        self._pooled = (ranges, ray_u, ray_z)
-        self.counts = np.array([len(s.u) for s in scans], dtype=np.intp)  # points per scan
-        self.origins = (
-            np.array([s.origin_u for s in scans]),
-            np.array([s.origin_z for s in scans]),
-        )
+        self._pooled = (ranges, ray_u, ray_z, channels)
+        self.counts = counts  # points per scan
+        self.origins = origins
+
+    def __len__(self) -> int:
+        return len(self.counts)
+
+    @functools.cached_property
+    def each(self) -> list[_Scan]:
+        """Scan by scan (views of the pooled arrays)."""
+        ranges, ray_u, ray_z, channels = self._pooled
+        scans, start = [], 0
+        ou, oz = self.origins
+        for count, origin_u, origin_z in zip(
+            self.counts.tolist(), ou.tolist(), oz.tolist(), strict=True
+        ):
+            part = slice(start, start + count)
+            start += count
+            scans.append(
+                _Scan(
+                    u=self.u[part],
+                    z=self.z[part],
+                    origin_u=origin_u,
+                    origin_z=origin_z,
+                    ranges=ranges[part],
+                    ray_u=ray_u[part],
+                    ray_z=ray_z[part],
+                    channels=channels[part],
+                )
+            )
+        return scans
 
     @functools.cached_property
     def rays(self) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray, FloatArray]:
         """Per point of all the scans, in order: u, the sensor's u and z, range, ray_u, ray_z."""
         ou, oz = self.origins
-        return (self.u, np.repeat(ou, self.counts), np.repeat(oz, self.counts), *self._pooled)
+        ranges, ray_u, ray_z, _ = self._pooled
+        return (
+            self.u,
+            np.repeat(ou, self.counts),
+            np.repeat(oz, self.counts),
+            ranges,
+            ray_u,
+            ray_z,
+        )
 
 
 class TerrainFeatureExtractor:
@@ -1266,24 +1300,10 @@ class TerrainFeatureExtractor:
                 u_all, lens, pts, dirs, ray_u, ranges, channels, counts, pooled, chans
             )
         u_sel, z_sel, ray_u, ray_z, ranges = pooled[:, :n]
-        channels = chans[:n]
-        scans, start = [], 0
-        for count, ou, org in zip(counts.tolist(), origin_u.tolist(), origins, strict=True):
-            part = slice(start, start + count)
-            start += count
-            scans.append(
-                _Scan(
-                    u=u_sel[part],
-                    z=z_sel[part],
-                    origin_u=ou,
-                    origin_z=float(org[2]),
-                    ranges=ranges[part],
-                    ray_u=ray_u[part],
-                    ray_z=ray_z[part],
-                    channels=channels[part],
-                )
-            )
-        return self._classify(_Scans(scans, u_sel, z_sel, ranges, ray_u, ray_z))
+        scans = _Scans(
+            u_sel, z_sel, ranges, ray_u, ray_z, chans[:n], counts, (origin_u, origins[:, 2].copy())
+        )
+        return self._classify(scans)
 
     def _ingest_numpy(
         self, cloud: PointCloud, body: BodyPose
@@ -1428,7 +1448,7 @@ class TerrainFeatureExtractor:
     def _is_shadow_numpy(self, scans: _Scans, u_a: float, u_b: float) -> bool:
         """:meth:`_is_shadow` in numpy, line by line: the reading the pass is held to."""
         votes = []
-        for s in scans:
+        for s in scans.each:
             before = s.u[s.u <= u_a + 1e-9]
             after = s.u[s.u >= u_b - 1e-9]
             if len(before) < 4 or len(after) == 0:
@@ -1504,7 +1524,7 @@ class TerrainFeatureExtractor:
         depth = float(
             -min(0.0, float(ra[: back if back is not None else len(ra)].min(initial=0.0)))
         )
-        for s in scans:
+        for s in scans.each:
             r = s.z - (a + g * s.u)
             beyond = s.u >= gap_end - c.bin_size
             if not beyond.any():

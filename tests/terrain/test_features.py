@@ -411,7 +411,7 @@ def test_the_compiled_passes_are_the_numpy_lines(
         u_all, lens = scans.u, scans.counts
         n = len(u_all)
         pooled, chans, counts = np.empty((5, n)), np.empty(n, np.intp), lens * 0
-        ranges, ray_u, ray_z = scans._pooled
+        ranges, ray_u, ray_z, _ = scans._pooled
         pts = np.stack((u_all, u_all, scans.z), axis=1)
         dirs = np.stack((ray_u, ray_z, ray_z), axis=1)
         shuffled = np.random.default_rng(n).permutation  # each scan's points out of order
@@ -525,9 +525,11 @@ def _random_scans(rng: np.random.Generator, n_scans: int) -> features._Scans:
                 channels=np.zeros(n, dtype=np.intp),
             )
         )
-    cat = [np.concatenate([getattr(s, f) for s in scans]) for f in ("u", "z", "ranges")]
-    rays = [np.concatenate([getattr(s, f) for s in scans]) for f in ("ray_u", "ray_z")]
-    return features._Scans(scans, *cat, *rays)
+    fields = ("u", "z", "ranges", "ray_u", "ray_z", "channels")
+    pooled = [np.concatenate([getattr(s, f) for s in scans]) for f in fields]
+    counts = np.array([len(s.u) for s in scans], dtype=np.intp)
+    origins = (np.array([s.origin_u for s in scans]), np.array([s.origin_z for s in scans]))
+    return features._Scans(*pooled, counts, origins)
 
 
 @settings(max_examples=200, deadline=None)
