@@ -19,6 +19,14 @@ reference line; the first lasting departure from it is the feature:
 
 Whether the robot can traverse it is judged from the robot model: the highest step its legs
 reach, the widest gap one swing can cross, and the configured maximum slope.
+
+Each stage runs as a compiled pass (:mod:`hexplan._jit`) that computes what its numpy
+reading computes, to the bit, and keeps that reading beside it (``_..._numpy``) for the
+cases the pass hands back: a scan taken in (:func:`_ingest_pass`), the scans pooled and
+ordered (:func:`_pool_pass`), the profile (:func:`_profile_pass`), the shadow vote, the
+drop, the rise and the slope angle (:func:`_shadow_pass`, :func:`_drop_pass`,
+:func:`_rise_pass`, :func:`_slope_angle_pass`). The tests hold every pass to its reading, so
+a change to the method goes into both.
 """
 
 from __future__ import annotations
