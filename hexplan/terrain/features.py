@@ -239,7 +239,7 @@ def _pairwise_sum(a: FloatArray) -> float:
             return value
 
 
-@helper
+@kernel
 def _np_mean(a: FloatArray) -> float:
     """``np.mean`` of a 1-D float64 array of at least one value, bit for bit: the reduction
     from 0.0 (so a sum of negative zeros is +0.0), then the division by the count."""
@@ -247,7 +247,7 @@ def _np_mean(a: FloatArray) -> float:
     return (0.0 + _pairwise_sum(a)) / n
 
 
-@helper
+@kernel
 def _np_arange(start: float, stop: float, step: float) -> FloatArray:
     """``np.arange(start, stop, step)`` for finite floats and step > 0, bit for bit: numpy's
     length ``ceil((stop − start) / step)``, its first two values ``start`` and ``start +
@@ -265,7 +265,7 @@ def _np_arange(start: float, stop: float, step: float) -> FloatArray:
     return out
 
 
-@helper
+@kernel
 def _within(
     u: FloatArray, counts: NDArray[np.intp], lo: float, hi: float, open_hi: bool
 ) -> NDArray[np.intp]:
@@ -296,6 +296,28 @@ def _within(
             n += 1
         start = end
     return idx[:n]
+
+
+@kernel
+def _gather(a: FloatArray, idx: NDArray[np.intp]) -> FloatArray:
+    """``a[idx]``, as a loop (numba compiles a loop in a fraction of an array expression's
+    time, and the passes hold dozens)."""
+    out = np.empty(idx.shape[0])
+    for q in range(idx.shape[0]):
+        out[q] = a[idx[q]]
+    return out
+
+
+@kernel
+def _largest(a: FloatArray, absolute: bool) -> float:
+    """``np.max(a)`` (or ``np.max(np.abs(a))``) of a non-empty array without NaN, as a
+    loop: the first of the largest."""
+    best: float = abs(a[0]) if absolute else a[0]
+    for x in a:
+        v = abs(x) if absolute else x
+        if v > best:
+            best = v
+    return best
 
 
 @kernel
@@ -436,7 +458,7 @@ def _refine_pass(
     return 0
 
 
-@helper
+@kernel
 def _fit_slope(address: int, x: FloatArray, y: FloatArray) -> float:
     """The slope of :func:`~hexplan._lstsq.line_fit` (numpy's polyfit) of x and y; NaN where
     numpy's own polyfit must answer (a fit short of full rank warns there)."""
@@ -447,7 +469,7 @@ def _fit_slope(address: int, x: FloatArray, y: FloatArray) -> float:
     return slope
 
 
-@helper
+@kernel
 def _rr(
     u: FloatArray, z: FloatArray, idx: NDArray[np.intp], a: float, g: float, u0: float, top: bool
 ) -> FloatArray:
@@ -503,24 +525,30 @@ def _rise_pass(
     # heights above the reference line (``rr``), where they are needed
     near_top = _within(u, counts, u0 + riser, u0 + 0.25, False)
     n_top = near_top.shape[0]
-    if n_top < 5 and ((bu >= u0) & (bu <= u0 + 0.12)).sum() < 5:
-        return _NONE
+    if n_top < 5:
+        bins = 0
+        for b in range(bu.shape[0]):
+            if bu[b] >= u0 and bu[b] <= u0 + 0.12:
+                bins += 1
+        if bins < 5:
+            return _NONE
     before = _within(u, counts, u0 - 0.05, u0, True)
     level_top = False
     if g != 0.0 and n_top >= 5 and before.shape[0] >= 3:
-        fit = _fit_slope(address, u[near_top], z[near_top])
+        z_top = _gather(z, near_top)
+        fit = _fit_slope(address, _gather(u, near_top), z_top)
         if math.isnan(fit):
             return _IN_NUMPY
         if abs(fit) < tan2:
-            level_top = _sorted_median(z[near_top]) - _sorted_median(z[before]) > jump
+            level_top = _sorted_median(z_top) - _sorted_median(_gather(z, before)) > jump
     far = _rr(u, z, _within(u, counts, u0 + riser, u0 + 0.12, False), a, g, u0, level_top)
     r_far = _sorted_median(far) if far.shape[0] else res_last
     r_riser = _rr(u, z, _within(u, counts, u0, u0 + riser, False), a, g, u0, level_top)
-    abrupt = r_riser.shape[0] > 0 and np.max(np.abs(r_riser)) >= 0.75 * abs(r_far)
+    abrupt = r_riser.shape[0] > 0 and _largest(r_riser, True) >= 0.75 * abs(r_far)
     flat_top = False
     rr_top = _rr(u, z, near_top, a, g, u0, level_top)
     if n_top >= 5:
-        fit = _fit_slope(address, u[near_top], rr_top)
+        fit = _fit_slope(address, _gather(u, near_top), rr_top)
         if math.isnan(fit):
             return _IN_NUMPY
         flat_top = abs(fit) < tan2
@@ -528,17 +556,26 @@ def _rise_pass(
         H = _np_mean(rr_top)
         low = _within(u, counts, -math.inf, u0 + riser + 0.02, True)
         rr_low = _rr(u, z, low, a, g, u0, level_top)
-        riser_pts = low[(rr_low > 0.25 * H) & (rr_low < 0.75 * H)]
-        edge = _sorted_median(u[riser_pts]) if riser_pts.shape[0] >= 3 else u0
+        riser_u = np.empty(low.shape[0])
+        n_riser = 0
+        for q in range(low.shape[0]):
+            if rr_low[q] > 0.25 * H and rr_low[q] < 0.75 * H:
+                riser_u[n_riser] = u[low[q]]
+                n_riser += 1
+        edge = _sorted_median(riser_u[:n_riser]) if n_riser >= 3 else u0
         if level_top:
             H -= g * (edge - u0)
         if H < jump:
             return _NONE
         out[0], out[1] = H, edge
         return _STEP_UP
-    seg = bu >= u0
-    su, sz = bu[seg], bz[seg]
-    ns = su.shape[0]
+    su, sz = np.empty(bu.shape[0]), np.empty(bu.shape[0])
+    ns = 0
+    for b in range(bu.shape[0]):
+        if bu[b] >= u0:
+            su[ns], sz[ns] = bu[b], bz[b]
+            ns += 1
+    su, sz = su[:ns], sz[:ns]
     if ns >= 3:
         got = np.empty(3)
         rays = (counts, U, Uo, Zo, R, DU, DZ)
@@ -556,7 +593,7 @@ def _rise_pass(
         wall = _rr(u, z, _within(u, counts, u0, math.inf, False), a, g, u0, level_top)
         if wall.shape[0] == 0:
             return _IN_NUMPY  # (np.max raises)
-        out[0], out[1] = np.max(wall), u0
+        out[0], out[1] = _largest(wall, False), u0
         return _STEP_UP
     half = max(8, ns // 2)
     fit2 = np.empty(2)
@@ -571,6 +608,36 @@ def _rise_pass(
 
 
 @helper
+def _sift_down(keys: FloatArray, idx: NDArray[np.intp], root: int, end: int) -> None:
+    """Restore the max-heap over ``keys[:end]`` below ``root`` (``idx`` moved along)."""
+    while True:
+        child = 2 * root + 1
+        if child >= end:
+            return
+        if child + 1 < end and keys[child] < keys[child + 1]:
+            child += 1
+        if not keys[root] < keys[child]:
+            return
+        keys[root], keys[child] = keys[child], keys[root]
+        idx[root], idx[child] = idx[child], idx[root]
+        root = child
+
+
+@kernel
+def _heap_sort_by_key(keys: FloatArray, idx: NDArray[np.intp]) -> None:
+    """Sort ``keys`` ascending in place, ``idx`` along with them, in O(n log n): a heap sort
+    (numba's own sorts take seconds to compile; this takes a fraction of one). Ties keep no
+    particular order."""
+    n = keys.shape[0]
+    for root in range(n // 2 - 1, -1, -1):
+        _sift_down(keys, idx, root, n)
+    for end in range(n - 1, 0, -1):
+        keys[0], keys[end] = keys[end], keys[0]
+        idx[0], idx[end] = idx[end], idx[0]
+        _sift_down(keys, idx, 0, end)
+
+
+@kernel
 def _sort_by_key(keys: FloatArray, idx: NDArray[np.intp]) -> None:
     """Sort ``keys`` ascending in place and ``idx`` along with them: an insertion sort, for
     keys nearly in order already (a scan's points ordered by how far ahead of the body that
@@ -588,9 +655,7 @@ def _sort_by_key(keys: FloatArray, idx: NDArray[np.intp]) -> None:
         keys[j], idx[j] = key, at
         budget -= i - j
         if budget < 0:
-            order = np.argsort(keys)
-            keys[:] = keys[order]
-            idx[:] = idx[order]
+            _heap_sort_by_key(keys, idx)
             return
 
 
@@ -818,7 +883,12 @@ def _profile_pass(
             near += 1
     if near < 4:
         return 0
-    nu, nz = bu[:m][bu[:m] <= limit], bz[:m][bu[:m] <= limit]
+    nu, nz = np.empty(near), np.empty(near)
+    q = 0
+    for b in range(m):
+        if bu[b] <= limit:
+            nu[q], nz[q] = bu[b], bz[b]
+            q += 1
     fit = np.empty(2)
     if line_fit_into(address, nu, nz, fit) != 2:
         return -1
@@ -854,18 +924,31 @@ def _shadow_pass(
     votes, yes, start = 0, 0, 0
     for s in range(counts.shape[0]):
         end = start + counts[s]
-        su = u[start:end]
+        # the scan's points at or before u_a and at or after u_b, as loops (numba compiles
+        # them in a fraction of the masks' time): the last five before, the first after
+        last = np.empty(5)
+        nb, first, n_after = 0, 0.0, 0
+        for i in range(start, end):
+            if u[i] <= u_a + 1e-9:
+                last[nb % 5] = u[i]
+                nb += 1
+            if u[i] >= u_b - 1e-9:
+                if n_after == 0:
+                    first = u[i]
+                n_after += 1
         start = end
-        before = su[su <= u_a + 1e-9]
-        after = su[su >= u_b - 1e-9]
-        nb = before.shape[0]
-        if nb < 4 or after.shape[0] == 0:
+        if nb < 4 or n_after == 0:
             continue
-        tail = before[max(nb - 5, 0) :]
-        spacing = _sorted_median(tail[1:] - tail[:-1])
+        tail = np.empty(min(nb, 5))  # before[-5:], in order
+        for q in range(tail.shape[0]):
+            tail[q] = last[(nb - tail.shape[0] + q) % 5]
+        steps = np.empty(tail.shape[0] - 1)
+        for q in range(steps.shape[0]):
+            steps[q] = tail[q + 1] - tail[q]
+        spacing = _sorted_median(steps)
         wide = 2.0 * spacing
         votes += 1
-        if after[0] - before[nb - 1] > (wide if wide > gap else gap):  # (Python's max)
+        if first - tail[tail.shape[0] - 1] > (wide if wide > gap else gap):  # (Python's max)
             yes += 1
     return votes > 0 and 2 * yes > votes
 
@@ -907,60 +990,86 @@ def _drop_pass(
     whose sign np.min leaves to its own loop)."""
     jump, bin_size, bend = cfg[0], cfg[1], cfg[3]
     gap_start, gap_end = bu[k], bu[k + 1]
-    after = bu > gap_start
-    ra, ua = res[after], bu[after]
-    rl = ra + g * (ua - gap_start)
-    level = (np.abs(ra) <= jump) | (np.abs(rl) <= jump)
+    # the bins past the gap: their residuals and u, and which are level (as loops: numba
+    # compiles them in a fraction of the array expressions' time)
+    ra, ua = np.empty(bu.shape[0]), np.empty(bu.shape[0])
+    n_after = 0
+    for b in range(bu.shape[0]):
+        if bu[b] > gap_start:
+            ra[n_after], ua[n_after] = res[b], bu[b]
+            n_after += 1
+    ra, ua = ra[:n_after], ua[:n_after]
+    level = np.empty(n_after, dtype=np.bool_)
+    for i in range(n_after):
+        rl = ra[i] + g * (ua[i] - gap_start)
+        level[i] = abs(ra[i]) <= jump or abs(rl) <= jump
     back = -1
-    for i in range(ra.shape[0] - 2):
+    for i in range(n_after - 2):
         if level[i] and level[i + 1] and level[i + 2]:
             back = i
             break
     lowest = 0.0  # (np.min with initial 0.0, then Python's min(0.0, ·): -0.0 where none < 0)
-    for x in ra[: back if back >= 0 else ra.shape[0]]:
+    for x in ra[: back if back >= 0 else n_after]:
         lowest = x if x < lowest else lowest
     depth = -lowest
     A, n_a = math.inf, 0
     B_k = np.empty(counts.shape[0])
     n_b = 0
     start = 0
+    edge = gap_end - bin_size
     for s in range(counts.shape[0]):
         end = start + counts[s]
-        su, sz = scans_u[start:end], scans_z[start:end]
-        du_s, dz_s = DU[start:end], DZ[start:end]
+        lift = a + g * origin_u[s] - origin_z[s]
+        bound, n_down, n_far = math.inf, 0, 0
+        far = np.empty(end - start)
+        seen = False
+        for i in range(start, end):
+            if not scans_u[i] >= edge:
+                continue
+            seen = True
+            if DZ[i] < -1e-6:  # a ray past the shadow, down: where it crosses the line
+                t = lift / (DZ[i] - g * DU[i])
+                x = origin_u[s] + t * DU[i]
+                if math.isnan(x):
+                    return _IN_NUMPY
+                bound = x if x < bound else bound
+                n_down += 1
+            if back >= 0:
+                r = scans_z[i] - (a + g * scans_u[i])
+                if abs(r) <= jump or abs(r + g * (scans_u[i] - gap_start)) <= jump:
+                    far[n_far] = scans_u[i]
+                    n_far += 1
         start = end
-        r = sz - (a + g * su)
-        beyond = su >= gap_end - bin_size
-        if not beyond.any():
+        if not seen:
             continue
-        du, dz = du_s[beyond], dz_s[beyond]
-        down = dz < -1e-6
-        if down.any():
-            t = (a + g * origin_u[s] - origin_z[s]) / (dz[down] - g * du[down])
-            bound = np.min(origin_u[s] + t * du[down])
-            if bound == 0.0 or math.isnan(bound):
-                return _IN_NUMPY
+        if n_down:
+            if bound == 0.0:
+                return _IN_NUMPY  # (np.min's zero's sign is its own loop's)
             A = bound if bound < A else A
             n_a += 1
-        if back >= 0:
-            rim = np.abs(r + g * (su - gap_start)) <= jump
-            far = su[beyond & ((np.abs(r) <= jump) | rim)]
-            if far.shape[0]:
-                B_k[n_b] = _sorted_median(np.sort(far)[:5])
-                n_b += 1
+        if n_far:
+            ordered = far[:n_far].copy()  # np.sort's values, then its five smallest
+            _heap_sort_by_key(ordered, np.empty(n_far, dtype=np.intp))
+            B_k[n_b] = _sorted_median(ordered[:5])
+            n_b += 1
     if n_a == 0:
         return _NONE
     if back >= 0 and n_b:
         B = _sorted_median(B_k[:n_b])
         out[0], out[1], out[2] = B - A, depth, A
         return _TRENCH
-    sel = (ua > gap_end) & (ua < gap_end + 0.25)
-    low = ra[sel]
-    if low.shape[0] < 3:
+    low_r, low_u = np.empty(n_after), np.empty(n_after)
+    n_low = 0
+    for i in range(n_after):
+        if ua[i] > gap_end and ua[i] < gap_end + 0.25:
+            low_r[n_low], low_u[n_low] = ra[i], ua[i]
+            n_low += 1
+    low_r, low_u = low_r[:n_low], low_u[:n_low]
+    if n_low < 3:
         return _NONE
-    if low.shape[0] >= 6:
+    if n_low >= 6:
         fit = np.empty(2)
-        if line_fit_into(address, ua[sel], ra[sel], fit) != 2:
+        if line_fit_into(address, low_u, low_r, fit) != 2:
             return _IN_NUMPY
         grad = fit[0]
         if abs(math.atan(grad + g)) > bend:
@@ -972,7 +1081,10 @@ def _drop_pass(
                 return _IN_NUMPY
             out[0], out[1] = got[0], A
             return _SLOPE
-    H = _sorted_median(low + g * (ua[sel] - A))
+    drop = np.empty(n_low)
+    for i in range(n_low):
+        drop[i] = low_r[i] + g * (low_u[i] - A)
+    H = _sorted_median(drop)
     if H > -jump:
         return _NONE
     out[0], out[1] = H, A
