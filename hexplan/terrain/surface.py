@@ -150,6 +150,9 @@ class OutsideMapError(InvalidInputError):
     """A terrain query fell outside the heightfield."""
 
 
+_FLOATS = (float, np.float64)  # the scalar types Terrain.contains tests without arrays
+
+
 @dataclass(frozen=True, slots=True)
 class Segment:
     """One feature of a :meth:`Terrain.course`: ``kind`` and its parameters [m, rad].
@@ -218,8 +221,10 @@ class Terrain:
         return (self.origin[1], self.origin[1] + (self.shape[1] - 1) * self.resolution)
 
     def contains(self, x: Any, y: Any) -> Any:
-        """Whether (x, y) [m] lies on the map; vectorized."""
+        """Whether (x, y) [m] lies on the map; vectorized (a numpy bool for two floats)."""
         (x0, x1), (y0, y1) = self.x_range, self.y_range
+        if type(x) in _FLOATS and type(y) in _FLOATS:  # one point: the same test, unboxed
+            return np.bool_(x0 <= x <= x1 and y0 <= y <= y1)
         xa, ya = np.asarray(x, dtype=float), np.asarray(y, dtype=float)
         return (xa >= x0) & (xa <= x1) & (ya >= y0) & (ya <= y1)
 

@@ -312,3 +312,27 @@ def test_ground_tests_agree_with_the_separate_queries(seed: int) -> None:
     np.testing.assert_array_equal(below, inside & (z <= t._bilinear(x, y)))
     np.testing.assert_array_equal(suspect, inside & ~below & (z <= t.cell_max_at(x, y)))
     assert below.any() and suspect.any() and (inside & ~below & ~suspect).any()
+
+
+_EDGES = st.sampled_from([-1.0, -0.0, 0.0, 2.0, -2.0, math.nan, math.inf, -math.inf])
+
+
+@settings(max_examples=300, deadline=None)
+@given(
+    st.one_of(st.floats(-3.0, 6.0), _EDGES),
+    st.one_of(st.floats(-3.0, 3.0), _EDGES),
+    st.booleans(),
+)
+def test_one_point_is_on_the_map_as_the_vectorized_test_says(
+    x: float, y: float, boxed: bool
+) -> None:
+    """``contains`` of two floats (Python's or numpy's) answers as its array test does, on
+    the map's edges and off them, NaN and infinities among them; a numpy bool either way."""
+    t = Terrain.demo_course()
+    (x0, x1), (y0, y1) = t.x_range, t.y_range
+    for px, py in ((x, y), (x0, y), (x1, y), (x, y0), (x, y1)):
+        a, b = (np.float64(px), np.float64(py)) if boxed else (float(px), float(py))
+        xa, ya = np.asarray(px), np.asarray(py)
+        want = (xa >= x0) & (xa <= x1) & (ya >= y0) & (ya <= y1)
+        got = t.contains(a, b)
+        assert got == want and type(got) is type(want)
