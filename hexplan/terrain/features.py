@@ -699,9 +699,7 @@ def _ingest_pass(
         d0, d1, d2 = pts[k, 0] - org[0], pts[k, 1] - org[1], pts[k, 2] - org[2]
         r = math.sqrt((d0 * d0 + d1 * d1) + d2 * d2)
         rng[k] = r
-        m = r if r > 1e-12 else 1e-12  # (np.maximum: NaN stays NaN)
-        if math.isnan(r):
-            m = r
+        m = 1e-12 if r < 1e-12 else r  # (np.maximum: NaN stays NaN)
         dirs[k, 0], dirs[k, 1], dirs[k, 2] = d0 / m, d1 / m, d2 / m
         k += 1
     order = np.arange(n)
@@ -749,8 +747,6 @@ def _products_agree() -> bool:
     if not _AGREE:
         rng = np.random.default_rng(0)
         ok = True
-        ex = TerrainFeatureExtractor.__new__(TerrainFeatureExtractor)
-        ex.config = FeatureConfig(band=math.inf)
         for k in range(60):
             n = (2, 3, 9, 40, 333)[k % 5]
             points = rng.standard_normal((n, 3)) * rng.uniform(0.01, 2.0)
@@ -759,7 +755,7 @@ def _products_agree() -> bool:
             origin[rng.random(3) < 0.2], position[rng.random(3) < 0.2] = -0.0, 0.0
             cloud = PointCloud(points, np.arange(n), origin)
             body = BodyPose(position, rng.uniform(-0.6, 0.6, 3) * (rng.random(3) < 0.8))
-            want = ex._ingest_numpy(cloud, body)
+            want = TerrainFeatureExtractor._ingest_numpy(cloud, body, math.inf)
             head = np.array([math.cos(body.rpy[2]), math.sin(body.rpy[2])])
             got = _ingest_pass(
                 points, cloud.channels, math.inf, body.rotation, body.position, cloud.origin, head
@@ -982,13 +978,13 @@ def _drop_pass(
 ) -> int:
     """:meth:`TerrainFeatureExtractor._drop_numpy` in one pass, each numpy line in numpy's
     arithmetic and order (the rays ``U`` … ``DZ``: :attr:`_Scans.rays`, whose ray u and z
-    per point are ``DU`` and ``DZ``). ``cfg``: the jump threshold, the bin size, the slope
-    threshold, max(2 · slope threshold, 5°). Returns :data:`_TRENCH` (width, depth, distance
+    per point are ``DU`` and ``DZ``). ``cfg``: the jump threshold, the bin size,
+    max(2 · slope threshold, 5°). Returns :data:`_TRENCH` (width, depth, distance
     in ``out[:3]``), :data:`_STEP_DOWN` (height, distance), :data:`_SLOPE` (angle,
     distance), :data:`_NONE`, or :data:`_IN_NUMPY` where numpy must answer (a line fit short
     of full rank, which warns; a solve the refinement hands back; a bound of exactly zero,
     whose sign np.min leaves to its own loop)."""
-    jump, bin_size, bend = cfg[0], cfg[1], cfg[3]
+    jump, bin_size, bend = cfg[0], cfg[1], cfg[2]
     gap_start, gap_end = bu[k], bu[k + 1]
     # the bins past the gap: their residuals and u, and which are level (as loops: numba
     # compiles them in a fraction of the array expressions' time)
@@ -1376,7 +1372,7 @@ class TerrainFeatureExtractor:
                 cloud.points, cloud.channels, band, R, p, cloud.origin, head
             )
         else:
-            pts, chans, org, rng, dirs = self._ingest_numpy(cloud, body)
+            pts, chans, org, rng, dirs = self._ingest_numpy(cloud, body, self.config.band)
             order = np.arange(len(pts))
         self._points.append(pts)
         self._orders.append(order)
@@ -1425,13 +1421,14 @@ class TerrainFeatureExtractor:
         )
         return self._classify(scans)
 
+    @staticmethod
     def _ingest_numpy(
-        self, cloud: PointCloud, body: BodyPose
+        cloud: PointCloud, body: BodyPose, band_width: float
     ) -> tuple[FloatArray, NDArray[np.intp], FloatArray, FloatArray, FloatArray]:
         """:func:`_ingest_pass` in numpy: the reading the pass is held to, and the path for a
         cloud of one point (a product of one row, which numpy computes otherwise) or where
         :func:`_products_agree` says no."""
-        band = np.abs(cloud.points[:, 1]) <= self.config.band
+        band = np.abs(cloud.points[:, 1]) <= band_width
         pts = cloud.to_world(body)[band]
         org = body.points_to_world(cloud.origin)
         ray = pts - org
@@ -1746,13 +1743,13 @@ class TerrainFeatureExtractor:
         slope spacing, the planarity bound, tan(2 · slope threshold), 60° (the steepest
         slope before a wall). :func:`_profile_pass`'s: the bin size, the near length, the
         slope, jump and gap thresholds. :func:`_drop_pass`'s: the jump threshold, the bin
-        size, the slope threshold, max(2 · slope threshold, 5°)."""
+        size, max(2 · slope threshold, 5°)."""
         c = self.config
         if self._cfg[0] is not c:
             t = c.slope_threshold
             rise = (c.riser_length, t, c.jump_threshold, c.slope_spacing, c.planarity)
             profile = (c.bin_size, c.near_length, t, c.jump_threshold, c.gap_threshold)
-            drop = (c.jump_threshold, c.bin_size, t, max(2.0 * t, math.radians(5.0)))
+            drop = (c.jump_threshold, c.bin_size, max(2.0 * t, math.radians(5.0)))
             self._cfg = (
                 c,
                 np.array([*rise, math.tan(2.0 * t), math.radians(60.0)]),

@@ -458,7 +458,7 @@ def test_the_compiled_passes_are_the_numpy_lines(
         *got, hint = features._ingest_pass(
             cloud.points, cloud.channels, band, body.rotation, body.position, cloud.origin, head
         )
-        assert _bits(tuple(got)) == _bits(self._ingest_numpy(cloud, body))
+        assert _bits(tuple(got)) == _bits(self._ingest_numpy(cloud, body, band))
         assert sorted(hint.tolist()) == list(range(len(got[0])))
         answers["_ingest"].append(len(got[0]))
         return update(self, cloud, body)
@@ -613,7 +613,7 @@ def test_the_ingest_and_heading_passes_are_numpys_products(
     cloud = PointCloud(points, rng.integers(0, 16, n), origin)
     body = BodyPose(rng.normal(0.0, 1.0, 3), rpy)
     ex = TerrainFeatureExtractor(robot, features.FeatureConfig(band=band))
-    want = ex._ingest_numpy(cloud, body)
+    want = ex._ingest_numpy(cloud, body, band)
     head = np.array([math.cos(rpy[2]), math.sin(rpy[2])])
     *got, hint = features._ingest_pass(
         points, cloud.channels, band, body.rotation, body.position, cloud.origin, head
