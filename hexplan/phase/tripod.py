@@ -64,16 +64,21 @@ class TripodPlanner:
         """The next tripod step (``check`` is not consulted: the plain gait does not search);
         None when a swing leg's grid has no candidate at all."""
         phase = self.cycle[self._k % 2]
+        legs = list(phase.swing_legs)
         heading = float(body.rpy[2])
         head = np.array([math.cos(heading), math.sin(heading)])
+        # the three swing legs at once: each cell's distance to its leg's aim (the nominal
+        # foothold advanced along the heading), the nearest valid cell (the first, in the
+        # grid's row-major order, of equals)
+        target = grids.centers[legs, :2] + self.advance * head
+        M = grids.M[legs]
+        d = np.hypot(M[:, 0] - target[:, 0, None, None], M[:, 1] - target[:, 1, None, None])
+        d = np.where(grids.valid[legs], d, np.inf).reshape(len(legs), -1)
+        if not np.isfinite(d).any(axis=1).all():
+            return None
+        n = grids.cells
         cells: list[tuple[int, int] | None] = [None] * 6
-        for leg in phase.swing_legs:
-            target = grids.centers[leg, :2] + self.advance * head
-            d = np.hypot(grids.M[leg, 0] - target[0], grids.M[leg, 1] - target[1])
-            d = np.where(grids.valid[leg], d, np.inf)
-            if not np.isfinite(d).any():
-                return None
-            i, j = np.unravel_index(int(np.argmin(d)), d.shape)
-            cells[leg] = (int(i), int(j))
+        for leg, k in zip(legs, np.argmin(d, axis=1).tolist(), strict=True):
+            cells[leg] = divmod(k, n)
         self._k += 1
         return GaitAction(phase, tuple(cells))

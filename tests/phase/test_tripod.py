@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
@@ -61,3 +63,26 @@ def test_walks_flat_ground_and_refuses_bad_settings() -> None:
     assert walk.success and walk.min_margin > 0.05
     with pytest.raises(InvalidInputError, match="advance"):
         TripodPlanner(advance=float("nan"))
+
+
+def test_a_swing_leg_without_candidates_gets_no_step_and_ties_take_the_first_cell() -> None:
+    robot = Hexapod()
+    sim = QuasiStaticSimulator(robot, Terrain.flat())
+    state = sim.reset(0.0)
+    grids = sim.grids(state, np.random.default_rng(0))
+    planner = TripodPlanner(advance=0.05)
+    leg = GAITS["tripod"][0].swing_legs[1]
+    valid = grids.valid.copy()
+    valid[leg] = False
+    blind = replace(grids, valid=valid)
+    assert planner.plan(blind, state.feet, state.body) is None
+    a = planner.plan(grids, state.feet, state.body)  # the cycle did not move on
+    assert a is not None and a.phase == GAITS["tripod"][0]
+    # every cell of one leg equally far from its aim: the first valid one, row by row
+    M = grids.M.copy()
+    M[leg, :2] = (grids.centers[leg, :2] + (0.05, 0.0))[:, None, None]
+    valid = grids.valid.copy()
+    valid[leg, 0, :3] = False
+    planner.reset()
+    a = planner.plan(replace(grids, M=M, valid=valid), state.feet, state.body)
+    assert a is not None and a.cells[leg] == (0, 3)
