@@ -682,20 +682,9 @@ class BatchQuasiStaticSimulator:
             return self._step(state, S, F, tx, given if given is not None else tolerate)
         # the robots whose step passes every check without the posture optimizer, in one
         # pass; the numpy step takes the others, and says why theirs fails
-        n = len(self._ts)
-        done = np.empty(N, dtype=bool)
-        B_pos, B_rpy, margin = np.empty((N, 3)), np.empty((N, 3)), np.empty(N)
-        touching = np.zeros((N, 6), dtype=bool)
-        paths, new_feet, q = np.empty((N, 6, n, 3)), np.empty((N, 6, 3)), np.empty((N, 6, 3))
-        settings, kin, profile, radius = self._clear
-        t, c = self.terrains, np.ascontiguousarray
-        _clear_steps(
-            t.arrays, (t.ox, t.oy, t.x_max, t.y_max), kin, c(state.feet, dtype=float),
-            c(state.position, dtype=float), c(state.rpy, dtype=float), c(S), c(F), settings,
-            self._ts, profile, radius, 0 if tolerate is None else 2 if given is not None else 1,
-            np.zeros((N, 6), dtype=bool) if given is None else c(given), self._underside,
-            done, B_pos, B_rpy, margin, touching, paths, new_feet, q,
-        )  # fmt: skip
+        done, B_pos, B_rpy, margin, touching, paths, new_feet, q = self._clear_pass(
+            state.feet, state.position, state.rpy, S, F, tolerate, given
+        )
         rest = np.flatnonzero(~done)
         if len(rest) == N:
             return self._step(state, S, F, tx, given if given is not None else tolerate)
@@ -721,6 +710,40 @@ class BatchQuasiStaticSimulator:
         return BatchStepResult(
             new, code.astype(np.int8), margin, progress, B_pos, B_rpy, reasons, touching, paths
         )
+
+    def _clear_pass(
+        self,
+        feet: FloatArray,
+        position: FloatArray,
+        rpy: FloatArray,
+        S: NDArray[np.bool_],
+        F: FloatArray,
+        tolerate: Any,
+        given: NDArray[np.bool_] | None,
+    ) -> tuple[NDArray[np.bool_], FloatArray, FloatArray, FloatArray, NDArray[np.bool_],
+               FloatArray, FloatArray, FloatArray]:  # fmt: skip
+        """The compiled pass of :meth:`step` (:func:`_clear_steps`) over N robots (feet
+        (N, 6, 3), bodies (N, 3) and (N, 3), supports (N, 6), footholds (N, 6, 3); ``tolerate``
+        None or ``"start"``, or ``given`` (N, 6) legs): (done (N,), the planned body's
+        positions and rpy, margins, touching legs, swing paths, new feet, joint angles), the
+        rows where ``done`` holds written. Needs the pass (``self._clear`` not None)."""
+        assert self._clear is not None
+        N = len(position)
+        n = len(self._ts)
+        done = np.empty(N, dtype=bool)
+        B_pos, B_rpy, margin = np.empty((N, 3)), np.empty((N, 3)), np.empty(N)
+        touching = np.zeros((N, 6), dtype=bool)
+        paths, new_feet, q = np.empty((N, 6, n, 3)), np.empty((N, 6, 3)), np.empty((N, 6, 3))
+        settings, kin, profile, radius = self._clear
+        t, c = self.terrains, np.ascontiguousarray
+        _clear_steps(
+            t.arrays, (t.ox, t.oy, t.x_max, t.y_max), kin, c(feet, dtype=float),
+            c(position, dtype=float), c(rpy, dtype=float), c(S), c(F), settings,
+            self._ts, profile, radius, 0 if tolerate is None else 2 if given is not None else 1,
+            np.zeros((N, 6), dtype=bool) if given is None else c(given), self._underside,
+            done, B_pos, B_rpy, margin, touching, paths, new_feet, q,
+        )  # fmt: skip
+        return done, B_pos, B_rpy, margin, touching, paths, new_feet, q
 
     def _step(
         self,

@@ -275,16 +275,28 @@ class QuasiStaticSimulator:
         resolved = self.resolve(state, action, grids)
         if isinstance(resolved, str):
             return StepResult(state, Outcome.MOTION_ERROR, -math.inf, reason=resolved)
-        r = self.batch.step(
-            BatchState.from_states([state]),
-            np.array(action.phase.support)[None],
-            resolved[None],
-            tolerate=(
-                tolerate
-                if tolerate is None or isinstance(tolerate, str)
-                else np.asarray(tolerate, dtype=bool)[None]
-            ),
-        )
+        support = np.array(action.phase.support)[None]
+        held = tolerate
+        if tolerate is not None and not isinstance(tolerate, str):
+            held = np.asarray(tolerate, dtype=bool).reshape(1, 6)
+        batch = self.batch
+        valid = support.sum() >= 3 and not (isinstance(held, str) and held != "start")
+        if batch._clear is not None and valid:
+            # one robot's step, its compiled pass called directly: the batched step's
+            # arrays and result, built around it for any number of robots, cost more than
+            # the pass (its numpy step, below, takes a step the pass leaves)
+            first = BatchState.from_states([state])
+            given = held if isinstance(held, np.ndarray) else None
+            done, B_pos, B_rpy, margin, touching, paths, new_feet, q = batch._clear_pass(
+                first.feet, first.position, first.rpy, support, resolved[None], tolerate, given
+            )
+            if done[0]:
+                return self._cleared(state, B_pos[0], B_rpy[0], float(margin[0]), touching[0],
+                                     paths[0], new_feet[0], q[0])  # fmt: skip
+            tx = np.full(1, float(self.config.target_x))
+            r = batch._step(first, support, resolved[None], tx, held)
+        else:
+            r = batch.step(BatchState.from_states([state]), support, resolved[None], tolerate=held)
         A = state.body
         B = BodyPose(position=r.planned_position[0], rpy=r.planned_rpy[0])
         mid = BodyPose(position=0.5 * (A.position + B.position), rpy=0.5 * (A.rpy + B.rpy))
@@ -301,6 +313,34 @@ class QuasiStaticSimulator:
             body_path=(A, mid, B),
             touching=r.touching[0],
             swing_paths=r.swing_paths[0],
+        )
+
+    def _cleared(
+        self,
+        state: RobotState,
+        position: FloatArray,
+        rpy: FloatArray,
+        margin: float,
+        touching: NDArray[np.bool_],
+        paths: FloatArray,
+        feet: FloatArray,
+        q: FloatArray,
+    ) -> StepResult:
+        """The result of a step the compiled pass carried out (the planned body's position
+        and rpy, of its own; the step's margin, touching legs, swing paths, new feet and
+        joint angles)."""
+        A = state.body
+        B = BodyPose._of(position, rpy)
+        mid = BodyPose._of(0.5 * (A.position + B.position), 0.5 * (A.rpy + B.rpy))
+        x = float(position[0])
+        return StepResult(
+            RobotState(B, feet, q, state.steps + 1),
+            Outcome.REACHED if x >= self.config.target_x else Outcome.OK,
+            margin,
+            x - float(A.position[0]),
+            body_path=(A, mid, B),
+            touching=touching,
+            swing_paths=paths,
         )
 
     def contacts(self, state: RobotState) -> NDArray[np.bool_]:

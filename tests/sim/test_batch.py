@@ -8,12 +8,12 @@ import numpy as np
 import pytest
 
 from hexplan.errors import InvalidInputError
-from hexplan.model import Hexapod
+from hexplan.model import BodyPose, Hexapod
 from hexplan.phase import GAITS, PHASES
 from hexplan.phase.action import GaitAction
 from hexplan.phase.swing import SwingConfig
 from hexplan.sim import Outcome, QuasiStaticConfig, QuasiStaticSimulator
-from hexplan.sim.batch import OUTCOMES, BatchQuasiStaticSimulator, BatchState
+from hexplan.sim.batch import OUTCOMES, BatchQuasiStaticSimulator, BatchState, BatchStepResult
 from hexplan.sim.scenarios import SCENARIO_KINDS, sample_scenario
 from hexplan.terrain import Terrain
 
@@ -293,6 +293,40 @@ def _same(a: np.ndarray, b: np.ndarray) -> bool:
     return a.shape == b.shape and a.dtype == b.dtype and a.tobytes() == b.tobytes()
 
 
+def _single_steps_are_rows(
+    singles: list[QuasiStaticSimulator],
+    state: BatchState,
+    actions: list[GaitAction],
+    tol: object,
+    got: BatchStepResult,
+    passed: np.ndarray,
+    cfg: QuasiStaticConfig,
+) -> None:
+    """Each robot's step in its own simulator (which calls the compiled pass itself, for one
+    robot) is the batch's row, every field to the bit, where the batch's pass carried it out
+    or no posture optimizer ran (the optimizers' warm starts differ between the two: their
+    steps agree in outcome and reason)."""
+    for i, sim in enumerate(singles):
+        held = tol if tol is None or isinstance(tol, str) else np.asarray(tol)[i]
+        one = sim.step(state.robot_state(i), actions[i], tolerate=held)
+        assert one.outcome is OUTCOMES[got.outcome[i]] and one.reason == got.reasons[i]
+        if not (passed[i] or cfg.posture == "never"):
+            continue
+        assert _same(one.margin, got.margin[i]) and _same(one.progress, got.progress[i])
+        assert _same(one.touching, got.touching[i])
+        assert _same(one.swing_paths, got.swing_paths[i])
+        row = got.state.robot_state(i)
+        for name in ("feet", "q"):
+            assert _same(getattr(one.state, name), getattr(row, name)), name
+        assert one.state.steps == row.steps
+        planned = BodyPose(got.planned_position[i], got.planned_rpy[i])
+        ends = (one.state.body, row.body, one.body_path[-1], planned)
+        for a in ends[1:] if not one.outcome.failed else ():
+            for name in ("position", "rpy", "rotation"):
+                assert _same(getattr(ends[0], name), getattr(a, name)), name
+        assert _same(one.body_path[0].position, state.position[i])
+
+
 @pytest.mark.parametrize(
     "settings",
     [
@@ -322,16 +356,26 @@ def test_the_one_pass_step_is_the_numpy_step(robot: Hexapod, settings: dict) -> 
         return numpy_step(state, *args, **kw)  # type: ignore[arg-type]
 
     batch._step = spy  # type: ignore[method-assign,assignment]
+    one_pass = batch._clear_pass
+    passed: list[np.ndarray] = []
+
+    def passes(*args: object) -> object:
+        out = one_pass(*args)  # type: ignore[arg-type]
+        passed.append(out[0].copy())
+        return out
+
+    batch._clear_pass = passes  # type: ignore[method-assign]
     rng = np.random.default_rng(7)
     steps = touched = 0
     for k in range(12):
         if k % 6 == 0:  # from the start, then where some legs touch a riser already
             state = batch.reset(0.0 if k == 0 else 0.75)
             touched += int(batch.contacts(state).sum())
-        S, F, _ = _random_actions(singles, state, rng)
+        S, F, actions = _random_actions(singles, state, rng)
         for tol in (None, "start", rng.random((len(terrains), 6)) < 0.3):
             got = batch.step(state, S, F, tolerate=tol)
             want = numpy_only.step(state, S, F, tolerate=tol)
+            _single_steps_are_rows(singles, state, actions, tol, got, passed[-1], cfg)
             steps += len(terrains)
             for name in ("position", "rpy", "feet", "q", "steps"):
                 assert _same(getattr(got.state, name), getattr(want.state, name)), name
