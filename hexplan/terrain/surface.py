@@ -146,11 +146,128 @@ def _bilinear_points(
             out[p] = bilinear_clamped(heights, 0, nx, ny, ox, oy, res, xp, yp)
 
 
+@kernel
+def _heights_around(
+    heights: FloatArray,
+    nx: int,
+    ny: int,
+    ox: float,
+    oy: float,
+    res: float,
+    x_max: float,
+    y_max: float,
+    x: FloatArray,
+    y: FloatArray,
+    dx: FloatArray,
+    dy: FloatArray,
+    out: FloatArray,
+) -> None:
+    """The height at (x[i] + dx[s], y[i] + dy[s]) of finite points x, y (N,) and offsets
+    dx, dy (S,) into out (N, S), NaN off the map: :func:`_bilinear_points` of the numpy sums
+    ``x[:, None] + dx`` and ``y[:, None] + dy`` (the ground queries' samples around points,
+    without their arrays)."""
+    for i in range(x.shape[0]):
+        for s in range(dx.shape[0]):
+            xp, yp = x[i] + dx[s], y[i] + dy[s]
+            if xp >= ox and xp <= x_max and yp >= oy and yp <= y_max:
+                out[i, s] = bilinear_clamped(heights, 0, nx, ny, ox, oy, res, xp, yp)
+            else:
+                out[i, s] = math.nan
+
+
+@kernel
+def _rises(Z: FloatArray, front: NDArray[np.bool_], out: FloatArray) -> None:
+    """:meth:`Terrain.rise` from its squares' heights Z (N, 25) (NaN off the map) and the
+    samples counted (25,) (sample 12, the point, among them) into out (N,): +inf where a
+    sample is unknown, else how far the highest counted sample lies above the point (numpy's
+    ``maximum`` of it and 0: a maximum and a difference round as numpy's)."""
+    for i in range(Z.shape[0]):
+        top, known = -math.inf, True
+        for s in range(25):
+            z = Z[i, s]
+            if math.isnan(z):
+                known = False
+            elif front[s] and z > top:
+                top = z
+        d = top - Z[i, 12]
+        out[i] = (d if d >= 0.0 else 0.0) if known else math.inf
+
+
+@kernel
+def _pit_depths(Z: FloatArray, out: FloatArray) -> None:
+    """:meth:`Terrain.pit_depth` from the heights Z (N, 2n + 1) along each point's line
+    (behind it, the point, ahead; NaN off the map) into out (N,): the lower of the highest
+    known height on either side, less the point's, at least 0, and 0 where a side has none
+    or the point is off the map."""
+    n = (Z.shape[1] - 1) // 2
+    for i in range(Z.shape[0]):
+        behind, ahead = -math.inf, -math.inf
+        for s in range(n):
+            if Z[i, s] > behind:
+                behind = Z[i, s]
+            if Z[i, n + 1 + s] > ahead:
+                ahead = Z[i, n + 1 + s]
+        depth = (behind if behind <= ahead else ahead) - Z[i, n]
+        out[i] = (depth if depth >= 0.0 else 0.0) if math.isfinite(depth) else 0.0
+
+
+@kernel
+def _departures(Z: FloatArray, resid: FloatArray, out: FloatArray) -> None:
+    """:meth:`Terrain.unevenness` from its squares' heights Z (N, 25) (NaN off the map)
+    and their residuals from the best plane (N, 25) into out (N,): the largest residual's
+    size, +inf where a sample is unknown."""
+    for i in range(Z.shape[0]):
+        top = 0.0
+        for s in range(Z.shape[1]):
+            if math.isnan(Z[i, s]):
+                top = math.inf
+                break
+            top = max(top, abs(resid[i, s]))
+        out[i] = top
+
+
+def _departure_numpy(Z: FloatArray, resid: FloatArray) -> FloatArray:
+    """:func:`_departures` in numpy (the tests hold the kernel to it)."""
+    out: FloatArray = np.where(
+        np.isfinite(Z).all(axis=1), np.abs(np.nan_to_num(resid)).max(axis=1), np.inf
+    )
+    return out
+
+
+@functools.lru_cache(maxsize=16)
+def _pit_offsets(reach: float, n: int) -> FloatArray:
+    """:meth:`Terrain.pit_depth`'s 2n + 1 distances along the heading [m]: n out to
+    ``reach`` behind the point, the point, n ahead (once per reach and n, read-only)."""
+    s = np.concatenate((-np.linspace(reach, reach / n, n), [0.0], np.linspace(reach / n, reach, n)))
+    s.flags.writeable = False
+    return s
+
+
+def _rise_numpy(Z: FloatArray, front: NDArray[np.bool_]) -> FloatArray:
+    """:func:`_rises` in numpy (the tests hold the kernel to it)."""
+    known = np.isfinite(Z).all(axis=1)
+    Zc = np.where(front, np.nan_to_num(Z), -np.inf)
+    out: FloatArray = np.where(known, np.maximum(Zc.max(axis=1) - Z[:, 12], 0.0), np.inf)
+    return out
+
+
+def _pit_depth_numpy(Z: FloatArray) -> FloatArray:
+    """:func:`_pit_depths` in numpy (the tests hold the kernel to it)."""
+    n = (Z.shape[1] - 1) // 2
+    here = Z[:, n]
+    Z = np.where(np.isnan(Z), -np.inf, Z)  # off the map: never the higher ground
+    depth = np.minimum(Z[:, :n].max(axis=1), Z[:, n + 1 :].max(axis=1)) - here
+    out: FloatArray = np.where(np.isfinite(depth), np.maximum(depth, 0.0), 0.0)
+    return out
+
+
 class OutsideMapError(InvalidInputError):
     """A terrain query fell outside the heightfield."""
 
 
 _FLOATS = (float, np.float64)  # the scalar types Terrain.contains tests without arrays
+_ALL_25 = np.ones(25, dtype=bool)  # every sample of the square counts (Terrain.rise)
+_ALL_25.flags.writeable = False
 
 
 @dataclass(frozen=True, slots=True)
@@ -260,9 +377,8 @@ class Terrain:
         Z = self._square(x, y, radius, "unevenness")
         _, _, fit, A_T = _square_offsets(float(radius))
         resid = Z - (Z @ fit) @ A_T
-        out: FloatArray = np.where(
-            np.isfinite(Z).all(axis=1), np.abs(np.nan_to_num(resid)).max(axis=1), np.inf
-        )
+        out = np.empty(len(Z))
+        _departures(Z, resid, out)  # (in numpy: _departure_numpy)
         return out
 
     def rise(self, x: Any, y: Any, radius: float = 0.03, *, ahead: Any | None = None) -> FloatArray:
@@ -275,15 +391,14 @@ class Terrain:
         the point along it: a riser in front of a foot, not the one behind a foot set down
         a step."""
         Z = self._square(x, y, radius, "rise")
-        known = np.isfinite(Z).all(axis=1)
-        Zc = np.nan_to_num(Z)
+        front = _ALL_25
         if ahead is not None:
             d = self._heading(ahead, "rise: ahead")
             ox, oy, _, _ = _square_offsets(float(radius))
             front = ox * d[0] + oy * d[1] > 0.0
             front[12] = True  # the point itself: nothing ahead rises, 0
-            Zc = np.where(front, Zc, -np.inf)
-        out: FloatArray = np.where(known, np.maximum(Zc.max(axis=1) - Z[:, 12], 0.0), np.inf)
+        out = np.empty(len(Z))
+        _rises(Z, front, out)  # (the rule in numpy: _rise_numpy)
         return out
 
     def riser_bases(
@@ -312,18 +427,10 @@ class Terrain:
             raise InvalidInputError(f"pit_depth: reach must be > 0 m, got {reach}")
         d = self._heading(direction, "pit_depth: direction")
         # samples at most half the map resolution apart (or 10 mm), out to reach, both ways
-        n = max(2, math.ceil(reach / min(0.01, self.resolution / 2)))
-        s = np.concatenate(
-            (-np.linspace(reach, reach / n, n), [0.0], np.linspace(reach / n, reach, n))
-        )
-        Z = np.asarray(
-            self.height_at(xa[:, None] + s * d[0], ya[:, None] + s * d[1], outside="nan"),
-            dtype=float,
-        ).reshape(len(xa), 2 * n + 1)
-        here = Z[:, n]
-        Z = np.where(np.isnan(Z), -np.inf, Z)  # off the map: never the higher ground
-        depth = np.minimum(Z[:, :n].max(axis=1), Z[:, n + 1 :].max(axis=1)) - here
-        out: FloatArray = np.where(np.isfinite(depth), np.maximum(depth, 0.0), 0.0)
+        s = _pit_offsets(float(reach), max(2, math.ceil(reach / min(0.01, self.resolution / 2))))
+        Z = self._around(xa, ya, s * d[0], s * d[1])
+        out = np.empty(len(xa))
+        _pit_depths(Z, out)  # (the rule in numpy: _pit_depth_numpy)
         return out
 
     @staticmethod
@@ -353,8 +460,21 @@ class Terrain:
         if not (math.isfinite(radius) and radius > 0):
             raise InvalidInputError(f"{name}: radius must be > 0 m, got {radius}")
         ox, oy, _, _ = _square_offsets(float(radius))
-        Z = self.height_at(xa[:, None] + ox, ya[:, None] + oy, outside="nan")
-        return np.asarray(Z, dtype=float).reshape(len(xa), 25)
+        return self._around(xa, ya, ox, oy)
+
+    def _around(self, x: FloatArray, y: FloatArray, dx: FloatArray, dy: FloatArray) -> FloatArray:
+        """(N, S) the heights at (x + dx, y + dy) of finite points x, y (N,) and offsets
+        dx, dy (S,), NaN off the map: ``height_at(x[:, None] + dx, y[:, None] + dy,
+        outside="nan")``, in one compiled pass (:func:`_heights_around`)."""
+        out = np.empty((len(x), len(dx)))
+        nx, ny = self.shape
+        _heights_around(
+            self.heights.reshape(-1), nx, ny, self.origin[0], self.origin[1], self.resolution,
+            self.x_range[1], self.y_range[1], np.ascontiguousarray(x, dtype=float),
+            np.ascontiguousarray(y, dtype=float), np.ascontiguousarray(dx, dtype=float),
+            np.ascontiguousarray(dy, dtype=float), out,
+        )  # fmt: skip
+        return out
 
     def _bilinear(self, x: Any, y: Any, *, nan_outside: bool = False) -> FloatArray:
         """Bilinear interpolation, clamped to the map (callers handle outside points), or NaN

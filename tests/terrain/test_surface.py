@@ -12,7 +12,18 @@ from hypothesis import strategies as st
 
 from hexplan.errors import InvalidInputError, NonFiniteError
 from hexplan.terrain import OutsideMapError, Segment, Terrain
-from hexplan.terrain.surface import _blend, cell_corners
+from hexplan.terrain.surface import (
+    _ALL_25,
+    _blend,
+    _departure_numpy,
+    _departures,
+    _pit_depth_numpy,
+    _pit_depths,
+    _rise_numpy,
+    _rises,
+    _square_offsets,
+    cell_corners,
+)
 
 
 def test_flat_and_extents() -> None:
@@ -239,6 +250,58 @@ def test_rise_tells_a_risers_base_from_a_rim() -> None:
     assert trench.rise([trench.x_range[1] - 0.01], [0.0])[0] == np.inf
     with pytest.raises(InvalidInputError, match="rise: x and y"):
         trench.rise([0.3, 0.4], [0.0])
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    st.integers(0, 10_000),
+    st.sampled_from(["rough", "step", "trench", "course"]),
+    st.floats(0.005, 0.2),
+    st.floats(-math.pi, math.pi),
+)
+def test_the_ground_queries_samples_and_rules_are_numpys(
+    seed: int, kind: str, r: float, yaw: float
+) -> None:
+    """unevenness, rise and pit_depth sample the ground around their points in one compiled
+    pass (Terrain._around) and read their rules in kernels: the samples are height_at's to
+    the bit, on and off the map, and each rule is its numpy reading's value (a zero's sign
+    aside: numpy's maximum of +0 and -0 is its own) on those samples, with unknown ones, ties
+    and a row off the map among them."""
+    t = {
+        "rough": Terrain.rough(0.05, seed=seed % 7),
+        "step": Terrain.step(0.08, start=0.6),
+        "trench": Terrain.trench(0.1, depth=0.15, start=0.6),
+        "course": Terrain.demo_course(),
+    }[kind]
+    rng = np.random.default_rng(seed)
+    (x0, x1), (y0, y1) = t.x_range, t.y_range
+    x = rng.uniform(x0 - 0.1, x1 + 0.1, 12)
+    y = rng.uniform(y0 - 0.1, y1 + 0.1, 12)
+    x[:3] = (x0, x1 - r / 2, x1)  # on the map's edge, a square over it, the far corner
+    ox, oy, fit, A_T = _square_offsets(r)
+    Z = t._around(x, y, ox, oy)
+    want = t.height_at(x[:, None] + ox, y[:, None] + oy, outside="nan")
+    assert Z.tobytes() == np.asarray(want).tobytes()
+    assert np.isnan(Z).any(axis=1).any() and (~np.isnan(Z).any(axis=1)).any()
+    Z[3] = Z[3, 12]  # a flat square: every sample ties
+    Z[4, ::3] = np.nan  # unknown samples inside the map
+    front = ox * math.cos(yaw) + oy * math.sin(yaw) > 0.0
+    front[12] = True
+    for counted in (front, _ALL_25):
+        got = np.empty(len(Z))
+        _rises(Z, counted, got)
+        np.testing.assert_array_equal(got, _rise_numpy(Z, counted))
+    resid = Z - (Z @ fit) @ A_T
+    got = np.empty(len(Z))
+    _departures(Z, resid, got)
+    np.testing.assert_array_equal(got, _departure_numpy(Z, resid))
+    line = t._around(x, y, np.linspace(-r, r, 9) * math.cos(yaw), np.linspace(-r, r, 9) * 0.3)
+    line[5, :4] = np.nan  # nothing known behind one point
+    line[6, 4] = np.nan  # the point itself unknown
+    line[7] = line[7, 0]  # level all along
+    got = np.empty(len(line))
+    _pit_depths(line, got)
+    np.testing.assert_array_equal(got, _pit_depth_numpy(line))
 
 
 def test_rise_ahead_counts_only_the_ground_in_front() -> None:
