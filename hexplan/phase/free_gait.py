@@ -12,10 +12,11 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
+from numpy.typing import NDArray
 
 from hexplan._validation import FloatArray
 from hexplan.model.hexapod import Hexapod
@@ -55,6 +56,17 @@ class FreeGaitConfig:
 StepCheck = Callable[[GaitAction], bool]
 
 
+@dataclass(slots=True)
+class _Scores:
+    """The six legs' cell scores, usable cells and forward progress (6, n, n) of one plan,
+    and each leg's best cell per backoff fraction as found (None: no usable cell)."""
+
+    score: FloatArray
+    usable: NDArray[np.bool_]
+    progress: FloatArray
+    best: dict[tuple[int, float], tuple[int, int] | None] = field(default_factory=dict)
+
+
 class FreeGaitPlanner:
     """Plans one gait step at a time from the foothold grids."""
 
@@ -71,50 +83,71 @@ class FreeGaitPlanner:
     def reset(self) -> None:
         self._k = 0
 
-    def _scores(
-        self, grids: FootholdGrids, feet: FloatArray, leg: int, heading: float, max_progress: float
-    ) -> FloatArray:
-        """(n, n) score of every cell for one leg (−inf where unusable or beyond
-        ``max_progress`` [m] of forward progress)."""
+    def _scores(self, grids: FootholdGrids, feet: FloatArray, heading: float) -> _Scores:
+        """Every leg's cell scores (6, n, n), which cells are usable at any progress, and
+        each cell's forward progress [m]: one numpy pass over the six grids."""
         cfg = self.config
-        M, valid = grids.M[leg], grids.valid[leg]
+        M, valid = grids.M, grids.valid
         head = np.array([math.cos(heading), math.sin(heading)])
-        progress = np.tensordot(head, M[:2] - feet[leg, :2, None, None], axes=1)
-        target = grids.centers[leg, :2] + cfg.advance * head
-        miss = np.hypot(M[0] - target[0], M[1] - target[1])
+        ahead = np.moveaxis(M[:, :2] - feet[:, :2, None, None], 1, 0)  # (2, 6, n, n)
+        progress = np.tensordot(head, ahead, axes=1)
+        target = grids.centers[:, :2] + cfg.advance * head
+        miss = np.hypot(M[:, 0] - target[:, 0, None, None], M[:, 1] - target[:, 1, None, None])
         # roughness: departure from a plane (second differences), so a slope is smooth and an
         # edge or a hole is not
-        zi = np.where(valid, M[2], np.nan)
-        pz = np.pad(zi, 1, mode="edge")
-        d2i = np.abs(pz[2:, 1:-1] + pz[:-2, 1:-1] - 2 * zi)
-        d2j = np.abs(pz[1:-1, 2:] + pz[1:-1, :-2] - 2 * zi)
-        rough = np.where(valid, np.nan_to_num(np.maximum(d2i, d2j), nan=1.0), 1.0)
-        dz = np.where(
-            valid, np.abs(np.where(valid, M[2], 0.0) - (feet[leg, 2] - self.foot_radius)), 1.0
+        # (each cell's neighbours along i and j, the edge's own value past the grid's edge;
+        # a neighbour without a candidate, NaN, makes the cell rough)
+        zi = np.where(valid, M[:, 2], np.nan)
+        twice = 2 * zi
+        up, down = (
+            np.concatenate((zi[:, :1], zi[:, :-1]), 1),
+            np.concatenate((zi[:, 1:], zi[:, -1:]), 1),
         )
+        left, right = (
+            np.concatenate((zi[:, :, :1], zi[:, :, :-1]), 2),
+            np.concatenate((zi[:, :, 1:], zi[:, :, -1:]), 2),
+        )
+        d2 = np.maximum(np.abs(down + up - twice), np.abs(right + left - twice))
+        rough = np.where(valid & ~np.isnan(d2), d2, 1.0)
+        sole = (feet[:, 2] - self.foot_radius)[:, None, None]
+        dz = np.where(valid, np.abs(np.where(valid, M[:, 2], 0.0) - sole), 1.0)
         score = (
             cfg.weight_progress * (np.minimum(progress, cfg.advance + 0.02) - 0.5 * miss)
             - cfg.weight_roughness * rough
             - cfg.weight_height * dz
         )
         usable = valid & (dz <= cfg.max_step_up) & (rough < 0.02)
-        usable &= progress <= min(cfg.stride, max_progress) + 1e-9
-        return np.where(usable, score, -np.inf)
+        return _Scores(score, usable, progress)
 
     def candidates(
-        self, grids: FootholdGrids, feet: FloatArray, phase: Phase, heading: float, fraction: float
+        self,
+        grids: FootholdGrids,
+        feet: FloatArray,
+        phase: Phase,
+        heading: float,
+        fraction: float,
+        *,
+        scores: _Scores | None = None,
     ) -> GaitAction | None:
-        """Best cells for ``phase``'s swing legs with progress capped at ``fraction`` · stride."""
+        """Best cells for ``phase``'s swing legs with progress capped at ``fraction`` · stride
+        (``scores``: the legs' scores and best cells so far, kept between the calls of one
+        :meth:`plan`: a leg's scores do not depend on the phase it swings in)."""
+        table = scores if scores is not None else self._scores(grids, feet, heading)
         cells: list[tuple[int, int] | None] = [None] * 6
         cfg = self.config
+        cap = min(cfg.stride, fraction * cfg.stride if fraction < 1.0 else math.inf) + 1e-9
         for leg in phase.swing_legs:
-            s = self._scores(
-                grids, feet, leg, heading, fraction * cfg.stride if fraction < 1.0 else np.inf
-            )
-            if not np.isfinite(s).any():
+            key = (leg, fraction)
+            if key not in table.best:
+                s = np.where(
+                    table.usable[leg] & (table.progress[leg] <= cap), table.score[leg], -np.inf
+                )
+                k = int(np.argmax(s))  # the first of equals
+                table.best[key] = divmod(k, s.shape[1]) if np.isfinite(s.flat[k]) else None
+            cell = table.best[key]
+            if cell is None:
                 return None
-            i, j = np.unravel_index(int(np.argmax(s)), s.shape)
-            cells[leg] = (int(i), int(j))
+            cells[leg] = cell
         return GaitAction(phase, tuple(cells))
 
     def plan(
@@ -133,9 +166,10 @@ class FreeGaitPlanner:
         direction = (math.cos(heading), math.sin(heading), 0.0)
         first = self.cycle[self._k % len(self.cycle)]
         order = [first] + [p for p in self.cycle if p != first] + list(self.fallbacks)
+        scores = self._scores(grids, f, heading)
         for fraction in self.config.backoff:
             for phase in order:
-                action = self.candidates(grids, f, phase, heading, fraction)
+                action = self.candidates(grids, f, phase, heading, fraction, scores=scores)
                 if action is None:
                     continue
                 after = f.copy()
