@@ -46,12 +46,10 @@ def redundancy(
     shift = (body.rotation.T @ d)[None, :] * steps[:, None]  # (S, 3)
     batch = feet_body[None, :, :] - shift[:, None, :]  # (S, 6, 3)
     ok = robot.inverse_kinematics_batch(batch).reachable  # (S, 6)
-    out = np.zeros(6)
-    for leg in range(6):
-        if not ok[0, leg]:
-            continue
-        bad = np.flatnonzero(~ok[:, leg])
-        out[leg] = steps[bad[0] - 1] if len(bad) else max_travel
+    # per leg: the last sample before the first it cannot reach (all reached: max_travel)
+    first_bad = np.argmax(~ok, axis=0)
+    travel = np.where(ok.all(axis=0), max_travel, steps[first_bad - 1])
+    out: FloatArray = np.where(ok[0], travel, 0.0)
     return out
 
 

@@ -55,6 +55,27 @@ def test_has_room_answers_as_the_full_redundancy_scan(
     )
 
 
+@settings(max_examples=60, deadline=None)
+@given(st.integers(0, 2**31 - 1), st.floats(-math.pi, math.pi))
+def test_redundancy_is_the_scan_read_leg_by_leg(robot: Hexapod, seed: int, heading: float) -> None:
+    """Each leg's travel is the sample before the first its IK misses (0 where it misses
+    the first, the whole travel where it misses none), as a loop over the legs reads it."""
+    rng = np.random.default_rng(seed)
+    feet = BODY.points_to_world(robot.neutral_feet_in_body())
+    feet[:, :2] += rng.uniform(-0.15, 0.15, (6, 2))  # some out of reach from the start
+    body = BodyPose(position=(0.0, 0.0, 0.12), rpy=(0.0, 0.0, heading / 4))
+    d = np.array([math.cos(heading), math.sin(heading), 0.0])
+    steps = np.arange(0.0, 0.3 + 0.002, 0.002)
+    shift = (body.rotation.T @ d)[None, :] * steps[:, None]
+    ok = robot.inverse_kinematics_batch(body.points_to_body(feet)[None] - shift[:, None]).reachable
+    want = np.zeros(6)
+    for leg in range(6):
+        bad = np.flatnonzero(~ok[:, leg])
+        if ok[0, leg]:
+            want[leg] = steps[bad[0] - 1] if len(bad) else 0.3
+    np.testing.assert_array_equal(redundancy(robot, feet, body, d), want)
+
+
 def test_choose_phase_falls_back_to_the_tripod(robot: Hexapod) -> None:
     feet = BODY.points_to_world(robot.neutral_feet_in_body())
     wave = GAITS["wave"][0]
