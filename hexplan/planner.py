@@ -833,15 +833,11 @@ class GaitPlanner:
         not)."""
         if not math.isfinite(self.config.hang_height):
             return np.zeros(6, dtype=bool)
-        r = self.sim.foot_radius
         # the heightfield's own samples within the foot's square (the pyramid's bound would
         # reach the rim beside a foot hanging over a narrow trench), and the ground under it
         # (NaN off the map: unknown ground, not hanging)
-        top = self.terrain.batch().top_samples_in_boxes(0, feet[:, :2] - r, feet[:, :2] + r)
-        under = self.terrain.height_at(feet[:, 0], feet[:, 1], outside="nan")
-        ground = np.fmax(top, under)
-        with np.errstate(invalid="ignore"):
-            hangs: NDArray[np.bool_] = feet[:, 2] - r - ground > self.config.hang_height
+        clear = self.terrain.batch().clearances(0, feet, self.sim.foot_radius)
+        hangs: NDArray[np.bool_] = clear > self.config.hang_height
         return hangs
 
     def _holds_hanging(self, action: GaitAction) -> bool:

@@ -277,6 +277,29 @@ def _top_samples(
             out[b] = _highest(T, env[b], i0, i1, j0, j1)
 
 
+@kernel
+def _clearances(
+    T: KernelArrays, env: IntArray, centres: FloatArray, radius: float, out: FloatArray
+) -> None:
+    """:meth:`TerrainBatch.clearances` of spheres centred at ``centres`` (B, 3) (x and y
+    finite) on terrains env (B,) into out (B,)."""
+    for b in range(env.shape[0]):
+        t = env[b]
+        x, y = centres[b, 0], centres[b, 1]
+        top = math.nan
+        i0, i1, j0, j1 = samples_inside(T, t, x - radius, y - radius, x + radius, y + radius)
+        if i1 >= i0 and j1 >= j0:
+            top = _highest(T, t, i0, i1, j0, j1)
+        under = height_on(T, t, x, y)
+        if math.isnan(top):  # numpy's fmax: the known one of the two, NaN where neither is
+            ground = under
+        elif math.isnan(under):
+            ground = top
+        else:
+            ground = max(top, under)
+        out[b] = centres[b, 2] - radius - ground
+
+
 @helper
 def _near_bend(
     near: NDArray[np.bool_],
@@ -692,6 +715,25 @@ class TerrainBatch:
         e = np.ascontiguousarray(np.broadcast_to(self.check_env(env), (len(lo2),)))
         out = np.empty(len(lo2))
         _top_samples(self.arrays, e, lo2, hi2, out)
+        return out
+
+    def clearances(self, env: Any, centres: Any, radius: float) -> FloatArray:
+        """(B,) how far each sphere of ``radius`` [m] centred at ``centres`` (B, 3) [m] lies
+        above its terrain: its bottom above the highest of the heightfield's own samples in
+        the square of half-side ``radius`` around its centre and the ground under the centre
+        [m] (a sphere resting on a corner, or hanging over a trench narrower than itself, is
+        told by the samples beside it); NaN where neither is known (off the map) or the
+        centre's height is NaN. One compiled
+        pass (:meth:`top_samples_in_boxes` and :meth:`height_at`'s numbers)."""
+        c = np.ascontiguousarray(centres, dtype=float)
+        if c.ndim != 2 or c.shape[1] != 3:
+            raise InvalidInputError(f"clearances need centres (B, 3), got {c.shape}")
+        if not np.isfinite(c[:, :2]).all():
+            raise InvalidInputError("clearances: the centres' x and y must be finite")
+        r = finite_scalar("radius", radius, nonneg=True)
+        e = np.ascontiguousarray(np.broadcast_to(self.check_env(env), (len(c),)))
+        out = np.empty(len(c))
+        _clearances(self.arrays, e, c, r, out)
         return out
 
     def samples_in_boxes(

@@ -89,6 +89,30 @@ def test_top_samples_are_the_highest_sample_in_each_box() -> None:
         batch.top_samples_in_boxes(len(TERRAINS), lo[:3], hi[:3])
 
 
+@pytest.mark.parametrize("radius", [0.0, 0.004, 0.011, 0.05])
+def test_clearances_are_the_top_sample_and_the_ground_read_in_numpy(radius: float) -> None:
+    """A sphere's clearance is its bottom above numpy's fmax of the highest sample in its
+    square and the ground under its centre, to the bit: off the map, over a trench narrower
+    than the sphere, exactly on samples, and with the centre's height NaN."""
+    batch = TerrainBatch(TERRAINS)
+    rng = np.random.default_rng(5)
+    env = rng.integers(len(TERRAINS), size=800)
+    c = np.column_stack(
+        (rng.uniform(-1.3, 3.0, 800), rng.uniform(-0.9, 0.7, 800), rng.uniform(-0.2, 0.3, 800))
+    )
+    c[:20, :2] = (0.3, 0.0)
+    c[20, 2] = np.nan
+    top = batch.top_samples_in_boxes(env, c[:, :2] - radius, c[:, :2] + radius)
+    want = c[:, 2] - radius - np.fmax(top, batch.height_at(env, c[:, 0], c[:, 1]))
+    got = batch.clearances(env, c, radius)
+    assert got.tobytes() == want.tobytes()
+    assert np.isnan(got).any() and np.isfinite(got).any() and np.isnan(got[20])
+    with pytest.raises(InvalidInputError, match="x and y must be finite"):
+        batch.clearances(0, [[np.nan, 0.0, 0.1]], radius)
+    with pytest.raises(InvalidInputError, match=r"centres \(B, 3\)"):
+        batch.clearances(0, [[0.0, 0.1]], radius)
+
+
 def test_segment_collision_batch_is_each_configuration_alone(robot: Hexapod) -> None:
     rng = np.random.default_rng(2)
     batch = TerrainBatch(TERRAINS)
