@@ -30,7 +30,7 @@ from hexplan._jit import fma, helper, kernel
 from hexplan._validation import FloatArray, finite_scalar
 from hexplan.errors import InvalidInputError
 from hexplan.model.backend import JointBackend
-from hexplan.model.geometry import BodyPose, rotation_into
+from hexplan.model.geometry import BodyPose, BodyPoses, rotation_into
 from hexplan.model.hexapod import Hexapod
 from hexplan.phase.action import GaitAction
 from hexplan.phase.free_gait import FreeGaitPlanner
@@ -261,7 +261,7 @@ class StepPlan:
         feature: The terrain feature recognized before planning (None: nothing yet).
         margin: Least static stability margin of the step [m] (from the dry run).
         times: (K,) sample times from the step's start [s].
-        body: (K,) planned body poses.
+        body: (K,) planned body poses (their arrays, each pose made when read).
         feet: (K, 6, 3) planned feet in the world [m].
         q: (K, 6, 3) joint targets [rad].
         dry_run: The quasi-static step that accepted it.
@@ -276,7 +276,7 @@ class StepPlan:
     feature: TerrainFeature | None
     margin: float
     times: FloatArray
-    body: tuple[BodyPose, ...]
+    body: BodyPoses
     feet: FloatArray
     q: FloatArray
     dry_run: StepResult
@@ -902,7 +902,7 @@ class GaitPlanner:
             np.array(legs, dtype=np.intp), _unit_grid(pts.shape[1]),
             np.ascontiguousarray(pts, dtype=float), Pt, Rt, feet, np.empty((k, 3, 3)), in_body,
         )  # fmt: skip
-        bodies = BodyPose.sequence(Pt, Rt)
+        bodies = BodyPoses(Pt, Rt)  # (each pose made when read)
         q = self.robot.clamped_inverse_batch(in_body)
         return StepPlan(
             action,

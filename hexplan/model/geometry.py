@@ -3,9 +3,10 @@
 from __future__ import annotations
 
 import math
+import operator
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, overload
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -18,6 +19,7 @@ __all__ = [
     "JOINT_NAMES",
     "LEG_NAMES",
     "BodyPose",
+    "BodyPoses",
     "HexapodGeometry",
     "LegGeometry",
     "rotation_from_rpy",
@@ -401,3 +403,64 @@ class BodyPose:
         )
 
     __hash__ = None  # type: ignore[assignment]
+
+
+class BodyPoses(Sequence[BodyPose]):
+    """K body poses held as two arrays (a planned trajectory's samples): the poses of
+    :meth:`BodyPose.sequence`, each made when it is first read (a control loop that sends
+    the joint targets alone builds none). Equal to another sequence of the same poses.
+
+    Attributes:
+        positions: (K, 3) read-only [m].
+        rpy: (K, 3) read-only roll, pitch, yaw [rad].
+    """
+
+    __slots__ = ("_poses", "positions", "rpy")
+
+    positions: FloatArray
+    rpy: FloatArray
+
+    def __init__(self, positions: ArrayLike, rpy: ArrayLike) -> None:
+        P = as_float_array("BodyPoses positions", positions, (None, 3))
+        A = as_float_array("BodyPoses rpy", rpy, (None, 3))
+        if len(P) != len(A):
+            raise ShapeError(f"BodyPoses: {len(P)} positions but {len(A)} rpy rows")
+        self.positions, self.rpy = P, A
+        self._poses: list[BodyPose | None] = [None] * len(P)
+
+    def __len__(self) -> int:
+        return len(self._poses)
+
+    @overload
+    def __getitem__(self, k: int) -> BodyPose: ...
+
+    @overload
+    def __getitem__(self, k: slice) -> tuple[BodyPose, ...]: ...
+
+    def __getitem__(self, k: int | slice) -> BodyPose | tuple[BodyPose, ...]:
+        if isinstance(k, slice):
+            return tuple(self[i] for i in range(*k.indices(len(self))))
+        n = len(self._poses)
+        i = operator.index(k)
+        if not -n <= i < n:
+            raise IndexError(f"pose {k} of {n}")
+        i %= n
+        pose = self._poses[i]
+        if pose is None:  # the constructor's numbers, on rows of the arrays
+            pose = self._poses[i] = BodyPose._of(self.positions[i], self.rpy[i])
+        return pose
+
+    def __eq__(self, other: object) -> bool:
+        if isinstance(other, BodyPoses):
+            return bool(
+                np.array_equal(self.positions, other.positions)
+                and np.array_equal(self.rpy, other.rpy)
+            )
+        if isinstance(other, Sequence) and not isinstance(other, str):
+            return len(other) == len(self) and all(a == b for a, b in zip(self, other, strict=True))
+        return NotImplemented
+
+    __hash__ = None  # type: ignore[assignment]
+
+    def __repr__(self) -> str:
+        return f"BodyPoses({len(self)} poses)"

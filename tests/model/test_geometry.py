@@ -11,7 +11,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from hexplan.errors import GeometryError, NonFiniteError, ShapeError
-from hexplan.model import LEG_NAMES, BodyPose, HexapodGeometry, LegGeometry
+from hexplan.model import LEG_NAMES, BodyPose, BodyPoses, HexapodGeometry, LegGeometry
 from hexplan.model.geometry import rotation_from_rpy, rpy_from_rotation, rpy_from_rows
 
 angles = st.floats(-3.0, 3.0, allow_nan=False)
@@ -155,6 +155,29 @@ def test_a_pose_sequence_is_the_poses_one_by_one() -> None:
     with pytest.raises(NonFiniteError, match=r"BodyPose\.sequence rpy"):
         BodyPose.sequence(P[:1], [[0.0, np.nan, 0.0]])
     assert BodyPose.sequence(np.zeros((0, 3)), np.zeros((0, 3))) == ()
+
+
+def test_a_pose_array_is_the_sequence_read_when_needed() -> None:
+    rng = np.random.default_rng(6)
+    P, A = rng.normal(size=(5, 3)), rng.uniform(-1.0, 1.0, (5, 3))
+    poses, want = BodyPoses(P, A), BodyPose.sequence(P, A)
+    assert len(poses) == 5 and poses._poses == [None] * 5  # nothing built yet
+    for k in (-1, 0, 3, -5):
+        for name in ("position", "rpy", "rotation"):
+            got, ref = getattr(poses[k], name), getattr(want[k], name)
+            assert got.tobytes() == ref.tobytes() and not got.flags.writeable
+    assert poses[-1] is poses[4]  # built once
+    assert poses[1:4] == want[1:4] and isinstance(poses[1:4], tuple)
+    assert poses == want and poses == BodyPoses(P, A) and list(poses) == list(want)
+    assert poses != BodyPoses(P + 1.0, A) and poses != want[:4]
+    P[0, 0] = 9.0  # the poses own their arrays
+    assert poses[0].position[0] != 9.0 and not poses.positions.flags.writeable
+    with pytest.raises(IndexError, match="pose 5 of 5"):
+        poses[5]
+    with pytest.raises(ShapeError, match="3 positions but 2 rpy rows"):
+        BodyPoses(P[:3], A[:2])
+    with pytest.raises(NonFiniteError, match="BodyPoses rpy"):
+        BodyPoses(P[:1], [[0.0, np.nan, 0.0]])
 
 
 def _rotations_by_numpy(a: np.ndarray) -> np.ndarray:
