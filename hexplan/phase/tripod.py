@@ -14,13 +14,58 @@ from collections.abc import Callable
 from typing import Any
 
 import numpy as np
+from numpy.typing import NDArray
 
+from hexplan._jit import kernel
+from hexplan._validation import FloatArray
 from hexplan.errors import InvalidInputError
 from hexplan.phase.action import GaitAction
 from hexplan.phase.phases import GAITS, Phase
 from hexplan.terrain.foothold import FootholdGrids
 
 __all__ = ["TripodPlanner"]
+
+
+@kernel
+def _nearest_cells(
+    M: FloatArray,
+    valid: NDArray[np.bool_],
+    centers: FloatArray,
+    legs: NDArray[np.intp],
+    ahead: FloatArray,
+    out: NDArray[np.intp],
+) -> None:
+    """Per leg of ``legs``, the flat index (row-major) of its valid cell nearest its aim, the
+    grid's centre plus ``ahead`` (2,) [m], into out; −1 where the leg has no valid cell. The
+    first of equals, as numpy's argmin of the distances (:func:`_nearest_numpy`)."""
+    n0, n1 = M.shape[2], M.shape[3]
+    for a in range(legs.shape[0]):
+        leg = legs[a]
+        t0, t1 = centers[leg, 0] + ahead[0], centers[leg, 1] + ahead[1]
+        best, k = math.inf, -1
+        for i in range(n0):
+            for j in range(n1):
+                if valid[leg, i, j]:
+                    d = math.hypot(M[leg, 0, i, j] - t0, M[leg, 1, i, j] - t1)
+                    if d < best:
+                        best, k = d, i * n1 + j
+        out[a] = k
+
+
+def _nearest_numpy(
+    M: FloatArray,
+    valid: NDArray[np.bool_],
+    centers: FloatArray,
+    legs: NDArray[np.intp],
+    ahead: FloatArray,
+) -> NDArray[np.intp]:
+    """:func:`_nearest_cells` in numpy (the tests hold the kernel to it)."""
+    target = centers[legs, :2] + ahead
+    Ml = M[legs]
+    d = np.hypot(Ml[:, 0] - target[:, 0, None, None], Ml[:, 1] - target[:, 1, None, None])
+    d = np.where(valid[legs], d, np.inf).reshape(len(legs), -1)
+    out: NDArray[np.intp] = np.where(np.isfinite(d).any(axis=1), np.argmin(d, axis=1), -1)
+    return out
 
 
 class TripodPlanner:
@@ -64,21 +109,19 @@ class TripodPlanner:
         """The next tripod step (``check`` is not consulted: the plain gait does not search);
         None when a swing leg's grid has no candidate at all."""
         phase = self.cycle[self._k % 2]
-        legs = list(phase.swing_legs)
+        legs = np.array(phase.swing_legs, dtype=np.intp)
         heading = float(body.rpy[2])
         head = np.array([math.cos(heading), math.sin(heading)])
-        # the three swing legs at once: each cell's distance to its leg's aim (the nominal
-        # foothold advanced along the heading), the nearest valid cell (the first, in the
-        # grid's row-major order, of equals)
-        target = grids.centers[legs, :2] + self.advance * head
-        M = grids.M[legs]
-        d = np.hypot(M[:, 0] - target[:, 0, None, None], M[:, 1] - target[:, 1, None, None])
-        d = np.where(grids.valid[legs], d, np.inf).reshape(len(legs), -1)
-        if not np.isfinite(d).any(axis=1).all():
+        best = np.empty(len(legs), dtype=np.intp)
+        _nearest_cells(
+            np.ascontiguousarray(grids.M, dtype=float), np.ascontiguousarray(grids.valid),
+            np.ascontiguousarray(grids.centers, dtype=float), legs, self.advance * head, best,
+        )  # fmt: skip
+        if (best < 0).any():
             return None
         n = grids.cells
         cells: list[tuple[int, int] | None] = [None] * 6
-        for leg, k in zip(legs, np.argmin(d, axis=1).tolist(), strict=True):
+        for leg, k in zip(legs.tolist(), best.tolist(), strict=True):
             cells[leg] = divmod(k, n)
         self._k += 1
         return GaitAction(phase, tuple(cells))

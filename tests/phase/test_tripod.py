@@ -2,15 +2,18 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import replace
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from hexplan.errors import InvalidInputError
 from hexplan.model import Hexapod
 from hexplan.phase import GAITS, PHASES
-from hexplan.phase.tripod import TripodPlanner
+from hexplan.phase.tripod import TripodPlanner, _nearest_cells, _nearest_numpy
 from hexplan.sim import QuasiStaticSimulator
 from hexplan.terrain import Terrain
 
@@ -86,3 +89,22 @@ def test_a_swing_leg_without_candidates_gets_no_step_and_ties_take_the_first_cel
     planner.reset()
     a = planner.plan(replace(grids, M=M, valid=valid), state.feet, state.body)
     assert a is not None and a.cells[leg] == (0, 3)
+
+
+@settings(max_examples=80, deadline=None)
+@given(st.integers(0, 2**31 - 1), st.floats(-math.pi, math.pi), st.floats(0.0, 0.2))
+def test_the_nearest_cells_are_numpys_argmin(seed: int, heading: float, advance: float) -> None:
+    """The compiled choice is numpy's argmin of the distances to the aim: the first of
+    equals (cells on a coarse lattice tie), -1 for a leg without a valid cell."""
+    rng = np.random.default_rng(seed)
+    M = rng.uniform(-0.3, 0.3, (6, 3, 10, 10))
+    M[:, :2] = np.round(M[:, :2], 1)  # many cells equally far
+    valid = rng.random((6, 10, 10)) < 0.7
+    valid[int(rng.integers(6))] = False
+    centers = rng.uniform(-0.2, 0.2, (6, 3))
+    ahead = advance * np.array([math.cos(heading), math.sin(heading)])
+    for legs in ((0, 2, 4), (1, 3, 5), (0, 1, 2, 3, 4, 5)):
+        idx = np.array(legs, dtype=np.intp)
+        got = np.empty(len(idx), dtype=np.intp)
+        _nearest_cells(M, valid, centers, idx, ahead, got)
+        np.testing.assert_array_equal(got, _nearest_numpy(M, valid, centers, idx, ahead))
