@@ -233,13 +233,22 @@ def _clear_steps(
     paths: FloatArray,
     new_feet: FloatArray,
     q_new: FloatArray,
+    half: int,
+    unreached: NDArray[np.int8],
+    unreached_at: NDArray[np.intp],
+    statuses: NDArray[np.int8],
 ) -> None:
     """:meth:`BatchQuasiStaticSimulator.step` for the robots whose step passes every check
     without the posture optimizer (``done`` (N,) True for them, their results written): the
     same checks on the same numbers, in one pass. A robot it leaves (False) fails a check,
     needs the posture optimizer, or has its feet on a line or a held leg touching the
-    terrain; the numpy step takes it, and writes its reason. The samples ``ts`` hold t = ½
-    (the stance legs' reach halfway is read from them).
+    terrain; the numpy step takes it, and writes its reason, except where its step fails
+    for reach alone (``unreached`` (N,) 1: a stance leg at the start, halfway or the end, the
+    first of these poses where one fails; 2: any leg at a swing sample, the first): then the
+    sample (``unreached_at``), every leg's IK status there (``statuses`` (N, 6)), the margin,
+    the planned body and the swing paths (NaN for 1) are written, for the numpy step's
+    reason. The samples ``ts`` hold t = ½ at index ``half`` (the stance legs' reach halfway
+    is read from it).
 
     ``box``: each terrain's x and y bounds (ox, oy, x_max, y_max (N,)); ``kin``:
     :func:`~hexplan.model.kinematics._inverse_legs`' and ``_joints_world``'s leg arrays;
@@ -281,6 +290,7 @@ def _clear_steps(
     p1, qq1, m1 = np.empty((1, 6, 2)), np.empty((1, 2)), np.empty(1)
     for m in range(N):
         done[m] = False
+        unreached[m] = 0
         finite = True  # (the numpy step says what is not)
         for j in range(3):
             finite = finite and math.isfinite(pos[m, j]) and math.isfinite(rpy[m, j])
@@ -352,6 +362,31 @@ def _clear_steps(
             for leg in range(6):
                 reach = reach and status[k, leg] == 0
         if not reach:
+            # the numpy step's reason: the first of the three poses where a stance leg
+            # fails, else the first sample where any leg does
+            at, why = -1, 1
+            for k in (0, half, n - 1):
+                for leg in range(6):
+                    if at < 0 and S[m, leg] and status[k, leg] != 0:
+                        at = k
+            if at < 0:
+                why = 2
+                for k in range(n):
+                    for leg in range(6):
+                        if at < 0 and status[k, leg] != 0:
+                            at = k
+            else:  # (the paths are not reported)
+                for leg in range(6):
+                    for k in range(n):
+                        for j in range(3):
+                            paths[m, leg, k, j] = math.nan
+            unreached[m], unreached_at[m] = why, at
+            for leg in range(6):
+                statuses[m, leg] = status[at, leg]
+                touching[m, leg] = False
+            margin[m] = least
+            for j in range(3):
+                B_pos[m, j], B_rpy[m, j] = bp[0, j], br[0, j]
             continue
         # the links against the terrain at every sample
         if collide:
@@ -396,6 +431,27 @@ def _clear_steps(
             for j in range(3):
                 new_feet[m, leg, j], q_new[m, leg, j] = nf[0, leg, j], q1[0, leg, j]
         done[m] = True
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class _Cleared:
+    """What :func:`_clear_steps` writes for N robots: which it carried out (``done``) and,
+    for those, the planned body's position and rpy (also for those it found out of reach),
+    the margin, the touching legs, the swing paths, the new feet and joint angles; which it
+    found out of reach (``unreached``: 0 no, 1 a stance leg, 2 a swing sample), at which
+    sample (``at``), and every leg's IK status there (``statuses``)."""
+
+    done: NDArray[np.bool_]
+    position: FloatArray
+    rpy: FloatArray
+    margin: FloatArray
+    touching: NDArray[np.bool_]
+    paths: FloatArray
+    feet: FloatArray
+    q: FloatArray
+    unreached: NDArray[np.int8]
+    at: NDArray[np.intp]
+    statuses: NDArray[np.int8]
 
 
 @dataclass(frozen=True, slots=True, eq=False)
@@ -682,10 +738,11 @@ class BatchQuasiStaticSimulator:
             return self._step(state, S, F, tx, given if given is not None else tolerate)
         # the robots whose step passes every check without the posture optimizer, in one
         # pass; the numpy step takes the others, and says why theirs fails
-        done, B_pos, B_rpy, margin, touching, paths, new_feet, q = self._clear_pass(
-            state.feet, state.position, state.rpy, S, F, tolerate, given
-        )
-        rest = np.flatnonzero(~done)
+        cl = self._clear_pass(state.feet, state.position, state.rpy, S, F, tolerate, given)
+        done, B_pos, B_rpy, margin = cl.done, cl.position, cl.rpy, cl.margin
+        touching, paths, new_feet, q = cl.touching, cl.paths, cl.feet, cl.q
+        unreached = cl.unreached != 0
+        rest = np.flatnonzero(~done & ~unreached)
         if len(rest) == N:
             return self._step(state, S, F, tx, given if given is not None else tolerate)
         steps = state.steps + done
@@ -693,6 +750,14 @@ class BatchQuasiStaticSimulator:
         progress = np.where(done, B_pos[:, 0] - state.position[:, 0], 0.0)
         reasons = [""] * N
         new = BatchState(B_pos.copy(), B_rpy.copy(), new_feet, q, steps)
+        if unreached.any():  # failed for reach: the robots stay where they were
+            for i in np.flatnonzero(unreached).tolist():
+                reasons[i] = self._unreached_reason(
+                    int(cl.unreached[i]), int(cl.at[i]), cl.statuses[i], S[i]
+                )
+            code[unreached] = _CODE[Outcome.OUT_OF_REACH]
+            for name in ("position", "rpy", "feet", "q"):
+                getattr(new, name)[unreached] = getattr(state, name)[unreached]
         if len(rest):
             part = BatchState(
                 state.position[rest], state.rpy[rest], state.feet[rest], state.q[rest],
@@ -720,13 +785,11 @@ class BatchQuasiStaticSimulator:
         F: FloatArray,
         tolerate: Any,
         given: NDArray[np.bool_] | None,
-    ) -> tuple[NDArray[np.bool_], FloatArray, FloatArray, FloatArray, NDArray[np.bool_],
-               FloatArray, FloatArray, FloatArray]:  # fmt: skip
+    ) -> _Cleared:
         """The compiled pass of :meth:`step` (:func:`_clear_steps`) over N robots (feet
         (N, 6, 3), bodies (N, 3) and (N, 3), supports (N, 6), footholds (N, 6, 3); ``tolerate``
-        None or ``"start"``, or ``given`` (N, 6) legs): (done (N,), the planned body's
-        positions and rpy, margins, touching legs, swing paths, new feet, joint angles), the
-        rows where ``done`` holds written. Needs the pass (``self._clear`` not None)."""
+        None or ``"start"``, or ``given`` (N, 6) legs). Needs the pass (``self._clear`` not
+        None)."""
         assert self._clear is not None
         N = len(position)
         n = len(self._ts)
@@ -736,14 +799,31 @@ class BatchQuasiStaticSimulator:
         paths, new_feet, q = np.empty((N, 6, n, 3)), np.empty((N, 6, 3)), np.empty((N, 6, 3))
         settings, kin, profile, radius = self._clear
         t, c = self.terrains, np.ascontiguousarray
+        unreached, at = np.empty(N, dtype=np.int8), np.empty(N, dtype=np.intp)
+        statuses = np.empty((N, 6), dtype=np.int8)
+        assert self._halfway is not None  # (the pass needs it)
         _clear_steps(
             t.arrays, (t.ox, t.oy, t.x_max, t.y_max), kin, c(feet, dtype=float),
             c(position, dtype=float), c(rpy, dtype=float), c(S), c(F), settings,
             self._ts, profile, radius, 0 if tolerate is None else 2 if given is not None else 1,
             np.zeros((N, 6), dtype=bool) if given is None else c(given), self._underside,
-            done, B_pos, B_rpy, margin, touching, paths, new_feet, q,
+            done, B_pos, B_rpy, margin, touching, paths, new_feet, q, self._halfway, unreached,
+            at, statuses,
         )  # fmt: skip
-        return done, B_pos, B_rpy, margin, touching, paths, new_feet, q
+        return _Cleared(done, B_pos, B_rpy, margin, touching, paths, new_feet, q, unreached, at,
+                        statuses)  # fmt: skip
+
+    @staticmethod
+    def _unreached_reason(kind: int, at: int, statuses: NDArray[np.int8], S: Any) -> str:
+        """The numpy step's reason for a step the compiled pass found out of reach
+        (:func:`_clear_steps`' ``unreached`` kind, its sample, the legs' IK statuses there and
+        the supports (6,))."""
+        if kind == 1:
+            legs = [k for k in range(6) if S[k] and statuses[k] != 0]
+            names = [ReachStatus(int(statuses[k])).name.lower() for k in legs]
+            return f"stance legs {legs}: {names}"
+        bad = [k for k in range(6) if statuses[k] != 0]
+        return f"legs {bad} at swing sample {at}: unreachable"
 
     def _step(
         self,

@@ -287,12 +287,22 @@ class QuasiStaticSimulator:
             # the pass (its numpy step, below, takes a step the pass leaves)
             first = BatchState.from_states([state])
             given = held if isinstance(held, np.ndarray) else None
-            done, B_pos, B_rpy, margin, touching, paths, new_feet, q = batch._clear_pass(
+            cl = batch._clear_pass(
                 first.feet, first.position, first.rpy, support, resolved[None], tolerate, given
             )
-            if done[0]:
-                return self._cleared(state, B_pos[0], B_rpy[0], float(margin[0]), touching[0],
-                                     paths[0], new_feet[0], q[0])  # fmt: skip
+            if cl.done[0]:
+                return self._cleared(state, cl.position[0], cl.rpy[0], float(cl.margin[0]),
+                                     cl.touching[0], cl.paths[0], cl.feet[0], cl.q[0])  # fmt: skip
+            if cl.unreached[0]:
+                why = batch._unreached_reason(
+                    int(cl.unreached[0]), int(cl.at[0]), cl.statuses[0], support[0]
+                )
+                A, B = state.body, BodyPose._of(cl.position[0], cl.rpy[0])
+                mid = BodyPose._of(0.5 * (A.position + B.position), 0.5 * (A.rpy + B.rpy))
+                return StepResult(
+                    state, Outcome.OUT_OF_REACH, float(cl.margin[0]), 0.0, reason=why,
+                    body_path=(A, mid, B), touching=cl.touching[0], swing_paths=cl.paths[0],
+                )  # fmt: skip
             tx = np.full(1, float(self.config.target_x))
             r = batch._step(first, support, resolved[None], tx, held)
         else:

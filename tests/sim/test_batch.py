@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 import pytest
@@ -293,6 +294,69 @@ def _same(a: np.ndarray, b: np.ndarray) -> bool:
     return a.shape == b.shape and a.dtype == b.dtype and a.tobytes() == b.tobytes()
 
 
+def _same_results(got: BatchStepResult, want: BatchStepResult) -> None:
+    """Every field of two batched steps' results the same to the bit, the reasons' text too."""
+    for name in ("position", "rpy", "feet", "q", "steps"):
+        assert _same(getattr(got.state, name), getattr(want.state, name)), name
+    for name in ("outcome", "margin", "progress", "planned_position", "planned_rpy"):
+        assert _same(getattr(got, name), getattr(want, name)), name
+    assert _same(got.touching, want.touching) and _same(got.swing_paths, want.swing_paths)
+    assert got.reasons == want.reasons
+
+
+def test_steps_out_of_reach_are_the_numpy_steps(robot: Hexapod) -> None:
+    """Stance feet set back from their places leave reach at the end of a step, halfway or
+    from its start (two of them, by different amounts, so that the first pose where one
+    fails names a different leg than the last), and random steps from feet moved about send
+    swing feet beyond reach: the compiled pass answers those steps itself (the pose or sample
+    that names the reason, every leg's status there), each as the numpy step does, every
+    field and the reason's text."""
+    cfg = QuasiStaticConfig(target_x=3.0)
+    phase = GAITS["tripod"][0]
+    a, b = phase.support_legs[1:]
+    back = np.linspace(0.0, 0.16, 12)
+    da, db = (g.ravel() for g in np.meshgrid(back, back, indexing="ij"))
+    terrains = [sample_scenario(SCENARIO_KINDS[i % 6], 90 + i).terrain for i in range(12)]
+    seen: list[tuple[int, int]] = []
+    for case in ("set back", "random"):
+        ground = [Terrain.flat()] * len(da) if case == "set back" else terrains
+        batch, numpy_only = (BatchQuasiStaticSimulator(robot, ground, cfg) for _ in range(2))
+        numpy_only._clear_config, numpy_only._clear_args = cfg, None  # the numpy step alone
+        one_pass = batch._clear_pass
+
+        def passes(*args: object, one_pass: Any = one_pass) -> object:
+            out = one_pass(*args)
+            seen.extend((int(k), int(t)) for k, t in zip(out.unreached, out.at, strict=True) if k)
+            return out
+
+        batch._clear_pass = passes  # type: ignore[method-assign]
+        start = batch.reset(0.0)
+        rng = np.random.default_rng(11)
+        for _ in range(1 if case == "set back" else 12):
+            feet = start.feet.copy()
+            if case == "set back":
+                S = np.tile(np.array(phase.support), (len(da), 1))
+                F = feet.copy()
+                F[:, list(phase.swing_legs), 0] += 0.12  # the body goes some 60 mm
+                feet[:, a, 0] -= da
+                feet[:, b, 0] -= db
+            else:
+                feet[..., :2] += rng.normal(0.0, 0.035, feet[..., :2].shape)
+                singles = [QuasiStaticSimulator(robot, t, cfg) for t in terrains]
+                S, F, _ = _random_actions(singles, BatchState(*_fields(start, feet)), rng)
+            moved = BatchState(*_fields(start, feet))
+            for tol in (None, "start"):
+                got, want = (s.step(moved, S, F, tolerate=tol) for s in (batch, numpy_only))
+                _same_results(got, want)
+    n = len(BatchQuasiStaticSimulator(robot, [Terrain.flat()], cfg)._ts)
+    stance = {t for k, t in seen if k == 1}
+    assert stance == {0, n // 2, n - 1} and any(k == 2 for k, _ in seen), seen
+
+
+def _fields(state: BatchState, feet: np.ndarray) -> tuple[np.ndarray, ...]:
+    return state.position, state.rpy, feet, state.q, state.steps
+
+
 def _single_steps_are_rows(
     singles: list[QuasiStaticSimulator],
     state: BatchState,
@@ -338,8 +402,9 @@ def _single_steps_are_rows(
     ],
 )
 def test_the_one_pass_step_is_the_numpy_step(robot: Hexapod, settings: dict) -> None:
-    """``step`` runs the robots whose step passes every check without the posture optimizer
-    in one compiled pass (:func:`_clear_steps`) and the rest in numpy: every field of the
+    """``step`` runs the robots whose step passes every check without the posture optimizer,
+    or fails for reach alone, in one compiled pass (:func:`_clear_steps`) and the rest in
+    numpy: every field of the
     result is the numpy step's for every robot, to the bit, with no tolerance, the start's
     and given legs; and both paths are taken. (Two simulators, each with its own warm
     posture optimizer: the one pass leaves the same robots to it, in the same order.)"""
@@ -358,10 +423,12 @@ def test_the_one_pass_step_is_the_numpy_step(robot: Hexapod, settings: dict) -> 
     batch._step = spy  # type: ignore[method-assign,assignment]
     one_pass = batch._clear_pass
     passed: list[np.ndarray] = []
+    unreached = [0]
 
     def passes(*args: object) -> object:
         out = one_pass(*args)  # type: ignore[arg-type]
-        passed.append(out[0].copy())
+        passed.append(out.done | (out.unreached != 0))  # the rows the pass answered
+        unreached[0] += int((out.unreached != 0).sum())
         return out
 
     batch._clear_pass = passes  # type: ignore[method-assign]
@@ -377,12 +444,9 @@ def test_the_one_pass_step_is_the_numpy_step(robot: Hexapod, settings: dict) -> 
             want = numpy_only.step(state, S, F, tolerate=tol)
             _single_steps_are_rows(singles, state, actions, tol, got, passed[-1], cfg)
             steps += len(terrains)
-            for name in ("position", "rpy", "feet", "q", "steps"):
-                assert _same(getattr(got.state, name), getattr(want.state, name)), name
-            for name in ("outcome", "margin", "progress", "planned_position", "planned_rpy"):
-                assert _same(getattr(got, name), getattr(want, name)), name
-            assert _same(got.touching, want.touching) and _same(got.swing_paths, want.swing_paths)
-            assert got.reasons == want.reasons
+            _same_results(got, want)
         state = state.replace_rows(~got.failed, got.state)
     assert 0 < sent[0] < steps if cfg.posture != "always" else sent[0] == steps
+    # steps that fail for reach alone are answered by the pass too (every field as numpy's)
+    assert unreached[0] > 0 if cfg.posture != "always" else unreached[0] == 0
     assert touched > 0 or cfg.collision == "none"
