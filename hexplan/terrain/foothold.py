@@ -451,6 +451,30 @@ def _cloud_pick(
         valid[leg, i, j] = True
 
 
+@kernel
+def _centers(
+    position: FloatArray, cy: FloatArray, sy: FloatArray, nb: FloatArray, out: FloatArray
+) -> None:
+    """:meth:`FootholdGridBuilder.centers_batch` of positions (N, 3) and headings' cosines
+    and sines (N,), the nominal feet in the body ``nb`` (6, 3), into out (N, 6, 3)
+    (:func:`_centers_numpy`'s sums in its order)."""
+    for b in range(position.shape[0]):
+        for leg in range(6):
+            out[b, leg, 0] = position[b, 0] + cy[b] * nb[leg, 0] - sy[b] * nb[leg, 1]
+            out[b, leg, 1] = position[b, 1] + sy[b] * nb[leg, 0] + cy[b] * nb[leg, 1]
+            out[b, leg, 2] = position[b, 2] + nb[leg, 2]
+
+
+def _centers_numpy(position: FloatArray, yaw: FloatArray, nb: FloatArray) -> FloatArray:
+    """:func:`_centers` in numpy (the tests hold the kernel to it)."""
+    cy, sy = np.cos(yaw)[:, None], np.sin(yaw)[:, None]
+    out = np.empty((len(yaw), 6, 3))
+    out[..., 0] = position[:, None, 0] + cy * nb[:, 0] - sy * nb[:, 1]
+    out[..., 1] = position[:, None, 1] + sy * nb[:, 0] + cy * nb[:, 1]
+    out[..., 2] = position[:, None, 2] + nb[:, 2]
+    return out
+
+
 @dataclass(frozen=True, slots=True, eq=False)
 class FootholdGrids:
     """The candidate footholds of all six legs.
@@ -697,12 +721,11 @@ class FootholdGridBuilder:
 
     def centers_batch(self, position: FloatArray, yaw: FloatArray) -> FloatArray:
         """(N, 6, 3) nominal footholds for N bodies (heading-aligned, level)."""
-        cy, sy = np.cos(yaw)[:, None], np.sin(yaw)[:, None]
-        nb = self.nominal_in_body
         out = np.empty((len(yaw), 6, 3))
-        out[..., 0] = position[:, None, 0] + cy * nb[:, 0] - sy * nb[:, 1]
-        out[..., 1] = position[:, None, 1] + sy * nb[:, 0] + cy * nb[:, 1]
-        out[..., 2] = position[:, None, 2] + nb[:, 2]
+        _centers(
+            np.ascontiguousarray(position, dtype=float), np.cos(yaw), np.sin(yaw),
+            self.nominal_in_body, out,
+        )  # fmt: skip
         return out
 
     def _fractions(self, N: int, rng: np.random.Generator) -> FloatArray:

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 import pytest
 from hypothesis import given, settings
@@ -556,3 +558,23 @@ def test_cloud_grids_are_the_rule_read_in_numpy(
     np.testing.assert_array_equal(np.signbit(got.M), np.signbit(M))
     np.testing.assert_array_equal(got.valid, valid)
     assert rng.bit_generator.state == after  # the same draws
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    arrays(np.float64, (5, 3), elements=st.floats(-3.0, 3.0)),
+    arrays(np.float64, (5,), elements=st.floats(-7.0, 7.0)),
+)
+def test_the_grid_centres_are_numpys_sums(position: np.ndarray, yaw: np.ndarray) -> None:
+    """The nominal footholds of N bodies, compiled, are numpy's sums to the bit."""
+    from hexplan.terrain.foothold import _centers_numpy
+
+    builder = _builder()
+    got = builder.centers_batch(position, yaw)
+    want = _centers_numpy(position, yaw, builder.nominal_in_body)
+    assert got.tobytes() == want.tobytes()
+
+
+@functools.cache
+def _builder() -> FootholdGridBuilder:
+    return FootholdGridBuilder(Hexapod())
