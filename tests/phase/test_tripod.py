@@ -14,15 +14,18 @@ from hexplan.errors import InvalidInputError
 from hexplan.model import Hexapod
 from hexplan.phase import GAITS, PHASES
 from hexplan.phase.tripod import TripodPlanner, _nearest_cells, _nearest_numpy
-from hexplan.sim import QuasiStaticSimulator
-from hexplan.terrain import Terrain
+from hexplan.sim import QuasiStaticSimulator, RobotState
+from hexplan.terrain import FootholdGrids, Terrain
+
+
+def _standing_on_flat_ground() -> tuple[RobotState, FootholdGrids]:
+    sim = QuasiStaticSimulator(Hexapod(), Terrain.flat())
+    state = sim.reset(0.0)
+    return state, sim.grids(state, np.random.default_rng(0))
 
 
 def test_alternates_and_aims_ahead() -> None:
-    robot = Hexapod()
-    sim = QuasiStaticSimulator(robot, Terrain.flat())
-    state = sim.reset(0.0)
-    grids = sim.grids(state, np.random.default_rng(0))
+    state, grids = _standing_on_flat_ground()
     planner = TripodPlanner(advance=0.05)
     a = planner.plan(grids, state.feet, state.body)
     b = planner.plan(grids, state.feet, state.body)
@@ -69,10 +72,7 @@ def test_walks_flat_ground_and_refuses_bad_settings() -> None:
 
 
 def test_a_swing_leg_without_candidates_gets_no_step_and_ties_take_the_first_cell() -> None:
-    robot = Hexapod()
-    sim = QuasiStaticSimulator(robot, Terrain.flat())
-    state = sim.reset(0.0)
-    grids = sim.grids(state, np.random.default_rng(0))
+    state, grids = _standing_on_flat_ground()
     planner = TripodPlanner(advance=0.05)
     leg = GAITS["tripod"][0].swing_legs[1]
     valid = grids.valid.copy()
