@@ -36,7 +36,7 @@ from hexplan.model.kinematics import ReachStatus, _inverse_legs, _joints_world
 from hexplan.phase.posture import PostureConfig, PostureOptimizer
 from hexplan.phase.stability import GRAVITY, _margins, stability_margins
 from hexplan.phase.swing import _path_ground, _profile, _shape, swing_paths
-from hexplan.sim.quasistatic import Outcome, QuasiStaticConfig, RobotState
+from hexplan.sim.quasistatic import Outcome, QuasiStaticConfig, RobotState, StepResult
 from hexplan.terrain.batch import KernelArrays, TerrainBatch, height_on
 from hexplan.terrain.collision import (
     LegTerrainCollision,
@@ -774,6 +774,63 @@ class BatchQuasiStaticSimulator:
                 reasons[i] = why
         return BatchStepResult(
             new, code.astype(np.int8), margin, progress, B_pos, B_rpy, reasons, touching, paths
+        )
+
+    def step_one(
+        self, state: RobotState, support: Any, feet: Any, *, tolerate: Any = None
+    ) -> StepResult:
+        """One robot's :meth:`step` on the first terrain, as a :class:`StepResult` (the
+        single-robot simulator's step): ``support`` (6,) which legs stand, ``feet`` (6, 3)
+        where every foot is after the step [m] (the stance feet where they stand),
+        ``tolerate`` (6,) legs or ``"start"``. The compiled pass is called for the one robot
+        without the batched step's arrays and result around it; its numpy step takes a step
+        the pass leaves."""
+        S = np.array(support, dtype=bool).reshape(1, 6)
+        F = np.asarray(feet, dtype=float).reshape(1, 6, 3)
+        held = tolerate
+        if tolerate is not None and not isinstance(tolerate, str):
+            held = np.asarray(tolerate, dtype=bool).reshape(1, 6)
+        first = BatchState.from_states([state])
+        A = state.body
+        if self._clear is None or S.sum() < 3 or (isinstance(held, str) and held != "start"):
+            r = self.step(first, S, F, tolerate=held)  # (its errors: too few supports, ...)
+        else:
+            given = held if isinstance(held, np.ndarray) else None
+            cl = self._clear_pass(first.feet, first.position, first.rpy, S, F, held, given)
+            if cl.done[0] or cl.unreached[0]:
+                B = BodyPose._of(cl.position[0], cl.rpy[0])
+                mid = BodyPose._of(0.5 * (A.position + B.position), 0.5 * (A.rpy + B.rpy))
+                path = (A, mid, B)
+                if cl.unreached[0]:  # failed for reach: the robot stays where it was
+                    why = self._unreached_reason(
+                        int(cl.unreached[0]), int(cl.at[0]), cl.statuses[0], S[0]
+                    )
+                    return StepResult(
+                        state, Outcome.OUT_OF_REACH, float(cl.margin[0]), 0.0, reason=why,
+                        body_path=path, touching=cl.touching[0], swing_paths=cl.paths[0],
+                    )  # fmt: skip
+                x = float(cl.position[0, 0])
+                return StepResult(
+                    RobotState(B, cl.feet[0], cl.q[0], state.steps + 1),
+                    Outcome.REACHED if x >= self.config.target_x else Outcome.OK,
+                    float(cl.margin[0]), x - float(A.position[0]), body_path=path,
+                    touching=cl.touching[0], swing_paths=cl.paths[0],
+                )  # fmt: skip
+            r = self._step(first, S, F, np.full(1, float(self.config.target_x)), held)
+        B = BodyPose(position=r.planned_position[0], rpy=r.planned_rpy[0])
+        mid = BodyPose(position=0.5 * (A.position + B.position), rpy=0.5 * (A.rpy + B.rpy))
+        outcome = r.outcomes()[0]
+        if outcome is Outcome.MOTION_ERROR:
+            return StepResult(state, outcome, -math.inf, reason=r.reasons[0])
+        return StepResult(
+            r.state.robot_state(0) if not outcome.failed else state,
+            outcome,
+            float(r.margin[0]),
+            float(r.progress[0]),
+            reason=r.reasons[0],
+            body_path=(A, mid, B),
+            touching=r.touching[0],
+            swing_paths=r.swing_paths[0],
         )
 
     def _clear_pass(

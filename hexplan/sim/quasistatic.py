@@ -270,88 +270,10 @@ class QuasiStaticSimulator:
         in ``state`` (:meth:`contacts`), not held against the step while they stand, or
         ``"start"``: those the step's own check finds there, reported in
         :attr:`StepResult.touching`)."""
-        from hexplan.sim.batch import BatchState
-
         resolved = self.resolve(state, action, grids)
         if isinstance(resolved, str):
             return StepResult(state, Outcome.MOTION_ERROR, -math.inf, reason=resolved)
-        support = np.array(action.phase.support)[None]
-        held = tolerate
-        if tolerate is not None and not isinstance(tolerate, str):
-            held = np.asarray(tolerate, dtype=bool).reshape(1, 6)
-        batch = self.batch
-        valid = support.sum() >= 3 and not (isinstance(held, str) and held != "start")
-        if batch._clear is not None and valid:
-            # one robot's step, its compiled pass called directly: the batched step's
-            # arrays and result, built around it for any number of robots, cost more than
-            # the pass (its numpy step, below, takes a step the pass leaves)
-            first = BatchState.from_states([state])
-            given = held if isinstance(held, np.ndarray) else None
-            cl = batch._clear_pass(
-                first.feet, first.position, first.rpy, support, resolved[None], tolerate, given
-            )
-            if cl.done[0]:
-                return self._cleared(state, cl.position[0], cl.rpy[0], float(cl.margin[0]),
-                                     cl.touching[0], cl.paths[0], cl.feet[0], cl.q[0])  # fmt: skip
-            if cl.unreached[0]:
-                why = batch._unreached_reason(
-                    int(cl.unreached[0]), int(cl.at[0]), cl.statuses[0], support[0]
-                )
-                A, B = state.body, BodyPose._of(cl.position[0], cl.rpy[0])
-                mid = BodyPose._of(0.5 * (A.position + B.position), 0.5 * (A.rpy + B.rpy))
-                return StepResult(
-                    state, Outcome.OUT_OF_REACH, float(cl.margin[0]), 0.0, reason=why,
-                    body_path=(A, mid, B), touching=cl.touching[0], swing_paths=cl.paths[0],
-                )  # fmt: skip
-            tx = np.full(1, float(self.config.target_x))
-            r = batch._step(first, support, resolved[None], tx, held)
-        else:
-            r = batch.step(BatchState.from_states([state]), support, resolved[None], tolerate=held)
-        A = state.body
-        B = BodyPose(position=r.planned_position[0], rpy=r.planned_rpy[0])
-        mid = BodyPose(position=0.5 * (A.position + B.position), rpy=0.5 * (A.rpy + B.rpy))
-        outcome = r.outcomes()[0]
-        if outcome is Outcome.MOTION_ERROR:
-            return StepResult(state, outcome, -math.inf, reason=r.reasons[0])
-        new = r.state.robot_state(0) if not outcome.failed else state
-        return StepResult(
-            new,
-            outcome,
-            float(r.margin[0]),
-            float(r.progress[0]),
-            reason=r.reasons[0],
-            body_path=(A, mid, B),
-            touching=r.touching[0],
-            swing_paths=r.swing_paths[0],
-        )
-
-    def _cleared(
-        self,
-        state: RobotState,
-        position: FloatArray,
-        rpy: FloatArray,
-        margin: float,
-        touching: NDArray[np.bool_],
-        paths: FloatArray,
-        feet: FloatArray,
-        q: FloatArray,
-    ) -> StepResult:
-        """The result of a step the compiled pass carried out (the planned body's position
-        and rpy, of its own; the step's margin, touching legs, swing paths, new feet and
-        joint angles)."""
-        A = state.body
-        B = BodyPose._of(position, rpy)
-        mid = BodyPose._of(0.5 * (A.position + B.position), 0.5 * (A.rpy + B.rpy))
-        x = float(position[0])
-        return StepResult(
-            RobotState(B, feet, q, state.steps + 1),
-            Outcome.REACHED if x >= self.config.target_x else Outcome.OK,
-            margin,
-            x - float(A.position[0]),
-            body_path=(A, mid, B),
-            touching=touching,
-            swing_paths=paths,
-        )
+        return self.batch.step_one(state, action.phase.support, resolved, tolerate=tolerate)
 
     def contacts(self, state: RobotState) -> NDArray[np.bool_]:
         """(6,) which legs touch the terrain (any link but the foot) in ``state``."""
