@@ -785,8 +785,13 @@ class BatchQuasiStaticSimulator:
         ``tolerate`` (6,) legs or ``"start"``. The compiled pass is called for the one robot
         without the batched step's arrays and result around it; its numpy step takes a step
         the pass leaves."""
-        S = np.array(support, dtype=bool).reshape(1, 6)
-        F = np.asarray(feet, dtype=float).reshape(1, 6, 3)
+        S = np.array(support, dtype=bool)
+        F = np.asarray(feet, dtype=float)
+        if S.shape != (6,) or F.shape != (6, 3):
+            raise InvalidInputError(
+                f"step_one needs support (6,) and feet (6, 3), got {S.shape} and {F.shape}"
+            )
+        S, F = S[None], F[None]
         held = tolerate
         if tolerate is not None and not isinstance(tolerate, str):
             held = np.asarray(tolerate, dtype=bool).reshape(1, 6)

@@ -150,6 +150,13 @@ def test_bad_input(robot: Hexapod) -> None:
         batch.reset(x=np.array([0.0, 99.0]))
     with pytest.raises(InvalidInputError, match="at least one"):
         BatchQuasiStaticSimulator(robot, [])
+    one = s.robot_state(0)
+    with pytest.raises(InvalidInputError, match=r"support \(6,\) and feet \(6, 3\)"):
+        batch.step_one(one, [True] * 5, one.feet)
+    with pytest.raises(InvalidInputError, match="three support"):
+        batch.step_one(one, [False] * 6, one.feet)
+    with pytest.raises(InvalidInputError, match="tolerate takes legs"):
+        batch.step_one(one, [True] * 6, one.feet, tolerate="all")
 
 
 def _body_over_by_numpy(
