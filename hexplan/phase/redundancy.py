@@ -14,13 +14,52 @@ from typing import Any
 
 import numpy as np
 
+from hexplan._jit import kernel
 from hexplan._validation import FloatArray, as_float_array
 from hexplan.errors import InvalidInputError
 from hexplan.model.geometry import BodyPose
 from hexplan.model.hexapod import Hexapod
+from hexplan.model.kinematics import _inverse_legs
 from hexplan.phase.phases import GAITS, Phase
 
 __all__ = ["choose_phase", "has_room", "redundancy"]
+
+
+@kernel
+def _travels(
+    feet_body: FloatArray,
+    along: FloatArray,
+    steps: FloatArray,
+    max_travel: float,
+    kin: tuple[FloatArray, ...],
+    out: FloatArray,
+) -> None:
+    """:func:`redundancy`'s scan for closed-form legs: the feet in the body (6, 3) less
+    ``along`` (3,) times each of ``steps`` (S,), their inverse kinematics
+    (:func:`~hexplan.model.kinematics._inverse_legs`, with :class:`LegKinematics`' arrays
+    ``kin``), and per leg the step before its first miss into out (6,) (``max_travel`` where
+    it misses none, 0 where it misses the first)."""
+    S = steps.shape[0]
+    batch = np.empty((S, 6, 3))
+    for k in range(S):
+        for leg in range(6):
+            for j in range(3):
+                batch[k, leg, j] = feet_body[leg, j] - along[j] * steps[k]
+    q, status = np.empty((S, 6, 3)), np.empty((S, 6), dtype=np.int8)
+    mounts, cos_yaw, sin_yaw, lengths, ff, tt, ft2, lower, upper, lo_tol, up_tol = kin
+    _inverse_legs(
+        batch, mounts, cos_yaw, sin_yaw, lengths, ff, tt, ft2, lower, upper, lo_tol, up_tol, q,
+        status,
+    )  # fmt: skip
+    for leg in range(6):
+        travel = 0.0
+        if status[0, leg] == 0:
+            travel = max_travel
+            for k in range(1, S):
+                if status[k, leg] != 0:
+                    travel = steps[k - 1]
+                    break
+        out[leg] = travel
 
 
 def redundancy(
@@ -43,7 +82,17 @@ def redundancy(
     steps = np.arange(0.0, max_travel + resolution, resolution)
     # the body moves along d: each foot moves by −d in the body (rotation unchanged)
     feet_body = body.points_to_body(f)
-    shift = (body.rotation.T @ d)[None, :] * steps[:, None]  # (S, 3)
+    along = body.rotation.T @ d
+    if robot.analytic:  # the scan and its closed-form IK in one compiled pass
+        k = robot._kin
+        travel = np.empty(6)
+        _travels(
+            np.ascontiguousarray(feet_body), np.ascontiguousarray(along), steps,
+            float(max_travel), (k.mounts, k._cos_yaw, k._sin_yaw, k.lengths, k._ff, k._tt,
+            k._ft2, k.lower, k.upper, k._lower_tol, k._upper_tol), travel,
+        )  # fmt: skip
+        return travel
+    shift = along[None, :] * steps[:, None]  # (S, 3)
     batch = feet_body[None, :, :] - shift[:, None, :]  # (S, 6, 3)
     ok = robot.inverse_kinematics_batch(batch).reachable  # (S, 6)
     # per leg: the last sample before the first it cannot reach (all reached: max_travel)
