@@ -43,6 +43,13 @@ class ReachStatus(IntEnum):
 _TOL = 1e-9  # [rad] slack on limit checks so a target at a limit counts as reachable
 
 
+#: :attr:`LegKinematics.ik_arrays`: the eleven leg arrays :func:`_inverse_legs` takes.
+IKArrays = tuple[
+    FloatArray, FloatArray, FloatArray, FloatArray, FloatArray, FloatArray, FloatArray,
+    FloatArray, FloatArray, FloatArray, FloatArray,
+]  # fmt: skip
+
+
 @dataclass(frozen=True, slots=True, eq=False)
 class LegKinematics:
     """Per-leg constants of the analytic model, as arrays (the scalar passes read them as tables)."""
@@ -99,6 +106,16 @@ class LegKinematics:
             lower - _TOL,
             upper + _TOL,
         )
+
+    @property
+    def ik_arrays(self) -> IKArrays:
+        """The leg arrays :func:`_inverse_legs` takes after the feet, in its order (mounts,
+        cos ψ, sin ψ, lengths, femur², tibia², 2·femur·tibia, lower, upper and the limits
+        widened by the slack), for kernels that solve the closed-form IK themselves."""
+        return (
+            self.mounts, self._cos_yaw, self._sin_yaw, self.lengths, self._ff, self._tt,
+            self._ft2, self.lower, self.upper, self._lower_tol, self._upper_tol,
+        )  # fmt: skip
 
     # ---------------------------------------------------------------- one configuration
     def foot_positions(self, q: FloatArray, *, name: str = "q") -> FloatArray:
@@ -207,10 +224,7 @@ class LegKinematics:
         flat = f.reshape(-1, 6, 3)
         q = np.empty(flat.shape)
         status = np.empty(flat.shape[:2], dtype=np.int8)
-        _inverse_legs(
-            flat, self.mounts, self._cos_yaw, self._sin_yaw, self.lengths, self._ff, self._tt,
-            self._ft2, self.lower, self.upper, self._lower_tol, self._upper_tol, q, status,
-        )  # fmt: skip
+        _inverse_legs(flat, *self.ik_arrays, q, status)
         return q.reshape(f.shape), status.reshape(f.shape[:-1])
 
     def inverse_clamped(self, feet: FloatArray, lower: FloatArray, upper: FloatArray) -> FloatArray:
@@ -219,11 +233,7 @@ class LegKinematics:
         targets, never outside the limits."""
         f = np.ascontiguousarray(feet, dtype=float).reshape(-1, 6, 3)
         q = np.empty(f.shape)
-        arrays = (
-            self.mounts, self._cos_yaw, self._sin_yaw, self.lengths, self._ff, self._tt,
-            self._ft2, self.lower, self.upper, self._lower_tol, self._upper_tol,
-        )  # fmt: skip
-        _inverse_clamped(f, arrays, lower, upper, q, np.empty(f.shape[:2], dtype=np.int8))
+        _inverse_clamped(f, self.ik_arrays, lower, upper, q, np.empty(f.shape[:2], dtype=np.int8))
         return q.reshape(np.shape(feet))
 
     def jacobians(self, q: FloatArray) -> FloatArray:

@@ -84,12 +84,10 @@ def redundancy(
     feet_body = body.points_to_body(f)
     along = body.rotation.T @ d
     if robot.analytic:  # the scan and its closed-form IK in one compiled pass
-        k = robot._kin
         travel = np.empty(6)
         _travels(
             np.ascontiguousarray(feet_body), np.ascontiguousarray(along), steps,
-            float(max_travel), (k.mounts, k._cos_yaw, k._sin_yaw, k.lengths, k._ff, k._tt,
-            k._ft2, k.lower, k.upper, k._lower_tol, k._upper_tol), travel,
+            float(max_travel), robot._kin.ik_arrays, travel,
         )  # fmt: skip
         return travel
     shift = along[None, :] * steps[:, None]  # (S, 3)

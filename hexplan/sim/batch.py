@@ -433,6 +433,11 @@ def _clear_steps(
         done[m] = True
 
 
+def _body_path(A: BodyPose, B: BodyPose) -> tuple[BodyPose, BodyPose, BodyPose]:
+    """A step's body poses: its start, halfway (the mean of the two), its end."""
+    return A, BodyPose._of(0.5 * (A.position + B.position), 0.5 * (A.rpy + B.rpy)), B
+
+
 @dataclass(frozen=True, slots=True, eq=False)
 class _Cleared:
     """What :func:`_clear_steps` writes for N robots: which it carried out (``done``) and,
@@ -612,10 +617,7 @@ class BatchQuasiStaticSimulator:
         if not (isinstance(clearance, int | float) and math.isfinite(clearance) and clearance >= 0):
             return None
         k = robot._kin
-        kin = (
-            k.mounts, k._cos_yaw, k._sin_yaw, k.lengths, k._ff, k._tt, k._ft2, k.lower,
-            k.upper, k._lower_tol, k._upper_tol, k.yaws,
-        )  # fmt: skip
+        kin = (*k.ik_arrays, k.yaws)
         s, h, fine, last = _profile(int(cfg.swing.samples), float(cfg.swing.set_down))
         legs, extra = robot.geometry.legs, cfg.leg_clearance
         radius = np.array(
@@ -803,9 +805,8 @@ class BatchQuasiStaticSimulator:
             given = held if isinstance(held, np.ndarray) else None
             cl = self._clear_pass(first.feet, first.position, first.rpy, S, F, held, given)
             if cl.done[0] or cl.unreached[0]:
-                B = BodyPose._of(cl.position[0], cl.rpy[0])
-                mid = BodyPose._of(0.5 * (A.position + B.position), 0.5 * (A.rpy + B.rpy))
-                path = (A, mid, B)
+                B = BodyPose._of(cl.position[0], cl.rpy[0])  # (the pass's own, finite)
+                path = _body_path(A, B)
                 if cl.unreached[0]:  # failed for reach: the robot stays where it was
                     why = self._unreached_reason(
                         int(cl.unreached[0]), int(cl.at[0]), cl.statuses[0], S[0]
@@ -822,8 +823,7 @@ class BatchQuasiStaticSimulator:
                     touching=cl.touching[0], swing_paths=cl.paths[0],
                 )  # fmt: skip
             r = self._step(first, S, F, np.full(1, float(self.config.target_x)), held)
-        B = BodyPose(position=r.planned_position[0], rpy=r.planned_rpy[0])
-        mid = BodyPose(position=0.5 * (A.position + B.position), rpy=0.5 * (A.rpy + B.rpy))
+        path = _body_path(A, BodyPose(position=r.planned_position[0], rpy=r.planned_rpy[0]))
         outcome = r.outcomes()[0]
         if outcome is Outcome.MOTION_ERROR:
             return StepResult(state, outcome, -math.inf, reason=r.reasons[0])
@@ -833,7 +833,7 @@ class BatchQuasiStaticSimulator:
             float(r.margin[0]),
             float(r.progress[0]),
             reason=r.reasons[0],
-            body_path=(A, mid, B),
+            body_path=path,
             touching=r.touching[0],
             swing_paths=r.swing_paths[0],
         )

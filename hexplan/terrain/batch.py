@@ -20,7 +20,7 @@ from numpy.typing import NDArray
 from hexplan._jit import helper, kernel
 from hexplan._validation import FloatArray, finite_scalar
 from hexplan.errors import InvalidInputError
-from hexplan.terrain.surface import Terrain, bilinear_clamped
+from hexplan.terrain.surface import Terrain, bilinear_at
 
 __all__ = [
     "KernelArrays",
@@ -131,27 +131,6 @@ def terrain_row(params: FloatArray, t: int) -> TerrainRow:
     nx, ny, origin x and y, resolution, x_max and y_max."""
     p = params[t]
     return int(p[0]), int(p[1]), int(p[2]), p[3], p[4], p[5], p[6], p[7]
-
-
-@helper
-def bilinear_at(
-    heights: FloatArray,
-    offset: int,
-    nx: int,
-    ny: int,
-    ox: float,
-    oy: float,
-    res: float,
-    x_max: float,
-    y_max: float,
-    x: float,
-    y: float,
-) -> float:
-    """One point's bilinear height on its map, NaN off it: :meth:`TerrainBatch.height_at`
-    for one point (:func:`~hexplan.terrain.surface.bilinear_clamped` on the map)."""
-    if not (x >= ox and x <= x_max and y >= oy and y <= y_max):
-        return math.nan
-    return bilinear_clamped(heights, offset, nx, ny, ox, oy, res, x, y)
 
 
 @helper

@@ -118,6 +118,28 @@ def bilinear_clamped(
     return h
 
 
+@helper
+def bilinear_at(
+    heights: FloatArray,
+    offset: int,
+    nx: int,
+    ny: int,
+    ox: float,
+    oy: float,
+    res: float,
+    x_max: float,
+    y_max: float,
+    x: float,
+    y: float,
+) -> float:
+    """One point's bilinear height on its map, NaN off it: :meth:`Terrain.height_at` with
+    ``outside="nan"`` (and :meth:`~hexplan.terrain.batch.TerrainBatch.height_at`) for one
+    point (:func:`bilinear_clamped` on the map)."""
+    if not (x >= ox and x <= x_max and y >= oy and y <= y_max):
+        return math.nan
+    return bilinear_clamped(heights, offset, nx, ny, ox, oy, res, x, y)
+
+
 @kernel
 def _bilinear_points(
     heights: FloatArray,
@@ -162,17 +184,13 @@ def _heights_around(
     dy: FloatArray,
     out: FloatArray,
 ) -> None:
-    """The height at (x[i] + dx[s], y[i] + dy[s]) of finite points x, y (N,) and offsets
-    dx, dy (S,) into out (N, S), NaN off the map: :func:`_bilinear_points` of the numpy sums
-    ``x[:, None] + dx`` and ``y[:, None] + dy`` (the ground queries' samples around points,
-    without their arrays)."""
+    """:func:`bilinear_at` of (x[i] + dx[s], y[i] + dy[s]) for finite points x, y (N,) and
+    offsets dx, dy (S,) into out (N, S): the heights at numpy's sums ``x[:, None] + dx`` and
+    ``y[:, None] + dy`` (the ground queries' samples around points, without their arrays)."""
     for i in range(x.shape[0]):
         for s in range(dx.shape[0]):
             xp, yp = x[i] + dx[s], y[i] + dy[s]
-            if xp >= ox and xp <= x_max and yp >= oy and yp <= y_max:
-                out[i, s] = bilinear_clamped(heights, 0, nx, ny, ox, oy, res, xp, yp)
-            else:
-                out[i, s] = math.nan
+            out[i, s] = bilinear_at(heights, 0, nx, ny, ox, oy, res, x_max, y_max, xp, yp)
 
 
 @kernel
