@@ -44,7 +44,17 @@ import numba
 from numba import types
 from numba.extending import intrinsic
 
-__all__ = ["call_c", "fma", "helper", "kernel", "prefetch", "py_hypot", "reassociating_kernel"]
+__all__ = [
+    "call_c",
+    "call_fortran",
+    "fma",
+    "helper",
+    "kernel",
+    "load_word",
+    "prefetch",
+    "py_hypot",
+    "reassociating_kernel",
+]
 
 _F = TypeVar("_F", bound=Callable[..., Any])
 
@@ -267,6 +277,74 @@ def _call_c(typingctx: Any, address: Any, arrays: Any) -> Any:
 
 
 _call_c_call = cast(Any, _call_c)
+
+
+@intrinsic
+def _call_fortran(typingctx: Any, address: Any, chars: Any, arrays: Any) -> Any:
+    if not isinstance(address, types.Integer):
+        return None
+    if not (isinstance(chars, types.BaseTuple) and isinstance(arrays, types.BaseTuple)):
+        return None
+    both: list[Any] = [*cast(Any, chars), *cast(Any, arrays)]
+    if not all(isinstance(a, types.Array) and a.layout in "CF" for a in both):
+        return None
+    sig = types.void(address, chars, arrays)
+
+    def codegen(context: Any, builder: Any, signature: Any, args: Any) -> Any:
+        import llvmlite.ir as ir
+
+        byte_ptr, size = ir.IntType(8).as_pointer(), ir.IntType(64)
+        pointers = []
+        for group, tys in ((args[1], signature.args[1]), (args[2], signature.args[2])):
+            for k, ty in enumerate(tys):
+                array = context.make_array(ty)(context, builder, builder.extract_value(group, k))
+                pointers.append(builder.bitcast(array.data, byte_ptr))
+        lengths = [ir.Constant(size, 1)] * len(signature.args[1])
+        fnty = ir.FunctionType(ir.VoidType(), [byte_ptr] * len(pointers) + [size] * len(lengths))
+        builder.call(builder.inttoptr(args[0], fnty.as_pointer()), pointers + lengths)
+        return context.get_dummy_value()
+
+    return sig, codegen
+
+
+_call_fortran_call = cast(Any, _call_fortran)
+
+
+@intrinsic
+def _load_word(typingctx: Any, address: Any, index: Any) -> Any:
+    if not (isinstance(address, types.Integer) and isinstance(index, types.Integer)):
+        return None
+    sig = types.int64(address, index)
+
+    def codegen(context: Any, builder: Any, signature: Any, args: Any) -> Any:
+        import llvmlite.ir as ir
+
+        word = ir.IntType(64)
+        base = builder.inttoptr(args[0], word.as_pointer())
+        return builder.load(builder.gep(base, [builder.sext(args[1], word)]))
+
+    return sig, codegen
+
+
+_load_word_call = cast(Any, _load_word)
+
+
+@helper
+def load_word(address: int, index: int) -> int:
+    """The ``index``-th 64-bit integer of the table at ``address`` (a numpy int64 array's
+    data, kept alive by its owner), inside kernels: how a kernel is handed several C
+    functions' addresses in one argument (:mod:`hexplan._lstsq`'s LAPACK routines)."""
+    word: int = _load_word_call(address, index)
+    return word
+
+
+@helper
+def call_fortran(address: int, chars: tuple[Any, ...], arrays: tuple[Any, ...]) -> None:
+    """Call the Fortran routine at ``address`` as :func:`call_c` does, for a routine whose
+    first arguments are one-letter strings (LAPACK's SIDE, TRANS, UPLO, ...): ``chars`` are
+    those (one-byte uint8 arrays, before ``arrays``), and each gets its hidden length, 1,
+    passed by value after every pointer, as gfortran's calling convention has it."""
+    _call_fortran_call(address, chars, arrays)
 
 
 @helper

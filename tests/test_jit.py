@@ -1,5 +1,5 @@
-"""The compiled kernels' own intrinsics (hexplan._jit): fused multiply-add, prefetch, and
-Python's hypot."""
+"""The compiled kernels' own intrinsics (hexplan._jit): fused multiply-add, prefetch,
+Python's hypot, a table's words, and calls of C and Fortran routines by address."""
 
 from __future__ import annotations
 
@@ -12,7 +12,16 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from hexplan._jit import STAMP, drop_stale_kernels, fma, kernel, prefetch, py_hypot
+from hexplan._jit import (
+    STAMP,
+    call_fortran,
+    drop_stale_kernels,
+    fma,
+    kernel,
+    load_word,
+    prefetch,
+    py_hypot,
+)
 
 
 @kernel
@@ -22,6 +31,24 @@ def _prefetched_sum(a: np.ndarray, ahead: int) -> float:
         prefetch(a, min(i + ahead, a.size - 1))
         total += a[i]
     return total
+
+
+@kernel
+def _words(address: int, n: int) -> np.ndarray:
+    out = np.empty(n, dtype=np.int64)
+    for k in range(n):
+        out[k] = load_word(address, k)
+    return out
+
+
+@kernel
+def _dlaset(
+    address: int, uplo: int, m: int, n: int, alpha: float, beta: float, a: np.ndarray
+) -> None:
+    ints = np.array([m, n, a.shape[0]], dtype=np.int64)
+    values = np.array([alpha, beta])
+    letter = np.array([uplo], dtype=np.uint8)
+    call_fortran(address, (letter,), (ints[0:1], ints[1:2], values[0:1], values[1:2], a, ints[2:3]))
 
 
 @kernel
@@ -137,3 +164,29 @@ def test_cached_kernels_go_when_a_folder_they_inline_changes(tmp_path: Path) -> 
     assert drop_stale_kernels(suite, package) and not cached.exists()
     cached.write_bytes(b"")
     assert not drop_stale_kernels(suite, package) and cached.exists()
+
+
+def test_load_word_reads_a_tables_words() -> None:
+    table = np.array([7, -1, 2**62, 0, 123456789], dtype=np.int64)
+    np.testing.assert_array_equal(_words(table.ctypes.data, 5), table)
+
+
+def test_call_fortran_passes_a_letter_and_its_length() -> None:
+    """LAPACK's DLASET from numpy's bundled OpenBLAS, through :func:`call_fortran`: its
+    UPLO letter is read (upper, lower or all), with the other arguments by reference."""
+    from hexplan._lstsq import _find_lapack, _openblas_paths
+
+    if not _find_lapack():
+        pytest.skip("numpy's bundled LAPACK not found")
+    import ctypes
+
+    fn = ctypes.CDLL(_openblas_paths()[0]).scipy_dlaset_64_
+    address = int(ctypes.cast(fn, ctypes.c_void_p).value or 0)
+    for uplo, want in (("U", np.triu), ("L", np.tril)):
+        a = np.asfortranarray(np.full((3, 3), 9.0))
+        _dlaset(address, ord(uplo), 3, 3, 1.0, 2.0, a)
+        off = want(np.ones((3, 3)), 1 if uplo == "U" else -1)
+        np.testing.assert_array_equal(a, np.where(off > 0, 1.0, np.where(np.eye(3) > 0, 2.0, 9.0)))
+    a = np.asfortranarray(np.zeros((2, 3)))
+    _dlaset(address, ord("A"), 2, 3, 5.0, 6.0, a)
+    np.testing.assert_array_equal(a, np.where(np.eye(2, 3) > 0, 6.0, 5.0))

@@ -10,6 +10,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
+from hexplan import _lstsq
 from hexplan._lstsq import EPS, _ufunc, gelsd, gelsd_address, line_fit, lstsq
 
 finite = st.floats(-1e3, 1e3, allow_nan=False, allow_infinity=False)
@@ -122,3 +123,97 @@ def test_the_ufunc_serves_where_the_compiled_call_is_off(monkeypatch: pytest.Mon
     off = lstsq(a, b), line_fit(x, y)
     np.testing.assert_array_equal(got[0], off[0], strict=True)
     assert got[1] == off[1]
+
+
+def _two_column_table() -> int:
+    """The LAPACK table with its two-column workspace filled in (as the first use's check
+    leaves it where the steps pass), so the steps are tested even where the check turned
+    them off; skips where numpy's bundled LAPACK is not found."""
+    address = gelsd_address()
+    if not address:
+        pytest.skip("numpy's bundled LAPACK not found: the ufunc serves")
+    if not _lstsq._TABLE[_lstsq._LWORK2]:
+        _lstsq._TABLE[_lstsq._LWORK2] = _lstsq._workspace(int(_lstsq._TABLE[0]), 64, 2)
+    return address
+
+
+def test_the_two_column_steps_pass_their_check_here() -> None:
+    """With numpy's bundled LAPACK found, the first use's check keeps the two-column steps
+    (their constants, workspace and bits are dgelsd's): the recognizer's fits take them."""
+    if not gelsd_address():
+        pytest.skip("numpy's bundled LAPACK not found: the ufunc serves")
+    assert _lstsq._TABLE[_lstsq._LWORK2] == _lstsq._workspace(int(_lstsq._TABLE[0]), 300, 2)
+    assert _lstsq._agrees(gelsd_address())
+
+
+@settings(max_examples=200, deadline=None)
+@given(
+    st.integers(3, 700).flatmap(
+        lambda m: st.tuples(
+            arrays(np.float64, (m, 2), elements=finite),
+            arrays(np.float64, (m,), elements=finite),
+            st.sampled_from(["plain", "rank one", "a column of ones", "tiny", "huge", "zero"]),
+            st.sampled_from([-12, 0, 150, 300]),
+            st.booleans(),
+        )
+    ),
+    st.sampled_from([None, 1e-10, 0.5]),
+)
+def test_two_columns_take_dgelsds_own_steps_to_the_bit(
+    case: tuple[np.ndarray, np.ndarray, str, int, bool], rcond: float | None
+) -> None:
+    """dgelsd's steps for two columns without its norm tests (``_two_columns``) give
+    dgelsd's own solution and rank, bit for bit, from three rows up, and leave the problem
+    as it was: row- and column-major ``a``, rank one, a constant column, entries dgelsd
+    would scale (tiny or huge: dgelsd itself answers those), an all-zero ``a`` or ``b``."""
+    address = _two_column_table()
+    a, b, kind, b_exp, column_major = case
+    if kind == "rank one":
+        a[:, 1] = 3.0 * a[:, 0]
+    elif kind == "a column of ones":
+        a[:, 1] = 1.0
+    elif kind == "tiny":
+        a *= 1e-300
+    elif kind == "huge":
+        a *= 1e305
+    elif kind == "zero":
+        a[:] = 0.0
+    b = b * 10.0**b_exp
+    if column_major:
+        a = np.asfortranarray(a)
+    before = a.copy(), b.copy()
+    m = a.shape[0]
+    rc = EPS * m if rcond is None else rcond
+    want, got = np.empty(2), np.empty(2)
+    rank = _lstsq._dgelsd(int(_lstsq._TABLE[_lstsq._DGELSD]), a, b, rc, want)
+    steps = _lstsq._two_columns(address, a, b, rc, got)
+    if steps == _lstsq._FULL:  # (where dgelsd would scale: it answers itself)
+        anrm, bnrm = np.abs(a).max(), np.abs(b).max()
+        lo, hi = _lstsq._SMLNUM, _lstsq._BIGNUM
+        assert not lo <= anrm <= hi or (bnrm != 0 and not lo <= bnrm <= hi)
+        assert gelsd(address, a, b, rc, got) == rank
+    else:
+        assert steps == rank
+    np.testing.assert_array_equal(got, want, strict=True)
+    np.testing.assert_array_equal(a, before[0], strict=True)
+    np.testing.assert_array_equal(b, before[1], strict=True)
+
+
+def test_two_columns_hand_dgelsd_what_it_would_scale() -> None:
+    """Where dgelsd would scale (an entry beyond its bounds) or meets a NaN, the two-column
+    steps hand the problem to dgelsd: the ufunc's answer, or its error."""
+    address = _two_column_table()
+    rng = np.random.default_rng(7)
+    a, b = rng.standard_normal((30, 2)), rng.standard_normal(30)
+    x = np.empty(2)
+    for aa, bb in ((a * 1e-300, b), (a, b * 1e300), (a * 1e300, b * 1e-300)):
+        assert _lstsq._two_columns(address, aa, bb, EPS * 30, x) == _lstsq._FULL
+        want = _ufunc(aa, bb, EPS * 30)
+        assert want is not None
+        assert gelsd(address, aa, bb, EPS * 30, x) == want[1]
+        np.testing.assert_array_equal(x, want[0], strict=True)
+    bad = a.copy()
+    bad[3, 1] = np.nan
+    assert _lstsq._two_columns(address, bad, b, EPS * 30, x) == _lstsq._FULL
+    with pytest.raises(np.linalg.LinAlgError):
+        lstsq(bad, b)
