@@ -1,4 +1,14 @@
-"""A simulated body-mounted lidar: vectorized ray–heightfield intersection, Gaussian range noise."""
+"""A simulated body-mounted lidar: ray–heightfield intersection, Gaussian range noise.
+
+Each ray is marched from where it may first reach the ground, in steps of
+``LidarConfig.march_step``, to its first sample under the surface (or beside an edge it may
+clip between two samples, looked at finely there), then bisected to about a micrometre.
+Three compiled passes do this ray by ray (the march's start, the march, the bisection),
+with the numbers of the vectorized numpy readings kept beside them (the tests hold each pass
+to its reading, to the bit): a scan of 864 rays takes some 0.6 ms against numpy's 4. Where
+the march cannot say which of two equally near crossings numpy's sort would keep, numpy
+marches that scan.
+"""
 
 from __future__ import annotations
 
@@ -9,10 +19,12 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from hexplan._jit import kernel
 from hexplan._validation import FloatArray, as_float_array, finite_scalar
 from hexplan.errors import InvalidInputError, NonFiniteError, ShapeError
 from hexplan.model.geometry import BodyPose, rotation_from_rpy
-from hexplan.terrain.surface import Terrain
+from hexplan.terrain.batch import KernelArrays, box_max
+from hexplan.terrain.surface import Terrain, bilinear_clamped, surface_and_top
 
 __all__ = ["EmptyPointCloudError", "Lidar", "LidarConfig", "PointCloud"]
 
@@ -128,6 +140,172 @@ class LidarConfig:
             raise InvalidInputError(f"LidarConfig.min_range {lo} must be below max_range {hi}")
 
 
+#: The march's stretch [m] (:meth:`Lidar._march_start`), and how many it looks at at a time.
+_STRETCH, _STRETCHES = 0.04, 5
+
+
+@kernel
+def _start_pass(
+    T: KernelArrays,
+    origin: FloatArray,
+    dirs: FloatArray,
+    s: FloatArray,
+    step: float,
+    top: float,
+    ahead: FloatArray,
+    cell: float,
+    bounds: FloatArray,
+    start: NDArray[np.intp],
+) -> None:
+    """:meth:`Lidar._march_start_numpy` ray by ray, in its arithmetic: each ray from where it
+    sinks to the terrain's ``top``, in stretches (``ahead``: numpy's ``size · arange(6)``)
+    until the pyramid's bound (:func:`~hexplan.terrain.batch.box_max`) over one may reach
+    it; ``bounds`` the map's (x0, x1, y0, y1). Into ``start`` (rays,)."""
+    S = s.shape[0]
+    s0, s_last = s[0], s[S - 1]
+    x0, x1, y0, y1 = bounds[0], bounds[1], bounds[2], bounds[3]
+    o0, o1, o2 = origin[0], origin[1], origin[2]
+    for r in range(dirs.shape[0]):
+        dx, dy, dz = dirs[r, 0], dirs[r, 1], dirs[r, 2]
+        first = float(S)
+        if dz < 0:
+            reach = (o2 - top) / -dz
+        else:
+            reach = 0.0 if o2 <= top else math.inf
+        t_now = max(reach, s0)
+        while t_now <= s_last:
+            found = False
+            for m in range(_STRETCHES):
+                ta, tb = t_now + ahead[m], t_now + ahead[m + 1]
+                ax, ay, az = o0 + ta * dx, o1 + ta * dy, o2 + ta * dz
+                bx, by, bz = o0 + tb * dx, o1 + tb * dy, o2 + tb * dz
+                lo0, lo1 = min(ax, bx) - cell, min(ay, by) - cell
+                hi0, hi1 = max(ax, bx) + cell, max(ay, by) + cell
+                bound = box_max(T, 0, lo0, lo1, hi0, hi1)
+                if min(az, bz) <= bound:
+                    sink = (az - bound) / -dz if dz < 0 else 0.0
+                    t0 = ta + min(max(sink, 0.0), _STRETCH)
+                    first = math.floor((t0 - s0) / step) - 2
+                    found = True
+                    break
+            if found:
+                break
+            t_now = t_now + ahead[_STRETCHES]
+        px, py = o0 + s0 * dx, o1 + s0 * dy
+        if not (px >= x0 and px <= x1 and py >= y0 and py <= y1):
+            first = 0.0  # off the map at the first sample: marched from there
+        start[r] = int(min(max(first, 0.0), float(S)))
+
+
+@kernel
+def _march_pass(
+    heights: FloatArray,
+    grid: FloatArray,
+    origin: FloatArray,
+    dirs: FloatArray,
+    start: NDArray[np.intp],
+    s: FloatArray,
+    sub: FloatArray,
+    lo: FloatArray,
+    hi: FloatArray,
+) -> bool:
+    """:meth:`Lidar._brackets_numpy` ray by ray, in its arithmetic: each ray's samples in
+    numpy's blocks (16, 32, then 64) from ``start``, to the first off the map or under the
+    surface; a sample above the surface but under its cell's highest corner (a suspect) looked
+    at finely (``sub``: 17 offsets), the nearest crossing kept. ``grid``: the map's nx, ny,
+    origin x and y, resolution and (x0, x1, y0, y1). Into ``lo`` and ``hi`` (rays,): each
+    ray's bracket of its first crossing (0 and inf where none). False where two of a ray's
+    suspects cross at the same nearest sample from different ones before it: numpy's sort
+    keeps one of them by an order of its own, so numpy marches."""
+    nx, ny, ox, oy, res = int(grid[0]), int(grid[1]), grid[2], grid[3], grid[4]
+    x0, x1, y0, y1 = grid[5], grid[6], grid[7], grid[8]
+    S = s.shape[0]
+    o0, o1, o2 = origin[0], origin[1], origin[2]
+    for r in range(dirs.shape[0]):
+        lo[r], hi[r] = 0.0, math.inf
+        st = start[r]
+        dx, dy, dz = dirs[r, 0], dirs[r, 1], dirs[r, 2]
+        k0 = 0
+        while st < S and k0 < S:
+            block = min(16 << min(k0 // 16, 2), 64)
+            ended = False  # a sample under the ground, or off the map (or past the last)
+            near, near_lo, tied = math.inf, 0.0, False  # the suspects' nearest crossing
+            for q in range(block):
+                k = min(st + k0 + q, S)
+                if k >= S:
+                    ended = True
+                    break
+                t = s[k]
+                px, py, pz = o0 + t * dx, o1 + t * dy, o2 + t * dz
+                if not (px >= x0 and px <= x1 and py >= y0 and py <= y1):
+                    ended = True
+                    break
+                surface, corner = surface_and_top(heights, 0, nx, ny, ox, oy, res, px, py)
+                if pz <= surface:
+                    ended = True
+                    if k > 0:  # (a ray under ground at min_range returns nothing)
+                        hi[r], lo[r] = s[k], s[k - 1]
+                    break
+                if pz <= corner:  # a suspect: the first fine sample under, after one above
+                    before = 0.0
+                    for m in range(sub.shape[0]):
+                        tm = t + sub[m]
+                        qx, qy, qz = o0 + tm * dx, o1 + tm * dy, o2 + tm * dz
+                        on_map = qx >= x0 and qx <= x1 and qy >= y0 and qy <= y1
+                        if m > 0 and on_map:
+                            if qz <= bilinear_clamped(heights, 0, nx, ny, ox, oy, res, qx, qy):
+                                if tm < near:
+                                    near, near_lo, tied = tm, before, False
+                                elif tm == near and before != near_lo:
+                                    tied = True
+                                break
+                        before = tm
+            if near < hi[r]:
+                if tied:
+                    return False
+                hi[r], lo[r] = near, near_lo
+            if ended or math.isfinite(hi[r]):
+                break
+            k0 += block
+    return True
+
+
+@kernel
+def _bisect_pass(
+    heights: FloatArray,
+    grid: FloatArray,
+    origin: FloatArray,
+    dirs: FloatArray,
+    rays: NDArray[np.intp],
+    lo: FloatArray,
+    hi: FloatArray,
+    out: FloatArray,
+) -> None:
+    """:meth:`Lidar._ranges_numpy` ray by ray: twelve halvings of each bracket (``lo``,
+    ``hi`` (n,) of the ``rays``), the midpoint under the surface or not, into ``out`` (n,)."""
+    nx, ny, ox, oy, res = int(grid[0]), int(grid[1]), grid[2], grid[3], grid[4]
+    o0, o1, o2 = origin[0], origin[1], origin[2]
+    for q in range(rays.shape[0]):
+        r = rays[q]
+        a, b = lo[q], hi[q]
+        dx, dy, dz = dirs[r, 0], dirs[r, 1], dirs[r, 2]
+        for _ in range(12):
+            mid = 0.5 * (a + b)
+            px, py, pz = o0 + mid * dx, o1 + mid * dy, o2 + mid * dz
+            if pz <= bilinear_clamped(heights, 0, nx, ny, ox, oy, res, px, py):
+                b = mid
+            else:
+                a = mid
+        out[q] = 0.5 * (a + b)
+
+
+def _grid(terrain: Terrain) -> FloatArray:
+    """The passes' map: nx, ny, origin x and y, resolution, then (x0, x1, y0, y1)."""
+    (x0, x1), (y0, y1) = terrain.x_range, terrain.y_range
+    nx, ny = terrain.shape
+    return np.array([nx, ny, *terrain.origin, terrain.resolution, x0, x1, y0, y1], dtype=float)
+
+
 class Lidar:
     """Casts the configured rays against a :class:`Terrain`; seeded noise."""
 
@@ -157,62 +335,30 @@ class Lidar:
     def ray_count(self) -> int:
         return len(self._dirs_body)
 
-    def _march_start(self, terrain: Terrain, origin: FloatArray, dirs: FloatArray) -> Any:
-        """Per ray, the first march sample worth testing (len(steps) where none is).
+    def _brackets(
+        self, terrain: Terrain, origin: FloatArray, dirs: FloatArray, start: NDArray[np.intp]
+    ) -> tuple[FloatArray, FloatArray]:
+        """Each ray's bracket (lo, hi) [m] of its first ground crossing, marched from its
+        sample ``start`` (hi = inf where none): :func:`_march_pass`, or numpy's march
+        (:meth:`_brackets_numpy`) where the pass cannot say."""
+        lo, hi = np.empty(len(dirs)), np.empty(len(dirs))
+        sub = np.linspace(-1.0, 1.0, 17) * self.config.march_step
+        h = terrain.heights.reshape(-1)
+        if _march_pass(h, _grid(terrain), origin, dirs, start, self._steps, sub, lo, hi):
+            return lo, hi
+        return self._brackets_numpy(terrain, origin, dirs, start)
 
-        No sample above the surface's highest point around it can be under ground or beside
-        an edge. Each ray first goes down to the terrain's highest point, then on in stretches
-        of 4 cm, each skipped while its lowest point stays above the highest point of the
-        terrain within a cell of it (:meth:`~Terrain.max_height_in`); marching starts two
-        samples before the ray sinks to that height in the first stretch that may reach the
-        ground. The samples tested are the same ones, so are the hits. A ray that starts off
-        the map is marched from its first sample.
-        """
-        s, step, size, cell = self._steps, self.config.march_step, 0.04, terrain.resolution
-        top = terrain.max_height()
-        dz = dirs[:, 2]
-        start = np.full(len(dirs), float(len(s)))
-        with np.errstate(divide="ignore", invalid="ignore"):
-            reach = np.where(dz < 0, (origin[2] - top) / -dz, np.where(origin[2] <= top, 0, np.inf))
-            t_now = np.maximum(reach, s[0])
-            todo = np.flatnonzero(t_now <= s[-1])
-            t_now = t_now[todo]
-            ahead = size * np.arange(6)  # five stretches at a time
-            while len(todo):
-                t = t_now[:, None] + ahead
-                P = origin + t[..., None] * dirs[todo, None, :]  # (T, 6, 3)
-                low = np.minimum(P[:, :-1, 2], P[:, 1:, 2])
-                a, b = P[:, :-1, :2], P[:, 1:, :2]
-                bound = terrain.max_height_in(np.minimum(a, b) - cell, np.maximum(a, b) + cell)
-                may = low <= bound
-                found = may.any(axis=1)
-                f = np.argmax(may, axis=1)
-                rows = np.flatnonzero(found)
-                fr = f[rows]
-                sink = np.where(
-                    dz[todo[rows]] < 0,
-                    (P[rows, fr, 2] - bound[rows, fr]) / -dz[todo[rows]],
-                    0.0,
-                )
-                t0 = t[rows, fr] + np.clip(sink, 0.0, size)
-                start[todo[rows]] = np.floor((t0 - s[0]) / step) - 2
-                t_now = t[:, -1]
-                go = ~found & (t_now <= s[-1])
-                todo, t_now = todo[go], t_now[go]
-        start = np.where(terrain.contains(*(origin[:2] + s[0] * dirs[:, :2]).T), start, 0)
-        return np.clip(start, 0, len(s)).astype(np.intp)
-
-    def scan(self, terrain: Terrain, body: BodyPose) -> PointCloud:
-        """One scan from ``body`` (world pose): the first ground hit of every ray, body frame."""
-        origin = body.points_to_world(self._origin_body)
-        dirs = self._dirs_body @ body.rotation.T  # world
+    def _brackets_numpy(
+        self, terrain: Terrain, origin: FloatArray, dirs: FloatArray, start: NDArray[np.intp]
+    ) -> tuple[FloatArray, FloatArray]:
+        """:meth:`_brackets` in numpy, all rays a block of samples at a time: the reading
+        :func:`_march_pass` is held to."""
         s = self._steps
         step = self.config.march_step
         n_rays = len(dirs)
         # bracket (lo, hi) of each ray's first ground crossing; hi = inf while none is found
         lo = np.zeros(n_rays)
         hi = np.full(n_rays, np.inf)
-        start = self._march_start(terrain, origin, dirs)
         active = np.flatnonzero(start < len(s))
         sub = np.linspace(-1.0, 1.0, 17)[None, :] * step  # fine samples around a suspect one
         s_end = np.append(s, np.inf)  # index len(s): past the last sample, off the map
@@ -262,8 +408,34 @@ class Lidar:
             active = active[~done]
             if len(active) == 0:
                 break
-        rays = np.flatnonzero(np.isfinite(hi) & (lo >= self.config.min_range - step))
-        lo, hi = lo[rays], hi[rays]
+        return lo, hi
+
+    def _ranges(
+        self,
+        terrain: Terrain,
+        origin: FloatArray,
+        dirs: FloatArray,
+        rays: NDArray[np.intp],
+        lo: FloatArray,
+        hi: FloatArray,
+    ) -> FloatArray:
+        """The ``rays``' ranges [m]: their brackets ``lo``, ``hi`` halved twelve times
+        (:func:`_bisect_pass`)."""
+        out = np.empty(len(rays))
+        h = terrain.heights.reshape(-1)
+        _bisect_pass(h, _grid(terrain), origin, dirs, rays, lo, hi, out)
+        return out
+
+    @staticmethod
+    def _ranges_numpy(
+        terrain: Terrain,
+        origin: FloatArray,
+        dirs: FloatArray,
+        rays: NDArray[np.intp],
+        lo: FloatArray,
+        hi: FloatArray,
+    ) -> FloatArray:
+        """:meth:`_ranges` in numpy: the reading :func:`_bisect_pass` is held to."""
         o, d = origin, dirs[rays]
         for _ in range(12):  # bisection: 4 mm / 4096 ≈ 1 µm
             mid = 0.5 * (lo + hi)
@@ -271,7 +443,78 @@ class Lidar:
             under = p[:, 2] <= terrain._bilinear(p[:, 0], p[:, 1])
             hi = np.where(under, mid, hi)
             lo = np.where(under, lo, mid)
-        rng_m = 0.5 * (lo + hi)
+        out: FloatArray = 0.5 * (lo + hi)
+        return out
+
+    def _march_start(
+        self, terrain: Terrain, origin: FloatArray, dirs: FloatArray
+    ) -> NDArray[np.intp]:
+        """Per ray, the first march sample worth testing (len(steps) where none is): see
+        :meth:`_march_start_numpy`, whose numbers :func:`_start_pass` gives ray by ray."""
+        (x0, x1), (y0, y1) = terrain.x_range, terrain.y_range
+        start = np.empty(len(dirs), dtype=np.intp)
+        ahead: FloatArray = _STRETCH * np.arange(_STRETCHES + 1.0)  # numpy's reading's
+        _start_pass(
+            terrain.batch().arrays, origin, dirs, self._steps, self.config.march_step,
+            terrain.max_height(), ahead, terrain.resolution, np.array([x0, x1, y0, y1]), start,
+        )  # fmt: skip
+        return start
+
+    def _march_start_numpy(self, terrain: Terrain, origin: FloatArray, dirs: FloatArray) -> Any:
+        """Per ray, the first march sample worth testing (len(steps) where none is), in
+        numpy: the reading :func:`_start_pass` is held to.
+
+        No sample above the surface's highest point around it can be under ground or beside
+        an edge. Each ray first goes down to the terrain's highest point, then on in stretches
+        of 4 cm, each skipped while its lowest point stays above the highest point of the
+        terrain within a cell of it (:meth:`~Terrain.max_height_in`); marching starts two
+        samples before the ray sinks to that height in the first stretch that may reach the
+        ground. The samples tested are the same ones, so are the hits. A ray that starts off
+        the map is marched from its first sample.
+        """
+        s, step, size, cell = self._steps, self.config.march_step, _STRETCH, terrain.resolution
+        top = terrain.max_height()
+        dz = dirs[:, 2]
+        start = np.full(len(dirs), float(len(s)))
+        with np.errstate(divide="ignore", invalid="ignore"):
+            reach = np.where(dz < 0, (origin[2] - top) / -dz, np.where(origin[2] <= top, 0, np.inf))
+            t_now = np.maximum(reach, s[0])
+            todo = np.flatnonzero(t_now <= s[-1])
+            t_now = t_now[todo]
+            ahead = size * np.arange(_STRETCHES + 1)  # five stretches at a time
+            while len(todo):
+                t = t_now[:, None] + ahead
+                P = origin + t[..., None] * dirs[todo, None, :]  # (T, 6, 3)
+                low = np.minimum(P[:, :-1, 2], P[:, 1:, 2])
+                a, b = P[:, :-1, :2], P[:, 1:, :2]
+                bound = terrain.max_height_in(np.minimum(a, b) - cell, np.maximum(a, b) + cell)
+                may = low <= bound
+                found = may.any(axis=1)
+                f = np.argmax(may, axis=1)
+                rows = np.flatnonzero(found)
+                fr = f[rows]
+                sink = np.where(
+                    dz[todo[rows]] < 0,
+                    (P[rows, fr, 2] - bound[rows, fr]) / -dz[todo[rows]],
+                    0.0,
+                )
+                t0 = t[rows, fr] + np.clip(sink, 0.0, size)
+                start[todo[rows]] = np.floor((t0 - s[0]) / step) - 2
+                t_now = t[:, -1]
+                go = ~found & (t_now <= s[-1])
+                todo, t_now = todo[go], t_now[go]
+        start = np.where(terrain.contains(*(origin[:2] + s[0] * dirs[:, :2]).T), start, 0)
+        return np.clip(start, 0, len(s)).astype(np.intp)
+
+    def scan(self, terrain: Terrain, body: BodyPose) -> PointCloud:
+        """One scan from ``body`` (world pose): the first ground hit of every ray, body frame."""
+        origin = body.points_to_world(self._origin_body)
+        dirs = self._dirs_body @ body.rotation.T  # world
+        step = self.config.march_step
+        lo, hi = self._brackets(terrain, origin, dirs, self._march_start(terrain, origin, dirs))
+        rays = np.flatnonzero(np.isfinite(hi) & (lo >= self.config.min_range - step))
+        o, d = origin, dirs[rays]
+        rng_m = self._ranges(terrain, origin, dirs, rays, lo[rays], hi[rays])
         if self.config.noise_std > 0:
             rng_m = rng_m + self.rng.normal(0.0, self.config.noise_std, size=rng_m.shape)
         keep = (rng_m >= self.config.min_range) & (rng_m <= self.config.max_range)

@@ -91,6 +91,19 @@ def _blend(
 
 
 @helper
+def _cell(
+    offset: int, nx: int, ny: int, ox: float, oy: float, res: float, x: float, y: float
+) -> tuple[int, float, float]:
+    """:func:`cell_corners` for one point (finite x and y): the flat index of its cell's
+    first sample (h00; h10 is ``ny`` on, h01 the next) and its fractions (fu, fv) in the
+    cell, clamped to its map."""
+    u = min(max((x - ox) / res, 0.0), nx - 1.000001)
+    v = min(max((y - oy) / res, 0.0), ny - 1.000001)
+    fi, fj = math.floor(u), math.floor(v)
+    return offset + int(fi) * ny + int(fj), u - fi, v - fj
+
+
+@helper
 def bilinear_clamped(
     heights: FloatArray,
     offset: int,
@@ -104,11 +117,7 @@ def bilinear_clamped(
 ) -> float:
     """One point's bilinear height, clamped to its map (finite x and y): numpy's
     ``_blend(*cell_corners(...))`` for that point, to the bit."""
-    u = min(max((x - ox) / res, 0.0), nx - 1.000001)
-    v = min(max((y - oy) / res, 0.0), ny - 1.000001)
-    fi, fj = math.floor(u), math.floor(v)
-    k = offset + int(fi) * ny + int(fj)
-    fu, fv = u - fi, v - fj
+    k, fu, fv = _cell(offset, nx, ny, ox, oy, res, x, y)
     h: float = (
         heights[k] * (1 - fu) * (1 - fv)
         + heights[k + ny] * fu * (1 - fv)
@@ -116,6 +125,26 @@ def bilinear_clamped(
         + heights[k + ny + 1] * fu * fv
     )
     return h
+
+
+@helper
+def surface_and_top(
+    heights: FloatArray,
+    offset: int,
+    nx: int,
+    ny: int,
+    ox: float,
+    oy: float,
+    res: float,
+    x: float,
+    y: float,
+) -> tuple[float, float]:
+    """:meth:`Terrain.ground_tests`' two heights for one point (finite x and y): the
+    surface (:func:`bilinear_clamped`) and its cell's highest corner, to the bit."""
+    k, _, _ = _cell(offset, nx, ny, ox, oy, res, x, y)
+    h00, h10, h01, h11 = heights[k], heights[k + ny], heights[k + 1], heights[k + ny + 1]
+    top = max(max(h00, h10), max(h01, h11))  # (finite samples: np.maximum's value)
+    return bilinear_clamped(heights, offset, nx, ny, ox, oy, res, x, y), top
 
 
 @helper

@@ -111,3 +111,77 @@ def test_skipping_samples_high_above_the_ground_finds_the_same_hits(terrain: Ter
         np.testing.assert_array_equal(a.channels, b.channels)
         np.testing.assert_allclose(a.points, b.points, atol=2e-6)
     assert skipped > 6 * fast.ray_count  # more than a sample per ray on average
+
+
+_TERRAINS = [
+    Terrain.flat(),
+    Terrain.slope(0.576, start=0.3),
+    Terrain.trench(0.1, depth=0.2, start=0.4),
+    Terrain.step(0.08, start=0.4),
+    Terrain.step(-0.08, start=0.4),
+    Terrain.rough(0.04, seed=2),
+    Terrain.demo_course(),
+]
+
+
+def _poses(terrain: Terrain, n: int, seed: int) -> list[BodyPose]:
+    """Bodies over the map and off its edges, at any heading, pitched and rolled."""
+    rng = np.random.default_rng(seed)
+    (x0, x1), (y0, y1) = terrain.x_range, terrain.y_range
+    out = []
+    for _ in range(n):
+        x, y = float(rng.uniform(x0 - 0.3, x1 + 0.1)), float(rng.uniform(y0 - 0.1, y1 + 0.1))
+        ground = float(terrain.height_at(min(max(x, x0), x1), min(max(y, y0), y1)))
+        z = ground + float(rng.uniform(0.02, 0.3))
+        rpy = rng.uniform(-0.35, 0.35, 3) * [1, 1, 9]
+        out.append(BodyPose(position=(x, y, z), rpy=rpy))
+    return out
+
+
+@pytest.mark.parametrize("k", range(len(_TERRAINS)))
+def test_the_compiled_passes_are_the_numpy_readings_to_the_bit(k: int) -> None:
+    """The march's start, the march and the bisection, ray by ray (compiled), against their
+    vectorized numpy readings: every ray's start, bracket and range, to the bit, from bodies
+    over the map and off it at any heading; and whole scans, with the same noise."""
+    terrain = _TERRAINS[k]
+    lidar = Lidar()
+    reading = Lidar()  # the same seed: the same noise
+    for body in _poses(terrain, 12, seed=k):
+        origin = body.points_to_world(lidar._origin_body)
+        dirs = lidar._dirs_body @ body.rotation.T
+        start = lidar._march_start(terrain, origin, dirs)
+        np.testing.assert_array_equal(start, lidar._march_start_numpy(terrain, origin, dirs))
+        lo, hi = lidar._brackets(terrain, origin, dirs, start)
+        want_lo, want_hi = lidar._brackets_numpy(terrain, origin, dirs, start)
+        np.testing.assert_array_equal(lo, want_lo, strict=True)
+        np.testing.assert_array_equal(hi, want_hi, strict=True)
+        rays = np.flatnonzero(np.isfinite(hi))
+        got = lidar._ranges(terrain, origin, dirs, rays, lo[rays], hi[rays])
+        want = Lidar._ranges_numpy(terrain, origin, dirs, rays, lo[rays], hi[rays])
+        np.testing.assert_array_equal(got, want, strict=True)
+        a, b = lidar.scan(terrain, body), _numpy_scan(reading, terrain, body)
+        np.testing.assert_array_equal(a.points, b.points, strict=True)
+        np.testing.assert_array_equal(a.channels, b.channels, strict=True)
+
+
+def _numpy_scan(lidar: Lidar, terrain: Terrain, body: BodyPose) -> PointCloud:
+    """A scan through the numpy readings alone."""
+    lidar._march_start = lambda t, o, d: lidar._march_start_numpy(t, o, d)  # type: ignore[method-assign]
+    lidar._brackets = lidar._brackets_numpy  # type: ignore[method-assign]
+    lidar._ranges = Lidar._ranges_numpy  # type: ignore[method-assign]
+    return lidar.scan(terrain, body)
+
+
+def test_numpy_marches_where_the_compiled_march_cannot_say(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """Where the march pass reports two equally near crossings (it returns False), the scan
+    takes numpy's march: the same cloud."""
+    from hexplan.terrain import lidar as lidar_module
+
+    terrain = Terrain.step(0.08, start=0.4)
+    want = Lidar().scan(terrain, BODY)
+    monkeypatch.setattr(lidar_module, "_march_pass", lambda *a: False)
+    got = Lidar().scan(terrain, BODY)
+    np.testing.assert_array_equal(got.points, want.points, strict=True)
+    np.testing.assert_array_equal(got.channels, want.channels, strict=True)
