@@ -18,6 +18,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from hexplan._jit import kernel
 from hexplan._validation import FloatArray
 from hexplan.model.hexapod import Hexapod
 from hexplan.phase.action import GaitAction
@@ -67,6 +68,64 @@ class _Scores:
     best: dict[tuple[int, float], tuple[int, int] | None] = field(default_factory=dict)
 
 
+@kernel
+def _score_cells(
+    M: FloatArray,
+    valid: NDArray[np.bool_],
+    feet: FloatArray,
+    centers: FloatArray,
+    h0: float,
+    h1: float,
+    cfg: FloatArray,
+    score: FloatArray,
+    usable: NDArray[np.bool_],
+    progress: FloatArray,
+) -> None:
+    """:meth:`FreeGaitPlanner._scores_numpy` cell by cell, in its arithmetic: the progress
+    along the heading (h0, h1) as numpy's product of one row (``(0 + h0·dx) + h1·dy``), the
+    miss (the C library's hypot), the roughness from the neighbours' second differences
+    (the grid's edge its own neighbour; NaN where a neighbour has no candidate), the height
+    change, the score and the usable cells, into ``score``, ``usable`` and ``progress``
+    (legs, n, n). ``cfg``: advance, the progress cap (advance + 0.02), the three weights,
+    max_step_up, the foot radius."""
+    advance, cap, w_p, w_r, w_h, step_up, radius = (
+        cfg[0],
+        cfg[1],
+        cfg[2],
+        cfg[3],
+        cfg[4],
+        cfg[5],
+        cfg[6],
+    )
+    L, n = valid.shape[0], valid.shape[1]
+    for leg in range(L):
+        tx, ty = centers[leg, 0] + advance * h0, centers[leg, 1] + advance * h1
+        fx, fy, sole = feet[leg, 0], feet[leg, 1], feet[leg, 2] - radius
+        for i in range(n):
+            for j in range(n):
+                ok = valid[leg, i, j]
+                x, y, z = M[leg, 0, i, j], M[leg, 1, i, j], M[leg, 2, i, j]
+                prog = (0.0 + h0 * (x - fx)) + h1 * (y - fy)
+                miss = math.hypot(x - tx, y - ty)
+                rough = 1.0
+                if ok:
+                    twice = 2 * z
+                    a, b = max(i - 1, 0), min(i + 1, n - 1)
+                    c, d = max(j - 1, 0), min(j + 1, n - 1)
+                    za = M[leg, 2, a, j] if valid[leg, a, j] else math.nan
+                    zb = M[leg, 2, b, j] if valid[leg, b, j] else math.nan
+                    zc = M[leg, 2, i, c] if valid[leg, i, c] else math.nan
+                    zd = M[leg, 2, i, d] if valid[leg, i, d] else math.nan
+                    along_i, along_j = abs(zb + za - twice), abs(zd + zc - twice)
+                    if along_i == along_i and along_j == along_j:  # (np.maximum: NaN wins)
+                        rough = along_i if along_i > along_j else along_j
+                dz = abs(z - sole) if ok else 1.0
+                first = prog if (prog != prog or prog < cap) else cap  # np.minimum
+                score[leg, i, j] = w_p * (first - 0.5 * miss) - w_r * rough - w_h * dz
+                usable[leg, i, j] = ok and dz <= step_up and rough < 0.02
+                progress[leg, i, j] = prog
+
+
 class FreeGaitPlanner:
     """Plans one gait step at a time from the foothold grids."""
 
@@ -85,7 +144,27 @@ class FreeGaitPlanner:
 
     def _scores(self, grids: FootholdGrids, feet: FloatArray, heading: float) -> _Scores:
         """Every leg's cell scores (6, n, n), which cells are usable at any progress, and
-        each cell's forward progress [m]: one numpy pass over the six grids."""
+        each cell's forward progress [m]: :meth:`_scores_numpy`'s numbers in one compiled
+        pass (:func:`_score_cells`)."""
+        cfg = self.config
+        M, valid = grids.M, grids.valid
+        score, progress = np.empty(valid.shape), np.empty(valid.shape)
+        usable = np.empty(valid.shape, dtype=bool)
+        c = np.ascontiguousarray
+        _score_cells(
+            c(M, dtype=float), c(valid, dtype=bool), c(feet, dtype=float),
+            c(grids.centers, dtype=float), math.cos(heading), math.sin(heading),
+            np.array([
+                cfg.advance, cfg.advance + 0.02, cfg.weight_progress, cfg.weight_roughness,
+                cfg.weight_height, cfg.max_step_up, self.foot_radius,
+            ]),
+            score, usable, progress,
+        )  # fmt: skip
+        return _Scores(score, usable, progress)
+
+    def _scores_numpy(self, grids: FootholdGrids, feet: FloatArray, heading: float) -> _Scores:
+        """:meth:`_scores` in numpy, one pass over the six grids: the reading
+        :func:`_score_cells` is held to."""
         cfg = self.config
         M, valid = grids.M, grids.valid
         head = np.array([math.cos(heading), math.sin(heading)])

@@ -215,3 +215,46 @@ def test_swing_paths_refuse_a_ground_of_the_wrong_shape() -> None:
         swing_paths(a, b, lambda x, y: np.zeros(3))
     with pytest.raises(InvalidInputError, match="3 starts but 2 ends"):
         swing_paths(a, b[:2], lambda x, y: np.zeros_like(x))
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    st.integers(0, 2**31 - 1),
+    st.floats(-math.pi, math.pi),
+    st.sampled_from([1.0, 0.8, 0.3]),
+    st.sampled_from(["zero", "nan", "any"]),
+)
+def test_free_gait_scores_are_the_numpy_pass_to_the_bit(
+    robot: Hexapod, seed: int, heading: float, density: float, invalid: str
+) -> None:
+    """The classical planner's compiled scoring (every leg's cell scores, usable cells and
+    progress) against its numpy reading, to the bit: grids over rough ground and steps (the
+    roughness's second differences), cells without a candidate among them (their
+    neighbours read rough; the cell itself zero, NaN or anything, as callers may give),
+    any heading."""
+    from hexplan.phase.free_gait import FreeGaitPlanner
+    from hexplan.terrain.foothold import FootholdGrids
+
+    rng = np.random.default_rng(seed)
+    n = 10
+    centers = rng.uniform(-0.3, 0.3, (6, 3))
+    ii, jj = np.meshgrid(np.arange(n), np.arange(n), indexing="ij")
+    M = np.empty((6, 3, n, n))
+    M[:, 0] = centers[:, 0, None, None] + 0.012 * ii + rng.normal(0, 0.002, (6, n, n))
+    M[:, 1] = centers[:, 1, None, None] + 0.012 * jj + rng.normal(0, 0.002, (6, n, n))
+    M[:, 2] = rng.choice([0.0, 0.08], (6, 1, 1)) * (ii > rng.integers(0, n)) + rng.normal(
+        0, 0.004, (6, n, n)
+    )
+    valid = rng.random((6, n, n)) < density
+    fill = {"zero": 0.0, "nan": np.nan, "any": 5.0}[invalid]
+    M = np.where(valid[:, None], M, fill)
+    grids = FootholdGrids(M, valid, centers, heading, 0.12)
+    feet = centers + rng.normal(0, 0.03, (6, 3))
+    feet[0, :2] = M[0, :2, 3, 3]  # a foot on a candidate: its progress zero (which zero?)
+    planner = FreeGaitPlanner(robot)
+    got, want = planner._scores(grids, feet, heading), planner._scores_numpy(grids, feet, heading)
+    np.testing.assert_array_equal(got.usable, want.usable, strict=True)
+    for name in ("score", "progress"):
+        a, b = getattr(got, name), getattr(want, name)
+        same = ((a == b) & (np.signbit(a) == np.signbit(b))) | (np.isnan(a) & np.isnan(b))
+        assert same.all(), (name, a[~same], b[~same])
