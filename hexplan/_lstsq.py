@@ -128,10 +128,13 @@ def _dgelsd(fn: int, a: FloatArray, b: FloatArray, rcond: float, x: FloatArray) 
     least-squares solution into x (n,); returns the rank, or -1 where LAPACK reports an
     error (numpy raises there)."""
     m, n = a.shape
-    A = np.empty((n, m)).T  # column-major, as the ufunc linearizes it
-    A[:, :] = a  # (a copy: np.asfortranarray would hand a column-major ``a`` itself on)
+    A = np.empty((n, m)).T  # column-major, as the ufunc linearizes it (a copy:
+    for i in range(m):  # np.asfortranarray hands a column-major ``a`` itself on; a loop
+        for j in range(n):  # compiles in a tenth of a slice assignment's time)
+            A[i, j] = a[i, j]
     B = np.zeros(max(m, n))
-    B[:m] = b
+    for i in range(m):
+        B[i] = b[i]
     S = np.empty(max(min(m, n), 1))
     ints = np.empty(8, dtype=np.int64)  # M, N, NRHS, LDA, LDB, RANK, LWORK, INFO
     M, N, NRHS, LDA, LDB = ints[0:1], ints[1:2], ints[2:3], ints[3:4], ints[4:5]
@@ -147,7 +150,8 @@ def _dgelsd(fn: int, a: FloatArray, b: FloatArray, rcond: float, x: FloatArray) 
     call_c(fn, (M, N, NRHS, A, LDA, B, LDB, S, RCOND, RANK, work, LWORK, iwork, INFO))
     if INFO[0] != 0:
         return -1
-    x[:] = B[:n]
+    for j in range(n):
+        x[j] = B[j]
     return int(RANK[0])
 
 
@@ -179,7 +183,8 @@ def _two_columns(table: int, a: FloatArray, b: FloatArray, rcond: float, x: Floa
         return _FULL
     lwork = load_word(table, _LWORK2)
     A = np.empty((2, m)).T  # column-major, a copy
-    A[:, :] = a
+    for i in range(m):
+        A[i, 0], A[i, 1] = a[i, 0], a[i, 1]
     B = b.copy()  # (max(m, n) = m rows)
     S = np.empty(2)
     work, iwork = np.empty(lwork), np.empty(22, dtype=np.int64)  # LIWORK = 3·2·0 + 11·2
