@@ -90,15 +90,19 @@ _FULL = -2
 
 
 def _find_lapack() -> dict[str, int]:
-    """The addresses of numpy's bundled LAPACK routines (64-bit integers), by name: all of
-    :data:`_ROUTINES` and ``dlamch``, or none."""
+    """The addresses of numpy's bundled LAPACK routines (64-bit integers), by name: those of
+    :data:`_ROUTINES` and ``dlamch`` its library has (none where it is not found)."""
     for path in _openblas_paths():
         try:
             lib = ctypes.CDLL(path)
-            fns = {name: getattr(lib, f"scipy_{name}_64_") for name in (*_ROUTINES, "dlamch")}
-        except (OSError, AttributeError):
+        except OSError:
             continue
-        return {name: int(ctypes.cast(fn, ctypes.c_void_p).value or 0) for name, fn in fns.items()}
+        found = {}
+        for name in (*_ROUTINES, "dlamch"):
+            fn = getattr(lib, f"scipy_{name}_64_", None)
+            if fn is not None:
+                found[name] = int(ctypes.cast(fn, ctypes.c_void_p).value or 0)
+        return found
     return {}
 
 
@@ -279,13 +283,14 @@ def gelsd_address() -> int:
     if not _checked:
         found = _find_lapack()
         address = 0
-        if all(found.get(name) for name in (*_ROUTINES, "dlamch")):
-            _TABLE[: len(_ROUTINES)] = [found[name] for name in _ROUTINES]
+        steps = all(found.get(name) for name in (*_ROUTINES, "dlamch"))
+        if found.get("dgelsd"):  # dgelsd alone serves; its steps need the rest
+            _TABLE[: len(_ROUTINES)] = [found.get(name, 0) for name in _ROUTINES]
             _TABLE[_LWORK2] = 0
             address = int(_TABLE.ctypes.data)
             if not _agrees(address):
                 address = 0
-            else:
+            elif steps:
                 eps, tiny = _dlamch(found["dlamch"], b"P"), _dlamch(found["dlamch"], b"S")
                 sizes = {_workspace(found["dgelsd"], m, 2) for m in (3, 64, 4096)}
                 if eps == EPS and tiny / eps == _SMLNUM and len(sizes) == 1 and min(sizes) >= 6:

@@ -217,3 +217,26 @@ def test_two_columns_hand_dgelsd_what_it_would_scale() -> None:
     assert _lstsq._two_columns(address, bad, b, EPS * 30, x) == _lstsq._FULL
     with pytest.raises(np.linalg.LinAlgError):
         lstsq(bad, b)
+
+
+def test_dgelsd_alone_serves_where_the_steps_routines_are_missing(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """A LAPACK with dgelsd but not the routines of its two-column steps keeps the compiled
+    dgelsd call (the steps off): the same bits."""
+    found = _lstsq._find_lapack()
+    if not found.get("dgelsd"):
+        pytest.skip("numpy's bundled LAPACK not found: the ufunc serves")
+    saved = _lstsq._TABLE.copy()
+    monkeypatch.setattr(_lstsq, "_find_lapack", lambda: {"dgelsd": found["dgelsd"]})
+    monkeypatch.setattr(_lstsq, "_checked", [])
+    try:
+        address = gelsd_address()
+        assert address and _lstsq._TABLE[_lstsq._LWORK2] == 0
+        rng = np.random.default_rng(5)
+        a, b, x = rng.standard_normal((60, 2)), rng.standard_normal(60), np.empty(2)
+        want = _ufunc(a, b, EPS * 60)
+        assert want is not None and gelsd(address, a, b, EPS * 60, x) == want[1]
+        np.testing.assert_array_equal(x, want[0], strict=True)
+    finally:
+        _lstsq._TABLE[:] = saved

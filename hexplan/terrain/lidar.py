@@ -154,16 +154,16 @@ def _start_pass(
     top: float,
     ahead: FloatArray,
     cell: float,
-    bounds: FloatArray,
+    grid: FloatArray,
     start: NDArray[np.intp],
 ) -> None:
     """:meth:`Lidar._march_start_numpy` ray by ray, in its arithmetic: each ray from where it
     sinks to the terrain's ``top``, in stretches (``ahead``: numpy's ``size · arange(6)``)
     until the pyramid's bound (:func:`~hexplan.terrain.batch.box_max`) over one may reach
-    it; ``bounds`` the map's (x0, x1, y0, y1). Into ``start`` (rays,)."""
+    it; ``grid`` the map (:func:`_grid`). Into ``start`` (rays,)."""
     S = s.shape[0]
     s0, s_last = s[0], s[S - 1]
-    x0, x1, y0, y1 = bounds[0], bounds[1], bounds[2], bounds[3]
+    x0, x1, y0, y1 = grid[5], grid[6], grid[7], grid[8]
     o0, o1, o2 = origin[0], origin[1], origin[2]
     for r in range(dirs.shape[0]):
         dx, dy, dz = dirs[r, 0], dirs[r, 1], dirs[r, 2]
@@ -410,8 +410,8 @@ class Lidar:
                 break
         return lo, hi
 
+    @staticmethod
     def _ranges(
-        self,
         terrain: Terrain,
         origin: FloatArray,
         dirs: FloatArray,
@@ -451,12 +451,11 @@ class Lidar:
     ) -> NDArray[np.intp]:
         """Per ray, the first march sample worth testing (len(steps) where none is): see
         :meth:`_march_start_numpy`, whose numbers :func:`_start_pass` gives ray by ray."""
-        (x0, x1), (y0, y1) = terrain.x_range, terrain.y_range
         start = np.empty(len(dirs), dtype=np.intp)
         ahead: FloatArray = _STRETCH * np.arange(_STRETCHES + 1.0)  # numpy's reading's
         _start_pass(
             terrain.batch().arrays, origin, dirs, self._steps, self.config.march_step,
-            terrain.max_height(), ahead, terrain.resolution, np.array([x0, x1, y0, y1]), start,
+            terrain.max_height(), ahead, terrain.resolution, _grid(terrain), start,
         )  # fmt: skip
         return start
 
