@@ -39,7 +39,7 @@ import numpy as np
 from numpy.linalg import _umath_linalg
 
 from hexplan._jit import call_c, call_fortran, kernel, load_word
-from hexplan._validation import FloatArray
+from hexplan._validation import FloatArray, finite
 
 __all__ = ["EPS", "gelsd", "gelsd_address", "line_fit", "line_fit_into", "lstsq", "openblas_core"]
 
@@ -305,7 +305,7 @@ def _ufunc(a: FloatArray, b: FloatArray, rcond: float) -> tuple[FloatArray, int]
     """numpy's ufunc's solution and rank (None where it reports an error)."""
     with np.errstate(all="ignore"):  # numpy's wrapper turns "invalid" into LinAlgError
         x, _, rank, _ = _umath_linalg.lstsq(a, b[:, None], rcond, signature="ddd->ddid")
-    if not np.isfinite(x).all():
+    if not finite(x):
         return None
     out: FloatArray = x[:, 0]
     return out, int(rank)
@@ -324,7 +324,7 @@ def _solve(a: FloatArray, b: FloatArray, rcond: float) -> tuple[FloatArray, int]
         return _ufunc(a, b, rcond)
     x = np.empty(n)
     rank = gelsd(address, a, b, rcond, x)
-    if rank < 0 or not np.isfinite(x).all():
+    if rank < 0 or not finite(x):
         return None  # (numpy's own call then raises, or returns what it returns)
     return x, rank
 

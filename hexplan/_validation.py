@@ -2,18 +2,33 @@
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
+from hexplan._jit import kernel
 from hexplan.errors import InvalidInputError, NonFiniteError, ShapeError
 
 FloatArray = NDArray[np.float64]
 StatusArray = NDArray[np.int8]
 
-# the ufunc's own reduce: ndarray.all's Python wrapper costs as much again on small arrays
-_all = np.logical_and.reduce
+
+@kernel
+def all_finite(a: FloatArray) -> bool:
+    """Whether every entry of a 1-D float array is finite: ``np.isfinite(a).all()`` in one
+    pass, without its temporary and reduction (most of its cost on a few entries)."""
+    for v in a:
+        if not math.isfinite(v):
+            return False
+    return True
+
+
+def finite(a: Any) -> bool:
+    """Whether every entry of an array of numbers (any shape) is finite: ``np.isfinite(a)
+    .all()``, in one compiled pass over a flat float64 copy or view."""
+    return bool(all_finite(np.asarray(a, dtype=np.float64).ravel()))
 
 
 def _shape_text(shape: tuple[int | None, ...]) -> str:
@@ -41,7 +56,7 @@ def as_float_array(
         raise ShapeError(
             f"{name} must have shape {_shape_text(shape)}, got shape {_shape_text(arr.shape)}"
         )
-    if finite and not _all(np.isfinite(arr), axis=None):
+    if finite and not all_finite(arr.reshape(-1)):
         bad = np.argwhere(~np.isfinite(arr))
         where = tuple(int(i) for i in bad[0]) if arr.ndim else ()
         raise NonFiniteError(
@@ -65,7 +80,7 @@ def finite_scalar(name: str, value: Any, *, positive: bool = False, nonneg: bool
         x = float(value)
     except (TypeError, ValueError) as e:
         raise InvalidInputError(f"{name} must be a number, got {value!r}") from e
-    if not np.isfinite(x):
+    if not math.isfinite(x):
         raise NonFiniteError(f"{name} must be finite, got {x}")
     if positive and x <= 0.0:
         raise InvalidInputError(f"{name} must be > 0, got {x}")

@@ -27,7 +27,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from hexplan._jit import fma, helper, kernel
-from hexplan._validation import FloatArray, finite_scalar
+from hexplan._validation import FloatArray, finite, finite_scalar
 from hexplan.errors import InvalidInputError
 from hexplan.model.backend import JointBackend
 from hexplan.model.geometry import BodyPose, BodyPoses, rotation_into
@@ -482,6 +482,11 @@ class GaitPlanner:
         self._handover = 0  # steps left to the fallbacks before the policy is asked again
         self._hanging = np.zeros(6, dtype=bool)  # the measured feet that hang (this cycle)
         self.refusals: Counter[str] = Counter()  # why the policy's steps were refused
+        # the swing paths a trajectory follows (at least 9 samples a path), and whether they
+        # are not the dry run's own shape
+        swing = self.config.sim.swing
+        self._swing = replace(swing, samples=max(swing.samples, 9))
+        self._own_swing = self._swing != swing
 
     def policy(self, kind: str) -> Any:
         """The shipped policy for a terrain kind (loaded once)."""
@@ -883,17 +888,16 @@ class GaitPlanner:
         # feet along theirs, and the feet in the body, in one pass (_joint_targets)
         P = np.array([p.position for p in path])
         R = np.array([p.rpy for p in path])
-        swing_cfg = replace(cfg.sim.swing, samples=max(cfg.sim.swing.samples, 9))
         legs = list(action.phase.swing_legs)
         pts = np.zeros((0, 2, 3))
         if legs:
             pts = res.swing_paths[legs]  # (L, S, 3): the dry run's, when it has the shape
-            if swing_cfg != cfg.sim.swing or not np.isfinite(pts).all():
+            if self._own_swing or not finite(pts):
                 _, pts = swing_paths(
                     state.feet[legs],
                     res.state.feet[legs],
                     lambda x, y: self.terrain.height_at(x, y, outside="nan"),
-                    swing_cfg,
+                    self._swing,
                 )
         Pt, Rt, feet = np.empty((k, 3)), np.empty((k, 3)), np.empty((k, 6, 3))
         in_body = np.empty((k, 6, 3))

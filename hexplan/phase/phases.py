@@ -73,15 +73,15 @@ class Phase:
 
     @property
     def support(self) -> tuple[bool, ...]:
-        return tuple(not b for b in self.swing)
+        return _legs_of(self.swing)[0]
 
     @property
     def swing_legs(self) -> tuple[int, ...]:
-        return tuple(i for i, b in enumerate(self.swing) if b)
+        return _legs_of(self.swing)[1]
 
     @property
     def support_legs(self) -> tuple[int, ...]:
-        return tuple(i for i, b in enumerate(self.swing) if not b)
+        return _legs_of(self.swing)[2]
 
     @property
     def one_sided(self) -> bool:
@@ -92,6 +92,24 @@ class Phase:
     def __str__(self) -> str:
         names = ", ".join(LEG_NAMES[i] for i in self.swing_legs) or "none"
         return f"Phase({self.bits}: swing {names})"
+
+
+# each swing pattern's (support, swing legs, support legs), made once: the planners read them
+# many times a cycle
+_LEGS: dict[tuple[bool, ...], tuple[tuple[bool, ...], tuple[int, ...], tuple[int, ...]]] = {}
+
+
+def _legs_of(
+    swing: tuple[bool, ...],
+) -> tuple[tuple[bool, ...], tuple[int, ...], tuple[int, ...]]:
+    legs = _LEGS.get(swing)
+    if legs is None:
+        legs = _LEGS[swing] = (
+            tuple(not b for b in swing),
+            tuple(i for i, b in enumerate(swing) if b),
+            tuple(i for i, b in enumerate(swing) if not b),
+        )
+    return legs
 
 
 def _derive() -> tuple[Phase, ...]:

@@ -31,7 +31,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from hexplan._jit import fma, helper, kernel
-from hexplan._validation import FloatArray, as_float_array
+from hexplan._validation import FloatArray, as_float_array, finite
 from hexplan.errors import InvalidInputError, SolverNotFoundError
 from hexplan.model.geometry import BodyPose, rpy_from_rows
 from hexplan.model.hexapod import NOMINAL_BODY_HEIGHT, Hexapod
@@ -197,7 +197,7 @@ def _stepped(bodies: Sequence[BodyPose], x: FloatArray) -> list[BodyPose]:
         pos,
         R,
     )
-    if not (np.isfinite(pos).all() and np.isfinite(R).all()):
+    if not (finite(pos) and finite(R)):
         raise InvalidInputError("posture step: the solver's step is not finite")
     rpy = [
         rpy_from_rows(r[0][0], r[0][1], r[1][0], r[1][1], r[2][0], r[2][1], r[2][2])
@@ -944,7 +944,7 @@ class PostureOptimizer:
             )
         if (s.sum(axis=1) < 3).any():
             raise InvalidInputError("posture needs at least three stance feet")
-        if not np.all(np.isfinite(f)):
+        if not finite(f):
             raise InvalidInputError("posture: feet must be finite")
         M = len(f)
         if M == 0:

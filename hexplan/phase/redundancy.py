@@ -9,6 +9,7 @@ support leg, the phase is refused and the tripod gait is chosen (§2.3.1).
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from typing import Any
 
@@ -75,7 +76,7 @@ def redundancy(
     (world frame) with the foot fixed before the leg's IK fails. 0 if already out of reach."""
     f = as_float_array("feet", feet, (6, 3))
     d = as_float_array("direction", direction, (3,))
-    n = float(np.linalg.norm(d))
+    n = math.sqrt(d.dot(d))  # np.linalg.norm's own sum and root, without its dispatch
     if n < 1e-9:
         raise InvalidInputError("direction must be a nonzero vector")
     d = d / n

@@ -18,7 +18,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from hexplan._jit import helper, kernel
-from hexplan._validation import FloatArray, as_float_array
+from hexplan._validation import FloatArray, as_float_array, finite
 from hexplan.errors import InvalidInputError
 
 __all__ = [
@@ -380,7 +380,7 @@ def _basis_matrix(gravity: Any) -> FloatArray:
 
 
 def _require_finite(c: FloatArray, f: FloatArray) -> None:
-    if not (np.isfinite(c).all() and np.isfinite(f).all()):
+    if not (finite(c) and finite(f)):
         raise InvalidInputError("stability_margins: com and feet must be finite")
 
 

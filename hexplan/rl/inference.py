@@ -24,6 +24,7 @@ network makes.
 from __future__ import annotations
 
 import math
+import operator
 from collections.abc import Callable, Sequence
 from typing import Any
 
@@ -495,11 +496,16 @@ class _Packed:
         self.size = self.legs * 4 * self.cells**2 + int(first.tau_dim)
         self.actions = phases + self.legs * self.cells**2
         self.members, self.slots = members, slots  # the views, and where each came from
+        # the slots' four columns (module slots, names, tensors, addresses)
+        self._columns = tuple(list(c) for c in zip(*slots, strict=True))
 
     def current(self) -> bool:
         """Whether every parameter is still the tensor its view was made from, over the
-        same memory."""
-        return all(d.get(k) is t and t.data_ptr() == ptr for d, k, t, ptr in self.slots)
+        same memory (the slots read in C-level loops: some 50 of them every call)."""
+        dicts, keys, tensors, ptrs = self._columns
+        return all(map(operator.is_, map(dict.get, dicts, keys), tensors)) and (
+            list(map(torch.Tensor.data_ptr, tensors)) == ptrs
+        )
 
     @classmethod
     def of(cls, network: object, swing: NDArray[np.bool_]) -> _Packed | None:

@@ -28,7 +28,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from hexplan._jit import fma, helper, kernel
-from hexplan._validation import FloatArray
+from hexplan._validation import FloatArray, finite
 from hexplan.errors import InvalidInputError
 from hexplan.model.geometry import BodyPose, rotation_into, rotations_from_rpy
 from hexplan.model.hexapod import Hexapod
@@ -658,7 +658,7 @@ class BatchQuasiStaticSimulator:
         base = np.stack((xs, ys, np.zeros(N)), axis=1)
         feet = np.einsum("nij,lj->nli", R, self._nominal) + base[:, None]
         ground = self.terrains.height_at(idx[:, None], feet[..., 0], feet[..., 1])
-        if not np.all(np.isfinite(ground)):
+        if not finite(ground):
             i = int(np.flatnonzero(~np.isfinite(ground).all(axis=1))[0])
             raise InvalidInputError(
                 f"robot {int(idx[i])}: cannot stand at x = {xs[i]} m, y = {ys[i]} m: feet off "

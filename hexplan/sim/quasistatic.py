@@ -26,7 +26,7 @@ from typing import Any, Literal, Protocol
 import numpy as np
 from numpy.typing import NDArray
 
-from hexplan._validation import FloatArray
+from hexplan._validation import FloatArray, finite
 from hexplan.errors import InvalidInputError
 from hexplan.model.geometry import BodyPose
 from hexplan.model.hexapod import NOMINAL_BODY_HEIGHT, Hexapod
@@ -240,7 +240,7 @@ class QuasiStaticSimulator:
         for leg in action.phase.swing_legs:
             if action.footholds is not None:
                 p = action.footholds[leg]
-                if not np.all(np.isfinite(p)):
+                if not finite(p):
                     return f"leg {leg}: foothold {p} is not finite"
             else:
                 if grids is None:

@@ -18,7 +18,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from hexplan._jit import helper, kernel
-from hexplan._validation import FloatArray, finite_scalar
+from hexplan._validation import FloatArray, finite, finite_scalar
 from hexplan.errors import InvalidInputError
 from hexplan.terrain.surface import Terrain, bilinear_at
 
@@ -553,7 +553,7 @@ class TerrainBatch:
         e, xa, ya = np.broadcast_arrays(
             self.check_env(env), np.asarray(x, dtype=float), np.asarray(y, dtype=float)
         )
-        if not (np.all(np.isfinite(xa)) and np.all(np.isfinite(ya))):
+        if not (finite(xa) and finite(ya)):
             raise InvalidInputError("height_at: x and y must be finite")
         out = np.empty(xa.shape)
         _heights(self.arrays, e.ravel(), xa.ravel(), ya.ravel(), out.reshape(-1))
@@ -598,7 +598,7 @@ class TerrainBatch:
         e, xa, ya = np.broadcast_arrays(
             self.check_env(env), np.asarray(x, dtype=float), np.asarray(y, dtype=float)
         )
-        if not (np.all(np.isfinite(xa)) and np.all(np.isfinite(ya))):
+        if not (finite(xa) and finite(ya)):
             raise InvalidInputError("riser_bases: x and y must be finite")
         out = np.empty(xa.shape, dtype=bool)
         _riser_bases(
@@ -633,8 +633,8 @@ class TerrainBatch:
             raise InvalidInputError(
                 f"riser_cells: M (N, L, 3, n, n) and valid (N, L, n, n), got {Ma.shape}, {va.shape}"
             )
-        e = np.broadcast_to(self.check_env(env), (len(va),))
-        if not np.all(np.isfinite(Ma)):
+        e = self.env_for(env, len(va))
+        if not finite(Ma):
             raise InvalidInputError("riser_cells: the candidates must be finite")
         out = np.empty(va.shape, dtype=bool)
         _riser_cells(
@@ -660,6 +660,15 @@ class TerrainBatch:
                 f"{int(e.min())}..{int(e.max())}"
             )
         return e
+
+    def env_for(self, env: Any, n: int) -> IntArray:
+        """:meth:`check_env`'s indices broadcast to (n,), contiguous (what a compiled query
+        takes per point); one terrain's index (an int) without numpy's reductions."""
+        if type(env) is int:
+            if not 0 <= env < len(self.terrains):
+                self.check_env(env)  # its error
+            return np.full(n, env, dtype=np.intp)
+        return np.ascontiguousarray(np.broadcast_to(self.check_env(env), (n,)))
 
     @property
     def arrays(self) -> KernelArrays:
@@ -691,7 +700,7 @@ class TerrainBatch:
         if lo2.ndim != 2 or lo2.shape[1:] != (2,) or hi2.shape != lo2.shape:
             raise InvalidInputError(f"boxes need lo, hi (B, 2), got {lo2.shape}, {hi2.shape}")
         lo2, hi2 = np.ascontiguousarray(lo2), np.ascontiguousarray(hi2)
-        e = np.ascontiguousarray(np.broadcast_to(self.check_env(env), (len(lo2),)))
+        e = self.env_for(env, len(lo2))
         out = np.empty(len(lo2))
         _top_samples(self.arrays, e, lo2, hi2, out)
         return out
@@ -707,10 +716,10 @@ class TerrainBatch:
         c = np.ascontiguousarray(centres, dtype=float)
         if c.ndim != 2 or c.shape[1] != 3:
             raise InvalidInputError(f"clearances need centres (B, 3), got {c.shape}")
-        if not np.isfinite(c[:, :2]).all():
+        if not finite(c[:, :2]):
             raise InvalidInputError("clearances: the centres' x and y must be finite")
         r = finite_scalar("radius", radius, nonneg=True)
-        e = np.ascontiguousarray(np.broadcast_to(self.check_env(env), (len(c),)))
+        e = self.env_for(env, len(c))
         out = np.empty(len(c))
         _clearances(self.arrays, e, c, r, out)
         return out

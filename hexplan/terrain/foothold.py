@@ -22,7 +22,7 @@ from numpy.typing import NDArray
 from hexplan import _pcg64
 from hexplan._jit import helper, kernel, prefetch
 from hexplan._pcg64 import next_double
-from hexplan._validation import FloatArray, as_float_array
+from hexplan._validation import FloatArray, as_float_array, finite
 from hexplan.errors import InvalidInputError
 from hexplan.model.geometry import BodyPose
 from hexplan.model.hexapod import NOMINAL_BODY_HEIGHT, Hexapod
@@ -684,7 +684,7 @@ class FootholdGridBuilder:
         """
         rng = _generator(rng)
         N = len(yaw)
-        if not (np.all(np.isfinite(position)) and np.all(np.isfinite(yaw))):
+        if not (finite(position) and finite(yaw)):
             raise InvalidInputError("foothold grids need finite body positions and headings")
         e = np.arange(N) if env is None else terrains.check_env(env)
         if e.shape != (N,):

@@ -13,7 +13,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from hexplan._jit import helper, kernel
-from hexplan._validation import FloatArray, as_float_array, finite_scalar
+from hexplan._validation import FloatArray, as_float_array, finite, finite_scalar
 from hexplan.errors import InvalidInputError
 
 __all__ = ["OutsideMapError", "Segment", "Terrain"]
@@ -356,7 +356,9 @@ class Terrain:
     origin: tuple[float, float] = (DEFAULT_X_RANGE[0], DEFAULT_Y_RANGE[0])
     name: str = "terrain"
     features: tuple[dict[str, Any], ...] = ()
-    _cache: dict[str, Any] = field(default_factory=dict, repr=False)
+    # what is derived from the heights, made once (not an argument: ``dataclasses.replace``
+    # with new heights starts a new cache, not the old terrain's)
+    _cache: dict[str, Any] = field(default_factory=dict, init=False, repr=False)
 
     def __post_init__(self) -> None:
         h = as_float_array("Terrain.heights", self.heights, (None, None))
@@ -368,21 +370,29 @@ class Terrain:
         )
         o = as_float_array("Terrain.origin", self.origin, (2,))
         object.__setattr__(self, "origin", (float(o[0]), float(o[1])))
+        nx, ny = (int(n) for n in h.shape)
+        self._cache["shape"] = (nx, ny)
+        self._cache["x_range"] = (self.origin[0], self.origin[0] + (nx - 1) * self.resolution)
+        self._cache["y_range"] = (self.origin[1], self.origin[1] + (ny - 1) * self.resolution)
 
     # ------------------------------------------------------------------ extents
     @property
     def shape(self) -> tuple[int, int]:
-        return (int(self.heights.shape[0]), int(self.heights.shape[1]))
+        """(nx, ny) samples."""
+        shape: tuple[int, int] = self._cache["shape"]
+        return shape
 
     @property
     def x_range(self) -> tuple[float, float]:
         """(min, max) x covered [m]."""
-        return (self.origin[0], self.origin[0] + (self.shape[0] - 1) * self.resolution)
+        extent: tuple[float, float] = self._cache["x_range"]
+        return extent
 
     @property
     def y_range(self) -> tuple[float, float]:
         """(min, max) y covered [m]."""
-        return (self.origin[1], self.origin[1] + (self.shape[1] - 1) * self.resolution)
+        extent: tuple[float, float] = self._cache["y_range"]
+        return extent
 
     def contains(self, x: Any, y: Any) -> Any:
         """Whether (x, y) [m] lies on the map; vectorized (a numpy bool for two floats)."""
@@ -402,7 +412,7 @@ class Terrain:
         if outside not in ("raise", "nan"):
             raise InvalidInputError(f"height_at: outside is 'raise' or 'nan', got {outside!r}")
         xa, ya = np.asarray(x, dtype=float), np.asarray(y, dtype=float)
-        if not (np.all(np.isfinite(xa)) and np.all(np.isfinite(ya))):
+        if not (finite(xa) and finite(ya)):
             raise InvalidInputError("height_at: x and y must be finite")
         if outside == "raise":
             inside = self.contains(xa, ya)
@@ -485,7 +495,11 @@ class Terrain:
         """(2,) the unit vector of a horizontal heading (its first two entries); raises,
         naming ``what``, unless they are finite and not both zero."""
         d = np.asarray(direction, dtype=float).reshape(-1)[:2]
-        norm = float(np.hypot(*d)) if d.shape == (2,) and np.all(np.isfinite(d)) else 0.0
+        norm = 0.0
+        if d.shape == (2,):
+            a, b = float(d[0]), float(d[1])
+            if math.isfinite(a) and math.isfinite(b):
+                norm = float(np.hypot(a, b))
         if norm == 0.0:
             raise InvalidInputError(f"{what} must be a nonzero 2-D heading, got {direction}")
         unit: FloatArray = d / norm
@@ -496,7 +510,7 @@ class Terrain:
         """x and y as flat arrays of one length, finite (the ground queries' points)."""
         xa = np.asarray(x, dtype=float).reshape(-1)
         ya = np.asarray(y, dtype=float).reshape(-1)
-        if xa.shape != ya.shape or not (np.all(np.isfinite(xa)) and np.all(np.isfinite(ya))):
+        if xa.shape != ya.shape or not (finite(xa) and finite(ya)):
             raise InvalidInputError(f"{name}: x and y must be finite and of one length")
         return xa, ya
 

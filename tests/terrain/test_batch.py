@@ -278,6 +278,18 @@ def test_compiled_queries_refuse_terrain_indices_off_the_batch(robot: Hexapod) -
         leg_collision_batch(robot, batch, np.array([0]), np.zeros((1, 6, 3, 3)))
     with pytest.raises(InvalidInputError, match="terrain indices"):
         swing_paths(np.zeros((2, 3)), np.ones((2, 3)), (batch, np.array([0, 7])))
+    # one terrain's index as an int (the planner's queries) is checked the same way
+    centres = np.zeros((2, 3))
+    for env in (2, -1):
+        with pytest.raises(InvalidInputError, match=r"terrain indices must lie in 0\.\.1"):
+            batch.clearances(env, centres, 0.01)
+        with pytest.raises(InvalidInputError, match="terrain indices"):
+            batch.top_samples_in_boxes(env, lo, hi)
+    np.testing.assert_array_equal(batch.env_for(1, 3), [1, 1, 1])
+    np.testing.assert_array_equal(batch.env_for(np.array([1, 0]), 2), [1, 0])
+    np.testing.assert_array_equal(
+        batch.clearances(1, centres, 0.01), batch.clearances(np.array([1, 1]), centres, 0.01)
+    )
 
 
 def _riser_rule(t: Terrain, x: np.ndarray, y: np.ndarray, r: float, h: float):

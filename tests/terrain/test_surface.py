@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from pathlib import Path
 
@@ -30,6 +31,19 @@ def test_flat_and_extents() -> None:
     t = Terrain.flat()
     assert t.height_at(0.3, 0.1) == 0.0
     assert t.x_range == pytest.approx((-1.0, 3.0)) and t.y_range == pytest.approx((-0.6, 0.6))
+
+
+def test_a_replaced_terrain_derives_its_own_extents_and_queries() -> None:
+    """``dataclasses.replace`` with other heights makes a terrain with its own cache: its
+    extents, its batch and its highest sample, not the original's."""
+    t = Terrain.flat()
+    t.batch(), t.max_height()  # cached on t
+    small = dataclasses.replace(t, heights=np.full((11, 21), 0.2), origin=(0.5, -0.3))
+    assert small.shape == (11, 21) and t.shape != small.shape
+    assert small.x_range == (0.5, 0.5 + 10 * t.resolution) and small.y_range[0] == -0.3
+    assert small.max_height() == 0.2 and t.max_height() == 0.0
+    assert small.batch() is not t.batch()
+    assert small.height_at(0.6, -0.2) == pytest.approx(0.2) and t.height_at(0.6, -0.2) == 0.0
 
 
 def test_trench_is_a_hole_with_sharp_edges() -> None:
