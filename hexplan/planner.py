@@ -47,7 +47,7 @@ from hexplan.sim.quasistatic import (
 from hexplan.terrain.features import TerrainFeature, TerrainFeatureExtractor, TerrainKind
 from hexplan.terrain.foothold import FootholdGrids
 from hexplan.terrain.lidar import Lidar, LidarConfig, PointCloud
-from hexplan.terrain.surface import Terrain
+from hexplan.terrain.surface import Footing, Terrain
 
 __all__ = ["REFUSALS", "Episode", "GaitPlanner", "GaitPlannerConfig", "StepPlan"]
 
@@ -482,6 +482,9 @@ class GaitPlanner:
         self._handover = 0  # steps left to the fallbacks before the policy is asked again
         self._hanging = np.zeros(6, dtype=bool)  # the measured feet that hang (this cycle)
         self.refusals: Counter[str] = Counter()  # why the policy's steps were refused
+        # this cycle's ground checks where each dry run's swing feet landed (by the result's
+        # id, with the result)
+        self._footings: dict[int, tuple[StepResult, Footing]] = {}
         # the swing paths a trajectory follows (at least 9 samples a path), and whether they
         # are not the dry run's own shape
         swing = self.config.sim.swing
@@ -634,6 +637,7 @@ class GaitPlanner:
         self._hanging = self._hangs(state.feet) if guarded else np.zeros(6, dtype=bool)
 
         dry_runs: dict[tuple[str, tuple[Any, ...]], StepResult] = {}
+        self._footings.clear()
 
         def check(a: GaitAction) -> bool:
             # the same cells again (the classical search's second pass, after the first
@@ -809,28 +813,35 @@ class GaitPlanner:
         cfg = self.config
         if not math.isfinite(cfg.edge_tolerance):
             return False
-        landed = self._landed(action, res)
-        x, y, r = landed[:, 0], landed[:, 1], cfg.edge_radius
-        edge = self.terrain.unevenness(x, y, r) > cfg.edge_tolerance
-        if rising and edge.any():  # of the feet at an edge, those where the ground rises
-            yaw = float(res.state.body.rpy[2])
-            front = (math.cos(yaw), math.sin(yaw)) if ahead else None
-            rise = self.terrain.rise(x[edge], y[edge], r, ahead=front)
-            edge[edge] = rise > cfg.edge_tolerance
+        f = self._footing(action, res)
+        edge = f.unevenness > cfg.edge_tolerance
+        if rising:  # of the feet at an edge, those where the ground rises
+            edge &= (f.rise_ahead if ahead else f.rise) > cfg.edge_tolerance
         return bool(edge.any())
 
     def _in_pit(self, action: GaitAction, res: StepResult) -> bool:
         """Whether a swing foot of the step landed in a trench (``pit_depth`` below the
         ground on both sides within ``pit_reach`` along the body's heading)."""
-        cfg = self.config
-        if not math.isfinite(cfg.pit_depth):
+        if not math.isfinite(self.config.pit_depth):
             return False
-        landed = self._landed(action, res)
-        h = float(res.state.body.rpy[2])
-        depth = self.terrain.pit_depth(
-            landed[:, 0], landed[:, 1], (math.cos(h), math.sin(h)), cfg.pit_reach
-        )
-        return bool((depth > cfg.pit_depth).any())
+        return bool((self._footing(action, res).pit_depth > self.config.pit_depth).any())
+
+    def _footing(self, action: GaitAction, res: StepResult) -> Footing:
+        """The ground checks where the step's swing feet landed in the dry run
+        (:meth:`Terrain.footing <hexplan.terrain.surface.Terrain.footing>` along the body's
+        heading there), once per dry run in a cycle (the edge and the trench rules read
+        them)."""
+        hit = self._footings.get(id(res))
+        if hit is None or hit[0] is not res:
+            cfg = self.config
+            landed = self._landed(action, res)
+            h = float(res.state.body.rpy[2])
+            footing = self.terrain.footing(
+                landed[:, 0], landed[:, 1], cfg.edge_radius, (math.cos(h), math.sin(h)),
+                cfg.pit_reach,
+            )  # fmt: skip
+            hit = self._footings[id(res)] = (res, footing)  # (res kept: its id stays its own)
+        return hit[1]
 
     def _hangs(self, feet: FloatArray) -> NDArray[np.bool_]:
         """(6,) which measured feet hang: their sphere's bottom more than ``hang_height``

@@ -15,7 +15,7 @@ from typing import Any
 
 import numpy as np
 
-from hexplan._jit import kernel
+from hexplan._jit import fma, kernel
 from hexplan._validation import FloatArray, as_float_array
 from hexplan.errors import InvalidInputError
 from hexplan.model.geometry import BodyPose
@@ -28,18 +28,35 @@ __all__ = ["choose_phase", "has_room", "redundancy"]
 
 @kernel
 def _travels(
-    feet_body: FloatArray,
-    along: FloatArray,
+    feet: FloatArray,
+    position: FloatArray,
+    R: FloatArray,
+    d: FloatArray,
     steps: FloatArray,
     max_travel: float,
     kin: tuple[FloatArray, ...],
+    feet_body: FloatArray,
+    along: FloatArray,
     out: FloatArray,
 ) -> None:
-    """:func:`redundancy`'s scan for closed-form legs: the feet in the body (6, 3) less
-    ``along`` (3,) times each of ``steps`` (S,), their inverse kinematics
+    """:func:`redundancy`'s scan for closed-form legs: the feet (6, 3) in the body of pose
+    (``position``, rotation ``R``) into feet_body (6, 3) (``points_to_body``'s product,
+    :func:`~hexplan._jit.fma`'s chain) and the unit direction ``d`` (3,) there into along
+    (3,) (``R.T @ d``, the plain sum from zero), then the feet less ``along`` times each of
+    ``steps`` (S,), their inverse kinematics
     (:func:`~hexplan.model.kinematics._inverse_legs`, with :class:`LegKinematics`' arrays
     ``kin``), and per leg the step before its first miss into out (6,) (``max_travel`` where
     it misses none, 0 where it misses the first)."""
+    for leg in range(6):
+        v0, v1, v2 = (
+            feet[leg, 0] - position[0],
+            feet[leg, 1] - position[1],
+            feet[leg, 2] - position[2],
+        )
+        for j in range(3):
+            feet_body[leg, j] = fma(v2, R[2, j], fma(v1, R[1, j], fma(v0, R[0, j], 0.0)))
+    for j in range(3):
+        along[j] = ((0.0 + R[0, j] * d[0]) + R[1, j] * d[1]) + R[2, j] * d[2]
     S = steps.shape[0]
     batch = np.empty((S, 6, 3))
     for k in range(S):
@@ -82,15 +99,15 @@ def redundancy(
     d = d / n
     steps = np.arange(0.0, max_travel + resolution, resolution)
     # the body moves along d: each foot moves by −d in the body (rotation unchanged)
-    feet_body = body.points_to_body(f)
-    along = body.rotation.T @ d
-    if robot.analytic:  # the scan and its closed-form IK in one compiled pass
+    if robot.analytic:  # the feet in the body, the scan and its closed-form IK in one pass
         travel = np.empty(6)
         _travels(
-            np.ascontiguousarray(feet_body), np.ascontiguousarray(along), steps,
-            float(max_travel), robot._kin.ik_arrays, travel,
+            f, body.position, body.rotation, d, steps, float(max_travel), robot._kin.ik_arrays,
+            np.empty((6, 3)), np.empty(3), travel,
         )  # fmt: skip
         return travel
+    feet_body = body.points_to_body(f)
+    along = body.rotation.T @ d
     shift = along[None, :] * steps[:, None]  # (S, 3)
     batch = feet_body[None, :, :] - shift[:, None, :]  # (S, 6, 3)
     ok = robot.inverse_kinematics_batch(batch).reachable  # (S, 6)

@@ -17,7 +17,7 @@ from hexplan.terrain.foothold import (
     leg_reach_square,
 )
 from hexplan.terrain.lidar import EmptyPointCloudError, Lidar, LidarConfig, PointCloud
-from hexplan.terrain.surface import OutsideMapError, Segment, Terrain
+from hexplan.terrain.surface import Footing, OutsideMapError, Segment, Terrain
 
 __all__ = [
     "CollisionReport",
@@ -27,6 +27,7 @@ __all__ = [
     "FootholdGridBuilder",
     "FootholdGridConfig",
     "FootholdGrids",
+    "Footing",
     "LegTerrainCollision",
     "Lidar",
     "LidarConfig",

@@ -654,6 +654,8 @@ class TerrainBatch:
         """``env`` as terrain indices (an intp array), every one in 0..N−1 (the compiled
         queries do not check their indices)."""
         e = np.asarray(env, dtype=np.intp)
+        if type(env) is int and 0 <= env < len(self.terrains):
+            return e  # one index: without the reductions
         if e.size and (e.min() < 0 or e.max() >= len(self.terrains)):
             raise InvalidInputError(
                 f"terrain indices must lie in 0..{len(self.terrains) - 1}, got "
@@ -665,9 +667,7 @@ class TerrainBatch:
         """:meth:`check_env`'s indices broadcast to (n,), contiguous (what a compiled query
         takes per point); one terrain's index (an int) without numpy's reductions."""
         if type(env) is int:
-            if not 0 <= env < len(self.terrains):
-                self.check_env(env)  # its error
-            return np.full(n, env, dtype=np.intp)
+            return np.full(n, self.check_env(env), dtype=np.intp)
         return np.ascontiguousarray(np.broadcast_to(self.check_env(env), (n,)))
 
     @property

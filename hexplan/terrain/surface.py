@@ -16,7 +16,7 @@ from hexplan._jit import helper, kernel
 from hexplan._validation import FloatArray, as_float_array, finite, finite_scalar
 from hexplan.errors import InvalidInputError
 
-__all__ = ["OutsideMapError", "Segment", "Terrain"]
+__all__ = ["Footing", "OutsideMapError", "Segment", "Terrain"]
 
 DEFAULT_RESOLUTION = 0.01  # [m] grid spacing
 DEFAULT_X_RANGE = (-1.0, 3.0)  # [m] extent along x (the walking direction)
@@ -290,6 +290,25 @@ def _pit_offsets(reach: float, n: int) -> FloatArray:
     return s
 
 
+def _departure(Z: FloatArray, radius: float) -> FloatArray:
+    """:meth:`Terrain.unevenness` from its squares' heights Z (N, 25): the residuals from
+    the best plane (numpy's products), then :func:`_departures`."""
+    _, _, fit, A_T = _square_offsets(radius)
+    resid = Z - (Z @ fit) @ A_T
+    out = np.empty(len(Z))
+    _departures(Z, resid, out)  # (in numpy: _departure_numpy)
+    return out
+
+
+def _ahead_of(radius: float, d: FloatArray) -> NDArray[np.bool_]:
+    """(25,) the samples of the square (:func:`_square_offsets`) ahead of its centre along
+    the unit heading d (2,), and the centre (:meth:`Terrain.rise`'s ``ahead``)."""
+    ox, oy, _, _ = _square_offsets(radius)
+    front: NDArray[np.bool_] = ox * d[0] + oy * d[1] > 0.0
+    front[12] = True  # the point itself: nothing ahead rises, 0
+    return front
+
+
 def _rise_numpy(Z: FloatArray, front: NDArray[np.bool_]) -> FloatArray:
     """:func:`_rises` in numpy (the tests hold the kernel to it)."""
     known = np.isfinite(Z).all(axis=1)
@@ -315,6 +334,23 @@ class OutsideMapError(InvalidInputError):
 _FLOATS = (float, np.float64)  # the scalar types Terrain.contains tests without arrays
 _ALL_25 = np.ones(25, dtype=bool)  # every sample of the square counts (Terrain.rise)
 _ALL_25.flags.writeable = False
+
+
+@dataclass(frozen=True, slots=True)
+class Footing:
+    """The ground checks at N foot positions (:meth:`Terrain.footing`), each (N,) [m].
+
+    Attributes:
+        unevenness: :meth:`Terrain.unevenness` (+inf where the square leaves the map).
+        rise: :meth:`Terrain.rise`, every sample of the square.
+        rise_ahead: :meth:`Terrain.rise` of the samples ahead along the heading.
+        pit_depth: :meth:`Terrain.pit_depth` along the heading.
+    """
+
+    unevenness: FloatArray
+    rise: FloatArray
+    rise_ahead: FloatArray
+    pit_depth: FloatArray
 
 
 @dataclass(frozen=True, slots=True)
@@ -431,12 +467,7 @@ class Terrain:
         """How far the ground within ``radius`` [m] of each (x, y) [m] departs from its best
         plane [m] (5 × 5 samples over the square; a plane, a slope included, gives 0, an
         edge its drop's share): (N,) for N points, +inf where the square leaves the map."""
-        Z = self._square(x, y, radius, "unevenness")
-        _, _, fit, A_T = _square_offsets(float(radius))
-        resid = Z - (Z @ fit) @ A_T
-        out = np.empty(len(Z))
-        _departures(Z, resid, out)  # (in numpy: _departure_numpy)
-        return out
+        return _departure(self._square(x, y, radius, "unevenness"), float(radius))
 
     def rise(self, x: Any, y: Any, radius: float = 0.03, *, ahead: Any | None = None) -> FloatArray:
         """How far the ground within ``radius`` [m] of each (x, y) [m] rises above the ground
@@ -450,10 +481,7 @@ class Terrain:
         Z = self._square(x, y, radius, "rise")
         front = _ALL_25
         if ahead is not None:
-            d = self._heading(ahead, "rise: ahead")
-            ox, oy, _, _ = _square_offsets(float(radius))
-            front = ox * d[0] + oy * d[1] > 0.0
-            front[12] = True  # the point itself: nothing ahead rises, 0
+            front = _ahead_of(float(radius), self._heading(ahead, "rise: ahead"))
         out = np.empty(len(Z))
         _rises(Z, front, out)  # (the rule in numpy: _rise_numpy)
         return out
@@ -480,13 +508,46 @@ class Terrain:
         than ``reach`` reads its depth everywhere inside it. (N,) for N points; samples off the
         map are not counted (a side entirely off the map reads as not higher)."""
         xa, ya = self._points(x, y, "pit_depth")
+        reach = self._reach(reach, "pit_depth")
+        return self._pit(xa, ya, self._heading(direction, "pit_depth: direction"), reach)
+
+    def footing(
+        self,
+        x: Any,
+        y: Any,
+        radius: float = 0.03,
+        heading: Any = (1.0, 0.0),
+        reach: float = 0.12,
+    ) -> Footing:
+        """The ground checks of a foot at each (x, y) [m] in one pass, the same numbers as
+        the queries one by one: :meth:`unevenness` and :meth:`rise` within ``radius`` [m]
+        (every sample, and ahead along ``heading``), and :meth:`pit_depth` along
+        ``heading`` within ``reach`` [m] (a planner's checks of where its feet landed)."""
+        xa, ya = self._points(x, y, "footing")
+        if not (math.isfinite(radius) and radius > 0):
+            raise InvalidInputError(f"footing: radius must be > 0 m, got {radius}")
+        reach = self._reach(reach, "footing")
+        d = self._heading(heading, "footing: heading")
+        r = float(radius)
+        ox, oy, _, _ = _square_offsets(r)
+        Z = self._around(xa, ya, ox, oy)
+        rise, ahead = np.empty(len(Z)), np.empty(len(Z))
+        _rises(Z, _ALL_25, rise)
+        _rises(Z, _ahead_of(r, d), ahead)
+        return Footing(_departure(Z, r), rise, ahead, self._pit(xa, ya, d, reach))
+
+    @staticmethod
+    def _reach(reach: float, name: str) -> float:
         if not (math.isfinite(reach) and reach > 0):
-            raise InvalidInputError(f"pit_depth: reach must be > 0 m, got {reach}")
-        d = self._heading(direction, "pit_depth: direction")
+            raise InvalidInputError(f"{name}: reach must be > 0 m, got {reach}")
+        return float(reach)
+
+    def _pit(self, x: FloatArray, y: FloatArray, d: FloatArray, reach: float) -> FloatArray:
+        """:meth:`pit_depth` of finite points along the unit heading d (2,)."""
         # samples at most half the map resolution apart (or 10 mm), out to reach, both ways
-        s = _pit_offsets(float(reach), max(2, math.ceil(reach / min(0.01, self.resolution / 2))))
-        Z = self._around(xa, ya, s * d[0], s * d[1])
-        out = np.empty(len(xa))
+        s = _pit_offsets(reach, max(2, math.ceil(reach / min(0.01, self.resolution / 2))))
+        Z = self._around(x, y, s * d[0], s * d[1])
+        out = np.empty(len(x))
         _pit_depths(Z, out)  # (the rule in numpy: _pit_depth_numpy)
         return out
 

@@ -8,7 +8,7 @@ from typing import Any
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 from hexplan.errors import InvalidInputError
@@ -74,6 +74,37 @@ def test_redundancy_is_the_scan_read_leg_by_leg(robot: Hexapod, seed: int, headi
         if ok[0, leg]:
             want[leg] = steps[bad[0] - 1] if len(bad) else 0.3
     np.testing.assert_array_equal(redundancy(robot, feet, body, d), want)
+
+
+@settings(max_examples=80, deadline=None)
+@given(
+    st.integers(0, 2**31 - 1),
+    st.tuples(*[st.floats(-math.pi, math.pi)] * 3),
+    st.floats(-math.pi, math.pi),
+    st.sampled_from([0.0, -0.0, 0.3]),
+)
+@example(seed=0, rpy=(0.0, 0.0, 0.0), h=-2.0, dz=-0.0)  # along's last entry: a sum of -0.0s
+def test_the_scan_moves_the_feet_into_the_body_as_numpy(
+    robot: Hexapod, seed: int, rpy: tuple[float, float, float], h: float, dz: float
+) -> None:
+    """The compiled scan's feet in the body and direction there are ``points_to_body`` and
+    ``R.T @ d`` to the bit (any pose, zero components of either sign)."""
+    from hexplan.phase.redundancy import _travels
+
+    rng = np.random.default_rng(seed)
+    body = BodyPose(position=rng.uniform(-1.0, 1.0, 3), rpy=rpy)
+    feet = body.points_to_world(robot.neutral_feet_in_body()) + rng.uniform(-0.1, 0.1, (6, 3))
+    feet[0] = body.position  # a foot at the body's origin: zeros
+    d = np.array([math.cos(h), math.sin(h), dz])
+    d = d / math.sqrt(d.dot(d))
+    steps = np.arange(0.0, 0.3 + 0.002, 0.002)
+    fb, along, out = np.empty((6, 3)), np.empty(3), np.empty(6)
+    _travels(
+        feet, body.position, body.rotation, d, steps, 0.3, robot._kin.ik_arrays, fb, along, out
+    )
+    want_fb, want_along = body.points_to_body(feet), body.rotation.T @ d
+    assert fb.tobytes() == want_fb.tobytes() and along.tobytes() == want_along.tobytes()
+    np.testing.assert_array_equal(out, redundancy(robot, feet, body, d))
 
 
 def test_choose_phase_falls_back_to_the_tripod(robot: Hexapod) -> None:

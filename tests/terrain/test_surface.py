@@ -371,6 +371,61 @@ def test_pit_depth_is_the_depth_of_a_trench_inside_it_only() -> None:
         trench.pit_depth([0.6], [0.0], direction=(0.0, 0.0))
 
 
+_FOOTING_TERRAINS = (
+    Terrain.trench(0.1, depth=0.12, start=0.6),
+    Terrain.step(0.08, start=0.6),
+    Terrain.step(-0.08, start=0.6),
+    Terrain.slope(0.576, start=0.6, length=0.5),
+    Terrain.rough(0.05, seed=3),
+)
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    st.integers(0, 10_000),
+    st.sampled_from(range(len(_FOOTING_TERRAINS))),
+    st.integers(0, 6),
+    st.floats(-math.pi, math.pi),
+    st.sampled_from([0.01, 0.03, 0.05]),
+    st.sampled_from([0.05, 0.12, 0.3]),
+)
+def test_footing_is_the_queries_one_by_one(
+    seed: int, k: int, n: int, heading: float, radius: float, reach: float
+) -> None:
+    """Every check of :meth:`Terrain.footing` equals its query's to the bit: no points,
+    points over the map, at its edges and off it, any heading."""
+    t = _FOOTING_TERRAINS[k]
+    rng = np.random.default_rng(seed)
+    x = rng.uniform(t.x_range[0] - 0.1, t.x_range[1] + 0.1, n)
+    y = rng.uniform(t.y_range[0] - 0.1, t.y_range[1] + 0.1, n)
+    x[: n // 2] = rng.uniform(0.5, 0.8, n // 2)  # about the feature
+    d = (math.cos(heading), math.sin(heading))
+    f = t.footing(x, y, radius, d, reach)
+    want = (
+        t.unevenness(x, y, radius),
+        t.rise(x, y, radius),
+        t.rise(x, y, radius, ahead=d),
+        t.pit_depth(x, y, d, reach),
+    )
+    got = (f.unevenness, f.rise, f.rise_ahead, f.pit_depth)
+    for a, b in zip(got, want, strict=True):
+        assert a.shape == (n,) and a.tobytes() == b.tobytes()
+
+
+def test_footing_refuses_what_its_queries_refuse() -> None:
+    t = _FOOTING_TERRAINS[0]
+    with pytest.raises(InvalidInputError, match="footing: x and y"):
+        t.footing([0.6, np.inf], [0.0, 0.0])
+    with pytest.raises(InvalidInputError, match="footing: x and y"):
+        t.footing([0.6, 0.7], [0.0])
+    with pytest.raises(InvalidInputError, match="footing: radius"):
+        t.footing([0.6], [0.0], radius=0.0)
+    with pytest.raises(InvalidInputError, match="footing: reach"):
+        t.footing([0.6], [0.0], reach=math.nan)
+    with pytest.raises(InvalidInputError, match="footing: heading"):
+        t.footing([0.6], [0.0], heading=(0.0, 0.0))
+
+
 @settings(max_examples=60, deadline=None)
 @given(st.integers(0, 10_000))
 def test_ground_tests_agree_with_the_separate_queries(seed: int) -> None:
