@@ -19,6 +19,8 @@ kernels' step. A generator of another kind (``MT19937``, ``Philox``, …) has no
 
 from __future__ import annotations
 
+import ctypes
+from collections import OrderedDict
 from functools import lru_cache
 from typing import Any, cast
 
@@ -90,6 +92,10 @@ def words(rng: np.random.Generator) -> NDArray[np.uint64] | None:
     bits = rng.bit_generator
     if type(bits) is not np.random.PCG64:
         return None
+    view = _memory(bits)
+    if view is not None:
+        out: NDArray[np.uint64] = view[_WORDS]
+        return out
     s = bits.state["state"]
     state, inc = int(s["state"]), int(s["inc"])
     return np.array([state >> 64, state & _MASK64, inc >> 64, inc & _MASK64], dtype=np.uint64)
@@ -99,9 +105,42 @@ def restore(rng: np.random.Generator, hi: Any, lo: Any) -> None:
     """Set a PCG64 ``Generator``'s state to (hi, lo), its increment and its buffered 32-bit
     half (``has_uint32``, which ``random`` neither reads nor writes) kept."""
     bits = rng.bit_generator
+    view = _memory(bits) if type(bits) is np.random.PCG64 else None
+    if view is not None:
+        view[0], view[1] = lo, hi
+        return
     st = dict(bits.state)
     st["state"] = {"state": (int(hi) << 64) | int(lo), "inc": int(st["state"]["inc"])}
     bits.state = st
+
+
+_WORDS = np.array([1, 0, 3, 2])  # the memory's words in words()' order
+# the last generators' state memory (the generator kept with it: its memory stays its own)
+_MEMORY: OrderedDict[int, tuple[np.random.PCG64, NDArray[np.uint64] | None]] = OrderedDict()
+
+
+def _memory(bits: np.random.PCG64) -> NDArray[np.uint64] | None:
+    """(4,) a view of the generator's state in its own memory (numpy's C struct: the state's
+    low and high word, then the increment's, as a 128-bit integer lies on this machine),
+    read and written there without the ``state`` dictionary's conversions; None where that
+    memory does not read as the generator's state (another layout: the dictionary then)."""
+    hit = _MEMORY.get(id(bits))
+    if hit is not None and hit[0] is bits:
+        return hit[1]
+    address = ctypes.c_void_p.from_address(bits.ctypes.state_address).value
+    view: NDArray[np.uint64] | None = None
+    if address:
+        view = np.ctypeslib.as_array((ctypes.c_uint64 * 4).from_address(address))
+        s = bits.state["state"]
+        if (int(view[1]) << 64 | int(view[0]), int(view[3]) << 64 | int(view[2])) != (
+            int(s["state"]),
+            int(s["inc"]),
+        ):
+            view = None
+    _MEMORY[id(bits)] = (bits, view)
+    while len(_MEMORY) > 16:
+        _MEMORY.popitem(last=False)
+    return view
 
 
 def advanced(state: NDArray[np.uint64], delta: int) -> tuple[int, int]:

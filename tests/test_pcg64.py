@@ -77,3 +77,32 @@ def test_restore_keeps_the_buffered_32_bit_half() -> None:
 @pytest.mark.parametrize("bits", [np.random.MT19937, np.random.Philox, np.random.PCG64DXSM])
 def test_other_bit_generators_have_no_words(bits: type) -> None:
     assert _pcg64.words(np.random.Generator(bits(0))) is None
+
+
+def _state_words(rng: np.random.Generator) -> list[int]:
+    s = rng.bit_generator.state["state"]
+    return [s["state"] >> 64, s["state"] & (2**64 - 1), s["inc"] >> 64, s["inc"] & (2**64 - 1)]
+
+
+def test_the_state_is_read_and_written_in_the_generators_memory(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """words() and restore() read and write the generator's own memory (found once, checked
+    against its state dictionary), follow a state set through the dictionary, and agree with
+    the dictionary's path where the memory is not used."""
+    rng = np.random.default_rng(11)
+    assert isinstance(rng.bit_generator, np.random.PCG64)
+    assert _pcg64._memory(rng.bit_generator) is not None  # this machine's layout is read
+    assert _pcg64.words(rng).tolist() == _state_words(rng)  # type: ignore[union-attr]
+    rng.bit_generator.state = np.random.default_rng(12).bit_generator.state  # type: ignore[assignment]
+    assert _pcg64.words(rng).tolist() == _state_words(rng)  # type: ignore[union-attr]
+    ref = np.random.default_rng(12)
+    ref.random(7)
+    _pcg64.restore(rng, *_state_words(ref)[:2])
+    assert rng.bit_generator.state == ref.bit_generator.state
+    np.testing.assert_array_equal(rng.random(3), ref.random(3))
+    monkeypatch.setattr(_pcg64, "_memory", lambda bits: None)  # the dictionary's path
+    assert _pcg64.words(rng).tolist() == _state_words(ref)  # type: ignore[union-attr]
+    ref.random(5)
+    _pcg64.restore(rng, *_state_words(ref)[:2])
+    assert rng.bit_generator.state == ref.bit_generator.state
