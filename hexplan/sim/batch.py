@@ -797,13 +797,23 @@ class BatchQuasiStaticSimulator:
         held = tolerate
         if tolerate is not None and not isinstance(tolerate, str):
             held = np.asarray(tolerate, dtype=bool).reshape(1, 6)
-        first = BatchState.from_states([state])
         A = state.body
-        if self._clear is None or S.sum() < 3 or (isinstance(held, str) and held != "start"):
+        if (
+            self._clear is None
+            or np.count_nonzero(S) < 3
+            or (isinstance(held, str) and held != "start")
+        ):
+            first = BatchState.from_states([state])
             r = self.step(first, S, F, tolerate=held)  # (its errors: too few supports, ...)
         else:
             given = held if isinstance(held, np.ndarray) else None
-            cl = self._clear_pass(first.feet, first.position, first.rpy, S, F, held, given)
+            # the one robot's arrays as BatchState.from_states makes them (copies of its own)
+            cl = self._clear_pass(
+                np.array(state.feet, dtype=float).reshape(1, 6, 3),
+                A.position.reshape(1, 3).copy(),
+                A.rpy.reshape(1, 3).copy(),
+                S, F, held, given,
+            )  # fmt: skip
             if cl.done[0] or cl.unreached[0]:
                 B = BodyPose._of(cl.position[0], cl.rpy[0])  # (the pass's own, finite)
                 path = _body_path(A, B)
@@ -822,6 +832,7 @@ class BatchQuasiStaticSimulator:
                     float(cl.margin[0]), x - float(A.position[0]), body_path=path,
                     touching=cl.touching[0], swing_paths=cl.paths[0],
                 )  # fmt: skip
+            first = BatchState.from_states([state])
             r = self._step(first, S, F, np.full(1, float(self.config.target_x)), held)
         path = _body_path(A, BodyPose(position=r.planned_position[0], rpy=r.planned_rpy[0]))
         outcome = r.outcomes()[0]

@@ -11,7 +11,7 @@ from hypothesis import strategies as st
 from hexplan.errors import InvalidInputError
 from hexplan.rl import HexapodGaitEnv, load_policy
 from hexplan.rl.env import action_to_gait
-from hexplan.rl.inference import MARGIN, CompiledScores, _images
+from hexplan.rl.inference import MARGIN, CompiledScores, _images, _product
 from hexplan.rl.networks import GaitQNetwork
 from hexplan.rl.policy import GaitPolicy
 
@@ -47,6 +47,29 @@ def test_the_input_images_are_the_networks_to_the_bit() -> None:
         cols = np.empty((81, 600), dtype=np.float32)
         _images(obs, 6, 10, cols)
         np.testing.assert_array_equal(cols, want.numpy().T)
+
+
+@settings(max_examples=40, deadline=None)
+@given(
+    seed=st.integers(0, 2**32 - 1),
+    outputs=st.integers(1, 19),
+    taps=st.integers(1, 90),
+    cells=st.integers(1, 70),
+)
+def test_the_convolutions_product_is_the_matrix_product(
+    seed: int, outputs: int, taps: int, cells: int
+) -> None:
+    """``_product``'s blocks (two outputs, four taps at a time) and their tails (an odd
+    output count, taps not a multiple of four) give ``w @ cols`` to float32 rounding, every
+    entry written."""
+    rng = np.random.default_rng(seed)
+    cols = rng.standard_normal((taps, cells)).astype(np.float32)
+    w = rng.standard_normal((outputs, taps)).astype(np.float32)
+    out = np.full((outputs, cells), np.nan, dtype=np.float32)
+    _product(cols, w, out)
+    want = w.astype(np.float64) @ cols.astype(np.float64)
+    scale = np.abs(w).astype(np.float64) @ np.abs(cols).astype(np.float64)
+    assert np.all(np.abs(out - want) <= 1e-6 * scale + 1e-30)
 
 
 @settings(max_examples=25, deadline=None)
