@@ -126,17 +126,30 @@ def main() -> None:
     dump()
 
 
+WALKS = 3  # timed walks per planner: each cycle's figure is its best of them
+
+
 def walked_cycles(robot: Hexapod) -> None:
     """The cycle as a walk meets it: every plan_step of the course demo's walk (a 15° slope,
     a trench, a step up and down) with the body and feet where each plan ends (perfect
     tracking, no physics), its lidar scan taken before the clock starts. One state's cycle,
     above, misses what the features cost: the recognizer's departures on a slope, the dry
-    runs of refused steps and of the fallbacks. The median is the budget's figure; the 90th
-    percentile and the slowest say how far it spreads, and where the time went."""
+    runs of refused steps and of the fallbacks.
+
+    The walk is deterministic, so it is walked :data:`WALKS` times and each cycle timed at
+    its best of them, as the other figures take the best of their repeats (this machine's
+    speed drifts by tens of per cent within a minute; one walk's median is printed beside
+    it). The median is the budget's figure; the 90th percentile and the slowest say how far
+    it spreads, and where the time went."""
     terrain = Terrain.demo_course()
     for planner in ("tripod", "classical", "learned"):
         _timed_walk(robot, terrain, planner)  # once untimed: every kernel compiled or loaded
-        ms, ep = _timed_walk(robot, terrain, planner)
+        walks = [_timed_walk(robot, terrain, planner) for _ in range(WALKS)]
+        ep = walks[0][1]
+        if len({len(ms) for ms, _ in walks}) != 1:
+            raise RuntimeError("the course walks took different cycles: not deterministic")
+        first = walks[0][0]
+        ms = np.min([m for m, _ in walks], axis=0)  # each cycle's (and part's) best
         report(
             f"planning cycle over a course walk ({planner}), median",
             float(np.median(ms[:, 0])),
@@ -145,6 +158,9 @@ def walked_cycles(robot: Hexapod) -> None:
         )
         slow = ms[ms[:, 0] >= np.percentile(ms[:, 0], 90)]
         lines = {
+            f"  each cycle's best of {WALKS} walks; one walk's median": (
+                f"{np.median(first[:, 0]):>12,.2f} ms"
+            ),
             f"  {len(ms)} cycles ({'crossed' if ep.success else ep.reason}): 90th percentile": (
                 f"{np.percentile(ms[:, 0], 90):>12,.2f} ms   (slowest {ms[:, 0].max():.1f} ms)"
             ),

@@ -69,6 +69,34 @@ class _Scores:
 
 
 @kernel
+def _best_cell(
+    usable: NDArray[np.bool_], progress: FloatArray, score: FloatArray, cap: float
+) -> int:
+    """The flat index of one leg's best cell (n, n) with its progress at most ``cap``, -1
+    where there is none: ``np.argmax(np.where(usable & (progress <= cap), score, -inf))``
+    (the first of equals, the first NaN where there is one) where that score is finite."""
+    n = score.shape[1]
+    best, top = 0, -math.inf
+    for i in range(score.shape[0]):
+        for j in range(n):
+            v = score[i, j] if usable[i, j] and progress[i, j] <= cap else -math.inf
+            if math.isnan(v):
+                return -1  # argmax's pick, and not finite
+            if v > top:
+                best, top = i * n + j, v
+    return best if math.isfinite(top) else -1
+
+
+def _best_cell_numpy(
+    usable: NDArray[np.bool_], progress: FloatArray, score: FloatArray, cap: float
+) -> int:
+    """:func:`_best_cell` in numpy (the tests hold the kernel to it)."""
+    s = np.where(usable & (progress <= cap), score, -np.inf)
+    k = int(np.argmax(s))  # the first of equals
+    return k if np.isfinite(s.flat[k]) else -1
+
+
+@kernel
 def _score_cells(
     M: FloatArray,
     valid: NDArray[np.bool_],
@@ -218,11 +246,8 @@ class FreeGaitPlanner:
         for leg in phase.swing_legs:
             key = (leg, fraction)
             if key not in table.best:
-                s = np.where(
-                    table.usable[leg] & (table.progress[leg] <= cap), table.score[leg], -np.inf
-                )
-                k = int(np.argmax(s))  # the first of equals
-                table.best[key] = divmod(k, s.shape[1]) if np.isfinite(s.flat[k]) else None
+                k = _best_cell(table.usable[leg], table.progress[leg], table.score[leg], cap)
+                table.best[key] = divmod(k, table.score.shape[2]) if k >= 0 else None
             cell = table.best[key]
             if cell is None:
                 return None

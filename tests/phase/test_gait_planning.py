@@ -289,3 +289,15 @@ def test_free_gait_scores_are_the_numpy_pass_to_the_bit(
         a, b = getattr(got, name), getattr(want, name)
         same = ((a == b) & (np.signbit(a) == np.signbit(b))) | (np.isnan(a) & np.isnan(b))
         assert same.all(), (name, a[~same], b[~same])
+    # each leg's best cell under progress caps, and with scores of NaN, ties and infinities
+    from hexplan.phase.free_gait import _best_cell, _best_cell_numpy
+
+    score = want.score.copy()
+    score[1, rng.integers(0, n), rng.integers(0, n)] = np.nan
+    score[5][want.usable[5]] = np.where(rng.random(int(want.usable[5].sum())) < 0.1, np.nan, 0.0)
+    score[2] = np.round(score[2], 1)  # ties
+    score[3, 0, 0], score[4] = np.inf, -np.inf
+    for leg in range(6):
+        for cap in (-np.inf, -0.01, 0.0, 0.02, 0.05, np.inf, np.nan):
+            args = (want.usable[leg], want.progress[leg], score[leg], float(cap))
+            assert _best_cell(*args) == _best_cell_numpy(*args), (leg, cap)
