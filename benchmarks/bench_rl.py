@@ -41,14 +41,17 @@ def main() -> None:
         "steps/s",
         higher_is_better=True,
     )
-    # where one step goes
+    # where one step goes: from the first state of seed 0's episode and its tripod step (the
+    # state the timed loop ended in depends on how many steps it took, and a random action
+    # from there may fail at once or take the numpy path)
+    from hexplan.phase.tripod import TripodPlanner
+
+    obs, info = env.reset(seed=0)
     assert env.sim is not None and env.state is not None and env.grids is not None
     s, g = env.state, env.grids
     rng = np.random.default_rng(0)
-    act = agent.act(obs, info, 1.0)
-    from hexplan.rl.env import action_to_gait
-
-    gait = action_to_gait(act)
+    gait = TripodPlanner().plan(g, s.feet, s.body)
+    assert gait is not None and not env.sim.step(s, gait, g).outcome.failed
     parts = {
         "  of which: simulator step": per_call_us(lambda: env.sim.step(s, gait, g), repeat=3),  # type: ignore[union-attr]
         "  of which: foothold grids (from the terrain)": per_call_us(

@@ -399,16 +399,82 @@ def action_masks(
     blocked: NDArray[np.bool_] | None = None,
 ) -> NDArray[np.bool_]:
     """(N, 40 + 6·n²) :func:`action_mask` of N states: valid (N, 6, n, n), feet (N, 6, 3),
-    centres of mass (N, 3), blocked cells (N, 6, n, n) or None."""
+    centres of mass (N, 3), blocked cells (N, 6, n, n) or None. The support margins of the
+    40 phases (:func:`~hexplan.phase.stability.support_margins`), then the rules in one
+    compiled pass (:func:`_masks`; their numpy reading is :func:`_action_masks_numpy`)."""
+    N = len(valid)
+    if blocked is not None and np.shape(blocked) != np.shape(valid):
+        raise InvalidInputError(
+            f"blocked cells must have the grids' shape {np.shape(valid)}, got {np.shape(blocked)}"
+        )
+    margins = support_margins(com, feet, _SUPPORTS, GRAVITY)
+    v = np.ascontiguousarray(valid, dtype=bool).reshape(N, 6, -1)
+    b = v if blocked is None else np.ascontiguousarray(blocked, dtype=bool).reshape(N, 6, -1)
+    out = np.empty((N, len(_SWING) + v.shape[1] * v.shape[2]), dtype=bool)
+    _masks(v, b, blocked is not None, margins, float(required_margin), _SWING_LEGS_HAVE, out)
+    return out
+
+
+@kernel
+def _masks(
+    valid: NDArray[np.bool_],
+    blocked: NDArray[np.bool_],
+    use_blocked: bool,
+    margins: FloatArray,
+    required: float,
+    have: NDArray[np.bool_],
+    out: NDArray[np.bool_],
+) -> None:
+    """:func:`action_masks`' rules for N states into out (N, P + 6·C): valid and blocked
+    cells (N, 6, C) (blocked read where ``use_blocked``), the phases' margins (N, P), and
+    :data:`_SWING_LEGS_HAVE` (64, P). A phase is allowed where its swing legs all have a
+    candidate and its margin is at least ``required`` (none allowed: those whose swing legs
+    have one, or all); a cell where it has a candidate and is not blocked (unless its leg's
+    every candidate is), any cell of a leg without one."""
+    N, L, C = valid.shape
+    P = have.shape[1]
+    for b in range(N):
+        bits = 0
+        for leg in range(L):
+            has, kept = False, False
+            for c in range(C):
+                if valid[b, leg, c]:
+                    has = True
+                    if not (use_blocked and blocked[b, leg, c]):
+                        kept = True
+            if has:
+                bits |= 1 << leg
+            o = P + leg * C
+            for c in range(C):
+                if not has:
+                    out[b, o + c] = True
+                elif kept and use_blocked:
+                    out[b, o + c] = valid[b, leg, c] and not blocked[b, leg, c]
+                else:
+                    out[b, o + c] = valid[b, leg, c]
+        anyone, reach_any = False, False
+        for p in range(P):
+            ok = have[bits, p] and margins[b, p] >= required
+            out[b, p] = ok
+            anyone |= ok
+            reach_any |= have[bits, p]
+        if not anyone:  # no phase holds the body: those whose swing legs have a cell, or all
+            for p in range(P):
+                out[b, p] = have[bits, p] if reach_any else True
+
+
+def _action_masks_numpy(
+    valid: NDArray[np.bool_],
+    feet: FloatArray,
+    com: FloatArray,
+    required_margin: float = 0.0,
+    blocked: NDArray[np.bool_] | None = None,
+) -> NDArray[np.bool_]:
+    """:func:`action_masks` in numpy (the tests hold the compiled rules to it)."""
     N = len(valid)
     v = valid.reshape(N, 6, -1)
     has: NDArray[np.bool_] = np.asarray(v.any(axis=2))  # (N, 6)
     if blocked is not None:
-        if np.shape(blocked) != np.shape(valid):
-            raise InvalidInputError(
-                f"blocked cells must have the grids' shape {np.shape(valid)}, got "
-                f"{np.shape(blocked)}"
-            )
         keep = v & ~np.asarray(blocked, dtype=bool).reshape(N, 6, -1)
         v = np.where(keep.any(axis=2)[..., None], keep, v)  # a leg keeps one cell at least
     reachable = _swing_legs_have_cells(has)

@@ -8,6 +8,8 @@ import gymnasium as gym
 import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from hexplan.errors import InvalidInputError
 from hexplan.phase import PHASES, GaitAction, static_stability_margin
@@ -351,3 +353,31 @@ def test_a_leg_whose_every_cell_is_blocked_keeps_them() -> None:
             GaitEnvConfig(riser_radius=bad)
     with pytest.raises(InvalidInputError, match="riser_height"):
         GaitEnvConfig(riser_height=-1.0)
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    seed=st.integers(0, 2**32 - 1),
+    n=st.integers(1, 5),
+    density=st.sampled_from([0.0, 0.02, 0.3, 1.0]),
+    blocked_share=st.sampled_from([None, 0.0, 0.5, 1.0]),
+    required=st.sampled_from([-1.0, 0.0, 0.02, 0.5]),
+)
+def test_the_compiled_masks_are_the_numpy_rules(
+    seed: int, n: int, density: float, blocked_share: float | None, required: float
+) -> None:
+    """action_masks' compiled rules against their numpy reading over batches: legs without
+    a candidate, cells blocked (some, none, all of a leg's), states where no phase holds the
+    body (a margin asked for that none keeps) and where every phase does."""
+    from hexplan.rl.env import _action_masks_numpy
+
+    rng = np.random.default_rng(seed)
+    valid = rng.random((n, 6, 10, 10)) < density
+    valid[:, rng.integers(0, 6)] = False if density < 1.0 else valid[:, 0]
+    feet = rng.normal(0, 0.15, (n, 6, 3))
+    com = rng.normal(0, 0.05, (n, 3))
+    blocked = None if blocked_share is None else rng.random(valid.shape) < blocked_share
+    got = action_masks(valid, feet, com, required, blocked)
+    want = _action_masks_numpy(valid, feet, com, required, blocked)
+    assert got.dtype == want.dtype and got.shape == want.shape
+    np.testing.assert_array_equal(got, want)
