@@ -223,6 +223,46 @@ def _heights_around(
 
 
 @kernel
+def _footing_pass(
+    heights: FloatArray,
+    nx: int,
+    ny: int,
+    ox: float,
+    oy: float,
+    res: float,
+    x_max: float,
+    y_max: float,
+    x: FloatArray,
+    y: FloatArray,
+    sq_x: FloatArray,
+    sq_y: FloatArray,
+    s: FloatArray,
+    d0: float,
+    d1: float,
+    Z: FloatArray,
+    rise: FloatArray,
+    ahead: FloatArray,
+    pit: FloatArray,
+) -> None:
+    """:meth:`Terrain.footing`'s queries for finite points x, y (N,) in one call: the
+    squares' heights (offsets sq_x, sq_y (25,)) into Z (N, 25), their rise over every sample
+    and over those ahead along the unit heading (d0, d1) into rise and ahead (N,), and the
+    pit depth from the samples at distances s along the heading into pit (N,); the same
+    kernels, offsets and products as :meth:`Terrain.rise` and :meth:`Terrain.pit_depth`."""
+    _heights_around(heights, nx, ny, ox, oy, res, x_max, y_max, x, y, sq_x, sq_y, Z)
+    every = np.ones(25, dtype=np.bool_)
+    front = np.empty(25, dtype=np.bool_)
+    for k in range(25):  # (_ahead_of's test)
+        front[k] = sq_x[k] * d0 + sq_y[k] * d1 > 0.0
+    front[12] = True
+    _rises(Z, every, rise)
+    _rises(Z, front, ahead)
+    line = np.empty((x.shape[0], s.shape[0]))
+    _heights_around(heights, nx, ny, ox, oy, res, x_max, y_max, x, y, s * d0, s * d1, line)
+    _pit_depths(line, pit)
+
+
+@kernel
 def _rises(Z: FloatArray, front: NDArray[np.bool_], out: FloatArray) -> None:
     """:meth:`Terrain.rise` from its squares' heights Z (N, 25) (NaN off the map) and the
     samples counted (25,) (sample 12, the point, among them) into out (N,): +inf where a
@@ -530,11 +570,15 @@ class Terrain:
         d = self._heading(heading, "footing: heading")
         r = float(radius)
         ox, oy, _, _ = _square_offsets(r)
-        Z = self._around(xa, ya, ox, oy)
-        rise, ahead = np.empty(len(Z)), np.empty(len(Z))
-        _rises(Z, _ALL_25, rise)
-        _rises(Z, _ahead_of(r, d), ahead)
-        return Footing(_departure(Z, r), rise, ahead, self._pit(xa, ya, d, reach))
+        N = len(xa)
+        Z, rise, ahead, pit = np.empty((N, 25)), np.empty(N), np.empty(N), np.empty(N)
+        nx, ny = self.shape
+        _footing_pass(
+            self.heights.reshape(-1), nx, ny, self.origin[0], self.origin[1], self.resolution,
+            self.x_range[1], self.y_range[1], np.ascontiguousarray(xa), np.ascontiguousarray(ya),
+            ox, oy, self._pit_offsets(reach), float(d[0]), float(d[1]), Z, rise, ahead, pit,
+        )  # fmt: skip
+        return Footing(_departure(Z, r), rise, ahead, pit)
 
     @staticmethod
     def _reach(reach: float, name: str) -> float:
@@ -542,10 +586,14 @@ class Terrain:
             raise InvalidInputError(f"{name}: reach must be > 0 m, got {reach}")
         return float(reach)
 
+    def _pit_offsets(self, reach: float) -> FloatArray:
+        """:meth:`pit_depth`'s distances along the heading: samples at most half the map
+        resolution apart (or 10 mm), out to ``reach`` both ways (:func:`_pit_offsets`)."""
+        return _pit_offsets(reach, max(2, math.ceil(reach / min(0.01, self.resolution / 2))))
+
     def _pit(self, x: FloatArray, y: FloatArray, d: FloatArray, reach: float) -> FloatArray:
         """:meth:`pit_depth` of finite points along the unit heading d (2,)."""
-        # samples at most half the map resolution apart (or 10 mm), out to reach, both ways
-        s = _pit_offsets(reach, max(2, math.ceil(reach / min(0.01, self.resolution / 2))))
+        s = self._pit_offsets(reach)
         Z = self._around(x, y, s * d[0], s * d[1])
         out = np.empty(len(x))
         _pit_depths(Z, out)  # (the rule in numpy: _pit_depth_numpy)
