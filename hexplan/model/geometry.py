@@ -336,6 +336,17 @@ class BodyPose:
         return pose
 
     @classmethod
+    def _with(cls, position: FloatArray, rpy: FloatArray, rotation: FloatArray) -> BodyPose:
+        """:meth:`_of` with its rotation given (``rotation_from_rpy(rpy)``'s numbers, made
+        by a kernel's :func:`rotation_into`)."""
+        pose = object.__new__(cls)
+        s = object.__setattr__
+        s(pose, "position", _ro(position))
+        s(pose, "rpy", _ro(rpy))
+        s(pose, "rotation", _ro(rotation))
+        return pose
+
+    @classmethod
     def sequence(cls, positions: ArrayLike, rpy: ArrayLike) -> tuple[BodyPose, ...]:
         """K poses from (K, 3) positions [m] and (K, 3) roll, pitch, yaw [rad]: the same poses
         as K constructor calls, with the arrays checked once (a trajectory's samples)."""

@@ -438,6 +438,31 @@ def _body_path(A: BodyPose, B: BodyPose) -> tuple[BodyPose, BodyPose, BodyPose]:
     return A, BodyPose._of(0.5 * (A.position + B.position), 0.5 * (A.rpy + B.rpy)), B
 
 
+@kernel
+def _path_poses(
+    a_pos: FloatArray, a_rpy: FloatArray, b_pos: FloatArray, b_rpy: FloatArray, out: FloatArray
+) -> None:
+    """:func:`_body_path`'s numbers from the start (a) and the end (b): out (2, 15) holds
+    the halfway pose's position, rpy and rotation (row-major), then the end's."""
+    for j in range(3):
+        out[0, j] = 0.5 * (a_pos[j] + b_pos[j])
+        out[0, 3 + j] = 0.5 * (a_rpy[j] + b_rpy[j])
+        out[1, j], out[1, 3 + j] = b_pos[j], b_rpy[j]
+    for k in range(2):
+        rotation_into(out[k, 3], out[k, 4], out[k, 5], out[k, 6:].reshape(3, 3))
+
+
+def _body_path_to(
+    A: BodyPose, position: FloatArray, rpy: FloatArray
+) -> tuple[BodyPose, BodyPose, BodyPose]:
+    """:func:`_body_path` from ``A`` to the pose of (position, rpy), its end's and halfway
+    pose's rotations in one compiled call (:func:`_path_poses`)."""
+    out = np.empty((2, 15))
+    _path_poses(A.position, A.rpy, position, rpy, out)
+    half, end = (BodyPose._with(o[:3], o[3:6], o[6:].reshape(3, 3)) for o in out)
+    return A, half, end
+
+
 @dataclass(frozen=True, slots=True, eq=False)
 class _Cleared:
     """What :func:`_clear_steps` writes for N robots: which it carried out (``done``) and,
@@ -815,8 +840,8 @@ class BatchQuasiStaticSimulator:
                 S, F, held, given,
             )  # fmt: skip
             if cl.done[0] or cl.unreached[0]:
-                B = BodyPose._of(cl.position[0], cl.rpy[0])  # (the pass's own, finite)
-                path = _body_path(A, B)
+                path = _body_path_to(A, cl.position[0], cl.rpy[0])  # (the pass's own, finite)
+                B = path[2]
                 if cl.unreached[0]:  # failed for reach: the robot stays where it was
                     why = self._unreached_reason(
                         int(cl.unreached[0]), int(cl.at[0]), cl.statuses[0], S[0]

@@ -7,6 +7,8 @@ from typing import Any
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from hexplan.errors import InvalidInputError
 from hexplan.model import BodyPose, Hexapod
@@ -457,3 +459,26 @@ def test_the_one_pass_step_is_the_numpy_step(robot: Hexapod, settings: dict) -> 
     # steps that fail for reach alone are answered by the pass too (every field as numpy's)
     assert unreached[0] > 0 if cfg.posture != "always" else unreached[0] == 0
     assert touched > 0 or cfg.collision == "none"
+
+
+@settings(max_examples=100, deadline=None)
+@given(
+    st.lists(st.floats(-4.0, 4.0), min_size=12, max_size=12),
+    st.sampled_from([0.0, -0.0, math.pi, -math.pi / 2]),
+)
+def test_the_compiled_body_path_is_the_poses_own(v: list[float], angle: float) -> None:
+    """A dry run's halfway and end poses from the compiled pass (:func:`_body_path_to`):
+    positions, angles and rotations to the bit those of the poses made one by one."""
+    from hexplan.sim.batch import _body_path, _body_path_to
+
+    a = np.array(v[:6])
+    a[5] = angle
+    A = BodyPose(position=a[:3], rpy=a[3:])
+    p, r = np.array(v[6:9]), np.array(v[9:])
+    got = _body_path_to(A, p, r)
+    want = _body_path(A, BodyPose(position=p, rpy=r))
+    assert got[0] is A
+    for g, w in zip(got[1:], want[1:], strict=True):
+        for name in ("position", "rpy", "rotation"):
+            assert getattr(g, name).tobytes() == getattr(w, name).tobytes(), name
+            assert not getattr(g, name).flags.writeable
