@@ -248,11 +248,12 @@ def _footing_pass(
     squares' heights (offsets sq_x, sq_y (25,)) into Z (N, 25), their rise over every sample
     and over those ahead along the unit heading (d0, d1) into rise and ahead (N,), and the
     pit depth from the samples at distances s along the heading into pit (N,); the same
-    kernels, offsets and products as :meth:`Terrain.rise` and :meth:`Terrain.pit_depth`."""
+    kernels, offsets and products as :meth:`Terrain.rise` and :meth:`Terrain.pit_depth`
+    (the samples ahead: :func:`_ahead_of`'s test, here without numpy's passes)."""
     _heights_around(heights, nx, ny, ox, oy, res, x_max, y_max, x, y, sq_x, sq_y, Z)
     every = np.ones(25, dtype=np.bool_)
     front = np.empty(25, dtype=np.bool_)
-    for k in range(25):  # (_ahead_of's test)
+    for k in range(25):
         front[k] = sq_x[k] * d0 + sq_y[k] * d1 > 0.0
     front[12] = True
     _rises(Z, every, rise)
@@ -450,6 +451,10 @@ class Terrain:
         self._cache["shape"] = (nx, ny)
         self._cache["x_range"] = (self.origin[0], self.origin[0] + (nx - 1) * self.resolution)
         self._cache["y_range"] = (self.origin[1], self.origin[1] + (ny - 1) * self.resolution)
+        self._cache["map"] = (  # (_map)
+            h.reshape(-1), nx, ny, self.origin[0], self.origin[1], self.resolution,
+            self._cache["x_range"][1], self._cache["y_range"][1],
+        )  # fmt: skip
 
     # ------------------------------------------------------------------ extents
     @property
@@ -457,6 +462,13 @@ class Terrain:
         """(nx, ny) samples."""
         shape: tuple[int, int] = self._cache["shape"]
         return shape
+
+    @property
+    def _map(self) -> tuple[FloatArray, int, int, float, float, float, float, float]:
+        """What the compiled queries take of the map: flat heights, nx, ny, origin x and y,
+        resolution, x max and y max (:func:`bilinear_at`'s arguments before the point)."""
+        args: tuple[FloatArray, int, int, float, float, float, float, float] = self._cache["map"]
+        return args
 
     @property
     def x_range(self) -> tuple[float, float]:
@@ -572,11 +584,9 @@ class Terrain:
         ox, oy, _, _ = _square_offsets(r)
         N = len(xa)
         Z, rise, ahead, pit = np.empty((N, 25)), np.empty(N), np.empty(N), np.empty(N)
-        nx, ny = self.shape
         _footing_pass(
-            self.heights.reshape(-1), nx, ny, self.origin[0], self.origin[1], self.resolution,
-            self.x_range[1], self.y_range[1], np.ascontiguousarray(xa), np.ascontiguousarray(ya),
-            ox, oy, self._pit_offsets(reach), float(d[0]), float(d[1]), Z, rise, ahead, pit,
+            *self._map, np.ascontiguousarray(xa), np.ascontiguousarray(ya), ox, oy,
+            self._pit_offsets(reach), float(d[0]), float(d[1]), Z, rise, ahead, pit,
         )  # fmt: skip
         return Footing(_departure(Z, r), rise, ahead, pit)
 
@@ -637,10 +647,8 @@ class Terrain:
         dx, dy (S,), NaN off the map: ``height_at(x[:, None] + dx, y[:, None] + dy,
         outside="nan")``, in one compiled pass (:func:`_heights_around`)."""
         out = np.empty((len(x), len(dx)))
-        nx, ny = self.shape
         _heights_around(
-            self.heights.reshape(-1), nx, ny, self.origin[0], self.origin[1], self.resolution,
-            self.x_range[1], self.y_range[1], np.ascontiguousarray(x, dtype=float),
+            *self._map, np.ascontiguousarray(x, dtype=float),
             np.ascontiguousarray(y, dtype=float), np.ascontiguousarray(dx, dtype=float),
             np.ascontiguousarray(dy, dtype=float), out,
         )  # fmt: skip
@@ -653,10 +661,8 @@ class Terrain:
         (:func:`_bilinear_points`: some 5 µs for a few points, against numpy's 35)."""
         xa, ya = np.broadcast_arrays(np.asarray(x, dtype=float), np.asarray(y, dtype=float))
         out = np.empty(xa.shape)
-        nx, ny = self.shape
         _bilinear_points(
-            self.heights.reshape(-1), nx, ny, self.origin[0], self.origin[1], self.resolution,
-            self.x_range[1], self.y_range[1], xa.ravel(), ya.ravel(), nan_outside,
+            *self._map, xa.ravel(), ya.ravel(), nan_outside,
             out.reshape(-1),
         )  # fmt: skip
         return out
