@@ -36,9 +36,16 @@ from __future__ import annotations
 
 import hashlib
 import math
+import os
+import pickle
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any, TypeVar, cast
+
+try:
+    import fcntl
+except ImportError:  # not POSIX: numba's cache as it is
+    fcntl = None  # type: ignore[assignment]
 
 import numba
 from numba import types
@@ -49,6 +56,7 @@ __all__ = [
     "call_fortran",
     "fma",
     "helper",
+    "is_cached",
     "kernel",
     "load_word",
     "prefetch",
@@ -103,6 +111,47 @@ def drop_stale_kernels(root: Path, *inlined: Path) -> bool:
 
 
 drop_stale_kernels(Path(__file__).parent)
+
+
+def is_cached(fn: Any) -> bool:
+    """Whether numba's cache holds ``fn`` (a kernel) compiled from its current source, for
+    at least one signature (False where its cache cannot be read)."""
+    try:
+        return bool(fn._cache._cache_file._load_index())
+    except (AttributeError, OSError, EOFError, pickle.UnpicklingError):
+        return False
+
+
+def _one_writer(save: Callable[..., None]) -> Callable[..., None]:
+    """numba's ``IndexDataCacheFile.save`` holding an exclusive lock on its cache folder
+    (``numba-index.lock`` there) while it reads the index, names the new data file and
+    writes both. Without it, two processes that compile two signatures of one kernel at once
+    (the warm run beside a first run, ``validate --jobs 2`` on a fresh install) each read the
+    index without the other's entry and both name their code ``.1.nbc``: the index kept
+    names one's code for the other's signature (numba issue 10128)."""
+
+    def locked(self: Any, key: Any, data: Any) -> None:
+        try:
+            lock = open(os.path.join(self._cache_path, "numba-index.lock"), "ab")
+        except OSError:  # a folder numba cannot write either: its save fails as it would
+            return save(self, key, data)
+        with lock:
+            fcntl.flock(lock, fcntl.LOCK_EX)  # released when the file closes
+            return save(self, key, data)
+
+    locked.__wrapped__ = save  # type: ignore[attr-defined]
+    return locked
+
+
+def _lock_cache_index() -> None:
+    from numba.core import caching
+
+    cls: Any = caching.IndexDataCacheFile
+    if fcntl is not None and not hasattr(cls.save, "__wrapped__"):
+        cls.save = _one_writer(cls.save)
+
+
+_lock_cache_index()
 
 
 def kernel(fn: _F) -> _F:

@@ -1,10 +1,15 @@
 """The compiled kernels' own intrinsics (hexplan._jit): fused multiply-add, prefetch,
-Python's hypot, a table's words, and calls of C and Fortran routines by address."""
+Python's hypot, a table's words, and calls of C and Fortran routines by address; and their
+cache (stale kernels dropped, the index written one process at a time)."""
 
 from __future__ import annotations
 
 import math
+import threading
+import time
+from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import numba
 import numpy as np
@@ -17,6 +22,7 @@ from hexplan._jit import (
     call_fortran,
     drop_stale_kernels,
     fma,
+    is_cached,
     kernel,
     load_word,
     prefetch,
@@ -190,3 +196,53 @@ def test_call_fortran_passes_a_letter_and_its_length() -> None:
     a = np.asfortranarray(np.zeros((2, 3)))
     _dlaset(address, ord("A"), 2, 3, 5.0, 6.0, a)
     np.testing.assert_array_equal(a, np.where(np.eye(2, 3) > 0, 6.0, 5.0))
+
+
+def _racing_saves(save: Callable[..., None], folder: Path) -> dict[str, Any]:
+    """Two writers of one kernel's cache index saving two signatures at once (each reads the
+    index, then waits 0.2 s before naming its data file, as a long compile's end can meet
+    another's); what a later reader finds for each signature."""
+    from numba.core.caching import IndexDataCacheFile
+
+    writers = [IndexDataCacheFile(str(folder), "k-1.py311", "stamp") for _ in range(2)]
+    for w in writers:
+
+        def slow(raw: Callable[[], dict[Any, str]] = w._load_index) -> dict[Any, str]:
+            index = raw()
+            time.sleep(0.2)
+            return index
+
+        w._load_index = slow  # type: ignore[method-assign]
+    threads = [
+        threading.Thread(target=save, args=(w, key, ("code of", key)))
+        for w, key in zip(writers, ("a", "b"), strict=True)
+    ]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    reader = IndexDataCacheFile(str(folder), "k-1.py311", "stamp")
+    return {key: reader.load(key) for key in ("a", "b")}
+
+
+def test_the_cache_index_takes_one_writer_at_a_time(tmp_path: Path) -> None:
+    """numba's own save (kept as ``__wrapped__``) loses one of two signatures saved at once,
+    both named ``.1.nbc``, and one's code can stand under the other's name (numba issue
+    10128); hexplan's lock keeps each signature with its own code."""
+    from numba.core.caching import IndexDataCacheFile
+
+    save = IndexDataCacheFile.save
+    raw = save.__wrapped__  # type: ignore[attr-defined]
+    (tmp_path / "raw").mkdir()
+    lost = _racing_saves(raw, tmp_path / "raw")
+    assert None in lost.values()  # numba's alone: one signature lost
+    (tmp_path / "locked").mkdir()
+    found = _racing_saves(save, tmp_path / "locked")
+    assert found == {"a": ("code of", "a"), "b": ("code of", "b")}
+    assert (tmp_path / "locked" / "numba-index.lock").exists()
+
+
+def test_is_cached_sees_a_compiled_kernel() -> None:
+    _prefetched_sum(np.ones(4), 1)
+    assert is_cached(_prefetched_sum)
+    assert not is_cached(math.sqrt)  # not a kernel
