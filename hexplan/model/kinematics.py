@@ -158,6 +158,9 @@ class LegKinematics:
         naming ``name`` where a coordinate is not finite.
         """
         q, status = np.empty((6, 3)), np.empty(6, dtype=np.int8)
+        if isinstance(feet, np.ndarray) and feet.flags.writeable:
+            feet = feet.view()  # read-only, as most callers' feet: one compiled signature
+            feet.flags.writeable = False
         if not _inverse_one(feet, self._leg_table, q, status):
             as_float_array(name, feet, (6, 3))  # raises: a coordinate is not finite
         return q, status

@@ -393,7 +393,10 @@ def _clear_steps(
             _joints_world(qs, mounts, yaws, lengths, R[0], P[0], world)
             for k in range(n):
                 envn[k] = m
-            _legs_hit(T, envn, world, radius, 3, True, exclusion, hits)
+            # every link, the foot excluded: np.int64 and np.bool_, not literals, so this call
+            # shares leg_collision_batch's compiled signature (a literal 3 and True compiled
+            # another, some 4 s of a first run)
+            _legs_hit(T, envn, world, radius, np.int64(3), np.bool_(True), exclusion, hits)
             for leg in range(6):
                 touching[m, leg] = hits[0, leg]
             held = False

@@ -80,6 +80,7 @@ def pyramid(heights: FloatArray) -> list[FloatArray]:
         h = np.ascontiguousarray(levels[-1], dtype=float)
         out = np.empty(((h.shape[0] + 1) // 2, (h.shape[1] + 1) // 2))
         _pool(h, out)
+        out.flags.writeable = False  # as a terrain's heights: one compiled signature
         levels.append(out)
     return levels
 

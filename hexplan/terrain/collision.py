@@ -524,8 +524,8 @@ def _legs_hit(
     env: NDArray[np.intp],
     joints: FloatArray,
     radius: FloatArray,
-    upper: int,
-    lower: bool,
+    upper: int | np.int64,
+    lower: bool | np.bool_,
     exclusion: float,
     out: NDArray[np.bool_],
 ) -> None:

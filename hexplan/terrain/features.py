@@ -757,8 +757,14 @@ def _products_agree() -> bool:
             body = BodyPose(position, rng.uniform(-0.6, 0.6, 3) * (rng.random(3) < 0.8))
             want = TerrainFeatureExtractor._ingest_numpy(cloud, body, math.inf)
             head = np.array([math.cos(body.rpy[2]), math.sin(body.rpy[2])])
-            got = _ingest_pass(
-                points, cloud.channels, math.inf, body.rotation, body.position, cloud.origin, head
+            got = _ingest_pass(  # the cloud's read-only points, as update() passes them
+                cloud.points,
+                cloud.channels,
+                math.inf,
+                body.rotation,
+                body.position,
+                cloud.origin,
+                head,
             )[:5]
             ok = ok and all(a.tobytes() == b.tobytes() for a, b in zip(got, want, strict=True))
             pts, dirs, origins = want[0], want[4], points[: min(n, 8)]
