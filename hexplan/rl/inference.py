@@ -46,9 +46,9 @@ __all__ = ["MARGIN", "CompiledScores", "Ranking"]
 #: first tries and 8 % of ``act``'s choices (every leg's cell), against 36 and 56 % at 1e-3.
 MARGIN = 1e-4
 
-# the order of one member's parameters as the kernel reads them (torch's names), each a flat
-# view of the parameter's own memory in torch's layout (a linear layer's (outputs, inputs),
-# the convolution's (width, 9·3·3): im2col's rows)
+# the order of one member's parameters as the kernel reads them (torch's names), each a view
+# of the parameter's own memory in torch's layout (a linear layer's (outputs, inputs), the
+# convolution's (width, 9·3·3): im2col's rows; :func:`_shapes`)
 _PARAMETERS = (
     "context.0.weight",
     "context.0.bias",
@@ -69,24 +69,37 @@ _PARAMETERS = (
 )
 
 
+def _shapes(net: GaitQNetwork) -> tuple[tuple[int, ...], ...]:
+    """The shape the kernel reads each of a member's parameters in, in :data:`_PARAMETERS`'
+    order: a linear layer's (outputs, inputs), the convolution's (width, 81), the rest flat."""
+    T, L = int(net.tau_dim), int(net.legs)
+    hidden, width = int(net.value.in_features), int(net.conv.out_channels)
+    phases = int(net.phase_head.out_features)
+    return (
+        (hidden, T + L), (hidden,), (width, hidden), (width,), (width, 81), (width,),
+        (width,), (1,), (hidden, T), (hidden,), (hidden, L * 2 * width + hidden), (hidden,),
+        (1, hidden), (1,), (phases, hidden), (phases,),
+    )  # fmt: skip
+
+
 def _views(
-    net: GaitQNetwork,
+    net: GaitQNetwork, shapes: tuple[tuple[int, ...], ...]
 ) -> tuple[tuple[NDArray[np.float32], ...], list[tuple[Any, str, Any, int]]] | None:
-    """One member's parameters in :data:`_PARAMETERS`' order as flat float32 views of the
-    tensors' memory (so the kernel reads the weights as they are now, however they were
-    changed in place), and where each came from (its module's parameter slots, its name
-    there, the tensor and its memory's address); None where one is not a contiguous float32
-    CPU tensor."""
+    """One member's parameters in :data:`_PARAMETERS`' order as float32 views of the
+    tensors' memory in ``shapes`` (:func:`_shapes`; so the kernel reads the weights as they
+    are now, however they were changed in place), and where each came from (its module's
+    parameter slots, its name there, the tensor and its memory's address); None where one is
+    not a contiguous float32 CPU tensor of its shape's size (the kernel checks no bounds)."""
     views, slots = [], []
-    for name in _PARAMETERS:
+    for name, shape in zip(_PARAMETERS, shapes, strict=True):
         owner, _, leaf = name.rpartition(".")
         module = net.get_submodule(owner)
         t = module._parameters.get(leaf)
         if t is None or t.device.type != "cpu" or t.dtype != torch.float32:
             return None
-        if not t.is_contiguous():
+        if not t.is_contiguous() or t.numel() != math.prod(shape):
             return None
-        views.append(t.detach().numpy().reshape(-1))
+        views.append(t.detach().numpy().reshape(shape))
         slots.append((module._parameters, leaf, t, t.data_ptr()))
     return tuple(views), slots
 
@@ -216,14 +229,16 @@ def _member(
     """One member's branches (:meth:`GaitQNetwork.heads`) added into out0 (phases,) and
     cells (L, n·n); ``w`` its parameters (:func:`_views`)."""
     T = tau.shape[0]
-    c1w, c1b = w[0].reshape(hidden, T + L), w[1]
-    c2w, c2b = w[2].reshape(width, hidden), w[3]
-    convw, convb = w[4].reshape(width, 81), w[5]
+    # in the shapes _views gave them (no reshape here: numba's reshape compiles its error
+    # message's formatting, some 2 s of a first run)
+    c1w, c1b = w[0], w[1]
+    c2w, c2b = w[2], w[3]
+    convw, convb = w[4], w[5]
     cellw, cellb = w[6], w[7][0]
-    t1w, t1b = w[8].reshape(hidden, T), w[9]
-    trw, trb = w[10].reshape(hidden, L * 2 * width + hidden), w[11]
-    vw, vb = w[12].reshape(1, hidden), w[13]
-    pw, pb = w[14].reshape(phases, hidden), w[15]
+    t1w, t1b = w[8], w[9]
+    trw, trb = w[10], w[11]
+    vw, vb = w[12], w[13]
+    pw, pb = w[14], w[15]
     nn = n * n
     ctx_in = np.zeros(T + L, dtype=np.float32)
     ctx_in[:T] = tau
@@ -360,7 +375,7 @@ class CompiledScores:
 
     def usable(self, network: object) -> bool:
         """Whether this pass can score ``network`` as it is now (:meth:`supports`, with
-        contiguous float32 weights on the CPU)."""
+        contiguous float32 weights on the CPU, each of the size its layer's shape gives)."""
         return self.supports(network) and self._for(network) is not None  # type: ignore[arg-type]
 
     def _for(self, network: GaitQNetwork | GaitQEnsemble) -> _Packed | None:
@@ -390,7 +405,7 @@ class CompiledScores:
         if p is None:
             raise InvalidInputError(
                 "CompiledScores computes a GaitQNetwork (or an ensemble) with contiguous "
-                "float32 weights on the CPU"
+                "float32 weights on the CPU, each of its layer's size"
             )
         return self._scores_of(p, obs, mask)
 
@@ -499,7 +514,7 @@ class Ranking:
 
 
 class _Packed:
-    """A network's parameters as the kernel reads them: each member's as flat views of the
+    """A network's parameters as the kernel reads them: each member's as views of the
     tensors' own memory (:func:`_views`), so a change to the weights in place, by any means,
     is read at the next call; :meth:`CompiledScores._for` makes a new one where the network
     or a parameter tensor was replaced."""
@@ -539,7 +554,8 @@ class _Packed:
         nets: Sequence[GaitQNetwork] = (
             network.networks if isinstance(network, GaitQEnsemble) else [network]  # type: ignore[list-item]
         )
-        read = [r for r in (_views(m) for m in nets) if r is not None]
+        shapes = _shapes(nets[0])
+        read = [r for r in (_views(m, shapes) for m in nets) if r is not None]
         if len(read) != len(nets):
             return None
         return cls(tuple(v for v, _ in read), [s for _, sl in read for s in sl], nets[0], swing)

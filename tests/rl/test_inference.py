@@ -207,3 +207,20 @@ def test_it_sees_a_parameter_replaced_or_moved() -> None:
     moved = cs.scores(pol.network, obs, m)[0].copy()
     assert not np.array_equal(replaced, before) and not np.array_equal(moved, replaced)
     np.testing.assert_array_equal(moved, CompiledScores(pol._swing).scores(pol.network, obs, m)[0])
+
+
+def test_a_parameter_of_another_size_is_left_to_torch() -> None:
+    """The pass reads each parameter in the shape its layer's sizes give (and checks no
+    bounds): one of another size (the trunk's bias cut short) leaves the network to torch,
+    which refuses it, rather than letting the kernel read past its end."""
+    pol = load_policy("slope")
+    env = HexapodGaitEnv("slope", seed=3)
+    obs, info = env.reset(seed=3)
+    assert pol._compiled.usable(pol.network)
+    trunk = pol.network.trunk[0]
+    trunk.bias = torch.nn.Parameter(trunk.bias.detach()[:-1].clone())
+    assert not pol._compiled.usable(pol.network)
+    with pytest.raises(InvalidInputError, match="float32"):
+        pol._compiled.scores(pol.network, obs, info["action_mask"])
+    with pytest.raises(RuntimeError):
+        pol._ranked(obs, info["action_mask"])
