@@ -34,6 +34,7 @@ def main() -> int:
         out=args.out,
         gui=args.gui,
         seed=args.seed,
+        warm=True,
         max_steps=250,
     )
     print(json.dumps(result.summary))

@@ -28,7 +28,14 @@ def main() -> int:
     args = ap.parse_args()
     terrain = Terrain.trench(args.width, depth=0.2, start=0.6)
     result = run_demo(
-        "ravine", terrain, 1.3, planner=args.planner, out=args.out, gui=args.gui, seed=args.seed
+        "ravine",
+        terrain,
+        1.3,
+        planner=args.planner,
+        out=args.out,
+        gui=args.gui,
+        seed=args.seed,
+        warm=True,
     )
     print(json.dumps(result.summary))
     return 0 if result.episode.success else 1

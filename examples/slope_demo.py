@@ -51,6 +51,7 @@ def main() -> int:
         out=args.out,
         gui=args.gui,
         seed=args.seed,
+        warm=True,
     )
     print(json.dumps(result.summary))
     return 0 if result.episode.success else 1

@@ -34,7 +34,14 @@ def main() -> int:
         start=0.6,
     )
     result = run_demo(
-        "steps", terrain, 1.8, planner=args.planner, out=args.out, gui=args.gui, seed=args.seed
+        "steps",
+        terrain,
+        1.8,
+        planner=args.planner,
+        out=args.out,
+        gui=args.gui,
+        seed=args.seed,
+        warm=True,
     )
     print(json.dumps(result.summary))
     return 0 if result.episode.success else 1

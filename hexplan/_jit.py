@@ -20,10 +20,11 @@ by its address from a kernel: numpy's own LAPACK (:mod:`hexplan._lstsq`), so tha
 solves a least-squares problem as ``np.linalg.lstsq`` does, to the bit.
 
 Kernels are compiled at their first call and cached beside their module (``__pycache__``,
-or numba's user-wide cache where that is read-only), once per install: the slope demo's
-first run on a fresh install takes some 100 s on this 2-core machine against 13 s once its
-kernels are cached (the recognizer's passes some 20 s of it); a process that finds the cache
-loads them in milliseconds.
+or numba's user-wide cache where that is read-only), once per install: compiled one after
+another in one process, the slope demo's first run on a fresh install takes some 90 s on this
+2-core machine against 19 s once its kernels are cached; with :mod:`hexplan.warm` compiling
+those it needs later on the other core, some 60 s. A process that finds the cache loads them
+in milliseconds.
 
 numba drops a kernel's cache when the kernel's own file changes, not when a helper it
 inlined from another module does (a known limit of its cache), so an edited

@@ -20,6 +20,8 @@ from hexplan.model.hexapod import Hexapod
 from hexplan.planner import Episode, GaitPlanner, GaitPlannerConfig, PlannerName, StepPlan
 from hexplan.sim.pybullet_world import PyBulletBackend, PyBulletConfig, PyBulletWorld
 from hexplan.terrain.surface import Terrain
+from hexplan.warm import start as start_warm
+from hexplan.warm import stop as stop_warm
 
 __all__ = ["DemoResult", "plot_episode", "run_demo"]
 
@@ -46,15 +48,19 @@ def run_demo(
     animation: bool = True,
     max_steps: int = 150,
     progress: bool = True,
+    warm: bool = False,
 ) -> DemoResult:
     """Walk ``terrain`` in pybullet until the body passes ``target_x`` [m].
 
     Writes ``out/NAME.png`` (body height, pitch and margin over distance; phases; footholds
     over the terrain profile) and ``out/NAME.gif`` (the pybullet camera, one frame per gait
-    step) unless ``out`` is None; returns the episode and a JSON-ready summary.
+    step) unless ``out`` is None; returns the episode and a JSON-ready summary. With
+    ``warm``, a first run on a fresh install compiles the planner's kernels on a second core
+    while this one perceives (:mod:`hexplan.warm`).
     """
     robot = Hexapod()
     t_wall = time.time()
+    helper = start_warm() if warm else None
     world = PyBulletWorld(robot, terrain, PyBulletConfig(gui=gui))
     try:
         world.send(robot.neutral_configuration())
@@ -88,6 +94,7 @@ def run_demo(
         )
     finally:
         world.close()
+        stop_warm(helper)
     wall = time.time() - t_wall
     sim_time = ep.t[-1] if ep.t else 0.0
     fig_path = gif_path = None

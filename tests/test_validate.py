@@ -39,6 +39,27 @@ def test_a_demo_run_writes_its_figure_and_animation(tmp_path: Path) -> None:
     assert s["chosen_by"] == {"tripod": s["steps"]}
 
 
+def test_a_demo_run_ends_the_warm_run_it_started(monkeypatch: pytest.MonkeyPatch) -> None:
+    """With ``warm``, the run starts hexplan.warm's process (here a stand-in that would
+    sleep a minute) and ends it when the walk ends."""
+    import subprocess
+    import sys
+
+    started: list[subprocess.Popen[bytes]] = []
+
+    def start() -> subprocess.Popen[bytes]:
+        started.append(subprocess.Popen([sys.executable, "-c", "import time; time.sleep(60)"]))
+        return started[-1]
+
+    monkeypatch.setattr("hexplan.demo.start_warm", start)
+    run_demo("short", Terrain.flat(), 0.05, planner="tripod", out=None, progress=False,
+             max_steps=2, warm=True)  # fmt: skip
+    assert len(started) == 1 and started[0].returncode is not None
+    run_demo("short", Terrain.flat(), 0.05, planner="tripod", out=None, progress=False,
+             max_steps=2)  # fmt: skip
+    assert len(started) == 1  # without warm: none
+
+
 def test_table_and_reasons() -> None:
     runs = [
         ValidationRun("trench", "learned", 0, True, 0.05, 20.0, "reached", 0.6),
