@@ -52,7 +52,15 @@ def needed() -> bool:
     numba's cache."""
     from hexplan._jit import is_cached
 
-    return (os.cpu_count() or 1) >= 2 and not all(is_cached(k) for k in _kernels())
+    return _cores() >= 2 and not all(is_cached(k) for k in _kernels())
+
+
+def _cores() -> int:
+    """The cores this process may run on (its affinity, where the OS says)."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # not Linux
+        return os.cpu_count() or 1
 
 
 def warm(steps: int = STEPS) -> None:
@@ -60,14 +68,15 @@ def warm(steps: int = STEPS) -> None:
     of a first run beside it: the policy network's pass (a walk loads its first policy some
     ten steps in), the recognizer's passes (lidar scans along a slope, a trench and steps up
     and down: a first run needs them once it sees the slope), the learned planner's (the
-    slope policy's observation and masks, the redundancy rule), then the classical
-    planner's, with the posture optimizer in every dry run (a first run needs it late, where
-    a margin runs thin). Each planner plans ``steps`` steps from the slope's foot, each from
-    the state its last step reached, as :meth:`~hexplan.planner.GaitPlanner.run` plans from
-    a back-end's measurements, with an empty scan (the recognizer's kernels are the scans'
-    own stage). The first run's own first kernels, the foothold grids', the dry runs' and
-    the trajectories', are not here: it needs them at once, and two processes compiling one
-    kernel take as long as one."""
+    slope policy's observation and masks, the redundancy rule), the classical planner's with
+    the posture optimizer in every dry run (a first run needs it late, where a margin runs
+    thin), and last an ensemble's network pass (the trench and step policies are ensembles
+    of three, the slope policy one network). Each planner plans ``steps`` steps from the
+    slope's foot, each from the state its last step reached, as
+    :meth:`~hexplan.planner.GaitPlanner.run` plans from a back-end's measurements, with an
+    empty scan (the recognizer's kernels are the scans' own stage). The first run's own
+    first kernels, the foothold grids', the dry runs' and the trajectories', are not here:
+    it needs them at once, and two processes compiling one kernel take as long as one."""
     from hexplan._parallel import one_torch_thread
     from hexplan.errors import InvalidInputError
     from hexplan.model.backend import MockBackend
@@ -119,6 +128,7 @@ def warm(steps: int = STEPS) -> None:
         perceive()
         walk("learned")
         walk("classical", replace(GaitPlannerConfig().sim, posture="always"))
+        load_policy("trench").warm()  # an ensemble's pass (the trench and step policies')
 
 
 def start() -> subprocess.Popen[bytes] | None:

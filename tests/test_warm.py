@@ -15,14 +15,18 @@ from hexplan._jit import is_cached
 def test_it_is_needed_only_with_a_second_core_and_kernels_to_compile(
     monkeypatch: pytest.MonkeyPatch,
 ) -> None:
-    monkeypatch.setattr(warm.os, "cpu_count", lambda: 2)
+    monkeypatch.setattr(warm, "_cores", lambda: 2)
     monkeypatch.setattr("hexplan._jit.is_cached", lambda fn: False)
     assert warm.needed()
     monkeypatch.setattr("hexplan._jit.is_cached", lambda fn: True)
     assert not warm.needed() and warm.start() is None  # all cached: nothing started
     monkeypatch.setattr("hexplan._jit.is_cached", lambda fn: False)
-    monkeypatch.setattr(warm.os, "cpu_count", lambda: 1)
+    monkeypatch.setattr(warm, "_cores", lambda: 1)
     assert not warm.needed() and warm.start() is None  # one core: nothing to run it on
+
+
+def test_the_cores_are_this_processs() -> None:
+    assert 1 <= warm._cores() <= (warm.os.cpu_count() or 1)
 
 
 def test_a_warm_run_compiles_the_planners_kernels() -> None:
