@@ -133,16 +133,20 @@ def warm(steps: int = STEPS) -> None:
 
 def start() -> subprocess.Popen[bytes] | None:
     """Start :func:`warm` in a process of its own where it would help (:func:`needed`), and
-    return it; None otherwise. It writes nothing but numba's cache, prints nothing, and ends
+    return it; None otherwise, or where it cannot be started (the caller's run goes on, and
+    compiles alone). It writes nothing but numba's cache, prints nothing, and ends
     when it is done or when this process ends; :func:`stop` ends it sooner."""
     if not needed():
         return None
-    return subprocess.Popen(
-        [sys.executable, "-m", "hexplan.warm", "--parent", str(os.getpid())],
-        stdin=subprocess.DEVNULL,
-        stdout=subprocess.DEVNULL,
-        stderr=subprocess.DEVNULL,
-    )
+    try:
+        return subprocess.Popen(
+            [sys.executable, "-m", "hexplan.warm", "--parent", str(os.getpid())],
+            stdin=subprocess.DEVNULL,
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.DEVNULL,
+        )
+    except OSError:  # no interpreter to start (an embedded Python): the run compiles alone
+        return None
 
 
 def stop(process: subprocess.Popen[bytes] | None) -> None:

@@ -51,3 +51,14 @@ def test_stop_ends_a_running_warm_run(monkeypatch: pytest.MonkeyPatch) -> None:
     assert process.returncode is not None
     warm.stop(process)  # again: nothing to do
     warm.stop(None)
+
+
+def test_a_warm_run_that_cannot_start_leaves_the_run_to_compile_alone(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    def no_interpreter(*_: object, **__: object) -> None:
+        raise FileNotFoundError("no such interpreter")
+
+    monkeypatch.setattr(warm, "needed", lambda: True)
+    monkeypatch.setattr(warm.subprocess, "Popen", no_interpreter)
+    assert warm.start() is None
