@@ -137,7 +137,10 @@ def _one_writer(save: Callable[..., None]) -> Callable[..., None]:
         except OSError:  # a folder numba cannot write either: its save fails as it would
             return save(self, key, data)
         with lock:
-            fcntl.flock(lock, fcntl.LOCK_EX)  # released when the file closes
+            try:
+                fcntl.flock(lock, fcntl.LOCK_EX)  # released when the file closes
+            except OSError:  # a file system without locks (some network ones): as numba's
+                pass
             return save(self, key, data)
 
     locked.__wrapped__ = save  # type: ignore[attr-defined]

@@ -242,6 +242,25 @@ def test_the_cache_index_takes_one_writer_at_a_time(tmp_path: Path) -> None:
     assert (tmp_path / "locked" / "numba-index.lock").exists()
 
 
+def test_a_cache_folder_without_locks_saves_as_numba_does(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Where the file system refuses the lock (ENOLCK), the kernel is saved all the same."""
+    import errno
+
+    from numba.core.caching import IndexDataCacheFile
+
+    import hexplan._jit as jit
+
+    def refuse(*_: object) -> None:
+        raise OSError(errno.ENOLCK, "no locks available")
+
+    monkeypatch.setattr(jit.fcntl, "flock", refuse)
+    writer = IndexDataCacheFile(str(tmp_path), "k-1.py311", "stamp")
+    writer.save("a", ("code of", "a"))
+    assert IndexDataCacheFile(str(tmp_path), "k-1.py311", "stamp").load("a") == ("code of", "a")
+
+
 def test_is_cached_sees_a_compiled_kernel() -> None:
     _prefetched_sum(np.ones(4), 1)
     assert is_cached(_prefetched_sum)
