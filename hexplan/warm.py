@@ -66,8 +66,8 @@ def _cores() -> int:
 def warm(steps: int = STEPS) -> None:
     """Compile the planning cycle's kernels in this process, in the order that keeps ahead
     of a first run beside it: the policy network's pass (a walk loads its first policy some
-    ten steps in), the recognizer's passes (lidar scans along a slope, a trench and steps up
-    and down: a first run needs them once it sees the slope), the learned planner's (the
+    ten steps in), the recognizer's passes (lidar scans along the slope, up to its top: a
+    first run needs them once it sees the slope), the learned planner's (the
     slope policy's observation and masks, the redundancy rule), the classical planner's with
     the posture optimizer in every dry run (a first run needs it late, where a margin runs
     thin), and last an ensemble's network pass (the trench and step policies are ensembles
@@ -108,20 +108,14 @@ def warm(steps: int = STEPS) -> None:
                 backend.send(q)
             body, feet = plan.body[-1], np.array(plan.feet[-1])
 
-    def perceive() -> None:
-        for terrain in (
-            slope,
-            Terrain.trench(0.10, depth=0.2, start=0.6),
-            Terrain.step(0.08, start=0.6),
-            Terrain.step(-0.08, start=0.6),
-        ):
-            gp = GaitPlanner(robot, terrain)
-            for x in np.arange(0.0, 2.0, 0.08):
-                try:
-                    body = gp.sim.reset(float(x)).body
-                except InvalidInputError:  # no standing there (a foot over an edge)
-                    continue
-                gp.perceive(body)
+    def perceive() -> None:  # the slope's scans reach every pass (a trench's or a step's
+        gp = GaitPlanner(robot, slope)  # compiled nothing more)
+        for x in np.arange(0.0, 2.0, 0.08):
+            try:
+                body = gp.sim.reset(float(x)).body
+            except InvalidInputError:  # no standing there (a foot over an edge)
+                continue
+            gp.perceive(body)
 
     with one_torch_thread():
         load_policy("slope").warm()  # the network's pass

@@ -186,8 +186,7 @@ def swing_paths(
     if isinstance(heights, tuple):
         terrains, env = heights
         ground = np.empty((len(a), len(fine)))
-        # a writable copy, as the dry run's own (one compiled signature, not two)
-        e = np.array(np.broadcast_to(terrains.check_env(env), (len(a),)))
+        e = terrains.env_for(env, len(a))
         _path_ground(terrains.arrays, e, a, b, fine, ground)
     else:
         d = b[:, None, :2] - a[:, None, :2]  # (M, 1, 2)

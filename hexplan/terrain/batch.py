@@ -665,11 +665,13 @@ class TerrainBatch:
         return e
 
     def env_for(self, env: Any, n: int) -> IntArray:
-        """:meth:`check_env`'s indices broadcast to (n,), contiguous (what a compiled query
-        takes per point); one terrain's index (an int) without numpy's reductions."""
+        """:meth:`check_env`'s indices broadcast to (n,), a new writable array (what a
+        compiled query takes per point: always writable, so each query compiles one
+        signature for it, as the dry run's own index buffer); one terrain's index (an int)
+        without numpy's reductions."""
         if type(env) is int:
             return np.full(n, self.check_env(env), dtype=np.intp)
-        return np.ascontiguousarray(np.broadcast_to(self.check_env(env), (n,)))
+        return np.array(np.broadcast_to(self.check_env(env), (n,)))
 
     @property
     def arrays(self) -> KernelArrays:
