@@ -96,6 +96,8 @@ def main() -> None:
             f"{per_call_us(lambda gp=gp: gp.plan_step(st), repeat=3) / 1e3:>12,.2f} ms",
             flush=True,
         )
+        if gp is learned:
+            _torch_share(learned, st, cloud)
     print(
         f"{'  of which: lidar scan (slope)':<52} {per_call_us(lambda: learned.lidar.scan(learned.terrain, st.body), repeat=3) / 1e3:>12,.2f} ms"
     )
@@ -124,6 +126,40 @@ def main() -> None:
         print(f"{'  ' + name:<52} {per_call_us(fn, repeat=3) / 1e3:>12,.2f} ms", flush=True)
     walked_cycles(robot)
     dump()
+
+
+def _torch_share(gp: GaitPlanner, st: RobotState, cloud: object, n: int = 300) -> None:
+    """Where the policy's choice was a near tie (two compared scores within the compiled
+    pass's margin), torch decides it (hexplan.rl.inference): how many of ``n`` cycles at
+    this state that took (each cycle's foothold grids are drawn anew), and the cycles with
+    and without it, each cycle timed alone."""
+    asked = _count_torch(gp)
+    alone, with_torch = [], []
+    for _ in range(n):
+        before = asked[0]
+        t = time.perf_counter()
+        gp.plan_step(st, cloud)  # type: ignore[arg-type]
+        (with_torch if asked[0] > before else alone).append(time.perf_counter() - t)
+    share = f"{len(with_torch)} of {n} cycles"
+    if with_torch:
+        share += f" ({np.median(with_torch) * 1e3:.2f} ms)"
+    print(f"{'  torch decided a near tie in':<52} {share}")
+    if alone:
+        print(f"{'  the compiled pass alone: median':<52} {np.median(alone) * 1e3:>12,.2f} ms")
+
+
+def _count_torch(gp: GaitPlanner) -> list[int]:
+    """A counter of the loaded policies' torch rankings (their near ties), from now on."""
+    asked = [0]
+    for pol in gp._policies.values():
+        raw = pol._ranked_by_torch
+
+        def counted(*args: object, raw: Callable[..., object] = raw) -> object:
+            asked[0] += 1
+            return raw(*args)
+
+        pol._ranked_by_torch = counted
+    return asked
 
 
 WALKS = 3  # timed walks per planner: each cycle's figure is its best of them
@@ -170,20 +206,24 @@ def walked_cycles(robot: Hexapod) -> None:
                 f"{slow[:, 0].mean():.2f} ms"
             ),
         }
+        if planner == "learned":
+            lines["  torch decided a near tie in"] = f"{int(first[:, 3].sum())} of {len(ms)} cycles"
         for name, value in lines.items():
             print(f"{name:<52} {value}", flush=True)
 
 
 def _timed_walk(robot: Hexapod, terrain: Terrain, planner: str) -> tuple[np.ndarray, Episode]:
-    """(cycles, 3) each plan_step's time, and its perception's and dry runs' [ms], of one
-    perfectly tracked walk over ``terrain`` to x = 3.2 m; and the episode."""
+    """(cycles, 4) each plan_step's time, and its perception's and dry runs' [ms], and 1
+    where torch decided a near tie of the policy's, of one perfectly tracked walk over
+    ``terrain`` to x = 3.2 m; and the episode."""
     gp = GaitPlanner(robot, terrain, GaitPlannerConfig(planner=planner))  # type: ignore[arg-type]
     if planner == "learned":
         for kind in ("slope", "trench", "step_up", "step_down"):
             gp.policy(kind)  # loaded and traced before the walk, as a long walk has them
+    asked = _count_torch(gp)
     start = gp.sim.reset(0.0)
     spent = {"perception": 0.0, "dry runs": 0.0}
-    cycles: list[tuple[float, float, float]] = []
+    cycles: list[tuple[float, float, float, float]] = []
 
     def timed(obj: object, name: str, key: str) -> None:
         raw = getattr(obj, name)
@@ -205,9 +245,12 @@ def _timed_walk(robot: Hexapod, terrain: Terrain, planner: str) -> tuple[np.ndar
         scan = gp.lidar.scan(gp.terrain, state.body)
         for k in spent:
             spent[k] = 0.0
+        before = asked[0]
         t = time.perf_counter()
         plan = plan_step(state, scan)
-        cycles.append((time.perf_counter() - t, spent["perception"], spent["dry runs"]))
+        dt = time.perf_counter() - t
+        # (the last column: whether torch decided a near tie, in thousandths as the rest)
+        cycles.append((dt, spent["perception"], spent["dry runs"], float(asked[0] > before) / 1e3))
         return plan
 
     gp.plan_step = cycle  # type: ignore[assignment,method-assign]
