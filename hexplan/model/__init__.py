@@ -1,4 +1,5 @@
-"""The robot model: geometry, URDF, Pinocchio model, forward and inverse kinematics, limits."""
+"""The robot model: geometry, URDF, Pinocchio model, forward and inverse kinematics, limits, and
+leg odometry (the body's pose from the measured joints)."""
 
 from hexplan.model.geometry import (
     JOINT_NAMES,
@@ -12,6 +13,7 @@ from hexplan.model.geometry import (
 )
 from hexplan.model.hexapod import NOMINAL_BODY_HEIGHT, Hexapod, IKSolution
 from hexplan.model.kinematics import ReachStatus
+from hexplan.model.odometry import LegOdometry
 from hexplan.model.urdf import LegChain, discover_legs, write_urdf
 
 __all__ = [
@@ -25,6 +27,7 @@ __all__ = [
     "IKSolution",
     "LegChain",
     "LegGeometry",
+    "LegOdometry",
     "ReachStatus",
     "discover_legs",
     "rotation_from_rpy",
