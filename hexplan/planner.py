@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import functools
 import math
+import time
 from collections import Counter, deque
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field, replace
@@ -402,6 +403,23 @@ def _joint_targets(
                 in_body[t, leg, j] = fma(
                     v2, R[t, 2, j], fma(v1, R[t, 1, j], fma(v0, R[t, 0, j], 0.0))
                 )
+
+
+def _spaced(start: FloatArray, targets: FloatArray, limit: float) -> Iterable[FloatArray]:
+    """``targets`` (K, 6, 3) in order, from ``start`` (6, 3), with evenly spaced targets
+    before each that lies further than ``limit`` [rad] from the one before in any joint (the
+    plan's own targets exactly; all of them as they are where ``limit`` is inf)."""
+    if limit == math.inf:
+        yield from targets
+        return
+    prev = np.asarray(start, dtype=float)
+    for q in targets:
+        far = float(np.max(np.abs(q - prev)))
+        n = math.ceil(far / limit) if far > limit else 1
+        for k in range(1, n):
+            yield prev + (q - prev) * (k / n)
+        yield q
+        prev = q
 
 
 def _tally(results: Iterable[StepResult]) -> tuple[str, ...]:
@@ -943,12 +961,26 @@ class GaitPlanner:
         on_step: Callable[[int, StepPlan, Episode], None] | None = None,
         fell: Callable[[], str] | None = None,
         pose: Callable[[], BodyPose] | None = None,
+        realtime: bool | None = None,
     ) -> Episode:
         """Walk until the body passes ``target_x`` [m].
 
+        On hardware (a back-end whose ``realtime`` attribute is true, as
+        :class:`~hexplan.hw.HexapodDriver`'s) the joint targets go out one control period
+        apart in wall time, as planned: sent as fast as they are made, the servos would
+        run each step's targets together and cut its swing short. A back-end with a rate
+        limit (a ``max_step`` attribute [rad], the most any joint may move per target, as
+        the driver's) gets the plan's targets with evenly spaced ones between those further
+        apart than that, a period each: the step takes longer and keeps its path (the
+        driver would otherwise clip each target and trail the plan). Plan once before the
+        driver starts (the first plan of a fresh install compiles the planner's kernels,
+        longer than the driver's watchdog waits for a command).
+
         Args:
             backend: Receives the joint targets, one control period each.
-            observe: Returns the measured (body pose, (6, 3) feet in the world).
+            observe: Returns the measured (body pose, (6, 3) feet in the world); on a robot
+                without a pose sensor, :meth:`LegOdometry.observer
+                <hexplan.model.LegOdometry.observer>`.
             target_x: Success line along x [m].
             max_steps: Gait-step budget.
             on_step: Called after every gait step (progress output, recording frames).
@@ -957,7 +989,17 @@ class GaitPlanner:
             pose: Returns the measured body pose alone, for the record between plans (each
                 control period); ``observe``'s pose by default (the feet are read only when
                 a step is planned).
+            realtime: Send the targets a control period apart in wall time; default: the
+                back-end's ``realtime`` attribute (False where it has none: a simulator
+                steps its own clock at each target).
         """
+        paced = bool(getattr(backend, "realtime", False)) if realtime is None else realtime
+        period = self.config.control_period
+        due: float | None = None  # when the next target goes out (paced)
+        limit = float(getattr(backend, "max_step", math.inf))  # [rad] per target
+        if not limit > 0:
+            raise InvalidInputError(f"the back-end's max_step must be > 0 rad, got {limit}")
+        sent: FloatArray | None = None  # the last target sent
         self.target_x = target_x
         body_now = pose or (lambda: observe()[0])
         self.refusals = Counter()
@@ -992,8 +1034,18 @@ class GaitPlanner:
             ep.phases.append((plan.action.phase.bits, plan.chosen_by))
             ep.footholds.append(plan.feet[-1].copy())
             ep.features.append(plan.feature.kind.value if plan.feature else "")
-            for qk in plan.q:
+            # (a back-end with a rate limit gets targets no further apart than it: the
+            # plan's, with steps in between where it moves faster)
+            for qk in _spaced(q_meas if sent is None else sent, plan.q, limit):
+                if paced:
+                    now = time.monotonic()
+                    if due is None or now - due > period:
+                        due = now  # the first target, or one late by a period: from now on
+                    elif due > now:
+                        time.sleep(due - now)
+                    due += period
                 backend.send(qk)
+                sent = qk
                 t += self.config.control_period
                 body = body_now()
                 ep.t.append(t)

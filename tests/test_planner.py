@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 import re
+import time
 from dataclasses import replace
 
 import numpy as np
@@ -95,6 +96,63 @@ def test_kinematic_loop_reaches_the_target_and_records_it(robot: Hexapod) -> Non
     assert [k for k, _, _ in gp.seen] == [TerrainKind.STEP_UP]
     assert gp.seen[0][1] == pytest.approx(0.5, abs=0.02)  # where it is
     assert gp._kind(ep.body[-1]) is None  # passed it: the tripod gait again
+
+
+class _Servos(MockBackend):
+    """A mock that says it moves in wall time and how far a joint may move per target, and
+    notes when each target came."""
+
+    def __init__(self, robot: Hexapod, realtime: bool, max_step: float = math.inf) -> None:
+        super().__init__(robot.lower, robot.upper, robot.neutral_configuration())
+        self.realtime, self.times = realtime, []  # type: ignore[var-annotated]
+        if math.isfinite(max_step):
+            self.max_step = max_step
+
+    def send(self, q) -> None:  # type: ignore[no-untyped-def]
+        self.times.append(time.monotonic())
+        super().send(q)
+
+
+def test_a_hardware_back_end_gets_the_targets_a_period_apart(robot: Hexapod) -> None:
+    """A ``realtime`` back-end (the servo driver) gets each target a control period after
+    the one before, in wall time; a simulator's, as fast as they come."""
+    gp = GaitPlanner(robot, Terrain.flat(), GaitPlannerConfig(planner="tripod"))
+    loop = Kinematic(gp)
+    gp.run(MockBackend(robot.lower, robot.upper, robot.neutral_configuration()), loop.observe, 1.0, max_steps=1)  # fmt: skip
+    servos = _Servos(robot, realtime=True)
+    gp = GaitPlanner(robot, Terrain.flat(), GaitPlannerConfig(planner="tripod"))
+    ep = Kinematic(gp)
+    gp.run(servos, ep.observe, 1.0, max_steps=2)
+    gaps = np.diff(servos.times)
+    assert len(servos.times) == 2 * 30
+    assert gaps.min() > 0.015 and np.median(gaps) == pytest.approx(0.02, abs=0.003)
+    fast = _Servos(robot, realtime=False)
+    gp = GaitPlanner(robot, Terrain.flat(), GaitPlannerConfig(planner="tripod"))
+    gp.run(fast, Kinematic(gp).observe, 1.0, max_steps=2, realtime=False)
+    assert np.diff(fast.times)[:29].max() < 0.01  # one step's targets: no waiting
+
+
+def test_a_rate_limited_back_end_gets_targets_within_its_limit(robot: Hexapod) -> None:
+    """Where the plan moves a joint further per period than the back-end's ``max_step``,
+    evenly spaced targets go between: every target within the limit of the one before, the
+    plan's own among them in order, each a period of the record."""
+    limit = 0.01  # [rad]
+    servos = _Servos(robot, realtime=False, max_step=limit)
+    gp = GaitPlanner(robot, Terrain.flat(), GaitPlannerConfig(planner="tripod"))
+    start = robot.neutral_configuration()
+    ep = gp.run(servos, Kinematic(gp).observe, 1.0, max_steps=2)
+    sent = np.array(servos.commands)
+    steps = np.abs(np.diff(np.concatenate([start[None], sent]), axis=0)).max(axis=(1, 2))
+    assert steps.max() <= limit + 1e-12
+    assert len(sent) > 2 * 30  # some were spaced
+    assert len(ep.t) == len(sent) + 1
+    plan = gp.last_plan
+    assert plan is not None
+    assert np.array_equal(sent[-1], plan.q[-1])
+    rows = [int(np.flatnonzero((sent == qk).all(axis=(1, 2)))[-1]) for qk in plan.q]
+    assert rows == sorted(rows)  # the plan's own targets, in order
+    with pytest.raises(InvalidInputError, match="max_step"):
+        gp.run(_Servos(robot, realtime=False, max_step=0.0), Kinematic(gp).observe, 1.0)
 
 
 def test_a_slope_passed_long_ago_is_not_where_a_later_pitch_is(robot: Hexapod) -> None:

@@ -1,4 +1,9 @@
-"""Drive the servo prototype: Feetech protocol, bus, calibration, safety, emulator."""
+"""Drive the servo prototype: Feetech protocol, bus, calibration, safety, emulator.
+
+``GaitPlanner.run(HexapodDriver(...), LegOdometry(...).observer(driver, planner), x)`` walks
+the planner on the servos (``examples/hw_walk.py``): the targets paced in wall time within the
+driver's rate limit, the body's pose from leg odometry (:class:`hexplan.model.LegOdometry`).
+"""
 
 from hexplan.errors import (
     ServoError,

@@ -72,6 +72,10 @@ class DriverStatus:
 class HexapodDriver:
     """Drives 18 servos on a :class:`ServoBus` as a ``JointBackend`` (send, read, close).
 
+    The servos move in wall time (:attr:`realtime`): ``GaitPlanner.run`` sends a plan's
+    targets to it one control period apart, within its rate limit (:attr:`max_step`). With
+    no pose sensor on the robot, the run's ``observe`` is :class:`~hexplan.model.LegOdometry`'s.
+
     Args:
         bus: The bus.
         calibration: Joint ↔ tick mapping and joint limits.
@@ -79,6 +83,15 @@ class HexapodDriver:
         sit_pose: (6, 3) joint angles of the sitting posture [rad] (for the watchdog's sit);
             default: the calibration's limit midpoints.
     """
+
+    #: A back-end that moves in wall time: a run paces its targets (``GaitPlanner.run``).
+    realtime = True
+
+    @property
+    def max_step(self) -> float:
+        """The most any joint moves per command [rad] (the rate limit,
+        ``DriverConfig.max_step``): ``GaitPlanner.run`` spaces a plan's targets within it."""
+        return self.config.max_step
 
     def __init__(
         self,

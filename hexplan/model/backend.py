@@ -23,7 +23,14 @@ class JointState:
 
 @runtime_checkable
 class JointBackend(Protocol):
-    """What the planner drives: send joint targets, read joint state, close."""
+    """What the planner drives: send joint targets, read joint state, close.
+
+    A back-end that moves in wall time (hardware) says so with a true ``realtime``
+    attribute: ``GaitPlanner.run`` then sends the targets a control period apart. A
+    simulator's ``send`` advances its own clock by the period, and it has none (or False).
+    A back-end with a rate limit says how far a joint may move per target with a
+    ``max_step`` attribute [rad]: the run spaces the plan's targets within it.
+    """
 
     def send(self, q: Any) -> None:
         """Command joint targets (6, 3) [rad]."""
