@@ -52,6 +52,26 @@ def test_hw_stand_example_runs_on_the_emulator() -> None:
     assert summary["success"] and summary["emulated"]
 
 
+def test_hw_walk_example_walks_the_planner_on_the_emulator() -> None:
+    """The planner's steps through the driver to 18 emulated servos, paced in wall time and
+    within the driver's rate limit, the body's pose from leg odometry: it gets there, the
+    odometry where the plan put the body, the joints near the last target."""
+    out = subprocess.run(
+        [sys.executable, str(ROOT / "examples" / "hw_walk.py"), "--planner", "tripod",
+         "--distance", "0.06", "--steps", "4"],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        check=False,
+    )  # fmt: skip
+    assert out.returncode == 0, out.stderr[-2000:]
+    summary = json.loads(out.stdout.strip().splitlines()[-1])
+    assert summary["success"] and summary["emulated"] and summary["driver_fault"] == ""
+    assert summary["distance_m"] >= 0.06 and summary["steps"] <= 4
+    assert summary["odometry_vs_plan_mm"] < 2.0 and summary["joint_lag_rad"] < 0.05
+    assert summary["wall_time_s"] >= 0.6 * summary["steps"]  # paced: each step's 0.6 s
+
+
 def run_demo_script(name: str, out: Path, *args: str) -> dict[str, Any]:
     """``examples/NAME_demo.py --out OUT ARGS`` in a fresh process; its JSON summary (the
     demo exits 0 only when the robot crossed)."""
