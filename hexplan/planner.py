@@ -962,6 +962,7 @@ class GaitPlanner:
         fell: Callable[[], str] | None = None,
         pose: Callable[[], BodyPose] | None = None,
         realtime: bool | None = None,
+        scan: Callable[[BodyPose], PointCloud] | None = None,
     ) -> Episode:
         """Walk until the body passes ``target_x`` [m].
 
@@ -992,6 +993,9 @@ class GaitPlanner:
             realtime: Send the targets a control period apart in wall time; default: the
                 back-end's ``realtime`` attribute (False where it has none: a simulator
                 steps its own clock at each target).
+            scan: Returns the lidar's point cloud at the measured body pose (the robot's own
+                sensor, body frame), once per step; None: the simulated lidar scans the
+                planner's terrain.
         """
         paced = bool(getattr(backend, "realtime", False)) if realtime is None else realtime
         period = self.config.control_period
@@ -1012,7 +1016,7 @@ class GaitPlanner:
         for n in range(max_steps):
             q_meas = backend.read().q
             state = RobotState(body, np.asarray(feet, dtype=float), q_meas, n)
-            plan = self.plan_step(state)
+            plan = self.plan_step(state, None if scan is None else scan(body))
             if plan is None:
                 ep.reason = f"no feasible step at x = {body.position[0]:.2f} m"
                 if self.infeasible:

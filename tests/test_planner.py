@@ -29,6 +29,7 @@ from hexplan.planner import (
 )
 from hexplan.sim import RobotState
 from hexplan.terrain import Terrain, TerrainKind
+from hexplan.terrain.lidar import Lidar
 
 
 @pytest.fixture(scope="module")
@@ -153,6 +154,35 @@ def test_a_rate_limited_back_end_gets_targets_within_its_limit(robot: Hexapod) -
     assert rows == sorted(rows)  # the plan's own targets, in order
     with pytest.raises(InvalidInputError, match="max_step"):
         gp.run(_Servos(robot, realtime=False, max_step=0.0), Kinematic(gp).observe, 1.0)
+
+
+def test_a_walk_plans_from_the_robots_own_scans(robot: Hexapod) -> None:
+    """``run(..., scan=...)`` plans each step from the cloud the robot's lidar returns at
+    the measured pose (here the simulated lidar, called from outside): the same walk as the
+    planner's own scans, one scan a step."""
+    terrain = Terrain.step(0.05, start=0.5)
+    runs = []
+    for own in (False, True):
+        gp = GaitPlanner(robot, terrain, GaitPlannerConfig(planner="classical"))
+        lidar = Lidar(gp.lidar.config)
+        poses: list[BodyPose] = []
+
+        def scan(body: BodyPose, lidar: Lidar = lidar, poses: list[BodyPose] = poses) -> object:
+            poses.append(body)
+            return lidar.scan(terrain, body)
+
+        backend = MockBackend(robot.lower, robot.upper, robot.neutral_configuration())
+        ep = gp.run(backend, Kinematic(gp).observe, 0.8, max_steps=40, scan=scan if own else None)  # type: ignore[arg-type]
+        runs.append((ep, backend.commands, poses))
+    (ep0, cmd0, _), (ep1, cmd1, poses) = runs
+    assert ep1.success and ep1.reason == ep0.reason and ep1.phases == ep0.phases
+    assert len(cmd1) == len(cmd0) and all(
+        np.array_equal(a, b) for a, b in zip(cmd0, cmd1, strict=True)
+    )
+    assert len(poses) == len(ep1.phases)
+    assert [p.position.tolist() for p in poses] == [
+        ep1.body[i].position.tolist() for i in ep1.step_index
+    ]
 
 
 def test_a_slope_passed_long_ago_is_not_where_a_later_pitch_is(robot: Hexapod) -> None:
