@@ -11,8 +11,9 @@ the convolution as one matrix product, the heads, the members' mean and
 
 Its sums are not torch's (MKL's matrix products add in an order of their own, and these
 are vectorized: :func:`~hexplan._jit.reassociating_kernel`), so its
-joint scores differ from torch's in their last bits: by at most 7.2e-6 on greedy walks,
-the scores being of order 1 to 10. A choice is only handed on where that cannot matter:
+joint scores differ from torch's in their last bits: by at most 8.1e-6 on greedy walks,
+the scores being of order 1 to 10, and the differences a ranking compares by at most 4.8e-6
+(``benchmarks/compiled_pass.py``). A choice is only handed on where that cannot matter:
 where every two scores that the choice compares (each leg's best cell and its runner-up,
 and each phase and the next one in the ranking) lie at least :data:`MARGIN` apart, the
 compiled ranking is the network's own. Elsewhere (a near tie, or a score that is not a
@@ -38,12 +39,14 @@ from hexplan.rl.networks import GaitQEnsemble, GaitQNetwork
 
 __all__ = ["MARGIN", "CompiledScores", "Ranking"]
 
-#: The least difference between two compared scores for the compiled ranking to stand: 14
-#: times the largest difference from torch's joint scores measured (7.2e-6, over 872 states
-#: of greedy walks on every kind and a course walk; the differences are float32 round-off,
-#: spread some 2e-6). A choice could only part from torch's if two scores' differences
-#: together passed it. Near ties are rare above it: torch decides 3 % of the planner's
-#: first tries and 8 % of ``act``'s choices (every leg's cell), against 36 and 56 % at 1e-3.
+#: The least difference between two compared scores for the compiled ranking to stand: 21
+#: times the largest difference from torch's of what a ranking compares (4.8e-6 between two
+#: phases next in the ranking, 2.4e-6 between two of a leg's best cells; a joint score
+#: itself within 8.1e-6), over 4,534 states: greedy walks of every shipped policy and random
+#: observations (``benchmarks/compiled_pass.py``; the differences are float32 round-off). A
+#: choice could only part from torch's if a compared difference's error passed it. Near ties
+#: are rare above it: torch decides 3 % of the planner's first tries and 8 % of ``act``'s
+#: choices (every leg's cell), against 36 and 56 % at 1e-3.
 MARGIN = 1e-4
 
 # the order of one member's parameters as the kernel reads them (torch's names), each a view
