@@ -23,6 +23,7 @@ import time
 
 import numpy as np
 
+from hexplan import warm
 from hexplan.hw import Calibration, DriverConfig, HexapodDriver, ServoBus, ServoBusEmulator
 from hexplan.model import BodyPose, Hexapod, LegOdometry
 from hexplan.model.backend import MockBackend
@@ -121,16 +122,20 @@ def _rehearse(
     steps: int,
 ) -> None:
     """The same walk on a mock back-end that reaches every target at once, each step's
-    plan taken as measured (every kernel the walk needs compiled or loaded)."""
+    plan taken as measured (every kernel the walk needs compiled or loaded; on a fresh
+    install with a second core, a warm run compiles the later ones beside it)."""
     rehearsal = GaitPlanner(robot, terrain, config)
 
     def observe() -> tuple[BodyPose, np.ndarray]:
         p = rehearsal.last_plan
         return (start.body, start.feet) if p is None else (p.body[-1], p.feet[-1])
 
-    rehearsal.run(
-        MockBackend(robot.lower, robot.upper, start.q), observe, distance, max_steps=steps
-    )
+    helper = warm.start()
+    try:
+        mock = MockBackend(robot.lower, robot.upper, start.q)
+        rehearsal.run(mock, observe, distance, max_steps=steps)
+    finally:
+        warm.stop(helper)
 
 
 def _ramp(driver: HexapodDriver, goal: np.ndarray, seconds: float) -> float:
