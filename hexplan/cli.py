@@ -1,6 +1,7 @@
 """The hexplan command line.
 
-``hexplan hw scan|ping|read|stand|sit|torque-off|calibrate`` talks to the servos;
+``hexplan hw scan|ping|read|stand|sit|torque-off|calibrate|walk`` talks to the servos (``walk``:
+the planner walks on them, :func:`hexplan.hw.walk`);
 ``hexplan train --terrain KIND`` trains a gait policy; ``hexplan evaluate`` compares the
 shipped policies with the classical and tripod planners in the quasi-static simulator;
 ``hexplan validate`` runs all three planners in pybullet.
@@ -73,6 +74,19 @@ def _hw(args: argparse.Namespace) -> int:
             print(f"written {out}")
             return 0
         robot = Hexapod()
+        if args.command == "walk":
+            from hexplan.hw import walk
+
+            def step(n: int, plan: object, x: float) -> None:
+                who = getattr(plan, "chosen_by", "")
+                print(f"step {n + 1}: {who}, body at x = {x * 1e3:.0f} mm", flush=True)
+
+            done = walk(
+                bus, cal, planner=args.planner, distance=args.distance, max_steps=args.steps,
+                robot=robot, on_step=step,
+            )  # fmt: skip
+            print(json.dumps(done.summary()))
+            return 0 if done.success else 1
         height = 0.12 if args.command == "stand" else 0.05  # [m]
         goal = robot.neutral_configuration(height)
         driver = HexapodDriver(
@@ -94,7 +108,8 @@ def build_parser() -> argparse.ArgumentParser:
     sub = ap.add_subparsers(dest="group", required=True)
     hw = sub.add_parser("hw", help="talk to the Feetech servos")
     hw.add_argument(
-        "command", choices=["scan", "ping", "read", "stand", "sit", "torque-off", "calibrate"]
+        "command",
+        choices=["scan", "ping", "read", "stand", "sit", "torque-off", "calibrate", "walk"],
     )
     hw.add_argument(
         "--port", required=True, help="serial device or pyserial URL, e.g. /dev/ttyUSB0"
@@ -108,6 +123,12 @@ def build_parser() -> argparse.ArgumentParser:
     hw.add_argument("--last", type=int, default=253, help="scan to this id")
     hw.add_argument("--seconds", type=float, default=3.0, help="stand/sit ramp duration [s]")
     hw.add_argument("--output", help="calibrate: where to write the calibration")
+    hw.add_argument(
+        "--planner", choices=["learned", "classical", "tripod"], default="learned",
+        help="walk: who plans the steps",
+    )  # fmt: skip
+    hw.add_argument("--distance", type=float, default=0.2, help="walk: how far along x [m]")
+    hw.add_argument("--steps", type=int, default=12, help="walk: the most gait steps")
     for name, text in (
         ("train", "train a gait policy (hexplan train --help)"),
         ("evaluate", "evaluate the shipped policies (hexplan evaluate --help)"),

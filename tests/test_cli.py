@@ -35,6 +35,17 @@ def test_hw_stand_and_sit(capsys: pytest.CaptureFixture[str]) -> None:
         assert all(s._get("torque_enable") == 1 for s in emu.servos.values())  # standing holds
 
 
+def test_hw_walk(capsys: pytest.CaptureFixture[str]) -> None:
+    with ServoBusEmulator(ids=range(1, 19)) as emu:
+        argv = ["hw", "walk", "--port", emu.port, "--planner", "tripod", "--distance", "0.06"]
+        assert main([*argv, "--steps", "4"]) == 0
+        assert all(s._get("torque_enable") == 0 for s in emu.servos.values())  # sat down
+    out = capsys.readouterr().out.splitlines()
+    summary = json.loads(out[-1])
+    assert summary["success"] and summary["distance_m"] >= 0.06
+    assert out[0].startswith("step 1: tripod")
+
+
 def test_errors_are_one_clear_line(capsys: pytest.CaptureFixture[str]) -> None:
     assert main(["hw", "scan", "--port", "/dev/does-not-exist"]) == 2
     assert "hexplan: cannot open servo port '/dev/does-not-exist'" in capsys.readouterr().err

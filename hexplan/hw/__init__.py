@@ -1,8 +1,9 @@
 """Drive the servo prototype: Feetech protocol, bus, calibration, safety, emulator.
 
 ``GaitPlanner.run(HexapodDriver(...), LegOdometry(...).observer(driver, planner), x)`` walks
-the planner on the servos (``examples/hw_walk.py``): the targets paced in wall time within the
-driver's rate limit, the body's pose from leg odometry (:class:`hexplan.model.LegOdometry`).
+the planner on the servos: the targets paced in wall time within the driver's rate limit, the
+body's pose from leg odometry (:class:`hexplan.model.LegOdometry`); :func:`walk` does it all
+(rehearsed, stood up, walked, sat down: ``hexplan hw walk``, ``examples/hw_walk.py``).
 """
 
 from hexplan.errors import (
@@ -26,6 +27,7 @@ from hexplan.hw.protocol import (
     PacketParser,
     StatusError,
 )
+from hexplan.hw.walking import HardwareWalk, walk
 
 __all__ = [
     "BAUD_RATE",
@@ -38,6 +40,7 @@ __all__ = [
     "DriverConfig",
     "EmulatedServo",
     "Faults",
+    "HardwareWalk",
     "HexapodDriver",
     "Instruction",
     "JointCalibration",
@@ -55,4 +58,5 @@ __all__ = [
     "StatusError",
     "calibrate",
     "series",
+    "walk",
 ]

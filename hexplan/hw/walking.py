@@ -1,0 +1,185 @@
+"""The planner walking on the servos: rehearse, stand, walk with leg odometry, sit.
+
+:func:`walk` is what ``hexplan hw walk`` and ``examples/hw_walk.py`` run: the walk rehearsed
+first on a mock back-end (a fresh install's first plans compile the planner's kernels, far
+longer than the driver's watchdog waits for a command; a warm run compiles the later ones
+beside it), then the driver started, the robot ramped to the planner's standing pose, the walk
+(``GaitPlanner.run``: the targets paced in wall time within the driver's rate limit, the
+body's pose from :class:`~hexplan.model.LegOdometry`), and the robot sat down and released,
+also when the walk fails or raises.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from hexplan._validation import FloatArray
+from hexplan.hw.bus import ServoBus
+from hexplan.hw.calibration import Calibration
+from hexplan.hw.driver import DriverConfig, HexapodDriver
+
+if TYPE_CHECKING:
+    from hexplan.model import Hexapod
+    from hexplan.planner import Episode, GaitPlannerConfig
+    from hexplan.sim import RobotState
+    from hexplan.terrain import Terrain
+
+__all__ = ["HardwareWalk", "ramp", "rehearse", "walk"]
+
+
+@dataclass(frozen=True, slots=True)
+class HardwareWalk:
+    """How a walk on the servos went.
+
+    Attributes:
+        episode: The run's record (its ``success`` and ``reason``, phases, footholds, ...).
+        distance: How far the body went along x by the odometry [m].
+        odometry_vs_plan: The odometry's body from where the last plan ended it [m].
+        stand_error: The largest joint error left by the ramp to the standing pose [rad].
+        joint_lag: The measured joints from the last target, after the walk [rad].
+        wall_time: The walk's wall time [s].
+        fault: The driver's latched fault ('' where none).
+    """
+
+    episode: Episode
+    distance: float
+    odometry_vs_plan: float
+    stand_error: float
+    joint_lag: float
+    wall_time: float
+    fault: str
+
+    @property
+    def success(self) -> bool:
+        """The walk reached its distance, and the driver did not fault."""
+        return bool(self.episode.success) and not self.fault
+
+    def summary(self) -> dict[str, Any]:
+        """The figures as a JSON-ready dict (mm, rad, s)."""
+        return {
+            "success": self.success,
+            "reason": self.episode.reason,
+            "steps": len(self.episode.phases),
+            "distance_m": round(self.distance, 4),
+            "odometry_vs_plan_mm": round(self.odometry_vs_plan * 1e3, 2),
+            "stand_error_rad": round(self.stand_error, 4),
+            "joint_lag_rad": round(self.joint_lag, 4),
+            "wall_time_s": round(self.wall_time, 2),
+            "driver_fault": self.fault,
+        }
+
+
+def walk(
+    bus: ServoBus,
+    calibration: Calibration,
+    *,
+    planner: str = "learned",
+    terrain: Terrain | None = None,
+    distance: float = 0.2,
+    max_steps: int = 12,
+    robot: Hexapod | None = None,
+    config: GaitPlannerConfig | None = None,
+    driver_config: DriverConfig | None = None,
+    on_step: Callable[[int, Any, float], None] | None = None,
+) -> HardwareWalk:
+    """Walk ``distance`` [m] along x on the servos of ``bus``: rehearsed on a mock first,
+    then stood up, walked (at most ``max_steps`` gait steps) and sat down.
+
+    Args:
+        bus: The open bus.
+        calibration: Joint ↔ tick mapping and limits.
+        planner: ``"learned"``, ``"classical"`` or ``"tripod"`` (where ``config`` is not given).
+        terrain: The ground the planner plans on (its map); default flat.
+        robot: The kinematic model (default :class:`~hexplan.model.Hexapod`'s).
+        config: The planner's settings (default: ``GaitPlannerConfig(planner=planner)``).
+        driver_config: The driver's safety settings (default: a 0.5 s watchdog).
+        on_step: Called after each step with its index, its plan and the odometry's x [m].
+    """
+    from hexplan.model import Hexapod, LegOdometry
+    from hexplan.planner import GaitPlanner, GaitPlannerConfig
+    from hexplan.terrain import Terrain
+
+    robot = robot or Hexapod()
+    terrain = terrain or Terrain.flat()
+    config = config or GaitPlannerConfig(planner=planner)  # type: ignore[arg-type]
+    start = GaitPlanner(robot, terrain, config).sim.reset(0.0)  # standing, over the origin
+    rehearse(robot, terrain, config, start, distance, max_steps)
+    gp = GaitPlanner(robot, terrain, config)
+    driver = HexapodDriver(bus, calibration, driver_config or DriverConfig(watchdog_timeout=0.5))
+    driver.start()
+    try:
+        stand_error = ramp(driver, start.q, seconds=5.0)
+        odo = LegOdometry(robot, start.body, driver.read().q)
+
+        def stepped(n: int, plan: Any, _: Any) -> None:
+            if on_step is not None:
+                on_step(n, plan, float(odo.body.position[0]))
+
+        t0 = time.monotonic()
+        ep = gp.run(
+            driver, odo.observer(driver, gp), distance, max_steps=max_steps, on_step=stepped
+        )
+        wall = time.monotonic() - t0
+        last = gp.last_plan
+        lag = float(np.max(np.abs(driver.read().q - last.q[-1]))) if last is not None else 0.0
+    finally:
+        if driver.status.started:
+            driver.sit()
+        driver.close(release=True)
+    planned = last.body[-1].position if last is not None else start.body.position
+    return HardwareWalk(
+        ep,
+        float(odo.body.position[0]),
+        float(np.linalg.norm(odo.body.position - planned)),
+        stand_error,
+        lag,
+        wall,
+        driver.status.fault,
+    )
+
+
+def rehearse(
+    robot: Hexapod,
+    terrain: Terrain,
+    config: GaitPlannerConfig,
+    start: RobotState,
+    distance: float,
+    max_steps: int,
+) -> Episode:
+    """The same walk on a mock back-end that reaches every target at once, each step's plan
+    taken as measured: every kernel the walk needs compiled or loaded (on a fresh install
+    with a second core, a warm run compiles the later ones beside it)."""
+    from hexplan import warm
+    from hexplan.model import BodyPose
+    from hexplan.model.backend import MockBackend
+    from hexplan.planner import GaitPlanner
+
+    rehearsal = GaitPlanner(robot, terrain, config)
+
+    def observe() -> tuple[BodyPose, FloatArray]:
+        p = rehearsal.last_plan
+        return (start.body, start.feet) if p is None else (p.body[-1], p.feet[-1])
+
+    helper = warm.start()
+    try:
+        mock = MockBackend(robot.lower, robot.upper, start.q)
+        return rehearsal.run(mock, observe, distance, max_steps=max_steps)
+    finally:
+        warm.stop(helper)
+
+
+def ramp(driver: HexapodDriver, goal: FloatArray, seconds: float) -> float:
+    """Command ``goal`` at 50 Hz (the driver's rate limit ramps it) until the joints are
+    within 0.01 rad of it or ``seconds`` pass; the largest error left [rad]."""
+    end = time.monotonic() + seconds
+    error = np.inf
+    while time.monotonic() < end and error > 0.01:
+        driver.send(goal)
+        time.sleep(0.02)
+        error = float(np.max(np.abs(driver.read().q - goal)))
+    return float(error)

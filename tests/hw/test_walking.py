@@ -1,0 +1,51 @@
+"""The planner walking on emulated servos (hexplan.hw.walk): paced, within the rate limit,
+the body's pose from leg odometry; sat down and released however the walk ends."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from hexplan.errors import ServoError
+from hexplan.hw import Calibration, DriverConfig, Instruction, ServoBus, ServoBusEmulator, walk
+from hexplan.model import Hexapod
+
+ROBOT = Hexapod()
+CAL = Calibration.default(ROBOT.lower, ROBOT.upper)
+
+
+def test_the_planner_walks_on_the_servos() -> None:
+    seen: list[float] = []
+    with ServoBusEmulator(ids=CAL.ids) as emu, ServoBus(emu.port) as bus:
+        done = walk(
+            bus, CAL, planner="tripod", distance=0.06, max_steps=4, robot=ROBOT,
+            on_step=lambda n, plan, x: seen.append(x),
+        )  # fmt: skip
+        writes = emu.packets(Instruction.SYNC_WRITE)
+        torque = [s._get("torque_enable") for s in emu.servos.values()]
+    assert done.success and done.episode.reason == "reached", done.summary()
+    assert done.distance >= 0.06 and len(seen) == len(done.episode.phases) <= 4
+    assert np.all(np.diff(seen) > 0)  # forward every step, by the odometry
+    assert done.odometry_vs_plan < 0.002 and done.joint_lag < 0.05 and done.stand_error < 0.01
+    assert done.wall_time >= 0.6 * len(seen)  # paced: each step's 0.6 s at least
+    assert len(writes) >= 30 * len(seen)  # every target went out
+    assert torque == [0] * 18  # sat down and released
+    s = done.summary()
+    assert s["success"] and s["steps"] == len(seen) and s["driver_fault"] == ""
+
+
+def test_a_servo_that_stops_answering_mid_walk_sits_the_robot_down() -> None:
+    """A servo falls silent after the first step: the walk raises the bus's error, and the
+    robot is sat down and its torque released all the same."""
+    with ServoBusEmulator(ids=CAL.ids) as emu, ServoBus(emu.port, timeout=0.01) as bus:
+
+        def fail(n: int, plan: object, x: float) -> None:
+            emu.inject(5, no_reply=True)
+
+        with pytest.raises(ServoError):
+            walk(
+                bus, CAL, planner="tripod", distance=0.2, max_steps=6, robot=ROBOT,
+                driver_config=DriverConfig(watchdog_timeout=0.5), on_step=fail,
+            )  # fmt: skip
+        torque = [s._get("torque_enable") for s in emu.servos.values()]
+    assert torque == [0] * 18
