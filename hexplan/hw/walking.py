@@ -151,23 +151,21 @@ def rehearse(
     distance: float,
     max_steps: int,
 ) -> Episode:
-    """The same walk on a mock back-end that reaches every target at once, each step's plan
-    taken as measured: every kernel the walk needs compiled or loaded (on a fresh install
-    with a second core, a warm run compiles the later ones beside it)."""
+    """The same walk on a mock back-end that reaches every target at once, observed by leg
+    odometry from the joints it reads back as the servos' are: every kernel the walk needs
+    compiled or loaded, for the arrays the walk gives them (on a fresh install with a second
+    core, a warm run compiles the later ones beside it)."""
     from hexplan import warm
-    from hexplan.model import BodyPose
+    from hexplan.model import LegOdometry
     from hexplan.model.backend import MockBackend
     from hexplan.planner import GaitPlanner
 
     rehearsal = GaitPlanner(robot, terrain, config)
-
-    def observe() -> tuple[BodyPose, FloatArray]:
-        p = rehearsal.last_plan
-        return (start.body, start.feet) if p is None else (p.body[-1], p.feet[-1])
-
     helper = warm.start()
     try:
         mock = MockBackend(robot.lower, robot.upper, start.q)
+        odometry = LegOdometry(robot, start.body, mock.read().q)
+        observe = odometry.observer(mock, rehearsal)
         return rehearsal.run(mock, observe, distance, max_steps=max_steps)
     finally:
         warm.stop(helper)
