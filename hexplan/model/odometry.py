@@ -8,7 +8,10 @@ least-squares fit, three feet or more): that is the body's pose. Every foot's wo
 is then read through it, so a foot that has just landed stands where it landed at the next
 update. An IMU's roll and pitch, where there is one, replace the fit's (they do not drift);
 the yaw and the position are the fit's. Like any odometry it drifts where the standing feet
-slip.
+move: it holds each foot sphere's centre, which moves as the sphere rolls over the ground and
+where it slips (in pybullet, 5-8 % of the distance walked on level ground and an 80 mm step,
+the estimate running ahead of the body, and far more on the paper's 33° slope:
+``benchmarks/odometry.py``).
 
 ``GaitPlanner.run`` takes :meth:`LegOdometry.observer` as its ``observe``::
 
