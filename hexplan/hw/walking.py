@@ -25,7 +25,7 @@ from hexplan.hw.driver import DriverConfig, HexapodDriver
 
 if TYPE_CHECKING:
     from hexplan.model import Hexapod
-    from hexplan.planner import Episode, GaitPlannerConfig
+    from hexplan.planner import Episode, GaitPlannerConfig, PlannerName
     from hexplan.sim import RobotState
     from hexplan.terrain import Terrain
 
@@ -78,7 +78,7 @@ def walk(
     bus: ServoBus,
     calibration: Calibration,
     *,
-    planner: str = "learned",
+    planner: PlannerName = "learned",
     terrain: Terrain | None = None,
     distance: float = 0.2,
     max_steps: int = 12,
@@ -106,10 +106,10 @@ def walk(
 
     robot = robot or Hexapod()
     terrain = terrain or Terrain.flat()
-    config = config or GaitPlannerConfig(planner=planner)  # type: ignore[arg-type]
-    start = GaitPlanner(robot, terrain, config).sim.reset(0.0)  # standing, over the origin
-    rehearse(robot, terrain, config, start, distance, max_steps)
+    config = config or GaitPlannerConfig(planner=planner)
     gp = GaitPlanner(robot, terrain, config)
+    start = gp.sim.reset(0.0)  # standing, over the origin
+    rehearse(robot, terrain, config, start, distance, max_steps)
     driver = HexapodDriver(bus, calibration, driver_config or DriverConfig(watchdog_timeout=0.5))
     driver.start()
     try:
