@@ -32,14 +32,14 @@ def test_hw_stand_and_sit(capsys: pytest.CaptureFixture[str]) -> None:
     with ServoBusEmulator(ids=range(1, 19)) as emu:
         assert main(["hw", "stand", "--port", emu.port, "--seconds", "1.5"]) == 0
         assert json.loads(capsys.readouterr().out.splitlines()[-1])["done"] == "stand"
-        assert all(s._get("torque_enable") == 1 for s in emu.servos.values())  # standing holds
+        assert emu.settle() and all(emu.torque_enabled().values())  # standing holds
 
 
 def test_hw_walk(capsys: pytest.CaptureFixture[str]) -> None:
     with ServoBusEmulator(ids=range(1, 19)) as emu:
         argv = ["hw", "walk", "--port", emu.port, "--planner", "tripod", "--distance", "0.06"]
         assert main([*argv, "--steps", "4"]) == 0
-        assert all(s._get("torque_enable") == 0 for s in emu.servos.values())  # sat down
+        assert emu.settle() and not any(emu.torque_enabled().values())  # sat down
     out = capsys.readouterr().out.splitlines()
     summary = json.loads(out[-1])
     assert summary["success"] and summary["distance_m"] >= 0.06

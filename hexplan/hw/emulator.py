@@ -163,6 +163,7 @@ class ServoBusEmulator:
         self._lock = threading.Lock()
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
+        self._busy = False  # the bus thread holds bytes it has read and not yet handled
         self._master = -1
         self._slave = -1
         self.port = ""
@@ -232,6 +233,26 @@ class ServoBusEmulator:
             time.sleep(0.001)
         return self.packets(instruction)
 
+    def settle(self, timeout: float = 1.0) -> bool:
+        """Wait until every byte written to the line has been read and handled (a broadcast
+        or SYNC_WRITE gets no reply, so the host returns before the servos see it); False if
+        the line was still busy after ``timeout`` [s]."""
+        deadline = time.monotonic() + timeout
+        while True:
+            with self._lock:
+                busy = self._busy
+            if not busy and self._master >= 0:
+                pending, _, _ = select.select([self._master], [], [], 0)
+                if not pending:
+                    return True
+            if time.monotonic() >= deadline:
+                return False
+            time.sleep(0.001)
+
+    def torque_enabled(self) -> dict[int, bool]:
+        """id → whether the servo's torque is on, as last written."""
+        return {sid: bool(s._get("torque_enable")) for sid, s in self.servos.items()}
+
     def packets(self, instruction: int | None = None) -> list[Packet]:
         """Received packets, optionally only those of one instruction."""
         with self._lock:
@@ -246,6 +267,8 @@ class ServoBusEmulator:
                 return
             if not ready:
                 continue
+            with self._lock:
+                self._busy = True
             try:
                 data = os.read(self._master, 4096)
             except OSError:
@@ -254,6 +277,8 @@ class ServoBusEmulator:
                 self._handle(pkt)
                 with self._lock:
                     self.received.append(pkt)
+            with self._lock:
+                self._busy = False
 
     def _reply(self, servo: EmulatedServo, params: bytes = b"") -> None:
         f = servo.faults

@@ -14,7 +14,7 @@ from hexplan.errors import (
     ServoProtocolError,
     ServoTimeoutError,
 )
-from hexplan.hw import Instruction, ServoBus, ServoBusEmulator
+from hexplan.hw import BROADCAST_ID, Instruction, ServoBus, ServoBusEmulator
 
 
 @pytest.fixture
@@ -72,6 +72,25 @@ def test_sync_write_is_one_packet_and_sync_read_reads_all(
     assert len(emu.packets()) == before + 1
     assert emu.packets()[-1].code == Instruction.SYNC_WRITE
     assert bus.sync_read_positions(ids) == {sid: 2000 + sid for sid in ids}
+
+
+def test_settle_waits_until_a_broadcast_without_reply_is_handled(
+    emu: ServoBusEmulator, bus: ServoBus
+) -> None:
+    """A broadcast gets no reply, so the host returns before the servos act on it; settle()
+    waits for the emulator to have read and handled every byte on the line."""
+    for sid in emu.servos:
+        bus.torque(sid, True)
+    assert all(emu.torque_enabled().values())
+    for _ in range(20):  # each round: on (with replies), then a broadcast off
+        bus.torque(BROADCAST_ID, False)
+        assert emu.settle(timeout=2.0)
+        assert not any(emu.torque_enabled().values())
+        bus.torque(1, True)
+    emu.stop()
+    t0 = time.monotonic()
+    assert not emu.settle(timeout=0.05)  # a stopped emulator never settles
+    assert time.monotonic() - t0 < 1.0
 
 
 def test_no_reply_is_a_timeout_error(emu: ServoBusEmulator, bus: ServoBus) -> None:

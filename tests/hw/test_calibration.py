@@ -97,5 +97,6 @@ def test_guided_zeroing_records_present_positions(cal: Calibration) -> None:
         said: list[str] = []
         new = calibrate(bus, cal, prompt=lambda _: "", say=said.append)
         assert [j.zero for j in new.joints] == [2000 + 5 * sid for sid in range(1, 19)]
-        assert all(s._get("torque_enable") == 0 for s in emu.servos.values())
+        assert emu.settle()
+        assert not any(emu.torque_enabled().values())
         assert "Zeros recorded for 18 servos." in said

@@ -59,8 +59,8 @@ def test_driver_is_a_joint_backend(rig, robot: Hexapod) -> None:  # type: ignore
     np.testing.assert_allclose(driver.read().q, q, atol=2 / cal.joints[0].ticks_per_radian)
     driver.close()
     emu.wait_for(1, Instruction.WRITE)
-    time.sleep(0.02)
-    assert all(s._get("torque_enable") == 0 for s in emu.servos.values())
+    assert emu.settle()
+    assert not any(emu.torque_enabled().values())
 
 
 commands = st.lists(
@@ -133,8 +133,8 @@ def test_watchdog_fires_within_its_deadline_and_releases_torque(
     fired = driver.status.watchdog_fired_at
     assert fired is not None
     assert 0.1 <= fired - last <= 0.1 + 0.03  # timeout plus one check period and scheduling
-    time.sleep(0.05)
-    assert all(s._get("torque_enable") == 0 for s in emu.servos.values())
+    assert emu.settle()
+    assert not any(emu.torque_enabled().values())
     with pytest.raises(ServoError, match="watchdog stopped the robot"):
         driver.send(np.zeros((6, 3)))
     driver.start()  # and it can be started again
@@ -185,8 +185,8 @@ def test_estop_latches_and_broadcasts_torque_off(rig) -> None:  # type: ignore[n
     driver = HexapodDriver(bus, cal, DriverConfig(watchdog_timeout=10.0))
     driver.start()
     driver.estop("operator")
-    time.sleep(0.02)
-    assert all(s._get("torque_enable") == 0 for s in emu.servos.values())
+    assert emu.settle()
+    assert not any(emu.torque_enabled().values())
     off = [p for p in emu.packets(Instruction.WRITE) if p.servo_id == 0xFE]
     assert off and off[-1].params == bytes((40, 0))
     with pytest.raises(ServoError, match=r"e-stop latched \(operator\)"):
@@ -242,7 +242,7 @@ def test_sit_ramps_down_within_the_rate_limit_then_releases(rig, robot: Hexapod)
     final = cal.ticks_from_radians(sit)
     emu.wait_for(len(sent), Instruction.SYNC_WRITE)
     assert goals_sent(emu)[-1] == final
-    time.sleep(0.02)
-    assert all(s._get("torque_enable") == 0 for s in emu.servos.values())
+    assert emu.settle()
+    assert not any(emu.torque_enabled().values())
     with pytest.raises(ServoError, match="not started"):
         driver.send(sit)

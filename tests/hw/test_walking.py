@@ -21,15 +21,16 @@ def test_the_planner_walks_on_the_servos() -> None:
             bus, CAL, planner="tripod", distance=0.06, max_steps=4, robot=ROBOT,
             on_step=lambda n, plan, x: seen.append(x),
         )  # fmt: skip
+        settled = emu.settle()  # the release is a broadcast: no reply to wait on
         writes = emu.packets(Instruction.SYNC_WRITE)
-        torque = [s._get("torque_enable") for s in emu.servos.values()]
+        torque = emu.torque_enabled()
     assert done.success and done.episode.reason == "reached", done.summary()
     assert done.distance >= 0.06 and len(seen) == len(done.episode.phases) <= 4
     assert np.all(np.diff(seen) > 0)  # forward every step, by the odometry
     assert done.odometry_vs_plan < 0.002 and done.joint_lag < 0.05 and done.stand_error < 0.01
     assert done.wall_time >= 0.6 * len(seen)  # paced: each step's 0.6 s at least
     assert len(writes) >= 30 * len(seen)  # every target went out
-    assert torque == [0] * 18  # sat down and released
+    assert settled and not any(torque.values())  # sat down and released
     s = done.summary()
     assert s["success"] and s["steps"] == len(seen) and s["driver_fault"] == ""
 
@@ -47,5 +48,6 @@ def test_a_servo_that_stops_answering_mid_walk_sits_the_robot_down() -> None:
                 bus, CAL, planner="tripod", distance=0.2, max_steps=6, robot=ROBOT,
                 driver_config=DriverConfig(watchdog_timeout=0.5), on_step=fail,
             )  # fmt: skip
-        torque = [s._get("torque_enable") for s in emu.servos.values()]
-    assert torque == [0] * 18
+        settled = emu.settle()
+        torque = emu.torque_enabled()
+    assert settled and not any(torque.values()), torque
