@@ -124,9 +124,12 @@ def test_a_hardware_back_end_gets_the_targets_a_period_apart(robot: Hexapod) -> 
     gp = GaitPlanner(robot, Terrain.flat(), GaitPlannerConfig(planner="tripod"))
     ep = Kinematic(gp)
     gp.run(servos, ep.observe, 1.0, max_steps=2)
-    gaps = np.diff(servos.times)
-    assert len(servos.times) == 2 * 30
-    assert gaps.min() > 0.015 and np.median(gaps) == pytest.approx(0.02, abs=0.003)
+    times = np.array(servos.times) - servos.times[0]
+    assert len(times) == 2 * 30
+    # never ahead of its slot (one a little late, preempted, keeps the schedule: the next
+    # gap is shorter), and a period apart as a rule
+    assert np.all(times >= 0.02 * np.arange(len(times)) - 1e-3)
+    assert np.median(np.diff(times)) == pytest.approx(0.02, abs=0.003)
     fast = _Servos(robot, realtime=False)
     gp = GaitPlanner(robot, Terrain.flat(), GaitPlannerConfig(planner="tripod"))
     gp.run(fast, Kinematic(gp).observe, 1.0, max_steps=2, realtime=False)
