@@ -7,7 +7,8 @@ planning from pybullet's true body pose as the demos do. Beside it, leg odometry
 joints back from the simulated servos after every step (the legs that stood during it held)
 and estimates the body's pose as it would on the robot: how far it drifts from the truth
 (position, and the angles: roll and pitch, which an IMU would give, and yaw) with real
-contact, where standing feet may slip.
+contact, where standing feet may slip; and how far the standing feet's centres moved along x
+in a step (the median; negative: back), which the odometry takes to be zero.
 """
 
 from __future__ import annotations
@@ -38,8 +39,13 @@ def drift(terrain: Terrain, target_x: float) -> dict[str, float]:
         gp = GaitPlanner(robot, terrain, GaitPlannerConfig(planner="learned"))
         odometry = LegOdometry(robot, world.body_pose(), backend.read().q)
         errors: list[tuple[float, float, float]] = []
+        feet = [world.foot_positions()]
+        slips: list[float] = []  # [m] how far the standing feet's centres went, along x
 
         def on_step(n: int, plan: StepPlan, ep: object) -> None:
+            now, stand = world.foot_positions(), np.asarray(plan.action.phase.support)
+            slips.append(float((now - feet[0])[stand, 0].mean()))
+            feet[0] = now
             est, _ = odometry.update(backend.read().q, plan.action.phase.support)
             true = world.body_pose()
             d_rpy = np.angle(np.exp(1j * (est.rpy - true.rpy)))  # wrapped [rad]
@@ -67,6 +73,7 @@ def drift(terrain: Terrain, target_x: float) -> dict[str, float]:
         "worst": float(e[:, 0].max()),
         "tilt": float(e[:, 1].max()),
         "yaw": float(e[:, 2].max()),
+        "slip": float(np.median(slips)),
     }
 
 
@@ -74,15 +81,15 @@ def main() -> None:
     print("leg odometry against pybullet's true body pose, after every step (learned planner)")
     print(
         f"{'course':<16} {'steps':>5} {'walked':>8} {'error at the end':>17} {'largest':>8} "
-        f"{'per m walked':>13} {'roll/pitch':>11} {'yaw':>7}"
+        f"{'per m walked':>13} {'roll/pitch':>11} {'yaw':>7} {'feet moved a step':>18}"
     )
     for name, (terrain, target) in COURSES.items():
         r = drift(terrain, target)
         print(
             f"{name:<16} {r['steps']:>5.0f} {r['walked']:>6.2f} m {r['end'] * 1e3:>14.1f} mm "
             f"{r['worst'] * 1e3:>5.1f} mm {r['end'] / max(r['walked'], 1e-9) * 1e2:>11.1f} % "
-            f"{math.degrees(r['tilt']):>9.2f}° {math.degrees(r['yaw']):>5.2f}°"
-            + ("" if r["crossed"] else "  (did not cross)"),
+            f"{math.degrees(r['tilt']):>9.2f}° {math.degrees(r['yaw']):>5.2f}° "
+            f"{r['slip'] * 1e3:>+15.1f} mm" + ("" if r["crossed"] else "  (did not cross)"),
             flush=True,
         )
 

@@ -8,10 +8,11 @@ least-squares fit, three feet or more): that is the body's pose. Every foot's wo
 is then read through it, so a foot that has just landed stands where it landed at the next
 update. An IMU's roll and pitch, where there is one, replace the fit's (they do not drift);
 the yaw and the position are the fit's. Like any odometry it drifts where the standing feet
-move: it holds each foot sphere's centre, which moves as the sphere rolls over the ground and
-where it slips (in pybullet, 5-8 % of the distance walked on level ground and an 80 mm step,
-the estimate running ahead of the body, and far more on the paper's 33° slope:
-``benchmarks/odometry.py``).
+move: it holds each foot sphere's centre, and a sphere rolls and slips under the push. In
+pybullet the standing feet's centres go back 2.2 mm a step on level ground (median; the
+sphere's forward roll is the smaller part), so the estimate runs ahead of the body: 5-8 % of
+the distance walked on level ground and an 80 mm step, and far more where the feet slide on
+the paper's 33° slope (``benchmarks/odometry.py``).
 
 ``GaitPlanner.run`` takes :meth:`LegOdometry.observer` as its ``observe``::
 
