@@ -86,6 +86,7 @@ def walk(
     config: GaitPlannerConfig | None = None,
     driver_config: DriverConfig | None = None,
     on_step: Callable[[int, Any, float], None] | None = None,
+    imu: Callable[[], Any] | None = None,
 ) -> HardwareWalk:
     """Walk ``distance`` [m] along x on the servos of ``bus``: rehearsed on a mock first,
     then stood up, walked (at most ``max_steps`` gait steps) and sat down.
@@ -99,6 +100,8 @@ def walk(
         config: The planner's settings (default: ``GaitPlannerConfig(planner=planner)``).
         driver_config: The driver's safety settings (default: a 0.5 s watchdog).
         on_step: Called after each step with its index, its plan and the odometry's x [m].
+        imu: Returns the body's roll and pitch [rad] now, where the robot has an IMU: they
+            replace the odometry's own at every update (they do not drift).
     """
     from hexplan.model import Hexapod, LegOdometry
     from hexplan.planner import GaitPlanner, GaitPlannerConfig
@@ -122,7 +125,11 @@ def walk(
 
         t0 = time.monotonic()
         ep = gp.run(
-            driver, odo.observer(driver, gp), distance, max_steps=max_steps, on_step=stepped
+            driver,
+            odo.observer(driver, gp, imu=imu),
+            distance,
+            max_steps=max_steps,
+            on_step=stepped,
         )
         wall = time.monotonic() - t0
         last = gp.last_plan

@@ -14,10 +14,11 @@ sphere's forward roll is the smaller part), so the estimate runs ahead of the bo
 the distance walked on level ground and an 80 mm step, and far more where the feet slide on
 the paper's 33° slope (``benchmarks/odometry.py``).
 
-``GaitPlanner.run`` takes :meth:`LegOdometry.observer` as its ``observe``::
+``GaitPlanner.run`` takes :meth:`LegOdometry.observer` as its ``observe`` (``imu``, where
+the robot has one, returns its roll and pitch)::
 
     odometry = LegOdometry(robot, start_body, driver.read().q)
-    planner.run(driver, odometry.observer(driver, planner), target_x=1.0)
+    planner.run(driver, odometry.observer(driver, planner, imu=imu), target_x=1.0)
 """
 
 from __future__ import annotations
@@ -104,15 +105,27 @@ class LegOdometry:
         return body, self._feet.copy()
 
     def observer(
-        self, backend: JointBackend, planner: _Planned
+        self,
+        backend: JointBackend,
+        planner: _Planned,
+        *,
+        imu: Callable[[], Any] | None = None,
     ) -> Callable[[], tuple[BodyPose, FloatArray]]:
         """``GaitPlanner.run``'s ``observe``: reads the joints from ``backend`` and updates
-        with the legs the planner's last step stood on (all six before its first)."""
+        with the legs the planner's last step stood on (all six before its first).
+
+        Args:
+            backend: Where the joints are read back (``read().q``).
+            planner: The planner that walks (its ``last_plan`` says which legs stood).
+            imu: Returns the body's roll and pitch [rad] now, as an IMU measures them; they
+                replace the fit's at every update (:meth:`update`'s ``roll_pitch``).
+        """
 
         def observe() -> tuple[BodyPose, FloatArray]:
             plan = planner.last_plan
             support = np.ones(6, dtype=bool) if plan is None else plan.action.phase.support
-            return self.update(backend.read().q, support)
+            q = backend.read().q
+            return self.update(q, support, roll_pitch=None if imu is None else imu())
 
         return observe
 

@@ -16,10 +16,16 @@ CAL = Calibration.default(ROBOT.lower, ROBOT.upper)
 
 def test_the_planner_walks_on_the_servos() -> None:
     seen: list[float] = []
+    tilts: list[int] = []  # an IMU on level ground, read at every update
+
+    def imu() -> tuple[float, float]:
+        tilts.append(1)
+        return 0.0, 0.0
+
     with ServoBusEmulator(ids=CAL.ids) as emu, ServoBus(emu.port) as bus:
         done = walk(
             bus, CAL, planner="tripod", distance=0.06, max_steps=4, robot=ROBOT,
-            on_step=lambda n, plan, x: seen.append(x),
+            on_step=lambda n, plan, x: seen.append(x), imu=imu,
         )  # fmt: skip
         settled = emu.settle()  # the release is a broadcast: no reply to wait on
         writes = emu.packets(Instruction.SYNC_WRITE)
@@ -27,6 +33,7 @@ def test_the_planner_walks_on_the_servos() -> None:
     assert done.success and done.episode.reason == "reached", done.summary()
     assert done.distance >= 0.06 and len(seen) == len(done.episode.phases) <= 4
     assert np.all(np.diff(seen) > 0)  # forward every step, by the odometry
+    assert len(tilts) >= len(seen)
     assert done.odometry_vs_plan < 0.002 and done.joint_lag < 0.05 and done.stand_error < 0.01
     assert done.wall_time >= 0.6 * len(seen)  # paced: each step's 0.6 s at least
     assert len(writes) >= 30 * len(seen)  # every target went out

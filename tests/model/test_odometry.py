@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from numpy.typing import NDArray
 
 from hexplan.errors import InvalidInputError, NonFiniteError
 from hexplan.model import BodyPose, Hexapod, LegOdometry
@@ -113,3 +114,28 @@ def test_a_walk_observed_by_odometry_is_the_walk_planned() -> None:
     ep = gp.run(mock, odo.observer(mock, gp), 0.15, max_steps=12, on_step=on_step)
     assert ep.success, ep.reason
     assert len(errors) >= 3 and max(errors) < 1e-6
+
+
+def test_the_observer_takes_an_imus_roll_and_pitch_at_every_update() -> None:
+    """An IMU that reads 1° of roll and -2° of pitch throughout: every observed body has them,
+    and the walk planned from it still reaches its line."""
+    gp = GaitPlanner(ROBOT, Terrain.flat(), GaitPlannerConfig(planner="tripod"))
+    start = gp.sim.reset(0.0)
+    mock = MockBackend(ROBOT.lower, ROBOT.upper, start.q)
+    odo = LegOdometry(ROBOT, start.body, start.q)
+    tilt = np.radians([1.0, -2.0])
+    reads: list[int] = []
+
+    def imu() -> NDArray[np.float64]:
+        reads.append(1)
+        return tilt
+
+    observe = odo.observer(mock, gp, imu=imu)
+    body, _ = observe()
+    np.testing.assert_allclose(body.rpy[:2], tilt, atol=1e-12)
+    ep = gp.run(mock, observe, 0.1, max_steps=8)
+    assert ep.success, ep.reason
+    assert len(reads) >= 1 + len(ep.phases)  # read at every update
+    np.testing.assert_allclose(odo.body.rpy[:2], tilt, atol=1e-12)
+    with pytest.raises(InvalidInputError, match="roll_pitch"):
+        odo.observer(mock, gp, imu=lambda: (0.0,))()
