@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import operator
 from typing import Any
 
 import numpy as np
@@ -87,3 +88,15 @@ def finite_scalar(name: str, value: Any, *, positive: bool = False, nonneg: bool
     if nonneg and x < 0.0:
         raise InvalidInputError(f"{name} must be >= 0, got {x}")
     return x
+
+
+def positive_int(name: str, value: Any) -> int:
+    """Return ``value`` as an int >= 1 (any integer type, not a bool), else raise with
+    ``name``."""
+    try:
+        k = operator.index(value)
+    except TypeError:
+        k = 0
+    if isinstance(value, bool) or k < 1:
+        raise InvalidInputError(f"{name} must be an integer >= 1, got {value!r}")
+    return k

@@ -28,7 +28,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from hexplan._jit import fma, helper, kernel
-from hexplan._validation import FloatArray, finite, finite_scalar
+from hexplan._validation import FloatArray, finite, finite_scalar, positive_int
 from hexplan.errors import InvalidInputError
 from hexplan.model.backend import JointBackend
 from hexplan.model.geometry import BodyPose, BodyPoses, rotation_into
@@ -982,8 +982,8 @@ class GaitPlanner:
             observe: Returns the measured (body pose, (6, 3) feet in the world); on a robot
                 without a pose sensor, :meth:`LegOdometry.observer
                 <hexplan.model.LegOdometry.observer>`.
-            target_x: Success line along x [m].
-            max_steps: Gait-step budget.
+            target_x: Success line along x [m] (finite).
+            max_steps: Gait-step budget (at least one).
             on_step: Called after every gait step (progress output, recording frames).
             fell: Returns a reason when the robot has fallen or touched the ground with its
                 body or legs (physics back-ends), '' otherwise.
@@ -997,6 +997,8 @@ class GaitPlanner:
                 sensor, body frame), once per step; None: the simulated lidar scans the
                 planner's terrain.
         """
+        target_x = finite_scalar("target_x", target_x)
+        max_steps = positive_int("max_steps", max_steps)
         paced = bool(getattr(backend, "realtime", False)) if realtime is None else realtime
         period = self.config.control_period
         due: float | None = None  # when the next target goes out (paced)

@@ -49,6 +49,10 @@ def test_hw_walk(capsys: pytest.CaptureFixture[str]) -> None:
 def test_errors_are_one_clear_line(capsys: pytest.CaptureFixture[str]) -> None:
     assert main(["hw", "scan", "--port", "/dev/does-not-exist"]) == 2
     assert "hexplan: cannot open servo port '/dev/does-not-exist'" in capsys.readouterr().err
+    with ServoBusEmulator(ids=range(1, 19)) as emu:
+        assert main(["hw", "walk", "--port", emu.port, "--distance", "-0.2"]) == 2
+        assert emu.settle() and emu.packets() == []  # refused before the robot moved
+    assert "hexplan: distance must be > 0, got -0.2" in capsys.readouterr().err
 
 
 def test_hw_stand_example_runs_on_the_emulator() -> None:

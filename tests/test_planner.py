@@ -159,6 +159,30 @@ def test_a_rate_limited_back_end_gets_targets_within_its_limit(robot: Hexapod) -
         gp.run(_Servos(robot, realtime=False, max_step=0.0), Kinematic(gp).observe, 1.0)
 
 
+@pytest.mark.parametrize(
+    ("target", "steps", "match"),
+    [
+        (float("nan"), 10, "target_x must be finite"),
+        (math.inf, 10, "target_x must be finite"),
+        (1.0, 0, "max_steps must be an integer >= 1"),
+        (1.0, 2.5, "max_steps must be an integer >= 1"),
+        (1.0, True, "max_steps must be an integer >= 1"),
+    ],
+)
+def test_run_refuses_a_target_or_budget_it_cannot_walk_to(
+    robot: Hexapod, target: float, steps: object, match: str
+) -> None:
+    """A NaN target walked to the step budget; now it, and a budget below one step, is a
+    clear error before a target is sent. A numpy integer is a budget like any other."""
+    gp = GaitPlanner(robot, Terrain.flat(), GaitPlannerConfig(planner="tripod"))
+    servos = _Servos(robot, realtime=False)
+    with pytest.raises(InvalidInputError, match=match):
+        gp.run(servos, Kinematic(gp).observe, target, max_steps=steps)  # type: ignore[arg-type]
+    assert servos.commands == []
+    ep = gp.run(servos, Kinematic(gp).observe, 0.05, max_steps=np.int64(3))  # type: ignore[arg-type]
+    assert ep.success and len(ep.phases) <= 3
+
+
 def test_a_walk_plans_from_the_robots_own_scans(robot: Hexapod) -> None:
     """``run(..., scan=...)`` plans each step from the cloud the robot's lidar returns at
     the measured pose (here the simulated lidar, called from outside): the same walk as the

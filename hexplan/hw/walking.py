@@ -18,7 +18,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from hexplan._validation import FloatArray
+from hexplan._validation import FloatArray, as_float_array, finite_scalar, positive_int
 from hexplan.hw.bus import ServoBus
 from hexplan.hw.calibration import Calibration
 from hexplan.hw.driver import DriverConfig, HexapodDriver
@@ -89,13 +89,17 @@ def walk(
     imu: Callable[[], Any] | None = None,
 ) -> HardwareWalk:
     """Walk ``distance`` [m] along x on the servos of ``bus``: rehearsed on a mock first,
-    then stood up, walked (at most ``max_steps`` gait steps) and sat down.
+    then stood up, walked (at most ``max_steps`` gait steps) and sat down. A distance that is
+    not a positive number, a step budget below one or an IMU that reads no finite roll and
+    pitch is refused before the robot moves.
 
     Args:
         bus: The open bus.
         calibration: Joint ↔ tick mapping and limits.
         planner: ``"learned"``, ``"classical"`` or ``"tripod"`` (where ``config`` is not given).
         terrain: The ground the planner plans on (its map); default flat.
+        distance: How far to walk along x from the start [m] (> 0).
+        max_steps: The most gait steps (>= 1); the walk ends there, reached or not.
         robot: The kinematic model (default :class:`~hexplan.model.Hexapod`'s).
         config: The planner's settings (default: ``GaitPlannerConfig(planner=planner)``).
         driver_config: The driver's safety settings (default: a 0.5 s watchdog).
@@ -107,6 +111,11 @@ def walk(
     from hexplan.planner import GaitPlanner, GaitPlannerConfig
     from hexplan.terrain import Terrain
 
+    # bad input is refused before the robot moves
+    distance = finite_scalar("distance", distance, positive=True)
+    max_steps = positive_int("max_steps", max_steps)
+    if imu is not None:
+        as_float_array("the IMU's roll and pitch", imu(), (2,))
     robot = robot or Hexapod()
     terrain = terrain or Terrain.flat()
     config = config or GaitPlannerConfig(planner=planner)

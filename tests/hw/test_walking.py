@@ -58,3 +58,24 @@ def test_a_servo_that_stops_answering_mid_walk_sits_the_robot_down() -> None:
         settled = emu.settle()
         torque = emu.torque_enabled()
     assert settled and not any(torque.values()), torque
+
+
+@pytest.mark.parametrize(
+    "bad",
+    [
+        {"distance": -0.1},
+        {"distance": float("nan")},
+        {"max_steps": 0},
+        {"max_steps": 2.5},
+        {"imu": lambda: (float("nan"), 0.0)},
+        {"imu": lambda: (0.0,)},
+    ],
+)
+def test_bad_input_is_refused_before_the_robot_moves(bad: dict[str, object]) -> None:
+    """A NaN distance walked to the step limit (0.39 m) and a negative one took a step; now
+    each is refused with a clear error before a single packet goes out."""
+    with ServoBusEmulator(ids=CAL.ids) as emu, ServoBus(emu.port) as bus:
+        with pytest.raises(ValueError, match=r"distance|max_steps|IMU"):
+            walk(bus, CAL, **{"planner": "tripod", "distance": 0.05, "robot": ROBOT, **bad})  # type: ignore[arg-type]
+        assert emu.settle()
+        assert emu.packets() == []
