@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import threading
 import time
 from collections.abc import Iterable, Mapping
@@ -68,11 +69,13 @@ class ServoBus:
         serial: Any = None,
     ) -> None:
         self.series: ServoSeries = get_series(series)
-        if not timeout > 0:
-            raise InvalidInputError(f"timeout must be > 0 s, got {timeout}")
+        if not 0 < timeout < math.inf:
+            raise InvalidInputError(f"timeout must be > 0 s and finite, got {timeout}")
+        if isinstance(retries, bool) or not isinstance(retries, int) or retries < 0:
+            raise InvalidInputError(f"retries must be an integer >= 0, got {retries!r}")
         self.port = port
         self.timeout = float(timeout)
-        self.retries = int(retries)
+        self.retries = retries
         self.echo = echo
         self._lock = threading.RLock()
         self._parser = PacketParser()

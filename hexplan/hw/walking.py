@@ -190,7 +190,8 @@ def rehearse(
 def ramp(driver: HexapodDriver, goal: FloatArray, seconds: float) -> float:
     """Command ``goal`` at 50 Hz (the driver's rate limit ramps it) until the joints are
     within 0.01 rad of it or ``seconds`` pass; the largest error left [rad]."""
-    end = time.monotonic() + seconds
+    goal = as_float_array("goal", goal, (6, 3))
+    end = time.monotonic() + finite_scalar("seconds", seconds, nonneg=True)
     error = np.inf
     while time.monotonic() < end and error > 0.01:
         driver.send(goal)

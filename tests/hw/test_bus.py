@@ -159,6 +159,12 @@ def test_bad_requests(bus: ServoBus) -> None:
         ServoBus("/dev/does-not-exist")
     with pytest.raises(InvalidInputError, match="unknown servo series 'xyz'"):
         ServoBus("loop://", series="xyz")
+    for timeout in (0.0, -1.0, float("nan"), float("inf")):
+        with pytest.raises(InvalidInputError, match="timeout must be > 0 s and finite"):
+            ServoBus("loop://", timeout=timeout)
+    for retries in (-1, 1.5, True):
+        with pytest.raises(InvalidInputError, match="retries must be an integer >= 0"):
+            ServoBus("loop://", retries=retries)  # type: ignore[arg-type]
 
 
 def test_scs_series_is_big_endian_and_reads_one_by_one() -> None:

@@ -11,7 +11,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
-from hexplan.errors import ServoError, ServoTimeoutError, ShapeError
+from hexplan.errors import InvalidInputError, ServoError, ServoTimeoutError, ShapeError
 from hexplan.hw import (
     Calibration,
     DriverConfig,
@@ -223,6 +223,25 @@ def test_bad_commands(rig) -> None:  # type: ignore[no-untyped-def]
     with pytest.raises(ShapeError, match=r"q must have shape \(6, 3\)"):
         driver.send(np.zeros(18))
     driver.close()
+
+
+@pytest.mark.parametrize(
+    ("setting", "match"),
+    [
+        ({"max_step": float("nan")}, "max_step must be finite"),
+        ({"max_step": 0.0}, "max_step must be > 0"),  # the sit ramp would never end
+        ({"watchdog_timeout": -1.0}, "watchdog_timeout must be > 0"),
+        ({"ramp_period": 0.0}, "ramp_period must be > 0"),
+        ({"failure_time_budget": float("inf")}, "failure_time_budget must be finite"),
+        ({"hold_time": -0.1}, "hold_time must be >= 0"),
+        ({"max_consecutive_failures": 0}, "max_consecutive_failures must be an integer >= 1"),
+        ({"min_voltage": float("nan")}, "min_voltage must be finite"),
+        ({"watchdog_action": "run"}, "watchdog_action must be 'sit' or 'hold'"),
+    ],
+)
+def test_unsafe_settings_are_refused(setting: dict[str, object], match: str) -> None:
+    with pytest.raises(InvalidInputError, match=match):
+        DriverConfig(**setting)  # type: ignore[arg-type]
 
 
 def test_sit_ramps_down_within_the_rate_limit_then_releases(rig, robot: Hexapod) -> None:  # type: ignore[no-untyped-def]

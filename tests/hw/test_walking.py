@@ -7,7 +7,16 @@ import numpy as np
 import pytest
 
 from hexplan.errors import ServoError
-from hexplan.hw import Calibration, DriverConfig, Instruction, ServoBus, ServoBusEmulator, walk
+from hexplan.hw import (
+    Calibration,
+    DriverConfig,
+    HexapodDriver,
+    Instruction,
+    ServoBus,
+    ServoBusEmulator,
+    walk,
+)
+from hexplan.hw.walking import ramp
 from hexplan.model import Hexapod
 
 ROBOT = Hexapod()
@@ -79,3 +88,18 @@ def test_bad_input_is_refused_before_the_robot_moves(bad: dict[str, object]) -> 
             walk(bus, CAL, **{"planner": "tripod", "distance": 0.05, "robot": ROBOT, **bad})  # type: ignore[arg-type]
         assert emu.settle()
         assert emu.packets() == []
+
+
+def test_ramp_refuses_a_goal_or_time_it_cannot_use() -> None:
+    with ServoBusEmulator(ids=CAL.ids) as emu, ServoBus(emu.port) as bus:
+        driver = HexapodDriver(bus, CAL, DriverConfig(watchdog_timeout=10.0))
+        driver.start()
+        try:
+            q = ROBOT.neutral_configuration()
+            with pytest.raises(ValueError, match="goal must be finite"):
+                ramp(driver, np.where(np.eye(6, 3) > 0, np.nan, q), seconds=1.0)
+            with pytest.raises(ValueError, match="seconds must be finite"):
+                ramp(driver, q, seconds=float("nan"))
+            assert driver.status.nan_commands == 0  # nothing was sent
+        finally:
+            driver.close()
