@@ -96,6 +96,27 @@ def test_parallel_runs_are_the_serial_ones() -> None:
         validate(("step_up",), jobs=0)
 
 
+@pytest.mark.parametrize(
+    ("kw", "match"),
+    [
+        ({"seeds": 0}, "seeds must be an integer >= 1"),  # an empty table, exit 0, before
+        ({"seeds": -3}, "seeds must be an integer >= 1"),
+        ({"max_steps": 0}, "max_steps must be an integer >= 1"),
+        ({"terrains": ("step_up", "bogus")}, "terrains must be one or more of"),
+        ({"terrains": ()}, "terrains must be one or more of"),
+        ({"planners": ()}, "planners must be one or more of"),
+        ({"planners": ("greedy",)}, "planners must be one or more of"),
+    ],
+)
+def test_a_validation_that_cannot_run_is_refused_before_any_run(
+    kw: dict[str, object], match: str
+) -> None:
+    from hexplan.validate import validate
+
+    with pytest.raises(InvalidInputError, match=match):
+        validate(**{"terrains": ("step_up",), "progress": False, **kw})  # type: ignore[arg-type]
+
+
 def test_the_table_quotes_the_command_that_gave_its_runs() -> None:
     import argparse
 

@@ -32,6 +32,7 @@ from pathlib import Path
 import numpy as np
 
 from hexplan._parallel import run_all
+from hexplan._validation import positive_int
 from hexplan.errors import InvalidInputError
 from hexplan.model.hexapod import Hexapod
 from hexplan.phase.free_gait import FreeGaitPlanner
@@ -181,10 +182,17 @@ def evaluate(
 ) -> list[EpisodeResult]:
     """Every planner on ``episodes`` scenarios per kind (scenario k from seed ``seed + k``),
     in ``jobs`` processes (every episode is seeded on its own: the same results for any
-    ``jobs``)."""
+    ``jobs``). Unknown kinds or planners, none of either, and fewer than one episode are
+    refused before any episode."""
     unknown = [p for p in planners if p not in PLANNERS]
-    if unknown:
+    if unknown or not planners:
         raise InvalidInputError(f"unknown planners {unknown}; expected some of {PLANNERS}")
+    odd = [k for k in kinds if k not in SCENARIO_KINDS]
+    if odd or not kinds:
+        raise InvalidInputError(
+            f"terrain kinds must be one or more of {SCENARIO_KINDS}, got {tuple(kinds)!r}"
+        )
+    episodes = positive_int("episodes", episodes)
     tasks = [(kind, seed + k, planners) for kind in kinds for k in range(episodes)]
     _learner.cache_clear()  # the policies as they are on disk now (workers start empty)
     t0 = time.time()

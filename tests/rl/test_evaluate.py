@@ -57,3 +57,11 @@ def test_evaluation_in_processes_gives_the_same_episodes() -> None:
         evaluate(("flat",), 1, jobs=0)
     with pytest.raises(InvalidInputError, match="unknown planners"):
         evaluate(("flat",), 1, planners=("greedy",))
+    with pytest.raises(InvalidInputError, match="unknown planners"):
+        evaluate(("flat",), 1, planners=())
+    for episodes in (0, -2, 1.5):
+        with pytest.raises(InvalidInputError, match="episodes must be an integer >= 1"):
+            evaluate(("flat",), episodes)  # type: ignore[arg-type]
+    for kinds in ((), ("flat", "moon")):
+        with pytest.raises(InvalidInputError, match="terrain kinds must be one or more of"):
+            evaluate(kinds, 1)
