@@ -28,7 +28,14 @@ import numpy as np
 from numpy.typing import NDArray
 
 from hexplan._jit import fma, helper, kernel
-from hexplan._validation import FloatArray, finite, finite_scalar, positive_int
+from hexplan._validation import (
+    FloatArray,
+    all_finite,
+    as_float_array,
+    finite,
+    finite_scalar,
+    positive_int,
+)
 from hexplan.errors import InvalidInputError
 from hexplan.model.backend import JointBackend
 from hexplan.model.geometry import BodyPose, BodyPoses, rotation_into
@@ -325,6 +332,26 @@ class Episode:
         return float(self.body[-1].position[0] - self.body[0].position[0]) if self.body else 0.0
 
 
+def _check_state(state: RobotState, cloud: object) -> None:
+    """Raise with a clear message unless ``state`` is a RobotState with finite (6, 3) feet and
+    joints and ``cloud`` a PointCloud or None (the compiled check first: one pass each)."""
+    if not isinstance(state, RobotState):
+        raise InvalidInputError(f"state must be a RobotState, got {type(state).__name__}")
+    for name in ("feet", "q"):
+        a = getattr(state, name)
+        if not (
+            isinstance(a, np.ndarray)
+            and a.shape == (6, 3)
+            and a.dtype == np.float64
+            and all_finite(a.reshape(-1))
+        ):
+            as_float_array(f"state.{name}", a, (6, 3))  # raises, naming what is wrong
+    if cloud is not None and not isinstance(cloud, PointCloud):
+        raise InvalidInputError(
+            f"cloud must be a PointCloud (body frame) or None, got {type(cloud).__name__}"
+        )
+
+
 @functools.lru_cache(maxsize=16)
 def _unit_grid(n: int) -> FloatArray:
     """``np.linspace(0.0, 1.0, n)``, read-only, once per n."""
@@ -597,7 +624,10 @@ class GaitPlanner:
         """Plan the next gait step from ``state`` (measured body and feet) and the lidar scan
         at its pose (``cloud``; None: the simulated lidar scans the terrain); None when no
         planner finds a feasible step (:attr:`infeasible` then says how the dry runs
-        ended)."""
+        ended). A state whose feet or joints are not finite (6, 3) arrays, or a cloud that is
+        not a :class:`~hexplan.terrain.lidar.PointCloud`, is refused before anything changes
+        (an empty cloud keeps the last terrain estimate: :meth:`perceive`)."""
+        _check_state(state, cloud)
         self.infeasible = ()
         self.perceive(state.body, cloud)
         self._remember(state.body)

@@ -159,6 +159,31 @@ def test_a_rate_limited_back_end_gets_targets_within_its_limit(robot: Hexapod) -
         gp.run(_Servos(robot, realtime=False, max_step=0.0), Kinematic(gp).observe, 1.0)
 
 
+def test_plan_step_refuses_a_state_or_cloud_it_cannot_use(robot: Hexapod) -> None:
+    """NaN feet reached LAPACK (an SVD that did not converge, with its stderr), NaN joints
+    were planned from, and a bare array as the cloud was an AttributeError; each is now a
+    clear error, and the planner is as it was (its next plan the same as a fresh one's)."""
+    gp = GaitPlanner(robot, Terrain.flat(), GaitPlannerConfig(planner="tripod"))
+    start = gp.sim.reset(0.0)
+    nan = np.full((6, 3), np.nan)
+    bad = [
+        (replace(start, feet=nan), "state.feet must be finite"),
+        (replace(start, q=nan), "state.q must be finite"),
+        (replace(start, q=start.q[:5]), r"state.q must have shape \(6, 3\)"),
+    ]
+    for state, match in bad:
+        with pytest.raises(InvalidInputError, match=match):
+            gp.plan_step(state)
+    with pytest.raises(InvalidInputError, match="cloud must be a PointCloud"):
+        gp.plan_step(start, np.zeros((5, 3)))  # type: ignore[arg-type]
+    assert gp.last_plan is None and gp.feature is None
+    plan = gp.plan_step(start)
+    fresh = GaitPlanner(robot, Terrain.flat(), GaitPlannerConfig(planner="tripod"))
+    again = fresh.plan_step(start)
+    assert plan is not None and again is not None
+    assert np.array_equal(plan.q, again.q)
+
+
 @pytest.mark.parametrize(
     ("target", "steps", "match"),
     [
