@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import operator
 from typing import Any
@@ -100,3 +101,40 @@ def positive_int(name: str, value: Any) -> int:
     if isinstance(value, bool) or k < 1:
         raise InvalidInputError(f"{name} must be an integer >= 1, got {value!r}")
     return k
+
+
+def check_numbers(
+    cfg: Any,
+    *,
+    positive: tuple[str, ...] = (),
+    nonneg: tuple[str, ...] = (),
+    counts: tuple[str, ...] = (),
+    counts0: tuple[str, ...] = (),
+) -> None:
+    """A settings dataclass's numbers: none is NaN (nor a number in a tuple field); those
+    named in ``positive`` finite and > 0, in ``nonneg`` >= 0 (inf allowed: "off" where a
+    field says so), in ``counts`` integers >= 1 and in ``counts0`` integers >= 0. Raises
+    naming ``Class.field``: a NaN setting otherwise fails every comparison it meets, so
+    passes the checks and gives a silently wrong plan."""
+    owner = type(cfg).__name__
+    for f in dataclasses.fields(cfg):
+        v = getattr(cfg, f.name)
+        for x in v if isinstance(v, tuple) else (v,):
+            if isinstance(x, float | np.floating) and math.isnan(x):
+                raise NonFiniteError(f"{owner}.{f.name} must be a number, got {v!r}")
+    for name in positive:
+        finite_scalar(f"{owner}.{name}", getattr(cfg, name), positive=True)
+    for name in nonneg:
+        v = getattr(cfg, name)
+        if not v >= 0:
+            raise InvalidInputError(f"{owner}.{name} must be >= 0, got {v!r}")
+    for name in counts:
+        positive_int(f"{owner}.{name}", getattr(cfg, name))
+    for name in counts0:
+        v = getattr(cfg, name)
+        try:
+            k = operator.index(v)
+        except TypeError:
+            k = -1
+        if isinstance(v, bool) or k < 0:
+            raise InvalidInputError(f"{owner}.{name} must be an integer >= 0, got {v!r}")

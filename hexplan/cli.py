@@ -12,7 +12,6 @@ from __future__ import annotations
 import argparse
 import json
 import sys
-import time
 from collections.abc import Sequence
 
 import numpy as np
@@ -36,18 +35,14 @@ def _calibration(args: argparse.Namespace):  # type: ignore[no-untyped-def]
     return Calibration.default(robot.lower, robot.upper, series=args.series)
 
 
-def _ramp(driver, goal: np.ndarray, seconds: float) -> None:  # type: ignore[no-untyped-def]
-    """Command ``goal`` at 50 Hz for ``seconds``; the driver's rate limit makes it a ramp."""
-    end = time.monotonic() + seconds
-    while time.monotonic() < end:
-        driver.send(goal)
-        time.sleep(0.02)
-
-
 def _hw(args: argparse.Namespace) -> int:
+    from hexplan._validation import finite_scalar
     from hexplan.hw import DriverConfig, HexapodDriver, calibrate
+    from hexplan.hw.walking import ramp
     from hexplan.model import Hexapod
 
+    if args.command in ("stand", "sit"):  # refused before the bus opens
+        finite_scalar("--seconds", args.seconds, positive=True)
     with _bus(args) as bus:
         if args.command == "scan":
             ids = bus.scan(range(args.first, args.last + 1))
@@ -94,7 +89,7 @@ def _hw(args: argparse.Namespace) -> int:
         )
         driver.start()
         try:
-            _ramp(driver, goal, args.seconds)
+            ramp(driver, goal, args.seconds)  # the driver's rate limit makes it a ramp
         finally:
             driver.close(release=args.command == "sit")
         print(json.dumps({"done": args.command, "height_m": height}))

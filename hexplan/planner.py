@@ -32,6 +32,7 @@ from hexplan._validation import (
     FloatArray,
     all_finite,
     as_float_array,
+    check_numbers,
     finite,
     finite_scalar,
     positive_int,
@@ -212,6 +213,7 @@ class GaitPlannerConfig:
     riser_height: float = 0.01
 
     def __post_init__(self) -> None:
+        check_numbers(self, counts0=("stall_steps", "stall_window", "handover_steps"))
         if self.planner not in ("learned", "classical", "tripod"):
             raise InvalidInputError(
                 f"planner must be 'learned', 'classical' or 'tripod', got {self.planner!r}"

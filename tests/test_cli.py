@@ -53,6 +53,9 @@ def test_errors_are_one_clear_line(capsys: pytest.CaptureFixture[str]) -> None:
         assert main(["hw", "walk", "--port", emu.port, "--distance", "-0.2"]) == 2
         assert emu.settle() and emu.packets() == []  # refused before the robot moved
     assert "hexplan: distance must be > 0, got -0.2" in capsys.readouterr().err
+    # refused before the port is opened (else: "cannot open servo port")
+    assert main(["hw", "stand", "--port", "/dev/does-not-exist", "--seconds", "nan"]) == 2
+    assert "hexplan: --seconds must be finite, got nan" in capsys.readouterr().err
 
 
 def test_hw_stand_example_runs_on_the_emulator() -> None:

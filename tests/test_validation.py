@@ -2,14 +2,25 @@
 
 from __future__ import annotations
 
+import dataclasses
+import importlib
+import math
+
 import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 
-from hexplan._validation import all_finite, as_float_array, finite, finite_scalar
-from hexplan.errors import NonFiniteError, ShapeError
+from hexplan._validation import (
+    all_finite,
+    as_float_array,
+    check_numbers,
+    finite,
+    finite_scalar,
+    positive_int,
+)
+from hexplan.errors import InvalidInputError, NonFiniteError, ShapeError
 
 _ENTRIES = st.floats(allow_nan=True, allow_infinity=True, width=64)
 
@@ -59,3 +70,88 @@ def test_finite_scalar_checks() -> None:
         finite_scalar("r", -1e-9, nonneg=True)
     with pytest.raises(ValueError, match="r must be a number"):
         finite_scalar("r", "a")
+
+
+def test_positive_int_takes_integers_of_any_type_and_nothing_else() -> None:
+    assert positive_int("n", 3) == 3 and positive_int("n", np.int64(2)) == 2
+    for bad in (0, -1, 2.5, 2.0, True, "3", None, math.nan):
+        with pytest.raises(InvalidInputError, match="n must be an integer >= 1"):
+            positive_int("n", bad)
+
+
+#: Every settings dataclass with defaults for all its fields (module, class).
+SETTINGS = [
+    ("hexplan.planner", "GaitPlannerConfig"),
+    ("hexplan.sim.quasistatic", "QuasiStaticConfig"),
+    ("hexplan.sim.pybullet_world", "PyBulletConfig"),
+    ("hexplan.sim.pybullet_world", "ServoLimits"),
+    ("hexplan.sim.scenarios", "ScenarioLimits"),
+    ("hexplan.hw.driver", "DriverConfig"),
+    ("hexplan.rl.dqn", "DQNConfig"),
+    ("hexplan.rl.env", "RewardConfig"),
+    ("hexplan.rl.env", "GaitEnvConfig"),
+    ("hexplan.terrain.foothold", "FootholdGridConfig"),
+    ("hexplan.terrain.features", "FeatureConfig"),
+    ("hexplan.terrain.lidar", "LidarConfig"),
+    ("hexplan.phase.free_gait", "FreeGaitConfig"),
+    ("hexplan.phase.posture", "PostureConfig"),
+    ("hexplan.phase.swing", "SwingConfig"),
+]
+
+
+def _number_fields(cls: type) -> list[tuple[str, object]]:
+    base = cls()
+    out = []
+    for f in dataclasses.fields(cls):
+        v = getattr(base, f.name)
+        if isinstance(v, bool):
+            continue
+        if isinstance(v, int | float):
+            out.append((f.name, math.nan))
+        elif isinstance(v, tuple) and v and all(isinstance(x, float) for x in v):
+            out.append((f.name, (math.nan, *v[1:])))
+    return out
+
+
+@pytest.mark.parametrize(
+    ("module", "name", "field", "bad"),
+    [
+        (m, n, f, bad)
+        for m, n in SETTINGS
+        for f, bad in _number_fields(getattr(importlib.import_module(m), n))
+    ],
+)
+def test_no_setting_takes_nan(module: str, name: str, field: str, bad: object) -> None:
+    """A NaN setting fails every comparison it meets, so it passed range checks written as
+    ``if x < 0: raise`` and gave a silently wrong plan; every number (and every number in a
+    tuple) of every settings class is now refused, naming it."""
+    cls = getattr(importlib.import_module(module), name)
+    cls()  # the defaults are valid
+    with pytest.raises(InvalidInputError, match=rf"{field}"):
+        cls(**{field: bad})
+
+
+def test_check_numbers_ranges() -> None:
+    @dataclasses.dataclass
+    class S:
+        rate: float = 1.0
+        gap: float = 0.0
+        n: int = 1
+        k: int = 0
+
+        def __post_init__(self) -> None:
+            check_numbers(self, positive=("rate",), nonneg=("gap",), counts=("n",), counts0=("k",))
+
+    S(gap=math.inf)  # inf: "off", where a field says so
+    S(k=np.int64(3))  # type: ignore[arg-type]
+    for kw, match in [
+        ({"rate": 0.0}, "S.rate must be > 0"),
+        ({"rate": math.inf}, "S.rate must be finite"),
+        ({"gap": -0.1}, "S.gap must be >= 0"),
+        ({"n": 0}, "S.n must be an integer >= 1"),
+        ({"n": 1.5}, "S.n must be an integer >= 1"),
+        ({"k": -1}, "S.k must be an integer >= 0"),
+        ({"k": 0.0}, "S.k must be an integer >= 0"),
+    ]:
+        with pytest.raises(InvalidInputError, match=match):
+            S(**kw)  # type: ignore[arg-type]

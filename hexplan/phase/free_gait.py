@@ -19,7 +19,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from hexplan._jit import kernel
-from hexplan._validation import FloatArray
+from hexplan._validation import FloatArray, check_numbers
 from hexplan.model.hexapod import Hexapod
 from hexplan.phase.action import GaitAction
 from hexplan.phase.phases import GAITS, Phase
@@ -52,6 +52,13 @@ class FreeGaitConfig:
     max_step_up: float = 0.11
     redundancy_threshold: float = 0.02
     backoff: tuple[float, ...] = (1.0, 0.6, 0.3, 0.0)
+
+    def __post_init__(self) -> None:
+        check_numbers(
+            self,
+            positive=("stride",),
+            nonneg=("max_step_up", "weight_progress", "weight_roughness", "weight_height"),
+        )
 
 
 StepCheck = Callable[[GaitAction], bool]

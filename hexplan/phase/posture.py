@@ -31,7 +31,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from hexplan._jit import fma, helper, kernel
-from hexplan._validation import FloatArray, as_float_array, finite
+from hexplan._validation import FloatArray, as_float_array, check_numbers, finite
 from hexplan.errors import InvalidInputError, SolverNotFoundError
 from hexplan.model.geometry import BodyPose, rpy_from_rows
 from hexplan.model.hexapod import NOMINAL_BODY_HEIGHT, Hexapod
@@ -85,6 +85,14 @@ class PostureConfig:
     weight_feet: float = 2.0
 
     def __post_init__(self) -> None:
+        check_numbers(
+            self,
+            positive=("nominal_height",),
+            nonneg=(
+                "body_clearance", "weight_margin", "weight_height", "weight_shift",
+                "weight_rotation", "weight_feet",
+            ),
+        )  # fmt: skip
         if not 0.0 <= self.required_margin < self.margin_cap:
             raise InvalidInputError(
                 f"PostureConfig.required_margin must be in [0, margin_cap = {self.margin_cap}) m, "

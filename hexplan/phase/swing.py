@@ -12,7 +12,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from hexplan._jit import helper, kernel
-from hexplan._validation import FloatArray, as_float_array, finite_scalar
+from hexplan._validation import FloatArray, as_float_array, check_numbers, finite_scalar
 from hexplan.errors import InvalidInputError
 from hexplan.terrain.batch import KernelArrays, TerrainBatch, height_on
 from hexplan.terrain.surface import Terrain
@@ -42,8 +42,12 @@ class SwingConfig:
     set_down: float = 0.0
 
     def __post_init__(self) -> None:
+        check_numbers(self, positive=("duration",), nonneg=("clearance",), counts=("samples",))
         if not 0.0 <= self.set_down < 1.0:
             raise InvalidInputError(f"SwingConfig.set_down must be in [0, 1), got {self.set_down}")
+
+
+_DEFAULT = SwingConfig()
 
 
 def swing_path(
@@ -176,7 +180,7 @@ def swing_paths(
     ``(terrains, env)``, a :class:`~hexplan.terrain.batch.TerrainBatch` and each foot's
     terrain (M,), read by a compiled pass. The paths are shaped in one too (:func:`_shape`).
     """
-    cfg = config or SwingConfig()
+    cfg = config or _DEFAULT
     finite_scalar("clearance", cfg.clearance, nonneg=True)
     a = np.ascontiguousarray(starts, dtype=float).reshape(-1, 3)
     b = np.ascontiguousarray(ends, dtype=float).reshape(-1, 3)

@@ -24,6 +24,7 @@ import torch
 from numpy.typing import NDArray
 from torch import nn
 
+from hexplan._validation import check_numbers
 from hexplan.errors import InvalidInputError
 from hexplan.rl.networks import (
     BranchingDuelingQNetwork,
@@ -84,6 +85,24 @@ class DQNConfig:
     width: int = 16
 
     def __post_init__(self) -> None:
+        check_numbers(
+            self,
+            positive=("learning_rate", "huber_delta", "max_grad_norm"),
+            counts=(
+                "buffer_size",
+                "batch_size",
+                "n_step",
+                "train_freq",
+                "target_interval",
+                "width",
+            ),
+            counts0=("learning_starts", "gradient_steps"),
+        )
+        for name in ("tau", "exploration_initial", "exploration_final", "exploration_fraction"):
+            if not 0.0 <= getattr(self, name) <= 1.0:
+                raise InvalidInputError(
+                    f"DQNConfig.{name} must be in [0, 1], got {getattr(self, name)}"
+                )
         if self.target_update not in ("hard", "polyak"):
             raise InvalidInputError(
                 f"DQNConfig.target_update must be 'hard' or 'polyak', got {self.target_update!r}"

@@ -57,7 +57,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from hexplan._jit import fma, kernel
-from hexplan._validation import FloatArray, finite_scalar
+from hexplan._validation import FloatArray, check_numbers, finite_scalar
 from hexplan.errors import InvalidInputError
 from hexplan.model.geometry import BodyPose, rotation_into
 from hexplan.model.hexapod import Hexapod
@@ -159,6 +159,9 @@ class RewardConfig:
     motion_penalty: float = -1.0
     success_bonus: float = 1.0
 
+    def __post_init__(self) -> None:
+        check_numbers(self, nonneg=("margin_cap", "margin_min_progress"))
+
 
 #: The riser rule the shipped policies walk with (:attr:`GaitEnvConfig.riser_radius`) [m]:
 #: picked on terrains apart from training's and the evaluation's (docs/learning.md).
@@ -202,6 +205,7 @@ class GaitEnvConfig:
     riser_height: float = RISER_HEIGHT
 
     def __post_init__(self) -> None:
+        check_numbers(self, positive=("steps_per_metre",))
         for name in ("riser_radius", "riser_height"):
             finite_scalar(f"GaitEnvConfig.{name} [m]", getattr(self, name), nonneg=True)
 

@@ -23,7 +23,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from hexplan._validation import FloatArray, as_float_array
+from hexplan._validation import FloatArray, as_float_array, check_numbers
 from hexplan.errors import InvalidInputError
 from hexplan.model.backend import JointState
 from hexplan.model.geometry import BodyPose, rpy_from_rows
@@ -45,6 +45,9 @@ class ServoLimits:
 
     torque: float = 1.9
     speed: float = 4.7
+
+    def __post_init__(self) -> None:
+        check_numbers(self, positive=("torque", "speed"))
 
 
 @dataclass(frozen=True, slots=True)
@@ -76,6 +79,9 @@ class PyBulletConfig:
     touch_distance: float = 0.0
 
     def __post_init__(self) -> None:
+        check_numbers(
+            self, positive=("position_gain",), nonneg=("friction",), counts=("solver_iterations",)
+        )
         if not math.isfinite(self.touch_distance):
             raise InvalidInputError(
                 f"PyBulletConfig.touch_distance must be finite, got {self.touch_distance}"

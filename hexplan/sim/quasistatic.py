@@ -26,7 +26,7 @@ from typing import Any, Literal, Protocol
 import numpy as np
 from numpy.typing import NDArray
 
-from hexplan._validation import FloatArray, finite
+from hexplan._validation import FloatArray, check_numbers, finite
 from hexplan.errors import InvalidInputError
 from hexplan.model.geometry import BodyPose
 from hexplan.model.hexapod import NOMINAL_BODY_HEIGHT, Hexapod
@@ -181,6 +181,7 @@ class QuasiStaticConfig:
     max_pitch: float = math.radians(35)
 
     def __post_init__(self) -> None:
+        check_numbers(self, positive=("body_height",), nonneg=("posture_margin", "max_pitch"))
         if self.posture_solver not in HOT_PATH_SOLVERS:
             raise InvalidInputError(
                 f"QuasiStaticConfig.posture_solver must be one of {HOT_PATH_SOLVERS}, "

@@ -15,6 +15,7 @@ from typing import Any
 
 import numpy as np
 
+from hexplan._validation import check_numbers
 from hexplan.errors import InvalidInputError
 from hexplan.terrain.surface import Segment, Terrain
 
@@ -33,6 +34,9 @@ class ScenarioLimits:
     step: tuple[float, float] = (0.02, 0.08)
     start: tuple[float, float] = (0.4, 0.6)
     past: float = 0.5  # the target: this far beyond the end of the last feature [m]
+
+    def __post_init__(self) -> None:
+        check_numbers(self, nonneg=("past",))
 
 
 @dataclass(frozen=True, slots=True, eq=False)

@@ -43,7 +43,7 @@ from numpy.typing import NDArray
 
 from hexplan._jit import fma, helper, kernel
 from hexplan._lstsq import EPS, gelsd, gelsd_address, line_fit, line_fit_into, lstsq
-from hexplan._validation import FloatArray
+from hexplan._validation import FloatArray, check_numbers
 from hexplan.errors import InvalidInputError
 from hexplan.model.geometry import BodyPose
 from hexplan.model.hexapod import NOMINAL_BODY_HEIGHT, Hexapod
@@ -1165,6 +1165,15 @@ class FeatureConfig:
     max_slope: float = math.radians(35.0)
 
     def __post_init__(self) -> None:
+        check_numbers(
+            self,
+            counts=("scans", "min_scans"),
+            positive=("bin_size", "near_length", "slope_spacing", "max_slope"),
+            nonneg=(
+                "band", "jump_threshold", "gap_threshold", "riser_length", "slope_threshold",
+                "planarity",
+            ),
+        )  # fmt: skip
         if self.persistence < 1:
             raise InvalidInputError(
                 f"FeatureConfig.persistence must be at least one bin, got {self.persistence}"

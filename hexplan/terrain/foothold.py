@@ -22,7 +22,7 @@ from numpy.typing import NDArray
 from hexplan import _pcg64
 from hexplan._jit import helper, kernel, prefetch
 from hexplan._pcg64 import next_double
-from hexplan._validation import FloatArray, as_float_array, finite
+from hexplan._validation import FloatArray, as_float_array, check_numbers, finite, finite_scalar
 from hexplan.errors import InvalidInputError
 from hexplan.model.geometry import BodyPose
 from hexplan.model.hexapod import NOMINAL_BODY_HEIGHT, Hexapod
@@ -569,6 +569,16 @@ class FootholdGridConfig:
     edge_margin: float = 0.03
     samples_per_cell: int = 4
 
+    def __post_init__(self) -> None:
+        check_numbers(
+            self,
+            counts=("cells", "samples_per_cell"),
+            positive=("spread_quantum", "distance_quantum"),
+            nonneg=("border", "edge_margin"),
+        )
+        if self.side is not None:
+            finite_scalar("FootholdGridConfig.side", self.side, positive=True)
+
 
 def _generator(rng: np.random.Generator | int) -> np.random.Generator:
     """``rng`` itself, or a generator seeded with it (a non-negative int); anything else
@@ -597,11 +607,7 @@ class FootholdGridBuilder:
         *,
         height: float = NOMINAL_BODY_HEIGHT,
     ) -> None:
-        self.config = config or FootholdGridConfig()
-        if self.config.cells < 1:
-            raise InvalidInputError(
-                f"FootholdGridConfig.cells must be >= 1, got {self.config.cells}"
-            )
+        self.config = config or FootholdGridConfig()  # (its own checks: cells >= 1, ...)
         self.side = float(self.config.side) if self.config.side else leg_reach_square(robot, height)
         self.nominal_in_body = robot.neutral_feet_in_body(height)
 

@@ -20,7 +20,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from hexplan._jit import kernel
-from hexplan._validation import FloatArray, as_float_array, finite_scalar
+from hexplan._validation import FloatArray, as_float_array, finite_scalar, positive_int
 from hexplan.errors import InvalidInputError, NonFiniteError, ShapeError
 from hexplan.model.geometry import BodyPose, rotation_from_rpy
 from hexplan.terrain.batch import KernelArrays, box_max
@@ -127,10 +127,7 @@ class LidarConfig:
                 f"LidarConfig.vertical_fov must be (low, high), got {tuple(fov)}"
             )
         for name in ("channels", "azimuths"):
-            if int(getattr(self, name)) < 1:
-                raise InvalidInputError(
-                    f"LidarConfig.{name} must be >= 1, got {getattr(self, name)}"
-                )
+            positive_int(f"LidarConfig.{name}", getattr(self, name))
         finite_scalar("LidarConfig.horizontal_fov", self.horizontal_fov, nonneg=True)
         finite_scalar("LidarConfig.noise_std", self.noise_std, nonneg=True)
         finite_scalar("LidarConfig.march_step", self.march_step, positive=True)

@@ -285,8 +285,9 @@ def test_bad_input(builder: FootholdGridBuilder) -> None:
         builder.from_terrains(
             terrains, np.array([[0.0, 0.0, 0.12]]), np.array([np.inf]), np.random.default_rng(0)
         )
-    with pytest.raises(ValueError, match="cells must be >= 1"):
-        FootholdGridBuilder(builder_robot(), FootholdGridConfig(cells=0))
+    for cells in (0, 2.5):
+        with pytest.raises(ValueError, match="cells must be an integer >= 1"):
+            FootholdGridBuilder(builder_robot(), FootholdGridConfig(cells=cells))  # type: ignore[arg-type]
 
 
 def builder_robot() -> Hexapod:
