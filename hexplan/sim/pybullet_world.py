@@ -23,7 +23,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from hexplan._validation import FloatArray, as_float_array, check_numbers
+from hexplan._validation import FloatArray, as_float_array, check_numbers, finite_scalar
 from hexplan.errors import InvalidInputError
 from hexplan.model.backend import JointState
 from hexplan.model.geometry import BodyPose, rpy_from_rows
@@ -248,8 +248,11 @@ class PyBulletWorld:
         )
 
     def step(self, seconds: float | None = None) -> None:
-        """Advance physics by ``seconds`` (one control period by default)."""
+        """Advance physics by ``seconds`` (>= 0, at least one time step; one control period by
+        default)."""
         dt = self.config.time_step
+        if seconds is not None:
+            seconds = finite_scalar("seconds", seconds, nonneg=True)
         n = max(1, round((self.config.control_period if seconds is None else seconds) / dt))
         for _ in range(n):
             self._command(dt)

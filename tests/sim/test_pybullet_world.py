@@ -64,6 +64,9 @@ def test_targets_are_clamped_nan_holds_and_speed_is_limited(robot: Hexapod) -> N
         assert moved <= cfg.servo.speed * 0.1 * 1.1 + 0.02  # no faster than the servo
         with pytest.raises(InvalidInputError):
             w.send(np.zeros((6, 2)))
+        for bad in (-0.1, float("nan"), float("inf")):  # -0.1 stepped once, NaN a ValueError
+            with pytest.raises(InvalidInputError, match="seconds must be"):
+                w.step(bad)
 
 
 def test_the_motors_are_set_while_the_set_point_moves_and_held_after(robot: Hexapod) -> None:
