@@ -543,7 +543,12 @@ class RefusalMemory:
 
 def action_to_gait(action: Any, cells: int = GRID_CELLS) -> GaitAction:
     """The GaitAction of an environment action (phase index, then a cell index per leg)."""
-    a = np.asarray(action, dtype=np.int64).ravel()
+    raw = np.asarray(action)
+    if raw.dtype.kind not in "iub" and not (
+        raw.dtype.kind == "f" and np.isfinite(raw).all() and (raw == np.round(raw)).all()
+    ):
+        raise InvalidInputError(f"a gait action is 7 integers (phase, 6 cells), got {action!r}")
+    a = raw.astype(np.int64).ravel()
     if a.shape != (7,):
         raise InvalidInputError(f"a gait action has 7 entries (phase, 6 cells), got {a.shape}")
     if not 0 <= a[0] < N_PHASES:
@@ -627,6 +632,11 @@ class HexapodGaitEnv(gym.Env[NDArray[np.float32], NDArray[np.int64]]):
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[NDArray[np.float32], dict[str, Any]]:
+        unknown = sorted(set(options or {}) - {"scenario"})
+        if unknown:  # refused before the seed or the episode changes
+            raise InvalidInputError(
+                f"unknown reset options {unknown}; the one known: 'scenario' (a Scenario)"
+            )
         super().reset(seed=seed)
         if seed is not None:
             self._rng = np.random.default_rng(seed)

@@ -76,6 +76,10 @@ def test_action_round_trip_and_bad_actions() -> None:
         action_to_gait([0, 1])
     with pytest.raises(InvalidInputError, match="phase index 40"):
         action_to_gait([40, 0, 0, 0, 0, 0, 0])
+    for bad in ([np.nan] * 7, [0.5, 0, 0, 0, 0, 0, 0], ["a"] * 7):
+        with pytest.raises(InvalidInputError, match="7 integers"):
+            action_to_gait(bad)
+    assert action_to_gait(np.array([0.0, 5, 99, 0, 42, 0, 7])).cells == g.cells  # whole floats
 
 
 def test_the_mask_allows_exactly_the_phases_that_hold_the_body(env: HexapodGaitEnv) -> None:
@@ -188,6 +192,11 @@ def test_bad_setup() -> None:
         HexapodGaitEnv("lava")
     with pytest.raises(InvalidInputError, match="before reset"):
         HexapodGaitEnv("flat").step(np.zeros(7, dtype=np.int64))
+    env = HexapodGaitEnv("slope")
+    with pytest.raises(InvalidInputError, match=r"unknown reset options \['kind'\]"):
+        env.reset(seed=0, options={"kind": "flat"})  # silently a slope before
+    obs, _ = env.reset(seed=0, options={})
+    assert env.kind == "slope" and obs.shape == env.observation_space.shape
 
 
 def test_standing_still_earns_no_margin_bonus(env: HexapodGaitEnv) -> None:
