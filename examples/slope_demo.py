@@ -22,6 +22,7 @@ import json
 import math
 
 from hexplan.demo import run_demo
+from hexplan.errors import InvalidInputError
 from hexplan.terrain import Terrain
 
 TERRAINS = {  # the paper's experiments (§3)
@@ -43,16 +44,19 @@ def main() -> int:
     ap.add_argument("--seed", type=int, default=0)
     args = ap.parse_args()
     make, target = TERRAINS[args.terrain]
-    result = run_demo(
-        args.terrain,
-        make(),
-        target,
-        planner=args.planner,
-        out=args.out,
-        gui=args.gui,
-        seed=args.seed,
-        warm=True,
-    )
+    try:
+        result = run_demo(
+            args.terrain,
+            make(),
+            target,
+            planner=args.planner,
+            out=args.out,
+            gui=args.gui,
+            seed=args.seed,
+            warm=True,
+        )
+    except InvalidInputError as e:  # a bad argument: one line, exit 2
+        ap.error(str(e))
     print(json.dumps(result.summary))
     return 0 if result.episode.success else 1
 

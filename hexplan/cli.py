@@ -116,7 +116,9 @@ def build_parser() -> argparse.ArgumentParser:
     hw.add_argument("--ids", type=int, nargs="*", default=list(range(1, 19)), help="for ping")
     hw.add_argument("--first", type=int, default=0, help="scan from this id")
     hw.add_argument("--last", type=int, default=253, help="scan to this id")
-    hw.add_argument("--seconds", type=float, default=3.0, help="stand/sit ramp duration [s]")
+    hw.add_argument(
+        "--seconds", type=float, default=3.0, help="stand/sit: the most the ramp takes [s]"
+    )
     hw.add_argument("--output", help="calibrate: where to write the calibration")
     hw.add_argument(
         "--planner", choices=["learned", "classical", "tripod"], default="learned",

@@ -16,6 +16,7 @@ from typing import Any
 
 import numpy as np
 
+from hexplan.errors import InvalidInputError
 from hexplan.model.hexapod import Hexapod
 from hexplan.planner import Episode, GaitPlanner, GaitPlannerConfig, PlannerName, StepPlan
 from hexplan.sim.pybullet_world import PyBulletBackend, PyBulletConfig, PyBulletWorld
@@ -34,6 +35,21 @@ class DemoResult:
     summary: dict[str, Any]
     figure: Path | None
     animation: Path | None
+
+
+def _writable(out: str | Path) -> Path:
+    """The folder ``out``, made if need be and written to once; a clear error if it cannot be."""
+    d = Path(out)
+    try:
+        d.mkdir(parents=True, exist_ok=True)
+        probe = d / ".hexplan-write-test"
+        probe.write_bytes(b"")
+        probe.unlink()
+    except OSError as e:
+        raise InvalidInputError(
+            f"cannot write the demo's figure and animation to {str(d)!r}: {e.strerror or e}"
+        ) from e
+    return d
 
 
 def run_demo(
@@ -58,6 +74,7 @@ def run_demo(
     ``warm``, a first run on a fresh install compiles the planner's kernels on a second core
     while this one perceives (:mod:`hexplan.warm`).
     """
+    d = None if out is None else _writable(out)  # before the walk, not after it
     robot = Hexapod()
     t_wall = time.time()
     helper = start_warm() if warm else None
@@ -98,9 +115,7 @@ def run_demo(
     wall = time.time() - t_wall
     sim_time = ep.t[-1] if ep.t else 0.0
     fig_path = gif_path = None
-    if out is not None:
-        d = Path(out)
-        d.mkdir(parents=True, exist_ok=True)
+    if d is not None:
         fig_path = d / f"{name}.png"
         plot_episode(ep, terrain, fig_path, f"hexplan {name}: {planner} planner, pybullet")
         if animation and frames:

@@ -205,3 +205,20 @@ def test_the_classical_planner_crosses_the_runs_that_failed(kind: str, seed: int
     run = run_one(kind, seed, "classical")
     assert run.success, run.reason
     assert run.min_margin > 0
+
+
+def test_a_demo_that_cannot_write_its_pictures_says_so_before_it_walks(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """It walked the whole course (a minute) and then failed in mkdir; now it is refused at
+    once, naming the folder, before pybullet starts."""
+    import hexplan.demo
+
+    def no_world(*a: object, **k: object) -> None:
+        raise AssertionError("the walk started")
+
+    monkeypatch.setattr(hexplan.demo, "PyBulletWorld", no_world)
+    blocker = tmp_path / "a_file"
+    blocker.write_text("")
+    with pytest.raises(InvalidInputError, match="cannot write the demo's figure"):
+        run_demo("slope", Terrain.flat(), 0.5, planner="tripod", out=blocker / "out")
