@@ -16,8 +16,8 @@ from typing import Any, Literal
 
 import numpy as np
 
-from hexplan._validation import FloatArray, finite_scalar, positive_int
-from hexplan.errors import InvalidInputError, ServoError, ShapeError
+from hexplan._validation import FloatArray, as_float_array, finite_scalar, positive_int
+from hexplan.errors import InvalidInputError, ServoError
 from hexplan.hw.bus import ServoBus
 from hexplan.hw.calibration import Calibration
 from hexplan.hw.protocol import BROADCAST_ID
@@ -180,9 +180,7 @@ class HexapodDriver:
     # ------------------------------------------------------------------ JointBackend
     def send(self, q: Any) -> None:
         """Command joint angles (6, 3) [rad] through the clamp, the NaN guard and the rate limit."""
-        qa = np.asarray(q, dtype=float)
-        if qa.shape != (6, 3):
-            raise ShapeError(f"q must have shape (6, 3), got shape {qa.shape}")
+        qa = as_float_array("q", q, (6, 3), finite=False)  # a non-finite joint holds
         with self._lock:
             self._require_running()
             self._command(qa)

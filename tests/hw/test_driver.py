@@ -222,6 +222,9 @@ def test_bad_commands(rig) -> None:  # type: ignore[no-untyped-def]
     driver.start()
     with pytest.raises(ShapeError, match=r"q must have shape \(6, 3\)"):
         driver.send(np.zeros(18))
+    with pytest.raises(ShapeError, match="q must be an array of numbers"):
+        driver.send([["a"] * 3] * 6)  # was numpy's bare "could not convert string to float"
+    assert driver.status.nan_commands == 0
     driver.close()
 
 
