@@ -4,6 +4,10 @@
 (the vendor's SDK too) opens ``emu.port`` like a USB adapter. Each servo has a control table;
 its present position moves toward the goal at a realistic speed; faults can be injected per
 servo: no reply, a corrupted checksum, error bits, a late reply, garbage bytes.
+
+A broadcast and a SYNC_WRITE get no reply, so the host returns before the servos have read
+them: a test that then reads the servos (``emu.torque_enabled()``, ``emu.servos``) calls
+``emu.settle()`` first, which waits until every byte on the line has been handled.
 """
 
 from __future__ import annotations
