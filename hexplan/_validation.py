@@ -91,16 +91,33 @@ def finite_scalar(name: str, value: Any, *, positive: bool = False, nonneg: bool
     return x
 
 
-def positive_int(name: str, value: Any) -> int:
-    """Return ``value`` as an int >= 1 (any integer type, not a bool), else raise with
-    ``name``."""
+def _integer(name: str, value: Any, least: int) -> int:
+    """``value`` as an int >= ``least`` (any integer type, not a bool), else raise."""
     try:
         k = operator.index(value)
     except TypeError:
-        k = 0
-    if isinstance(value, bool) or k < 1:
-        raise InvalidInputError(f"{name} must be an integer >= 1, got {value!r}")
+        k = least - 1
+    if isinstance(value, bool) or k < least:
+        raise InvalidInputError(f"{name} must be an integer >= {least}, got {value!r}")
     return k
+
+
+def positive_int(name: str, value: Any) -> int:
+    """Return ``value`` as an int >= 1 (any integer type, not a bool), else raise with
+    ``name``."""
+    return _integer(name, value, 1)
+
+
+def nonneg_int(name: str, value: Any) -> int:
+    """Return ``value`` as an int >= 0 (any integer type, not a bool), else raise with
+    ``name``."""
+    return _integer(name, value, 0)
+
+
+def one_or_more_of(what: str, names: tuple[str, ...], known: tuple[str, ...]) -> None:
+    """Raise, naming ``what``, unless ``names`` holds one name or more, each of ``known``."""
+    if not names or any(n not in known for n in names):
+        raise InvalidInputError(f"{what} must be one or more of {known}, got {tuple(names)!r}")
 
 
 def check_numbers(
@@ -117,11 +134,6 @@ def check_numbers(
     naming ``Class.field``: a NaN setting otherwise fails every comparison it meets, so
     passes the checks and gives a silently wrong plan."""
     owner = type(cfg).__name__
-    for f in dataclasses.fields(cfg):
-        v = getattr(cfg, f.name)
-        for x in v if isinstance(v, tuple) else (v,):
-            if isinstance(x, float | np.floating) and math.isnan(x):
-                raise NonFiniteError(f"{owner}.{f.name} must be a number, got {v!r}")
     for name in positive:
         finite_scalar(f"{owner}.{name}", getattr(cfg, name), positive=True)
     for name in nonneg:
@@ -131,10 +143,10 @@ def check_numbers(
     for name in counts:
         positive_int(f"{owner}.{name}", getattr(cfg, name))
     for name in counts0:
-        v = getattr(cfg, name)
-        try:
-            k = operator.index(v)
-        except TypeError:
-            k = -1
-        if isinstance(v, bool) or k < 0:
-            raise InvalidInputError(f"{owner}.{name} must be an integer >= 0, got {v!r}")
+        nonneg_int(f"{owner}.{name}", getattr(cfg, name))
+    # then every other number: NaN passes any comparison written as `if x < 0: raise`
+    for f in dataclasses.fields(cfg):
+        v = getattr(cfg, f.name)
+        for x in v if isinstance(v, tuple) else (v,):
+            if isinstance(x, float | np.floating) and math.isnan(x):
+                raise NonFiniteError(f"{owner}.{f.name} must be a number, got {v!r}")

@@ -250,10 +250,6 @@ class GaitPlannerConfig:
             raise InvalidInputError(
                 f"GaitPlannerConfig.limit_slack must be an angle >= 0 [rad], got {self.limit_slack}"
             )
-        if self.stall_steps < 0 or self.handover_steps < 0 or self.stall_window < 0:
-            raise InvalidInputError(
-                "GaitPlannerConfig stall_steps, stall_window and handover_steps must be >= 0"
-            )
         if not (self.step_time > 0 and 0 < self.control_period <= self.step_time):
             raise InvalidInputError(
                 "GaitPlannerConfig needs step_time > 0 and 0 < control_period <= step_time"

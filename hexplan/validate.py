@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from hexplan._parallel import run_all
-from hexplan._validation import positive_int
+from hexplan._validation import one_or_more_of, positive_int
 from hexplan.demo import plot_episode, run_demo
 from hexplan.errors import InvalidInputError
 from hexplan.pinned import note_if_unpinned
@@ -149,8 +149,8 @@ def validate(
     planners, none of either, and fewer than one seed are refused before any run."""
     seeds = positive_int("seeds", seeds)
     max_steps = positive_int("max_steps", max_steps)
-    _known("terrains", terrains, VALIDATION_TERRAINS)
-    _known("planners", planners, PLANNERS)
+    one_or_more_of("terrains", terrains, VALIDATION_TERRAINS)
+    one_or_more_of("planners", planners, PLANNERS)
     tasks = [
         (kind, s, name, max_steps, failures)
         for kind in terrains
@@ -171,13 +171,6 @@ def validate(
             )
 
     return run_all(run_one, tasks, jobs, report)
-
-
-def _known(what: str, names: tuple[str, ...], known: tuple[str, ...]) -> None:
-    """Raise unless ``names`` is one or more of ``known``."""
-    unknown = [n for n in names if n not in known]
-    if unknown or not names:
-        raise InvalidInputError(f"{what} must be one or more of {known}, got {tuple(names)!r}")
 
 
 def markdown(runs: list[ValidationRun]) -> str:

@@ -9,6 +9,7 @@ from collections.abc import Iterable, Mapping
 from types import TracebackType
 from typing import Any
 
+from hexplan._validation import nonneg_int
 from hexplan.errors import (
     InvalidInputError,
     ServoFaultError,
@@ -71,11 +72,9 @@ class ServoBus:
         self.series: ServoSeries = get_series(series)
         if not 0 < timeout < math.inf:
             raise InvalidInputError(f"timeout must be > 0 s and finite, got {timeout}")
-        if isinstance(retries, bool) or not isinstance(retries, int) or retries < 0:
-            raise InvalidInputError(f"retries must be an integer >= 0, got {retries!r}")
         self.port = port
         self.timeout = float(timeout)
-        self.retries = retries
+        self.retries = nonneg_int("retries", retries)
         self.echo = echo
         self._lock = threading.RLock()
         self._parser = PacketParser()

@@ -16,7 +16,7 @@ from typing import Any, Literal
 
 import numpy as np
 
-from hexplan._validation import FloatArray, as_float_array, finite_scalar, positive_int
+from hexplan._validation import FloatArray, as_float_array, check_numbers, finite_scalar
 from hexplan.errors import InvalidInputError, ServoError
 from hexplan.hw.bus import ServoBus
 from hexplan.hw.calibration import Calibration
@@ -55,12 +55,13 @@ class DriverConfig:
     def __post_init__(self) -> None:
         # a NaN rate limit would command NaN, a zero one never reach the sitting pose, a
         # negative watchdog fire at once: each is refused here, before a driver holds it
-        for name in ("max_step", "watchdog_timeout", "ramp_period", "failure_time_budget"):
-            finite_scalar(name, getattr(self, name), positive=True)
-        finite_scalar("hold_time", self.hold_time, nonneg=True)
-        finite_scalar("min_voltage", self.min_voltage)
-        finite_scalar("max_temperature", self.max_temperature)
-        positive_int("max_consecutive_failures", self.max_consecutive_failures)
+        for name in ("hold_time", "min_voltage", "max_temperature"):  # finite: no "off"
+            finite_scalar(f"DriverConfig.{name}", getattr(self, name), nonneg=name == "hold_time")
+        check_numbers(
+            self,
+            positive=("max_step", "watchdog_timeout", "ramp_period", "failure_time_budget"),
+            counts=("max_consecutive_failures",),
+        )
         if self.watchdog_action not in ("sit", "hold"):
             raise InvalidInputError(
                 f"watchdog_action must be 'sit' or 'hold', got {self.watchdog_action!r}"

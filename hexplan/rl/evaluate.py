@@ -32,7 +32,7 @@ from pathlib import Path
 import numpy as np
 
 from hexplan._parallel import run_all
-from hexplan._validation import positive_int
+from hexplan._validation import one_or_more_of, positive_int
 from hexplan.errors import InvalidInputError
 from hexplan.model.hexapod import Hexapod
 from hexplan.phase.free_gait import FreeGaitPlanner
@@ -184,14 +184,8 @@ def evaluate(
     in ``jobs`` processes (every episode is seeded on its own: the same results for any
     ``jobs``). Unknown kinds or planners, none of either, and fewer than one episode are
     refused before any episode."""
-    unknown = [p for p in planners if p not in PLANNERS]
-    if unknown or not planners:
-        raise InvalidInputError(f"unknown planners {unknown}; expected some of {PLANNERS}")
-    odd = [k for k in kinds if k not in SCENARIO_KINDS]
-    if odd or not kinds:
-        raise InvalidInputError(
-            f"terrain kinds must be one or more of {SCENARIO_KINDS}, got {tuple(kinds)!r}"
-        )
+    one_or_more_of("planners", planners, PLANNERS)
+    one_or_more_of("terrain kinds", kinds, SCENARIO_KINDS)
     episodes = positive_int("episodes", episodes)
     tasks = [(kind, seed + k, planners) for kind in kinds for k in range(episodes)]
     _learner.cache_clear()  # the policies as they are on disk now (workers start empty)

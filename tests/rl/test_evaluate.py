@@ -55,9 +55,9 @@ def test_evaluation_in_processes_gives_the_same_episodes() -> None:
     assert one == two
     with pytest.raises(InvalidInputError, match="jobs must be >= 1"):
         evaluate(("flat",), 1, jobs=0)
-    with pytest.raises(InvalidInputError, match="unknown planners"):
+    with pytest.raises(InvalidInputError, match="planners must be one or more of"):
         evaluate(("flat",), 1, planners=("greedy",))
-    with pytest.raises(InvalidInputError, match="unknown planners"):
+    with pytest.raises(InvalidInputError, match="planners must be one or more of"):
         evaluate(("flat",), 1, planners=())
     for episodes in (0, -2, 1.5):
         with pytest.raises(InvalidInputError, match="episodes must be an integer >= 1"):
