@@ -1,7 +1,7 @@
 """Terrain: surfaces, lidar, elevation map, feature recognition (paper §2.1), foothold grids, collision."""
 
 from hexplan.terrain.collision import CollisionReport, LegTerrainCollision, segment_collision
-from hexplan.terrain.elevation import ElevationMap
+from hexplan.terrain.elevation import MAPPING_LIDAR, ElevationMap
 from hexplan.terrain.features import (
     FeatureConfig,
     RobotTerrainLimits,
@@ -20,6 +20,7 @@ from hexplan.terrain.lidar import EmptyPointCloudError, Lidar, LidarConfig, Poin
 from hexplan.terrain.surface import Footing, OutsideMapError, Segment, Terrain
 
 __all__ = [
+    "MAPPING_LIDAR",
     "CollisionReport",
     "ElevationMap",
     "EmptyPointCloudError",

@@ -1,27 +1,45 @@
-"""An elevation map in the world frame built from scans as the body moves (the paper's Fig. 18)."""
+"""An elevation map in the world frame built from scans as the body moves (the paper's Fig. 18),
+and the terrain a planner plans on where it has no map of the site but its scans."""
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
-from hexplan._validation import FloatArray, finite_scalar
+from hexplan._validation import FloatArray, as_float_array, finite_scalar
 from hexplan.errors import InvalidInputError
 from hexplan.model.geometry import BodyPose
-from hexplan.terrain.lidar import PointCloud
+from hexplan.terrain.lidar import LidarConfig, PointCloud
+from hexplan.terrain.surface import Terrain
 
-__all__ = ["ElevationMap"]
+__all__ = ["MAPPING_LIDAR", "ElevationMap"]
+
+#: A lidar whose scans map the ground under every foot (:meth:`ElevationMap.to_terrain`): a
+#: 90° fan, its rays as far apart as the default's. The default 30° fan sees the body's path,
+#: not where the side legs stand; planned on a map of its scans alone, the slope and the
+#: trench were not crossed.
+MAPPING_LIDAR = LidarConfig(horizontal_fov=math.radians(90.0), azimuths=27)
 
 
 class ElevationMap:
     """A world-frame grid of mean measured heights; cells never hit stay unknown (NaN).
 
+    Each scan also records, for every cell its rays passed over in the last
+    :attr:`CARVE_REACH` before a return, the lowest height a ray passed there
+    (:attr:`ceiling`): the ground there lies below it.
+    That tells a cell out of the lidar's sight behind an edge (a trench's floor, the foot of
+    a step down) from one merely outside its field, which :meth:`to_terrain` needs.
+
     Args:
         x_range, y_range: Extent [m].
         resolution: Cell size [m].
     """
+
+    #: How far back from each return (horizontally) its ray lowers the ceiling [m]
+    CARVE_REACH = 0.6
 
     def __init__(
         self,
@@ -33,39 +51,99 @@ class ElevationMap:
         if not (x_range[0] < x_range[1] and y_range[0] < y_range[1]):
             raise InvalidInputError(f"empty map extent x {x_range}, y {y_range}")
         self.origin = (float(x_range[0]), float(y_range[0]))
+        #: Where :meth:`to_terrain` puts its sample (0, 0): the first cell's centre [m]
+        self.sample_origin = (
+            self.origin[0] + self.resolution / 2,
+            self.origin[1] + self.resolution / 2,
+        )
         self.shape = (
             int(np.ceil((x_range[1] - x_range[0]) / self.resolution)),
             int(np.ceil((y_range[1] - y_range[0]) / self.resolution)),
         )
         self._sum = np.zeros(self.shape)
         self._count = np.zeros(self.shape, dtype=np.int64)
+        self._ceiling = np.full(self.shape, np.inf)
         self.scans = 0
+
+    @classmethod
+    def over(cls, terrain: Terrain) -> ElevationMap:
+        """An empty map whose cells are centred on ``terrain``'s samples: its
+        :meth:`to_terrain` has ``terrain``'s grid (shape, resolution, origin), so a planner
+        built on ``terrain`` can plan on it (:meth:`GaitPlanner.replace_terrain
+        <hexplan.planner.GaitPlanner.replace_terrain>`)."""
+        if not isinstance(terrain, Terrain):
+            raise InvalidInputError(f"over() takes a Terrain, got {type(terrain).__name__}")
+        r, (nx, ny), (x0, y0) = terrain.resolution, terrain.shape, terrain.origin
+        # a quarter cell short of n cells: ceil() gives n, where n cells exactly might round
+        # up to n + 1
+        emap = cls((x0 - r / 2, x0 + (nx - 0.75) * r), (y0 - r / 2, y0 + (ny - 0.75) * r), r)
+        emap.sample_origin = (x0, y0)  # to the bit, not x0 - r/2 + r/2
+        return emap
 
     def update(self, cloud: PointCloud, body: BodyPose) -> int:
         """Add one scan taken at ``body``; returns how many of its points fell on the map."""
         if not isinstance(cloud, PointCloud):
             raise InvalidInputError(f"update() takes a PointCloud, got {type(cloud).__name__}")
-        self.scans += 1
+        if not isinstance(body, BodyPose):
+            raise InvalidInputError(f"update() takes a BodyPose, got {type(body).__name__}")
         if len(cloud) == 0:
+            self.scans += 1
             return 0
-        return self.add_points(cloud.to_world(body))
+        origin = body.points_to_world(cloud.origin[None])[0]
+        n = self.add_points(cloud.to_world(body), origin=origin)
+        self.scans += 1
+        return n
 
-    def add_points(self, points_world: Any) -> int:
-        """Add (N, 3) world points [m]; returns how many fell on the map."""
+    def add_points(self, points_world: Any, origin: Any = None) -> int:
+        """Add (N, 3) world points [m]; returns how many fell on the map. ``origin``: the
+        sensor's world position (3,) [m] the points were seen from, which also records the
+        rays' paths (:attr:`ceiling`)."""
         p = np.asarray(points_world, dtype=float).reshape(-1, 3)
         if not np.all(np.isfinite(p)):
             raise InvalidInputError("add_points: points must be finite")
-        i = np.floor((p[:, 0] - self.origin[0]) / self.resolution).astype(np.intp)
-        j = np.floor((p[:, 1] - self.origin[1]) / self.resolution).astype(np.intp)
-        ok = (i >= 0) & (i < self.shape[0]) & (j >= 0) & (j < self.shape[1])
+        o = None if origin is None else as_float_array("add_points: origin", origin, (3,))
+        i, j, ok = self._cells(p[:, 0], p[:, 1])
+        if o is not None and len(p):
+            self._carve(o, p)
         np.add.at(self._sum, (i[ok], j[ok]), p[ok, 2])
         np.add.at(self._count, (i[ok], j[ok]), 1)
         return int(ok.sum())
+
+    def _cells(self, x: FloatArray, y: FloatArray) -> tuple[Any, Any, NDArray[np.bool_]]:
+        i = np.floor((x - self.origin[0]) / self.resolution).astype(np.intp)
+        j = np.floor((y - self.origin[1]) / self.resolution).astype(np.intp)
+        return i, j, (i >= 0) & (i < self.shape[0]) & (j >= 0) & (j < self.shape[1])
+
+    def _carve(self, o: FloatArray, p: FloatArray) -> None:
+        """Lower :attr:`ceiling` along each ray from ``o`` to its return in ``p``, over the
+        last :attr:`CARVE_REACH` before the return (horizontally; farther back a ray runs
+        high over the ground and tells nothing): a sample every cell, from two cells short
+        of the return (its own cell and its range noise)."""
+        d = p - o
+        run = np.hypot(d[:, 0], d[:, 1])  # horizontal length [m]
+        r = self.resolution
+        n = np.floor(np.minimum(run, self.CARVE_REACH) / r).astype(np.intp) - 2
+        keep = n > 0
+        if not keep.any():
+            return
+        d, n, run, p = d[keep], n[keep], run[keep], p[keep]
+        ray = np.repeat(np.arange(len(n)), n)
+        k = np.arange(int(n.sum())) - np.repeat(np.cumsum(n) - n, n)  # 0 .. n-1 per ray
+        back = (k + 2.0) * r / run[ray]  # the share of the ray back from the return
+        q = p[ray] - back[:, None] * d[ray]
+        i, j, ok = self._cells(q[:, 0], q[:, 1])
+        np.minimum.at(self._ceiling, (i[ok], j[ok]), q[ok, 2])
 
     @property
     def known(self) -> NDArray[np.bool_]:
         """(nx, ny) cells with at least one measurement."""
         return self._count > 0
+
+    @property
+    def ceiling(self) -> FloatArray:
+        """(nx, ny) the lowest height a ray passed over each cell at on its way to a
+        return [m] (the ground there lies below it); inf where no ray passed."""
+        return self._ceiling.copy()
 
     @property
     def heights(self) -> FloatArray:
@@ -90,3 +168,79 @@ class ElevationMap:
         xs = self.origin[0] + (np.arange(self.shape[0], dtype=np.float64) + 0.5) * self.resolution
         ys = self.origin[1] + (np.arange(self.shape[1], dtype=np.float64) + 0.5) * self.resolution
         return xs, ys
+
+    def to_terrain(
+        self,
+        *,
+        unknown: float = 0.0,
+        shadow_depth: float = 0.3,
+        shadow_tolerance: float = 0.002,
+        name: str = "elevation map",
+    ) -> Terrain:
+        """The map as a :class:`Terrain` (samples at the cell centres), what a planner plans
+        on from the scans alone. A measured cell is its mean height. A cell a ray passed over
+        without a return is:
+
+        - *in the lidar's shadow* where the ray passed more than ``shadow_tolerance`` below
+          the nearest measured cell's height (the ground there lies below what the lidar
+          could see past an edge: a trench's floor, the foot of a step down): the ray's
+          height less ``shadow_depth``, deeper than a foot reaches, so the planner keeps its
+          feet off it until a scan sees the ground there;
+        - otherwise the nearest measured cell's height (or the ray's, where that is lower).
+
+        Every other cell (between the rays, outside the lidar's field: beside, under or
+        behind the body, beyond its range) takes the value of the nearest of those cells in
+        its row (along y, across the walking direction: the lidar's swath runs along x and
+        leaves the sides unseen; on a slope the nearest cell up or down it is another
+        height), or in the plane where its row has none; so a shadow reaches across the gaps
+        between its rays; ``unknown`` [m] while nothing is
+        measured. Where a measured cell's height is passed on, it is the mean of the measured
+        cells in the 3 × 5 cells around it (5 along its row), not one return's noise.
+
+        The mean is over every scan, so a pose estimate that drifts (leg odometry) blurs
+        what it maps twice; build a fresh map where that matters.
+        """
+        unknown = finite_scalar("unknown", unknown)
+        shadow_depth = finite_scalar("shadow_depth", shadow_depth, nonneg=True)
+        shadow_tolerance = finite_scalar("shadow_tolerance", shadow_tolerance, nonneg=True)
+        if self.shape[0] < 2 or self.shape[1] < 2:
+            raise InvalidInputError(f"a terrain needs at least 2×2 cells, the map has {self.shape}")
+        known = self.known
+        h = self.heights
+        if not known.any():
+            z = np.full(self.shape, unknown)
+        else:
+            from scipy import ndimage
+
+            # what a measured cell passes on: the mean of the measured cells around it (3 × 5,
+            # the longer along its row), not one return's noise
+            w = ndimage.uniform_filter(known.astype(float), (3, 5), mode="constant")
+            local = ndimage.uniform_filter(np.where(known, h, 0.0), (3, 5), mode="constant")
+            local = np.where(known, local / np.maximum(w, 1e-12), np.nan)
+            c = self._ceiling
+            ground = _nearest(local, known)
+            shadow = c < ground - shadow_tolerance
+            crossed = np.where(shadow, c - shadow_depth, np.minimum(ground, c))
+            seen = known | np.isfinite(c)  # measured, or passed over by a ray
+            z = np.where(known, h, _nearest(np.where(known, local, crossed), seen))
+        return Terrain(z, self.resolution, self.sample_origin, name=name)
+
+
+def _nearest(values: FloatArray, where: NDArray[np.bool_]) -> FloatArray:
+    """Each cell's value from the nearest cell ``where`` is true: in its own row (along y)
+    where the row has one, else in the plane (ties: the lower index)."""
+    from scipy import ndimage
+
+    nx, ny = where.shape
+    j = np.broadcast_to(np.arange(ny), (nx, ny))
+    below = np.maximum.accumulate(np.where(where, j, -1), axis=1)  # nearest at or before j
+    above = np.minimum.accumulate(np.where(where, j, ny)[:, ::-1], axis=1)[:, ::-1]
+    d_below = np.where(below >= 0, j - below, ny)
+    d_above = np.where(above < ny, above - j, ny)
+    pick = np.where(d_below <= d_above, below, above)
+    in_row = np.minimum(d_below, d_above) < ny
+    i0, j0 = ndimage.distance_transform_edt(~where, return_distances=False, return_indices=True)
+    out: FloatArray = values[i0, j0]
+    rows = np.broadcast_to(np.arange(nx)[:, None], (nx, ny))
+    out[in_row] = values[rows[in_row], pick[in_row]]
+    return out

@@ -1,0 +1,194 @@
+"""The elevation map: scans at poses into mean heights, the rays' paths into a ceiling, and the
+terrain a planner plans on from them (measured, shadowed, or taken from the nearest)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from hexplan.errors import InvalidInputError
+from hexplan.model import BodyPose
+from hexplan.terrain import MAPPING_LIDAR, ElevationMap, Lidar, PointCloud, Terrain
+
+
+def scanned(terrain: Terrain, xs: np.ndarray, seed: int = 0) -> ElevationMap:
+    """The map of scans from level bodies 0.12 m above the ground at each x."""
+    emap = ElevationMap.over(terrain)
+    lidar = Lidar(MAPPING_LIDAR, seed=seed)
+    for x in xs:
+        body = BodyPose(position=(float(x), 0.0, terrain.height_at(float(x), 0.0) + 0.12))
+        emap.update(lidar.scan(terrain, body), body)
+    return emap
+
+
+def samples(terrain: Terrain) -> tuple[np.ndarray, np.ndarray]:
+    nx, ny = terrain.shape
+    x = terrain.origin[0] + np.arange(nx) * terrain.resolution
+    y = terrain.origin[1] + np.arange(ny) * terrain.resolution
+    return x, y
+
+
+@settings(max_examples=25, deadline=None)
+@given(
+    resolution=st.sampled_from([0.005, 0.01, 0.02, 0.03]),
+    x0=st.floats(-2.0, 1.0),
+    y0=st.floats(-1.0, 0.0),
+    nx=st.integers(2, 300),
+    ny=st.integers(2, 100),
+)
+def test_a_map_over_a_terrain_gives_that_terrains_grid(
+    resolution: float, x0: float, y0: float, nx: int, ny: int
+) -> None:
+    t = Terrain(np.zeros((nx, ny)), resolution, (x0, y0))
+    emap = ElevationMap.over(t)
+    m = emap.to_terrain()
+    assert emap.shape == t.shape == m.shape
+    assert m.origin == t.origin and m.resolution == t.resolution
+    # each sample lies in the middle of its cell
+    xs, ys = samples(t)
+    i = np.floor((xs - emap.origin[0]) / resolution + 1e-9).astype(int)
+    assert np.array_equal(i, np.arange(nx))
+    np.testing.assert_allclose(xs - (emap.origin[0] + i * resolution), resolution / 2, atol=1e-9)
+    np.testing.assert_allclose(ys[0] - emap.origin[1], resolution / 2, atol=1e-9)
+
+
+@pytest.mark.parametrize(
+    "terrain",
+    [
+        Terrain.rough(0.04, seed=3),
+        Terrain.step(0.08, start=0.5),
+        Terrain.trench(0.1, depth=0.2, start=0.5),
+        Terrain.slope(math.radians(33), start=0.5),
+    ],
+    ids=["rough", "step", "trench", "slope"],
+)
+def test_no_ray_passes_below_the_ground(terrain: Terrain) -> None:
+    """The ceiling is where rays passed on their way to a return: never below the ground
+    (to its 5 mm range noise and the grid's bilinear corners)."""
+    emap = scanned(terrain, np.arange(0.0, 0.5, 0.1))
+    c = emap.ceiling
+    seen = np.isfinite(c)
+    assert seen.sum() > 1000
+    assert np.all(c[seen] >= terrain.heights[seen] - 0.01)
+
+
+def test_flat_ground_maps_flat_where_it_was_seen_and_beside_it() -> None:
+    t = Terrain.flat()
+    emap = scanned(t, np.arange(0.0, 0.4, 0.1))
+    m = emap.to_terrain()
+    x, _ = samples(t)
+    near = (x > -0.3) & (x < 1.2)
+    assert emap.known[near].mean() > 0.2  # measured: a share of the cells around the path
+    assert np.abs(m.heights[near]).max() < 0.01  # all of them within the noise: none shadowed
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.integers(2, 12), st.integers(2, 12), st.integers(0, 2**32 - 1))
+def test_an_unknown_cell_takes_the_nearest_value_in_its_row_else_in_the_plane(
+    nx: int, ny: int, seed: int
+) -> None:
+    from hexplan.terrain.elevation import _nearest
+
+    rng = np.random.default_rng(seed)
+    where = rng.random((nx, ny)) < 0.3
+    where[rng.integers(nx), rng.integers(ny)] = True
+    values = rng.random((nx, ny))
+    out = _nearest(values, where)
+    for i in range(nx):
+        for j in range(ny):
+            if where[i, j]:
+                assert out[i, j] == values[i, j]
+            elif where[i].any():
+                dj = np.abs(np.flatnonzero(where[i]) - j)
+                best = np.flatnonzero(where[i])[dj == dj.min()]
+                assert out[i, j] in values[i, best]
+            else:
+                ii, jj = np.nonzero(where)
+                d2 = (ii - i) ** 2 + (jj - j) ** 2
+                assert out[i, j] in values[ii[d2 == d2.min()], jj[d2 == d2.min()]]
+
+
+def test_the_sides_of_a_slope_take_their_rows_height() -> None:
+    """Beside the lidar's swath the nearest measured cell up or down a 33° slope is another
+    height; the one across it, in the same row, is the same (the rows the lidar saw from
+    the level ground before it)."""
+    t = Terrain.slope(math.radians(33), start=0.5)
+    emap = scanned(t, np.arange(0.0, 0.41, 0.05))
+    m = emap.to_terrain()
+    x, y = samples(t)
+    rows = (x > 0.5) & emap.known[:, np.abs(y) < 0.05].any(axis=1)
+    assert rows.sum() >= 15
+    sides = np.ix_(rows, (np.abs(y) > 0.35) & (np.abs(y) < 0.55))
+    assert emap.known[sides].mean() < 0.2  # most of them never measured
+    # within the slope's rise over the 3 rows each measured cell is averaged over (13 mm)
+    assert np.abs(m.heights[sides] - t.heights[sides]).max() < 0.012
+
+
+def test_a_trench_floor_out_of_sight_is_deeper_than_a_foot_reaches() -> None:
+    """From 0.3-0.6 m before it the lidar sees the trench's far wall over its rim and only
+    a few points of its floor: the map keeps the rest a pit deeper than a foot reaches (a ray
+    passed there lower than the rim), and both rims are measured where they are."""
+    t = Terrain.trench(0.1, depth=0.2, start=0.6)
+    emap = scanned(t, np.arange(0.0, 0.31, 0.06))
+    m = emap.to_terrain()
+    x, y = samples(t)
+    mid = np.abs(y) < 0.1
+    inside = np.ix_((x > 0.615) & (x < 0.685), mid)  # a cell in from either edge
+    measured = emap.known[inside]
+    assert measured.mean() < 0.2
+    assert np.all(m.heights[inside][~measured] < -0.3)
+    assert np.all(m.heights[inside] < -0.02)  # nowhere ground a foot would stand on
+    for rim in ((x > 0.5) & (x < 0.595), (x > 0.725) & (x < 0.9)):  # a cell off either edge
+        assert np.abs(m.heights[np.ix_(rim, mid)]).max() < 0.01
+
+
+def test_the_foot_of_a_step_down_stays_a_pit_until_it_is_seen() -> None:
+    """From the upper level the lidar never sees the lower ground just past the edge (from
+    afar the edge hides it, from near it lies below the fan): the map keeps it deeper than a
+    foot reaches, and measures the lower ground beyond it once it comes into view."""
+    t = Terrain.step(-0.08, start=0.6)
+    x, y = samples(t)
+    mid = np.abs(y) < 0.1
+    foot = np.ix_((x > 0.615) & (x < 0.64), mid)  # from a cell past the edge on
+    beyond = np.ix_((x > 0.7) & (x < 0.76), mid)
+    far = scanned(t, np.array([0.0])).to_terrain()
+    assert np.mean(far.heights[foot] < -0.3) > 0.9  # the odd return aside
+    near = scanned(t, np.array([0.0, 0.3, 0.45])).to_terrain()
+    assert np.mean(near.heights[foot] < -0.3) > 0.9
+    np.testing.assert_allclose(near.heights[beyond], -0.08, atol=0.01)
+
+
+def test_a_map_with_nothing_measured_is_the_unknown_height() -> None:
+    emap = ElevationMap.over(Terrain.flat())
+    emap.update(PointCloud(np.zeros((0, 3))), BodyPose(position=(0.0, 0.0, 0.12)))
+    assert emap.scans == 1 and not emap.known.any()
+    assert np.all(emap.to_terrain(unknown=-0.05).heights == -0.05)
+
+
+def test_bad_input_is_refused_and_the_map_unchanged() -> None:
+    t = Terrain.flat()
+    emap = scanned(t, np.array([0.0]))
+    before = (emap.heights.copy(), emap.ceiling, emap.scans)
+    body = BodyPose(position=(0.0, 0.0, 0.12))
+    with pytest.raises(InvalidInputError, match="takes a PointCloud"):
+        emap.update(np.zeros((3, 3)), body)  # type: ignore[arg-type]
+    with pytest.raises(InvalidInputError, match="takes a BodyPose"):
+        emap.update(PointCloud(np.zeros((1, 3))), (0, 0, 0.12))  # type: ignore[arg-type]
+    with pytest.raises(InvalidInputError, match="points must be finite"):
+        emap.add_points([[0.0, 0.0, np.nan]], origin=(0.0, 0.0, 0.2))
+    with pytest.raises(InvalidInputError, match="origin"):
+        emap.add_points([[0.0, 0.0, 0.0]], origin=(0.0, np.inf, 0.2))
+    np.testing.assert_array_equal(emap.heights, before[0])
+    np.testing.assert_array_equal(emap.ceiling, before[1])
+    assert emap.scans == before[2]
+    for kw in ({"unknown": math.nan}, {"shadow_depth": -0.1}, {"shadow_tolerance": math.inf}):
+        with pytest.raises(InvalidInputError):
+            emap.to_terrain(**kw)
+    with pytest.raises(InvalidInputError, match="takes a Terrain"):
+        ElevationMap.over(emap)  # type: ignore[arg-type]
+    with pytest.raises(InvalidInputError, match="2×2"):
+        ElevationMap((0.0, 0.01), (0.0, 1.0), 0.02).to_terrain()
