@@ -1,4 +1,5 @@
-"""Terrain benchmarks: collision of all six legs, foothold grids from one cloud, a scan, a feature update."""
+"""Terrain benchmarks: collision of all six legs, foothold grids from one cloud, a scan, a feature
+update, the elevation map a walk without a map plans on."""
 
 from __future__ import annotations
 
@@ -12,6 +13,8 @@ from _harness import per_call_us, report
 
 from hexplan.model import BodyPose, Hexapod
 from hexplan.terrain import (
+    MAPPING_LIDAR,
+    ElevationMap,
     FootholdGridBuilder,
     LegTerrainCollision,
     Lidar,
@@ -101,6 +104,40 @@ def main() -> None:
     report(
         "one feature update (8 scans pooled)",
         per_call_us(lambda: ex.update(last, lb), repeat=3) / 1e3,
+        100,
+        "ms",
+        reference="a 10 Hz lidar",
+    )
+
+    # walking without a map: each step's scan into the elevation map, the map as a terrain,
+    # and the planner's swap to it (GaitPlanner.run(..., elevation=...))
+    from hexplan.planner import GaitPlanner
+
+    emap = ElevationMap.over(terrain)
+    mapper = Lidar(MAPPING_LIDAR, seed=0)
+    for x in np.arange(-0.3, 0.01, 0.06):
+        b = BodyPose(position=(x, 0.0, 0.12))
+        emap.update(mapper.scan(terrain, b), b)
+    mapped, mb = mapper.scan(terrain, body), body
+    report(
+        f"one 90° scan into the elevation map ({len(mapped)} points)",
+        per_call_us(lambda: emap.update(mapped, mb), repeat=3) / 1e3,
+        100,
+        "ms",
+        reference="a 10 Hz lidar",
+    )
+    report(
+        "  … the map as the planner's terrain (to_terrain)",
+        per_call_us(emap.to_terrain, repeat=3) / 1e3,
+        100,
+        "ms",
+        reference="a 10 Hz lidar",
+    )
+    gp = GaitPlanner(robot, terrain)
+    m = emap.to_terrain()
+    report(
+        "  … the planner moved onto it (replace_terrain)",
+        per_call_us(lambda: gp.replace_terrain(m), repeat=3) / 1e3,
         100,
         "ms",
         reference="a 10 Hz lidar",

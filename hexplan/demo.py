@@ -10,16 +10,19 @@ import math
 import sys
 import time
 from collections import Counter
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from hexplan.errors import InvalidInputError
+from hexplan.model.geometry import BodyPose
 from hexplan.model.hexapod import Hexapod
 from hexplan.planner import Episode, GaitPlanner, GaitPlannerConfig, PlannerName, StepPlan
 from hexplan.sim.pybullet_world import PyBulletBackend, PyBulletConfig, PyBulletWorld
+from hexplan.terrain.elevation import MAPPING_LIDAR, ElevationMap
+from hexplan.terrain.lidar import PointCloud
 from hexplan.terrain.surface import Terrain
 from hexplan.warm import start as start_warm
 from hexplan.warm import stop as stop_warm
@@ -65,6 +68,7 @@ def run_demo(
     max_steps: int = 150,
     progress: bool = True,
     warm: bool = False,
+    mapped: bool = False,
 ) -> DemoResult:
     """Walk ``terrain`` in pybullet until the body passes ``target_x`` [m].
 
@@ -72,7 +76,10 @@ def run_demo(
     over the terrain profile) and ``out/NAME.gif`` (the pybullet camera, one frame per gait
     step) unless ``out`` is None; returns the episode and a JSON-ready summary. With
     ``warm``, a first run on a fresh install compiles the planner's kernels on a second core
-    while this one perceives (:mod:`hexplan.warm`).
+    while this one perceives (:mod:`hexplan.warm`). With ``mapped``, the planner is not
+    given ``terrain``: it plans each step on the map its own scans have built
+    (:class:`~hexplan.terrain.ElevationMap`, scanned by
+    :data:`~hexplan.terrain.MAPPING_LIDAR`), while pybullet walks the robot on ``terrain``.
     """
     d = None if out is None else _writable(out)  # before the walk, not after it
     robot = Hexapod()
@@ -82,7 +89,18 @@ def run_demo(
     try:
         world.send(robot.neutral_configuration())
         world.step(0.5)  # settle on the feet
-        gp = GaitPlanner(robot, terrain, GaitPlannerConfig(planner=planner), seed=seed)
+        config = GaitPlannerConfig(planner=planner)
+        emap = scan = None
+        if mapped:
+            emap = ElevationMap.over(terrain)
+            config = replace(config, lidar=MAPPING_LIDAR)
+            gp = GaitPlanner(robot, emap.to_terrain(), config, seed=seed)
+
+            def scan(body: BodyPose) -> PointCloud:  # the sensor sees the true ground
+                return gp.lidar.scan(terrain, body)
+
+        else:
+            gp = GaitPlanner(robot, terrain, config, seed=seed)
         frames: list[np.ndarray] = []
         if animation and out is not None:
             frames.append(world.render(360, 240))
@@ -108,6 +126,8 @@ def run_demo(
             on_step=on_step,
             fell=world.fallen,
             pose=world.body_pose,
+            scan=scan,
+            elevation=emap,
         )
     finally:
         world.close()
@@ -129,6 +149,7 @@ def run_demo(
         "success": ep.success,
         "terrain": name,
         "planner": planner,
+        "mapped": mapped,
         "distance_m": round(ep.distance, 3),
         "time_s": round(sim_time, 2),
         "steps": len(ep.phases),

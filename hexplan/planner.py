@@ -53,12 +53,13 @@ from hexplan.sim.quasistatic import (
     RobotState,
     StepResult,
 )
+from hexplan.terrain.elevation import ElevationMap
 from hexplan.terrain.features import TerrainFeature, TerrainFeatureExtractor, TerrainKind
 from hexplan.terrain.foothold import FootholdGrids
 from hexplan.terrain.lidar import Lidar, LidarConfig, PointCloud
 from hexplan.terrain.surface import Footing, Terrain
 
-__all__ = ["REFUSALS", "Episode", "GaitPlanner", "GaitPlannerConfig", "StepPlan"]
+__all__ = ["REFUSALS", "Episode", "GaitPlanner", "GaitPlannerConfig", "StepPlan", "check_elevation"]
 
 PlannerName = Literal["learned", "classical", "tripod"]
 
@@ -481,6 +482,24 @@ SLOPE_ZONE = 0.5
 BEYOND_ZONE = 0.2
 
 
+def check_elevation(elevation: Any, scan: Any, terrain: Terrain) -> None:
+    """Refuse a map :meth:`GaitPlanner.run` cannot plan on: not an
+    :class:`~hexplan.terrain.ElevationMap`, no scans to build it, or another grid than the
+    planner's ``terrain``."""
+    if not isinstance(elevation, ElevationMap):
+        raise InvalidInputError(
+            f"elevation must be an ElevationMap, got {type(elevation).__name__}"
+        )
+    if scan is None:
+        raise InvalidInputError("run(elevation=...) maps the robot's own scans: pass scan= as well")
+    if elevation.shape != terrain.shape:
+        raise InvalidInputError(
+            f"the elevation map has {elevation.shape[0]}×{elevation.shape[1]} cells, the "
+            f"planner's terrain {terrain.shape[0]}×{terrain.shape[1]} samples (build it with "
+            "ElevationMap.over(the planner's terrain))"
+        )
+
+
 class GaitPlanner:
     """Plans gait steps on a known terrain map, perceiving terrain kinds with the lidar.
 
@@ -533,6 +552,27 @@ class GaitPlanner:
         swing = self.config.sim.swing
         self._swing = replace(swing, samples=max(swing.samples, 9))
         self._own_swing = self._swing != swing
+
+    def replace_terrain(self, terrain: Terrain) -> None:
+        """Plan on ``terrain`` from now on: a newer map of the ground, on the grid the
+        planner was built on (its shape; an :class:`~hexplan.terrain.ElevationMap` made
+        :meth:`~hexplan.terrain.ElevationMap.over` that terrain gives it). The dry runs, the
+        foothold grids and the rules (edges, trenches, risers, hanging feet) read the new
+        map; what the planner learned of the walk so far (the features it recognized, the
+        last phase) stays."""
+        if not isinstance(terrain, Terrain):
+            raise InvalidInputError(
+                f"replace_terrain takes a Terrain, got {type(terrain).__name__}"
+            )
+        if terrain.shape != self.terrain.shape:
+            raise InvalidInputError(
+                f"the planner's terrain is a {self.terrain.shape[0]}×{self.terrain.shape[1]} "
+                f"grid; the new one is {terrain.shape[0]}×{terrain.shape[1]} "
+                "(build the map with ElevationMap.over(the planner's terrain))"
+            )
+        self.terrain = terrain
+        self.sim.terrain = terrain
+        self.sim.batch.replace_terrain(0, terrain)
 
     def policy(self, kind: str) -> Any:
         """The shipped policy for a terrain kind (loaded once)."""
@@ -991,6 +1031,7 @@ class GaitPlanner:
         pose: Callable[[], BodyPose] | None = None,
         realtime: bool | None = None,
         scan: Callable[[BodyPose], PointCloud] | None = None,
+        elevation: ElevationMap | None = None,
     ) -> Episode:
         """Walk until the body passes ``target_x`` [m].
 
@@ -1024,9 +1065,17 @@ class GaitPlanner:
             scan: Returns the lidar's point cloud at the measured body pose (the robot's own
                 sensor, body frame), once per step; None: the simulated lidar scans the
                 planner's terrain.
+            elevation: Walk without a map of the site: each step's scan goes into this map
+                at the measured pose, and the step is planned on
+                :meth:`~hexplan.terrain.ElevationMap.to_terrain` (:meth:`replace_terrain`).
+                Needs ``scan``, and a map made :meth:`~hexplan.terrain.ElevationMap.over`
+                the planner's terrain; the lidar's field must cover the feet
+                (:data:`~hexplan.terrain.MAPPING_LIDAR`).
         """
         target_x = finite_scalar("target_x", target_x)
         max_steps = positive_int("max_steps", max_steps)
+        if elevation is not None:
+            check_elevation(elevation, scan, self.terrain)
         paced = bool(getattr(backend, "realtime", False)) if realtime is None else realtime
         period = self.config.control_period
         due: float | None = None  # when the next target goes out (paced)
@@ -1046,7 +1095,11 @@ class GaitPlanner:
         for n in range(max_steps):
             q_meas = backend.read().q
             state = RobotState(body, np.asarray(feet, dtype=float), q_meas, n)
-            plan = self.plan_step(state, None if scan is None else scan(body))
+            cloud = None if scan is None else scan(body)
+            if elevation is not None and cloud is not None:
+                elevation.update(cloud, body)
+                self.replace_terrain(elevation.to_terrain())
+            plan = self.plan_step(state, cloud)
             if plan is None:
                 ep.reason = f"no feasible step at x = {body.position[0]:.2f} m"
                 if self.infeasible:

@@ -77,9 +77,12 @@ def run_one(
     planner: PlannerName,
     max_steps: int = MAX_STEPS,
     failures: str | Path | None = None,
+    mapped: bool = False,
 ) -> ValidationRun:
-    """One validation run: ``planner`` on ``kind``'s terrain of ``seed``, in pybullet. When
-    it fails and ``failures`` names a folder, its episode record goes there:
+    """One validation run: ``planner`` on ``kind``'s terrain of ``seed``, in pybullet (with
+    ``mapped``, planned on the map of its own scans, not given the terrain:
+    :func:`~hexplan.demo.run_demo`). When it fails and ``failures`` names a folder, its
+    episode record goes there:
     ``KIND_PLANNER_seedN.png`` (the demo's figure) and ``KIND_PLANNER_seedN.txt`` (every
     event with its time: who chose each step, tolerated legs, the ending)."""
     terrain, target = scenario(kind, seed)
@@ -92,13 +95,14 @@ def run_one(
         seed=seed,
         progress=False,
         max_steps=max_steps,
+        mapped=mapped,
     )
     ep = res.episode
     if failures is not None and not ep.success:
         d = Path(failures)
         d.mkdir(parents=True, exist_ok=True)
-        stem = d / f"{kind}_{planner}_seed{seed}"
-        title = f"{kind} seed {seed}, {planner} planner"  # the figure adds how it ended
+        stem = d / f"{kind}_{planner}{'_mapped' * mapped}_seed{seed}"
+        title = f"{kind} seed {seed}, {planner} planner{', mapped' * mapped}"  # the figure adds how it ended
         plot_episode(ep, terrain, stem.with_suffix(".png"), title)
         stem.with_suffix(".txt").write_text(f"{title}: {ep.reason}\n\n{episode_log(ep)}")
     who = [w for _, w in ep.phases]
@@ -142,17 +146,19 @@ def validate(
     jobs: int = 1,
     max_steps: int = MAX_STEPS,
     failures: str | Path | None = None,
+    mapped: bool = False,
 ) -> list[ValidationRun]:
     """Every planner on every terrain for ``seeds`` seeds, in pybullet (DIRECT), in ``jobs``
     processes (each run is independent and seeded: the same runs for any ``jobs``); the
-    failed runs' records into the folder ``failures`` (:func:`run_one`). Unknown terrains or
+    failed runs' records into the folder ``failures``; with ``mapped``, each planned on the
+    map of its own scans (:func:`run_one`). Unknown terrains or
     planners, none of either, and fewer than one seed are refused before any run."""
     seeds = positive_int("seeds", seeds)
     max_steps = positive_int("max_steps", max_steps)
     one_or_more_of("terrains", terrains, VALIDATION_TERRAINS)
     one_or_more_of("planners", planners, PLANNERS)
     tasks = [
-        (kind, s, name, max_steps, failures)
+        (kind, s, name, max_steps, failures, mapped)
         for kind in terrains
         for s in range(first_seed, first_seed + seeds)
         for name in planners
@@ -227,6 +233,8 @@ def command(args: argparse.Namespace) -> str:
     if args.first_seed:
         words.append(f"--first-seed {args.first_seed}")
     words.append(f"--jobs {args.jobs}")
+    if getattr(args, "mapped", False):
+        words.append("--mapped")
     return " ".join(words)
 
 
@@ -246,6 +254,11 @@ def main(argv: list[str] | None = None) -> int:
         default=None,
         help="write each failed run's figure and event log into this folder",
     )
+    ap.add_argument(
+        "--mapped",
+        action="store_true",
+        help="plan on the map the robot's own scans build (a 90° lidar), not the terrain",
+    )
     args = ap.parse_args(argv)
     if "learned" in (args.planner or PLANNERS):
         note_if_unpinned("hexplan validate", "the learned planner's runs")
@@ -257,6 +270,7 @@ def main(argv: list[str] | None = None) -> int:
         args.first_seed,
         jobs=args.jobs,
         failures=args.failures,
+        mapped=args.mapped,
     )
     table = markdown(runs)
     wall = time.time() - t0
@@ -266,7 +280,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.out:
         Path(args.out).parent.mkdir(parents=True, exist_ok=True)
         Path(args.out).write_text(
-            "# Validation in pybullet\n\n"
+            f"# Validation in pybullet{', planned on the map of the scans' * args.mapped}\n\n"
             f"`{command(args)}`: {len(runs)} runs in "
             f"{wall:.0f} s, {sim / wall:.1f}× real time over all runs.\n\n" + table
         )

@@ -28,7 +28,7 @@ from hexplan.planner import (
     GaitPlannerConfig,
 )
 from hexplan.sim import RobotState
-from hexplan.terrain import Terrain, TerrainKind
+from hexplan.terrain import MAPPING_LIDAR, ElevationMap, Terrain, TerrainKind
 from hexplan.terrain.lidar import Lidar
 
 
@@ -235,6 +235,60 @@ def test_a_walk_plans_from_the_robots_own_scans(robot: Hexapod) -> None:
     assert [p.position.tolist() for p in poses] == [
         ep1.body[i].position.tolist() for i in ep1.step_index
     ]
+
+
+def walk_commands(gp: GaitPlanner, target: float, **kw: object) -> tuple[object, list[np.ndarray]]:
+    backend = MockBackend(gp.robot.lower, gp.robot.upper, gp.robot.neutral_configuration())
+    ep = gp.run(backend, Kinematic(gp).observe, target, max_steps=40, **kw)  # type: ignore[arg-type]
+    return ep, backend.commands
+
+
+def test_a_planner_given_a_new_map_plans_on_it(robot: Hexapod) -> None:
+    """``replace_terrain`` swaps the map the dry runs, the grids and the rules read: built on
+    flat ground and given the step, the planner walks as one built on the step."""
+    step = Terrain.step(0.05, start=0.5)
+    config = GaitPlannerConfig(planner="classical")
+    ep0, cmd0 = walk_commands(GaitPlanner(robot, step, config), 0.8)
+    swapped = GaitPlanner(robot, Terrain.flat(), config)
+    swapped.replace_terrain(step)
+    assert swapped.terrain is step and swapped.sim.terrain is step
+    ep1, cmd1 = walk_commands(swapped, 0.8)
+    assert ep0.success and ep1.phases == ep0.phases  # type: ignore[attr-defined]
+    assert len(cmd1) == len(cmd0) and all(
+        np.array_equal(a, b) for a, b in zip(cmd0, cmd1, strict=True)
+    )
+    with pytest.raises(InvalidInputError, match="takes a Terrain"):
+        swapped.replace_terrain(step.heights)  # type: ignore[arg-type]
+    with pytest.raises(InvalidInputError, match=r"401×121 grid; the new one is 10×10"):
+        swapped.replace_terrain(Terrain(np.zeros((10, 10))))
+    assert swapped.terrain is step
+
+
+def test_a_walk_on_the_map_of_its_own_scans_stands_on_the_true_ground(robot: Hexapod) -> None:
+    """``run(..., scan=f, elevation=emap)``: the planner is never given the step, only its
+    scans of it, mapped at the measured poses; it crosses, and every foot it sets down off
+    the riser's own cell (a ramp in the true map, the mean of the riser's returns in the
+    scanned one) lands on the true ground, within 1 cm (the lidar's noise, the map's
+    cells)."""
+    true = Terrain.step(0.05, start=0.5)
+    emap = ElevationMap.over(true)
+    config = GaitPlannerConfig(planner="classical", lidar=MAPPING_LIDAR)
+    gp = GaitPlanner(robot, emap.to_terrain(), config)
+    lidar = Lidar(MAPPING_LIDAR, seed=1)
+    ep, _ = walk_commands(gp, 0.8, scan=lambda body: lidar.scan(true, body), elevation=emap)
+    assert ep.success  # type: ignore[attr-defined]
+    assert emap.scans == len(ep.phases)  # type: ignore[attr-defined]
+    assert gp.terrain.name == "elevation map" and gp.sim.terrain is gp.terrain
+    feet = np.array(ep.footholds).reshape(-1, 3)  # type: ignore[attr-defined]
+    feet = feet[np.abs(feet[:, 0] - 0.5) > true.resolution]
+    ground = true.height_at(feet[:, 0], feet[:, 1])
+    assert np.abs(feet[:, 2] - gp.sim.foot_radius - ground).max() < 0.01
+    assert (feet[:, 2] - gp.sim.foot_radius > 0.04).any()  # some of them on the step
+    with pytest.raises(InvalidInputError, match="pass scan= as well"):
+        walk_commands(gp, 0.8, elevation=emap)
+    with pytest.raises(InvalidInputError, match=r"build it with ElevationMap\.over"):
+        walk_commands(gp, 0.8, scan=lambda b: lidar.scan(true, b), elevation=ElevationMap())
+    assert emap.scans == len(ep.phases)  # type: ignore[attr-defined]
 
 
 def test_a_slope_passed_long_ago_is_not_where_a_later_pitch_is(robot: Hexapod) -> None:

@@ -131,6 +131,17 @@ def test_the_table_quotes_the_command_that_gave_its_runs() -> None:
     )
     plain = argparse.Namespace(terrain=None, planner=None, seeds=100, first_seed=0, jobs=1)
     assert command(plain) == "hexplan validate --seeds 100 --jobs 1"
+    mapped = argparse.Namespace(**{**vars(plain), "mapped": True})
+    assert command(mapped) == "hexplan validate --seeds 100 --jobs 1 --mapped"
+
+
+def test_a_run_planned_on_the_map_of_its_scans_crosses_the_trench() -> None:
+    """``--mapped``: the planner is given no terrain, only the map its 90° lidar builds; the
+    trench's floor, out of the lidar's sight, stays a pit it keeps its feet out of."""
+    from hexplan.validate import run_one
+
+    run = run_one("trench", 0, "learned", mapped=True)
+    assert run.success and run.min_margin > 0, run
 
 
 def test_failed_runs_leave_their_record(tmp_path: Path) -> None:

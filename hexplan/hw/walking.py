@@ -24,10 +24,10 @@ from hexplan.hw.calibration import Calibration
 from hexplan.hw.driver import DriverConfig, HexapodDriver
 
 if TYPE_CHECKING:
-    from hexplan.model import Hexapod
+    from hexplan.model import BodyPose, Hexapod
     from hexplan.planner import Episode, GaitPlannerConfig, PlannerName
     from hexplan.sim import RobotState
-    from hexplan.terrain import Terrain
+    from hexplan.terrain import ElevationMap, PointCloud, Terrain
 
 __all__ = ["HardwareWalk", "ramp", "rehearse", "walk"]
 
@@ -87,11 +87,13 @@ def walk(
     driver_config: DriverConfig | None = None,
     on_step: Callable[[int, Any, float], None] | None = None,
     imu: Callable[[], Any] | None = None,
+    scan: Callable[[BodyPose], PointCloud] | None = None,
+    elevation: ElevationMap | None = None,
 ) -> HardwareWalk:
     """Walk ``distance`` [m] along x on the servos of ``bus``: rehearsed on a mock first,
     then stood up, walked (at most ``max_steps`` gait steps) and sat down. A distance that is
-    not a positive number, a step budget below one or an IMU that reads no finite roll and
-    pitch is refused before the robot moves.
+    not a positive number, a step budget below one, an IMU that reads no finite roll and
+    pitch, or a map without scans to build it is refused before the robot moves.
 
     Args:
         bus: The open bus.
@@ -106,9 +108,15 @@ def walk(
         on_step: Called after each step with its index, its plan and the odometry's x [m].
         imu: Returns the body's roll and pitch [rad] now, where the robot has an IMU: they
             replace the odometry's own at every update (they do not drift).
+        scan: Returns the robot's lidar cloud (body frame) at the odometry's pose, once a
+            step; None: the simulated lidar scans ``terrain``.
+        elevation: Plan on the map the scans build, not on ``terrain``
+            (:meth:`GaitPlanner.run <hexplan.planner.GaitPlanner.run>`'s ``elevation``):
+            needs ``scan`` and a map made :meth:`~hexplan.terrain.ElevationMap.over`
+            ``terrain``; it holds the map after the walk. The rehearsal plans on ``terrain``.
     """
     from hexplan.model import Hexapod, LegOdometry
-    from hexplan.planner import GaitPlanner, GaitPlannerConfig
+    from hexplan.planner import GaitPlanner, GaitPlannerConfig, check_elevation
     from hexplan.terrain import Terrain
 
     # bad input is refused before the robot moves
@@ -119,7 +127,9 @@ def walk(
     robot = robot or Hexapod()
     terrain = terrain or Terrain.flat()
     config = config or GaitPlannerConfig(planner=planner)
-    gp = GaitPlanner(robot, terrain, config)
+    if elevation is not None:
+        check_elevation(elevation, scan, terrain)  # here, not once the robot stands
+    gp = GaitPlanner(robot, terrain if elevation is None else elevation.to_terrain(), config)
     start = gp.sim.reset(0.0)  # standing, over the origin
     rehearse(robot, terrain, config, start, distance, max_steps)
     driver = HexapodDriver(bus, calibration, driver_config or DriverConfig(watchdog_timeout=0.5))
@@ -139,6 +149,8 @@ def walk(
             distance,
             max_steps=max_steps,
             on_step=stepped,
+            scan=scan,
+            elevation=elevation,
         )
         wall = time.monotonic() - t0
         last = gp.last_plan

@@ -17,7 +17,8 @@ from hexplan.hw import (
     walk,
 )
 from hexplan.hw.walking import ramp
-from hexplan.model import Hexapod
+from hexplan.model import BodyPose, Hexapod
+from hexplan.terrain import MAPPING_LIDAR, ElevationMap, Lidar, PointCloud, Terrain
 
 ROBOT = Hexapod()
 CAL = Calibration.default(ROBOT.lower, ROBOT.upper)
@@ -51,6 +52,31 @@ def test_the_planner_walks_on_the_servos() -> None:
     assert s["success"] and s["steps"] == len(seen) and s["driver_fault"] == ""
 
 
+def test_a_walk_on_the_map_of_its_scans_drives_the_servos() -> None:
+    """``walk(..., scan=f, elevation=emap)``: each step planned on the map the robot's scans
+    build (here the simulated 90° lidar over flat ground at the odometry's pose), which the
+    caller holds after the walk."""
+    ground = Terrain.flat()
+    emap = ElevationMap.over(ground)
+    lidar = Lidar(MAPPING_LIDAR, seed=0)
+    poses: list[BodyPose] = []
+
+    def scan(body: BodyPose) -> PointCloud:
+        poses.append(body)
+        return lidar.scan(ground, body)
+
+    with ServoBusEmulator(ids=CAL.ids) as emu, ServoBus(emu.port) as bus:
+        done = walk(
+            bus, CAL, planner="tripod", distance=0.05, max_steps=4, robot=ROBOT,
+            scan=scan, elevation=emap,
+        )  # fmt: skip
+        assert emu.settle() and not any(emu.torque_enabled().values())
+    assert done.success, done.summary()
+    assert emap.scans == len(poses) == len(done.episode.phases)
+    seen = emap.known & np.isfinite(emap.heights)
+    assert seen.sum() > 1000 and np.abs(emap.heights[seen]).max() < 0.02
+
+
 def test_a_servo_that_stops_answering_mid_walk_sits_the_robot_down() -> None:
     """A servo falls silent after the first step: the walk raises the bus's error, and the
     robot is sat down and its torque released all the same."""
@@ -78,13 +104,16 @@ def test_a_servo_that_stops_answering_mid_walk_sits_the_robot_down() -> None:
         {"max_steps": 2.5},
         {"imu": lambda: (float("nan"), 0.0)},
         {"imu": lambda: (0.0,)},
+        {"elevation": ElevationMap.over(Terrain.flat())},  # no scans to build it
+        {"elevation": ElevationMap(), "scan": lambda body: None},  # not the terrain's grid
+        {"elevation": Terrain.flat(), "scan": lambda body: None},
     ],
 )
 def test_bad_input_is_refused_before_the_robot_moves(bad: dict[str, object]) -> None:
     """A NaN distance walked to the step limit (0.39 m) and a negative one took a step; now
     each is refused with a clear error before a single packet goes out."""
     with ServoBusEmulator(ids=CAL.ids) as emu, ServoBus(emu.port) as bus:
-        with pytest.raises(ValueError, match=r"distance|max_steps|IMU"):
+        with pytest.raises(ValueError, match=r"distance|max_steps|IMU|scan=|ElevationMap"):
             walk(bus, CAL, **{"planner": "tripod", "distance": 0.05, "robot": ROBOT, **bad})  # type: ignore[arg-type]
         assert emu.settle()
         assert emu.packets() == []
