@@ -29,9 +29,9 @@ class ElevationMap:
 
     Each scan also records, for every cell its rays passed over in the last
     :attr:`CARVE_REACH` before a return, the lowest height a ray passed there
-    (:attr:`ceiling`): the ground there lies below it.
-    That tells a cell out of the lidar's sight behind an edge (a trench's floor, the foot of
-    a step down) from one merely outside its field, which :meth:`to_terrain` needs.
+    (:attr:`ceiling`): the ground there lies below it. That tells a cell out of the lidar's
+    sight behind an edge (a trench's floor, the foot of a step down) from one merely outside
+    its field, which :meth:`to_terrain` needs.
 
     Args:
         x_range, y_range: Extent [m].
@@ -62,6 +62,8 @@ class ElevationMap:
         )
         self._sum = np.zeros(self.shape)
         self._count = np.zeros(self.shape, dtype=np.int64)
+        self._top = np.full(self.shape, -np.inf)  # each cell's highest and lowest return
+        self._bottom = np.full(self.shape, np.inf)
         self._ceiling = np.full(self.shape, np.inf)
         self.scans = 0
 
@@ -107,6 +109,8 @@ class ElevationMap:
             self._carve(o, p)
         np.add.at(self._sum, (i[ok], j[ok]), p[ok, 2])
         np.add.at(self._count, (i[ok], j[ok]), 1)
+        np.maximum.at(self._top, (i[ok], j[ok]), p[ok, 2])
+        np.minimum.at(self._bottom, (i[ok], j[ok]), p[ok, 2])
         return int(ok.sum())
 
     def _cells(self, x: FloatArray, y: FloatArray) -> tuple[Any, Any, NDArray[np.bool_]]:
@@ -175,11 +179,14 @@ class ElevationMap:
         unknown: float = 0.0,
         shadow_depth: float = 0.3,
         shadow_tolerance: float = 0.002,
+        wall_spread: float = 0.03,
         name: str = "elevation map",
     ) -> Terrain:
         """The map as a :class:`Terrain` (samples at the cell centres), what a planner plans
-        on from the scans alone. A measured cell is its mean height. A cell a ray passed over
-        without a return is:
+        on from the scans alone. A measured cell is its mean height, or, where its returns
+        span more than ``wall_spread`` in height (a riser's or a trench's wall), its highest:
+        a wall's mean is a ledge halfway down it, on which a foot would plan to stand. A
+        cell a ray passed over without a return is:
 
         - *in the lidar's shadow* where the ray passed more than ``shadow_tolerance`` below
           the nearest measured cell's height (the ground there lies below what the lidar
@@ -203,10 +210,12 @@ class ElevationMap:
         unknown = finite_scalar("unknown", unknown)
         shadow_depth = finite_scalar("shadow_depth", shadow_depth, nonneg=True)
         shadow_tolerance = finite_scalar("shadow_tolerance", shadow_tolerance, nonneg=True)
+        if not float(wall_spread) >= 0.0:  # inf: no cell is a wall
+            raise InvalidInputError(f"wall_spread must be >= 0 m (or inf), got {wall_spread}")
         if self.shape[0] < 2 or self.shape[1] < 2:
             raise InvalidInputError(f"a terrain needs at least 2×2 cells, the map has {self.shape}")
         known = self.known
-        h = self.heights
+        h = np.where(known & (self._top - self._bottom > wall_spread), self._top, self.heights)
         if not known.any():
             z = np.full(self.shape, unknown)
         else:

@@ -128,6 +128,20 @@ def test_the_sides_of_a_slope_take_their_rows_height() -> None:
     assert np.abs(m.heights[sides] - t.heights[sides]).max() < 0.012
 
 
+def test_a_wall_is_mapped_at_its_top_not_halfway_down() -> None:
+    """A trench's far wall faces the lidar: its cell's returns run from the floor to the rim,
+    and their mean is a ledge halfway down, where a foot would plan to stand (the tripod gait
+    did, and slid in: 8 of 20 trenches lost)."""
+    t = Terrain.trench(0.1, depth=0.2, start=0.6)
+    emap = scanned(t, np.arange(0.0, 0.31, 0.06))
+    x, y = samples(t)
+    wall = np.ix_((x > 0.695) & (x < 0.705), np.abs(y) < 0.1)  # the far rim's cell
+    assert emap.known[wall].all() and np.all(emap.heights[wall] < -0.01)  # the mean: a ledge
+    np.testing.assert_allclose(emap.to_terrain().heights[wall], 0.0, atol=0.01)
+    low = emap.to_terrain(wall_spread=math.inf).heights[wall]
+    np.testing.assert_array_equal(low, emap.heights[wall])
+
+
 def test_a_trench_floor_out_of_sight_is_deeper_than_a_foot_reaches() -> None:
     """From 0.3-0.6 m before it the lidar sees the trench's far wall over its rim and only
     a few points of its floor: the map keeps the rest a pit deeper than a foot reaches (a ray
@@ -185,7 +199,12 @@ def test_bad_input_is_refused_and_the_map_unchanged() -> None:
     np.testing.assert_array_equal(emap.heights, before[0])
     np.testing.assert_array_equal(emap.ceiling, before[1])
     assert emap.scans == before[2]
-    for kw in ({"unknown": math.nan}, {"shadow_depth": -0.1}, {"shadow_tolerance": math.inf}):
+    for kw in (
+        {"unknown": math.nan},
+        {"shadow_depth": -0.1},
+        {"shadow_tolerance": math.inf},
+        {"wall_spread": math.nan},
+    ):
         with pytest.raises(InvalidInputError):
             emap.to_terrain(**kw)
     with pytest.raises(InvalidInputError, match="takes a Terrain"):
