@@ -4,6 +4,7 @@
     python examples/slope_demo.py --planner classical      # the classical free-gait planner
     python examples/slope_demo.py --terrain trench --out /tmp/demo
     python examples/slope_demo.py --gui                     # watch it (needs a display)
+    python examples/slope_demo.py --mapped                  # planned on its own scans alone
 
 The GaitPlanner scans with the lidar, recognizes the slope, plans every step (the shipped
 slope policy on the slope, the tripod gait on the flat approach, as the paper's §2.3.2),
@@ -11,6 +12,8 @@ checks its reach, margin and collisions, and sends the joint trajectories to pyb
 policy step the check or the redundancy rule refuses goes to the fallbacks (the tripod
 gait, then the classical planner), which keep the next few steps; the summary counts who
 chose the steps (``chosen_by``) and why the policy's were refused (``policy_refused``).
+With ``--mapped`` the planner is not given the terrain: it plans each step on the
+elevation map its 90° lidar has built (``ElevationMap``), as a robot on unknown ground.
 Prints progress, then a one-line JSON summary last; writes ``OUT/slope.png`` and
 ``OUT/slope.gif``; exits non-zero if the robot did not cross.
 """
@@ -42,6 +45,9 @@ def main() -> int:
     ap.add_argument("--gui", action="store_true", help="open pybullet's window")
     ap.add_argument("--out", default="out", help="folder for the PNG and the GIF")
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument(
+        "--mapped", action="store_true", help="plan on the map of its own scans, not the terrain"
+    )
     args = ap.parse_args()
     make, target = TERRAINS[args.terrain]
     try:
@@ -54,6 +60,7 @@ def main() -> int:
             gui=args.gui,
             seed=args.seed,
             warm=True,
+            mapped=args.mapped,
         )
     except InvalidInputError as e:  # a bad argument: one line, exit 2
         ap.error(str(e))

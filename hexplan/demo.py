@@ -38,6 +38,8 @@ class DemoResult:
     summary: dict[str, Any]
     figure: Path | None
     animation: Path | None
+    #: The map the planner planned on at the end (``mapped`` runs; None otherwise)
+    planned_on: Terrain | None = None
 
 
 def _writable(out: str | Path) -> Path:
@@ -137,7 +139,8 @@ def run_demo(
     fig_path = gif_path = None
     if d is not None:
         fig_path = d / f"{name}.png"
-        plot_episode(ep, terrain, fig_path, f"hexplan {name}: {planner} planner, pybullet")
+        title = f"hexplan {name}: {planner} planner{', mapped' * mapped}, pybullet"
+        plot_episode(ep, terrain, fig_path, title, planned_on=gp.terrain if mapped else None)
         if animation and frames:
             from PIL import Image
 
@@ -163,11 +166,20 @@ def run_demo(
         "animation": str(gif_path) if gif_path else None,
         "wall_time_s": round(wall, 1),
     }
-    return DemoResult(ep, summary, fig_path, gif_path)
+    return DemoResult(ep, summary, fig_path, gif_path, gp.terrain if mapped else None)
 
 
-def plot_episode(ep: Episode, terrain: Terrain, path: str | Path, title: str) -> None:
-    """Body height with footholds over the terrain profile, pitch, margin and phases."""
+def plot_episode(
+    ep: Episode,
+    terrain: Terrain,
+    path: str | Path,
+    title: str,
+    *,
+    planned_on: Terrain | None = None,
+) -> None:
+    """Body height with footholds over the terrain profile, pitch, margin and phases;
+    ``planned_on``: the map the planner planned on, drawn over the true profile (its shadows,
+    deeper than a foot reaches, cut off at the figure's floor)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -185,6 +197,11 @@ def plot_episode(ep: Episode, terrain: Terrain, path: str | Path, title: str) ->
         f = np.concatenate(ep.footholds)
         ax[0].scatter(f[:, 0], f[:, 2], s=5, color="C1", label="footholds")
     ax[0].plot(x, z, color="C0", label="body")
+    if planned_on is not None:
+        floor, top = ax[0].get_ylim()
+        mapped = planned_on.height_at(xs, np.zeros_like(xs), outside="nan")
+        ax[0].plot(xs, mapped, color="C4", ls="--", lw=1, label="the planner's map (y = 0)")
+        ax[0].set_ylim(floor, top)
     ax[0].set_ylabel("height [m]")
     ax[0].legend(loc="upper left", fontsize=8)
     ax[1].plot(x, pitch, color="C2")
