@@ -1066,7 +1066,8 @@ class GaitPlanner:
                 sensor, body frame), once per step; None: the simulated lidar scans the
                 planner's terrain.
             elevation: Walk without a map of the site: each step's scan goes into this map
-                at the measured pose, and the step is planned on
+                at the measured pose, with the measured feet
+                (:meth:`~hexplan.terrain.ElevationMap.add_feet`), and the step is planned on
                 :meth:`~hexplan.terrain.ElevationMap.to_terrain` (:meth:`replace_terrain`).
                 Needs ``scan``, and a map made :meth:`~hexplan.terrain.ElevationMap.over`
                 the planner's terrain; the lidar's field must cover the feet
@@ -1098,6 +1099,7 @@ class GaitPlanner:
             cloud = None if scan is None else scan(body)
             if elevation is not None and cloud is not None:
                 elevation.update(cloud, body)
+                elevation.add_feet(feet, self.sim.foot_radius)  # on the ground between steps
                 self.replace_terrain(elevation.to_terrain())
             plan = self.plan_step(state, cloud)
             if plan is None:

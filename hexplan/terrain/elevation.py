@@ -17,10 +17,12 @@ from hexplan.terrain.surface import Terrain
 
 __all__ = ["MAPPING_LIDAR", "ElevationMap"]
 
-#: A lidar whose scans map the ground under every foot (:meth:`ElevationMap.to_terrain`): a
-#: 90° fan, its rays as far apart as the default's. The default 30° fan sees the body's path,
-#: not where the side legs stand; planned on a map of its scans alone, the slope and the
-#: trench were not crossed.
+#: A lidar whose scans reach the ground under every foot (:meth:`ElevationMap.to_terrain`):
+#: a 90° fan, its rays as far apart as the default's. The default 30° fan sees the body's
+#: path, not where the side legs stand, and the map takes the sides from the path's cells in
+#: each row: right only where the ground does not vary across the path (the validation's
+#: slopes, trenches and steps, where a 30° fan's map did as well).
+#: :mod:`hexplan.validate`'s ``--mapped`` runs scan with it.
 MAPPING_LIDAR = LidarConfig(horizontal_fov=math.radians(90.0), azimuths=27)
 
 
@@ -64,6 +66,7 @@ class ElevationMap:
         self._count = np.zeros(self.shape, dtype=np.int64)
         self._top = np.full(self.shape, -np.inf)  # each cell's highest and lowest return
         self._bottom = np.full(self.shape, np.inf)
+        self._foot = np.full(self.shape, np.nan)  # the ground a standing foot found there
         self._ceiling = np.full(self.shape, np.inf)
         self.scans = 0
 
@@ -111,6 +114,18 @@ class ElevationMap:
         np.add.at(self._count, (i[ok], j[ok]), 1)
         np.maximum.at(self._top, (i[ok], j[ok]), p[ok, 2])
         np.minimum.at(self._bottom, (i[ok], j[ok]), p[ok, 2])
+        return int(ok.sum())
+
+    def add_feet(self, feet: Any, radius: float) -> int:
+        """Feet standing on the ground: (N, 3) sphere centres [m] of the given ``radius``
+        [m]. The ground under each foot's centre counts where no return measured its cell
+        and no ray passed below it there (a foot that hangs over a trench's floor is not on
+        it): the lidar never sees the ground under and behind the body it started on.
+        Returns how many fell on the map."""
+        p = as_float_array("add_feet: feet", feet, (None, 3))
+        r = finite_scalar("add_feet: radius", radius, nonneg=True)
+        i, j, ok = self._cells(p[:, 0], p[:, 1])
+        self._foot[i[ok], j[ok]] = p[ok, 2] - r
         return int(ok.sum())
 
     def _cells(self, x: FloatArray, y: FloatArray) -> tuple[Any, Any, NDArray[np.bool_]]:
@@ -179,14 +194,18 @@ class ElevationMap:
         unknown: float = 0.0,
         shadow_depth: float = 0.3,
         shadow_tolerance: float = 0.002,
-        wall_spread: float = 0.03,
+        wall_spread: float = math.inf,
         name: str = "elevation map",
     ) -> Terrain:
         """The map as a :class:`Terrain` (samples at the cell centres), what a planner plans
-        on from the scans alone. A measured cell is its mean height, or, where its returns
-        span more than ``wall_spread`` in height (a riser's or a trench's wall), its highest:
-        a wall's mean is a ledge halfway down it, on which a foot would plan to stand. A
-        cell a ray passed over without a return is:
+        on from the scans alone. A measured cell is its mean height (a cell no return
+        measured but a standing foot did, :meth:`add_feet`, the foot's), or, where its returns
+        span more than ``wall_spread`` in height (a riser's or a trench's wall), its highest.
+        A wall's mean is a ledge partway down it, on which a foot may plan to stand; its top
+        moves the edge a cell toward the pit instead. Off by default: in pybullet, with
+        ``wall_spread=0.03`` the tripod gait crossed 19 of 20 trenches on the map, against
+        11 with the mean, but the learned planner 18 and the classical planner 19, against 20
+        and 20. A cell a ray passed over without a return is:
 
         - *in the lidar's shadow* where the ray passed more than ``shadow_tolerance`` below
           the nearest measured cell's height (the ground there lies below what the lidar
@@ -205,7 +224,10 @@ class ElevationMap:
         cells in the 3 × 5 cells around it (5 along its row), not one return's noise.
 
         The mean is over every scan, so a pose estimate that drifts (leg odometry) blurs
-        what it maps twice; build a fresh map where that matters.
+        what it maps twice; build a fresh map where that matters. The shadow test compares a
+        ray with the nearest measured cell, and where that is a wall's (its mean partway
+        down), a cell in the shadow can read as the ray's height: one cell of a trench seen
+        once from 0.6 m did, until the next scans.
         """
         unknown = finite_scalar("unknown", unknown)
         shadow_depth = finite_scalar("shadow_depth", shadow_depth, nonneg=True)
@@ -216,6 +238,9 @@ class ElevationMap:
             raise InvalidInputError(f"a terrain needs at least 2×2 cells, the map has {self.shape}")
         known = self.known
         h = np.where(known & (self._top - self._bottom > wall_spread), self._top, self.heights)
+        stood = ~known & (self._foot - shadow_tolerance <= self._ceiling)  # (NaN: False)
+        known = known | stood
+        h = np.where(stood, self._foot, h)
         if not known.any():
             z = np.full(self.shape, unknown)
         else:

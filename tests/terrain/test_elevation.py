@@ -128,18 +128,18 @@ def test_the_sides_of_a_slope_take_their_rows_height() -> None:
     assert np.abs(m.heights[sides] - t.heights[sides]).max() < 0.012
 
 
-def test_a_wall_is_mapped_at_its_top_not_halfway_down() -> None:
+def test_a_wall_can_be_mapped_at_its_top() -> None:
     """A trench's far wall faces the lidar: its cell's returns run from the floor to the rim,
-    and their mean is a ledge halfway down, where a foot would plan to stand (the tripod gait
-    did, and slid in: 8 of 20 trenches lost)."""
+    and their mean is a ledge partway down (the default); ``wall_spread`` maps it at its
+    top."""
     t = Terrain.trench(0.1, depth=0.2, start=0.6)
     emap = scanned(t, np.arange(0.0, 0.31, 0.06))
     x, y = samples(t)
     wall = np.ix_((x > 0.695) & (x < 0.705), np.abs(y) < 0.1)  # the far rim's cell
     assert emap.known[wall].all() and np.all(emap.heights[wall] < -0.01)  # the mean: a ledge
-    np.testing.assert_allclose(emap.to_terrain().heights[wall], 0.0, atol=0.01)
-    low = emap.to_terrain(wall_spread=math.inf).heights[wall]
-    np.testing.assert_array_equal(low, emap.heights[wall])
+    np.testing.assert_array_equal(emap.to_terrain().heights[wall], emap.heights[wall])
+    top = emap.to_terrain(wall_spread=0.03).heights[wall]
+    np.testing.assert_allclose(top, 0.0, atol=0.01)
 
 
 def test_a_trench_floor_out_of_sight_is_deeper_than_a_foot_reaches() -> None:
@@ -174,6 +174,31 @@ def test_the_foot_of_a_step_down_stays_a_pit_until_it_is_seen() -> None:
     near = scanned(t, np.array([0.0, 0.3, 0.45])).to_terrain()
     assert np.mean(near.heights[foot] < -0.3) > 0.9
     np.testing.assert_allclose(near.heights[beyond], -0.08, atol=0.01)
+
+
+def test_standing_feet_map_the_ground_the_lidar_never_saw() -> None:
+    """The lidar looks ahead and down: the ground under and behind the body it started on is
+    never measured. The feet standing there are (sphere centres, less the radius); a foot
+    over a shadow (hanging above a trench's floor) and a cell the lidar measured are not
+    taken from the feet."""
+    t = Terrain.trench(0.1, depth=0.2, start=0.6)
+    emap = scanned(t, np.array([0.0]))
+    x, y = samples(t)
+    feet = np.array([[-0.15, 0.2, 0.032], [0.0, -0.25, 0.032], [0.64, 0.0, 0.012], [0.8, 0.0, 0.5]])
+    cells = [(np.argmin(np.abs(x - f[0])), np.argmin(np.abs(y - f[1]))) for f in feet]
+    assert not emap.known[cells[0]] and not emap.known[cells[1]]  # behind, beside: unseen
+    assert emap.known[cells[3]]  # far ahead: measured
+    before = emap.to_terrain().heights
+    assert emap.add_feet(feet, 0.012) == 4
+    after = emap.to_terrain().heights
+    assert after[cells[0]] == pytest.approx(0.02) and after[cells[1]] == pytest.approx(0.02)
+    assert after[cells[2]] == before[cells[2]] < -0.3  # hangs over the trench: still a pit
+    assert after[cells[3]] == before[cells[3]]  # the lidar's height, not the foot's
+    for bad, match in (([[0.0, np.nan, 0.1]], "finite"), (np.zeros((2, 2)), "shape")):
+        with pytest.raises(InvalidInputError, match=match):
+            emap.add_feet(bad, 0.012)
+    with pytest.raises(InvalidInputError, match="radius"):
+        emap.add_feet(feet, -0.01)
 
 
 def test_a_map_with_nothing_measured_is_the_unknown_height() -> None:
