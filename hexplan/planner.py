@@ -501,11 +501,15 @@ def check_elevation(elevation: Any, scan: Any, terrain: Terrain) -> None:
 
 
 class GaitPlanner:
-    """Plans gait steps on a known terrain map, perceiving terrain kinds with the lidar.
+    """Plans gait steps on a terrain map, perceiving terrain kinds with the lidar. The map is
+    the site's, known beforehand, or the one the robot's own scans build as it walks
+    (:meth:`run`'s ``elevation``; :meth:`replace_terrain`).
 
     Args:
         robot: The robot.
-        terrain: The terrain map (foothold grids and feasibility use it; the lidar scans it).
+        terrain: The terrain map (foothold grids and feasibility use it; the simulated lidar
+            scans it where no cloud is given); for a walk on the scans' map, that map's
+            :meth:`~hexplan.terrain.ElevationMap.to_terrain`.
         config: Settings.
         seed: Seeds the lidar noise and the foothold sampling.
     """
