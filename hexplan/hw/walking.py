@@ -131,7 +131,7 @@ def walk(
         check_elevation(elevation, scan, terrain)  # here, not once the robot stands
     gp = GaitPlanner(robot, terrain if elevation is None else elevation.to_terrain(), config)
     start = gp.sim.reset(0.0)  # standing, over the origin
-    rehearse(robot, terrain, config, start, distance, max_steps)
+    rehearse(robot, terrain, config, start, distance, max_steps, mapped=elevation is not None)
     driver = HexapodDriver(bus, calibration, driver_config or DriverConfig(watchdog_timeout=0.5))
     driver.start()
     try:
@@ -178,23 +178,38 @@ def rehearse(
     start: RobotState,
     distance: float,
     max_steps: int,
+    *,
+    mapped: bool = False,
 ) -> Episode:
     """The same walk on a mock back-end that reaches every target at once, observed by leg
     odometry from the joints it reads back as the servos' are: every kernel the walk needs
     compiled or loaded, for the arrays the walk gives them (on a fresh install with a second
-    core, a warm run compiles the later ones beside it)."""
+    core, a warm run compiles the later ones beside it). With ``mapped``, on the map of the
+    simulated lidar's scans of ``terrain``, as the walk on the map of its scans: the map's
+    first update imports and runs what the walk's would (scipy's image filters, a new
+    terrain each step) before the watchdog is armed."""
     from hexplan import warm
     from hexplan.model import LegOdometry
     from hexplan.model.backend import MockBackend
     from hexplan.planner import GaitPlanner
+    from hexplan.terrain import ElevationMap, Lidar
 
-    rehearsal = GaitPlanner(robot, terrain, config)
+    emap = ElevationMap.over(terrain) if mapped else None
+    rehearsal = GaitPlanner(robot, terrain if emap is None else emap.to_terrain(), config)
+    lidar = Lidar(config.lidar)
     helper = warm.start()
     try:
         mock = MockBackend(robot.lower, robot.upper, start.q)
         odometry = LegOdometry(robot, start.body, mock.read().q)
         observe = odometry.observer(mock, rehearsal)
-        return rehearsal.run(mock, observe, distance, max_steps=max_steps)
+        return rehearsal.run(
+            mock,
+            observe,
+            distance,
+            max_steps=max_steps,
+            scan=None if emap is None else (lambda body: lidar.scan(terrain, body)),
+            elevation=emap,
+        )
     finally:
         warm.stop(helper)
 

@@ -18,6 +18,7 @@ from hexplan.hw import (
 )
 from hexplan.hw.walking import ramp
 from hexplan.model import BodyPose, Hexapod
+from hexplan.planner import GaitPlannerConfig
 from hexplan.terrain import MAPPING_LIDAR, ElevationMap, Lidar, PointCloud, Terrain
 
 ROBOT = Hexapod()
@@ -55,7 +56,8 @@ def test_the_planner_walks_on_the_servos() -> None:
 def test_a_walk_on_the_map_of_its_scans_drives_the_servos() -> None:
     """``walk(..., scan=f, elevation=emap)``: each step planned on the map the robot's scans
     build (here the simulated 90° lidar over flat ground at the odometry's pose), which the
-    caller holds after the walk."""
+    caller holds after the walk; rehearsed on a map of its own first, so that nothing the
+    map needs is first imported or run once the watchdog is armed."""
     ground = Terrain.flat()
     emap = ElevationMap.over(ground)
     lidar = Lidar(MAPPING_LIDAR, seed=0)
@@ -67,8 +69,8 @@ def test_a_walk_on_the_map_of_its_scans_drives_the_servos() -> None:
 
     with ServoBusEmulator(ids=CAL.ids) as emu, ServoBus(emu.port) as bus:
         done = walk(
-            bus, CAL, planner="tripod", distance=0.05, max_steps=4, robot=ROBOT,
-            scan=scan, elevation=emap,
+            bus, CAL, robot=ROBOT, distance=0.05, max_steps=4, scan=scan, elevation=emap,
+            config=GaitPlannerConfig(planner="tripod", lidar=MAPPING_LIDAR),
         )  # fmt: skip
         assert emu.settle() and not any(emu.torque_enabled().values())
     assert done.success, done.summary()
