@@ -102,7 +102,8 @@ def run_one(
         d = Path(failures)
         d.mkdir(parents=True, exist_ok=True)
         stem = d / f"{kind}_{planner}{'_mapped' * mapped}_seed{seed}"
-        title = f"{kind} seed {seed}, {planner} planner{', mapped' * mapped}"  # the figure adds how it ended
+        # the figure adds how it ended
+        title = f"{kind} seed {seed}, {planner} planner{', mapped' * mapped}"
         plot_episode(ep, terrain, stem.with_suffix(".png"), title, planned_on=res.planned_on)
         stem.with_suffix(".txt").write_text(f"{title}: {ep.reason}\n\n{episode_log(ep)}")
     who = [w for _, w in ep.phases]

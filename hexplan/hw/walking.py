@@ -196,7 +196,7 @@ def rehearse(
 
     emap = ElevationMap.over(terrain) if mapped else None
     rehearsal = GaitPlanner(robot, terrain if emap is None else emap.to_terrain(), config)
-    lidar = Lidar(config.lidar)
+    lidar = None if emap is None else Lidar(config.lidar)
     helper = warm.start()
     try:
         mock = MockBackend(robot.lower, robot.upper, start.q)
@@ -207,7 +207,7 @@ def rehearse(
             observe,
             distance,
             max_steps=max_steps,
-            scan=None if emap is None else (lambda body: lidar.scan(terrain, body)),
+            scan=None if lidar is None else (lambda body: lidar.scan(terrain, body)),
             elevation=emap,
         )
     finally:

@@ -219,9 +219,9 @@ class ElevationMap:
         its row (along y, across the walking direction: the lidar's swath runs along x and
         leaves the sides unseen; on a slope the nearest cell up or down it is another
         height), or in the plane where its row has none; so a shadow reaches across the gaps
-        between its rays; ``unknown`` [m] while nothing is
-        measured. Where a measured cell's height is passed on, it is the mean of the measured
-        cells in the 3 × 5 cells around it (5 along its row), not one return's noise.
+        between its rays; ``unknown`` [m] while nothing is measured. Where a measured cell's
+        height is passed on, it is the mean of the measured cells in the 3 × 5 cells around
+        it (5 along its row), not one return's noise.
 
         The mean is over every scan, so a pose estimate that drifts (leg odometry) blurs
         what it maps twice; build a fresh map where that matters. The shadow test compares a
@@ -273,8 +273,11 @@ def _nearest(values: FloatArray, where: NDArray[np.bool_]) -> FloatArray:
     d_above = np.where(above < ny, above - j, ny)
     pick = np.where(d_below <= d_above, below, above)
     in_row = np.minimum(d_below, d_above) < ny
+    rows = np.broadcast_to(np.arange(nx)[:, None], (nx, ny))
+    if in_row.all():  # no row without one: the plane's distance transform is not needed
+        picked: FloatArray = values[rows, pick]
+        return picked
     i0, j0 = ndimage.distance_transform_edt(~where, return_distances=False, return_indices=True)
     out: FloatArray = values[i0, j0]
-    rows = np.broadcast_to(np.arange(nx)[:, None], (nx, ny))
     out[in_row] = values[rows[in_row], pick[in_row]]
     return out
