@@ -33,7 +33,10 @@ class ElevationMap:
     :attr:`CARVE_REACH` before a return, the lowest height a ray passed there
     (:attr:`ceiling`): the ground there lies below it. That tells a cell out of the lidar's
     sight behind an edge (a trench's floor, the foot of a step down) from one merely outside
-    its field, which :meth:`to_terrain` needs.
+    its field, which :meth:`to_terrain` needs. A ray can pass out of sight of the ground
+    above the edge's height too (coming up a slope, the trench at its crest): each scan also
+    follows its rays from one channel's return to the next and marks the cells a ray passed
+    under the ground seen before them (:attr:`hidden`).
 
     Args:
         x_range, y_range: Extent [m].
@@ -42,6 +45,18 @@ class ElevationMap:
 
     #: How far back from each return (horizontally) its ray lowers the ceiling [m]
     CARVE_REACH = 0.6
+    #: The least gap between two returns of neighbouring channels that may hide ground [m]
+    HIDE_GAP = 0.04
+    #: The least run of returns a ground's slope is taken over [m]
+    HIDE_BASE = 0.04
+    #: The steepest ground slope extrapolated (its tangent)
+    HIDE_SLOPE = math.tan(math.radians(40.0))
+    #: How far under (over) the extrapolated ground a ray must pass to hide (clear) a cell [m]
+    HIDE_TOLERANCE = 0.005
+    #: How far below a hidden ray the nearest measured ground must lie to be taken for the
+    #: hidden cell's, and how far below the nearer of two returns the farther one for a drop
+    #: between them (past which the ray, once down to that near the farther, hides nothing) [m]
+    HIDE_CLEARANCE = 0.01
 
     def __init__(
         self,
@@ -68,6 +83,7 @@ class ElevationMap:
         self._bottom = np.full(self.shape, np.inf)
         self._foot = np.full(self.shape, np.nan)  # the ground a standing foot found there
         self._ceiling = np.full(self.shape, np.inf)
+        self._hidden = np.full(self.shape, np.inf)  # the lowest ray over a hidden cell
         self.scans = 0
 
     @classmethod
@@ -95,7 +111,10 @@ class ElevationMap:
             self.scans += 1
             return 0
         origin = body.points_to_world(cloud.origin[None])[0]
-        n = self.add_points(cloud.to_world(body), origin=origin)
+        world = cloud.to_world(body)
+        n = self.add_points(world, origin=origin)
+        d = cloud.points - cloud.origin
+        self._hide(origin, world, cloud.channels, np.arctan2(d[:, 1], d[:, 0]))
         self.scans += 1
         return n
 
@@ -152,6 +171,77 @@ class ElevationMap:
         q = p[ray] - back[:, None] * d[ray]
         i, j, ok = self._cells(q[:, 0], q[:, 1])
         np.minimum.at(self._ceiling, (i[ok], j[ok]), q[ok, 2])
+
+    def _hide(
+        self, o: FloatArray, p: FloatArray, channel: NDArray[np.intp], bearing: FloatArray
+    ) -> None:
+        """Mark :attr:`hidden` the cells one scan's rays passed under the ground seen just
+        before them. ``o`` (3,) the sensor, ``p`` (N, 3) its returns in the world [m],
+        ``channel`` (N,) their channels (numbered from the lowest up), ``bearing`` (N,) their
+        azimuths in the sensor's frame [rad].
+
+        Each return is paired with the return of the channel below at the nearest bearing
+        (within 0.4 of the scan's azimuth step), which lies nearer along the same line over
+        the ground. Where the two lie :attr:`HIDE_GAP` or more apart, the upper ray is
+        followed over the gap between them, a sample every cell, against the ground
+        extrapolated from the nearer return (on the slope of the returns over the
+        :attr:`HIDE_BASE` behind it, at most :attr:`HIDE_SLOPE`). A cell the ray passed
+        more than :attr:`HIDE_TOLERANCE` under it is hidden: the ground dropped out of sight
+        there. A hidden cell is clear again where a later scan's ray passed more than
+        that over it, or where the scan measured the cells either side of it along x, unless
+        the scan hid it too."""
+        hid = np.zeros(self.shape, dtype=bool)
+        clear = np.zeros(self.shape, dtype=bool)
+        i, j, ok = self._cells(p[:, 0], p[:, 1])
+        hit = np.zeros(self.shape, dtype=bool)
+        hit[i[ok], j[ok]] = True
+        clear[1:-1] = hit[:-2] & hit[2:]
+        below = _below(channel, bearing)
+        r = np.hypot(p[:, 0] - o[0], p[:, 1] - o[1])
+        z = p[:, 2]
+        # each return's ground slope along its line, from a return HIDE_BASE or more nearer
+        base = below.copy()
+        for _ in range(8):
+            b = np.maximum(base, 0)
+            short = (base >= 0) & (below[b] >= 0) & (r - r[b] < self.HIDE_BASE)
+            if not short.any():
+                break
+            base = np.where(short, below[b], base)
+        b = np.maximum(base, 0)
+        run = np.where(base >= 0, r - r[b], 0.0)
+        slope = np.where(run > 1e-3, (z - z[b]) / np.maximum(run, 1e-3), 0.0)
+        slope = np.clip(slope, -self.HIDE_SLOPE, self.HIDE_SLOPE)
+        # each gap's samples: from a cell past the nearer return to half a cell short of the
+        # farther one
+        far = np.flatnonzero(below >= 0)
+        near = below[far]
+        res = self.resolution
+        n = np.maximum(np.floor((r[far] - r[near]) / res - 0.5).astype(np.intp), 0)
+        ray = np.repeat(np.arange(len(far)), n)
+        k = np.arange(int(n.sum())) - np.repeat(np.cumsum(n) - n, n)
+        f, a = far[ray], near[ray]
+        rr = r[a] + (k + 1.0) * res  # each sample's horizontal range [m]
+        pt = o + (rr / r[f])[:, None] * (p[f] - o)
+        ground = z[a] + slope[a] * (rr - r[a])
+        i, j, on = self._cells(pt[:, 0], pt[:, 1])
+        under = on & (pt[:, 2] < ground - self.HIDE_TOLERANCE) & (r[f] - r[a] >= self.HIDE_GAP)
+        # past a drop (the farther return clearly the lower), the ground seems to resume at
+        # the farther return's height where the ray has come down near it
+        drop = z[f] < z[a] - self.HIDE_CLEARANCE
+        under &= ~drop | (pt[:, 2] > z[f] + self.HIDE_CLEARANCE)
+        over = on & (pt[:, 2] > ground + self.HIDE_TOLERANCE)
+        hid[i[under], j[under]] = True
+        clear[i[over], j[over]] = True
+        self._hidden[clear & ~hid] = np.inf
+        np.minimum.at(self._hidden, (i[under], j[under]), pt[under, 2])
+
+    @property
+    def hidden(self) -> NDArray[np.bool_]:
+        """(nx, ny) cells out of the lidar's sight past an edge: a ray passed under the
+        ground seen just before them, and no later scan saw them clear (:meth:`update`);
+        :meth:`to_terrain` keeps them pits until measured."""
+        out: NDArray[np.bool_] = np.isfinite(self._hidden)
+        return out
 
     @property
     def known(self) -> NDArray[np.bool_]:
@@ -212,6 +302,13 @@ class ElevationMap:
           could see past an edge: a trench's floor, the foot of a step down): the ray's
           height less ``shadow_depth``, deeper than a foot reaches, so the planner keeps its
           feet off it until a scan sees the ground there;
+        - *hidden* (:attr:`hidden`: a ray passed under the ground extrapolated from the return
+          before it, where the ground dropped out of sight: a trench at a slope's crest,
+          which the rays coming up the slope pass at its rim's height, none dipping in) and
+          the nearest measured cell not more than :attr:`HIDE_CLEARANCE` below that ray: the
+          same pit. A hidden cell alone among its eight neighbours is a return's noise, and
+          one over which a hidden ray passed well above the nearest measured ground (the
+          lower ground past a drop) is not a pit;
         - otherwise the nearest measured cell's height (or the ray's, where that is lower).
 
         Every other cell (between the rays, outside the lidar's field: beside, under or
@@ -251,13 +348,39 @@ class ElevationMap:
             w = ndimage.uniform_filter(known.astype(float), (3, 5), mode="constant")
             local = ndimage.uniform_filter(np.where(known, h, 0.0), (3, 5), mode="constant")
             local = np.where(known, local / np.maximum(w, 1e-12), np.nan)
-            c = self._ceiling
+            c = np.minimum(self._ceiling, self._hidden)
             ground = _nearest(local, known)
-            shadow = c < ground - shadow_tolerance
+            # a hidden cell is a pit, unless the nearest measured ground lies clearly below
+            # the ray (the lower ground at the foot of a drop)
+            hidden = self.hidden & (ground >= self._hidden - self.HIDE_CLEARANCE)
+            # a hidden cell alone among its eight neighbours is a return's noise, not an edge
+            hidden &= ndimage.convolve(hidden.astype(np.int64), np.ones((3, 3), np.int64)) >= 2
+            shadow = (c < ground - shadow_tolerance) | hidden
             crossed = np.where(shadow, c - shadow_depth, np.minimum(ground, c))
             seen = known | np.isfinite(c)  # measured, or passed over by a ray
             z = np.where(known, h, _nearest(np.where(known, local, crossed), seen))
         return Terrain(z, self.resolution, self.sample_origin, name=name)
+
+
+def _below(channel: NDArray[np.intp], bearing: FloatArray) -> NDArray[np.intp]:
+    """For each return (``channel`` (N,), ``bearing`` (N,) [rad]), the index of the return
+    of the channel below it at the nearest bearing, or -1 where that channel has none within
+    0.4 of the scan's azimuth step (0.003 rad where no channel has two returns)."""
+    n = len(channel)
+    key = channel + (bearing + np.pi) / (2 * np.pi + 1e-9)  # by channel, then bearing
+    order = np.argsort(key, kind="stable")
+    ks = key[order]
+    steps = np.diff(ks)[np.diff(channel[order]) == 0]
+    steps = steps[steps > 1e-12]
+    tol = 0.4 * float(np.median(steps)) if len(steps) else 0.003 / (2 * np.pi)
+    want = ks - 1.0
+    at = np.searchsorted(ks, want)
+    lo, hi = np.clip(at - 1, 0, max(n - 1, 0)), np.clip(at, 0, max(n - 1, 0))
+    pick = np.where(np.abs(ks[lo] - want) <= np.abs(ks[hi] - want), lo, hi)
+    found = np.abs(ks[pick] - want) <= tol
+    below = np.full(n, -1, dtype=np.intp)
+    below[order[found]] = order[pick[found]]
+    return below
 
 
 def _nearest(values: FloatArray, where: NDArray[np.bool_]) -> FloatArray:

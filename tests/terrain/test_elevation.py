@@ -12,7 +12,8 @@ from hypothesis import strategies as st
 
 from hexplan.errors import InvalidInputError
 from hexplan.model import BodyPose
-from hexplan.terrain import MAPPING_LIDAR, ElevationMap, Lidar, PointCloud, Terrain
+from hexplan.terrain import MAPPING_LIDAR, ElevationMap, Lidar, PointCloud, Segment, Terrain
+from hexplan.terrain.elevation import _below
 
 
 def scanned(terrain: Terrain, xs: np.ndarray, seed: int = 0) -> ElevationMap:
@@ -21,6 +22,23 @@ def scanned(terrain: Terrain, xs: np.ndarray, seed: int = 0) -> ElevationMap:
     lidar = Lidar(MAPPING_LIDAR, seed=seed)
     for x in xs:
         body = BodyPose(position=(float(x), 0.0, terrain.height_at(float(x), 0.0) + 0.12))
+        emap.update(lidar.scan(terrain, body), body)
+    return emap
+
+
+def walked(terrain: Terrain, xs: np.ndarray, seed: int = 0, **attrs: float) -> ElevationMap:
+    """The map of scans from bodies 0.12 m above the ground at each x, pitched with it;
+    ``attrs`` set on the map first (its class constants)."""
+    emap = ElevationMap.over(terrain)
+    for name, value in attrs.items():
+        setattr(emap, name, value)
+    lidar = Lidar(MAPPING_LIDAR, seed=seed)
+    for x in xs:
+        rise = terrain.height_at(float(x) + 0.1, 0.0) - terrain.height_at(float(x) - 0.1, 0.0)
+        body = BodyPose(
+            position=(float(x), 0.0, terrain.height_at(float(x), 0.0) + 0.12),
+            rpy=(0.0, -math.atan(rise / 0.2), 0.0),
+        )
         emap.update(lidar.scan(terrain, body), body)
     return emap
 
@@ -199,6 +217,97 @@ def test_standing_feet_map_the_ground_the_lidar_never_saw() -> None:
             emap.add_feet(bad, 0.012)
     with pytest.raises(InvalidInputError, match="radius"):
         emap.add_feet(feet, -0.01)
+
+
+CREST = math.radians(19)
+
+
+def test_a_trench_at_a_slopes_crest_stays_a_pit_though_the_rays_pass_it_at_the_rim() -> None:
+    """Coming up a slope, the lidar sees a trench at its crest only past its rim: the rays
+    that cross it pass near the rim's height to the far side, and none dips in. Followed from
+    the return before them, they pass under the slope's ground extrapolated over the trench:
+    hidden, a pit. Without that (the tolerance infinite) half the trench's unseen cells read
+    as ground at the rim."""
+    t = Terrain.course(
+        [Segment("slope", angle=CREST, length=0.5), Segment("trench", 0.6, width=0.06, depth=0.14)],
+        start=0.3,
+    )
+    rim = 0.5 * math.tan(CREST)
+    x, y = samples(t)
+    trench = np.ix_((x > 0.8 + 1e-9) & (x < 0.86 - 1e-9), np.abs(y) < 0.25)
+    shares = []
+    for tolerance in (ElevationMap.HIDE_TOLERANCE, math.inf):
+        emap = walked(t, np.arange(0.0, 0.45, 0.03), HIDE_TOLERANCE=tolerance)
+        unseen = ~emap.known[trench]
+        assert unseen.mean() > 0.7
+        assert np.all(emap.ceiling[trench][unseen] > rim - 0.03)  # no ray dipped in
+        near_rim = emap.to_terrain().heights[trench] > rim - 0.03
+        shares.append(near_rim[unseen].mean())
+    assert shares[0] < 0.2 and shares[1] > 0.35, shares
+    assert emap.hidden.sum() == 0
+
+
+@pytest.mark.parametrize(
+    "terrain",
+    [Terrain.flat(), Terrain.slope(CREST, start=0.3), Terrain.slope(math.radians(33), start=0.3)],
+    ids=["flat", "slope19", "slope33"],
+)
+@pytest.mark.parametrize("seed", [0, 1])
+def test_a_walk_over_open_ground_hides_nothing_that_is_there(terrain: Terrain, seed: int) -> None:
+    """Range noise can open a gap between two returns and put a ray under the ground seen
+    before it; the map does not make a pit of it (a later scan clears it, or it stands
+    alone): 30 scans over level and sloped ground map the lidar's swath to its noise."""
+    emap = walked(terrain, np.arange(0.0, 0.9, 0.03), seed=seed)
+    x, y = samples(terrain)
+    swath = np.ix_((x > 0.2) & (x < 1.2), np.abs(y) < 0.25)
+    error = emap.to_terrain().heights[swath] - terrain.heights[swath]
+    assert np.abs(error).max() < 0.015
+
+
+def test_the_ground_past_a_drop_hidden_from_below_takes_the_lower_ground() -> None:
+    """Coming up a slope to a step down at its crest, the edge hides the lower ground: the
+    rays pass under the slope's ground extrapolated past the edge. The map keeps the step's
+    foot a pit, and no cell past the edge at the upper level (a foot planned there would
+    step off), but where a hidden ray passed well above the lower ground measured beyond,
+    that ground is taken."""
+    t = Terrain.course(
+        [Segment("slope", angle=CREST, length=0.5), Segment("step", height=-0.08)], start=0.3
+    )
+    x, y = samples(t)
+    mid = np.abs(y) < 0.25
+    emap = walked(t, np.arange(0.0, 0.75, 0.03))
+    past = (x > 0.8 + 1e-9) & (x < 1.0)
+    assert emap.hidden[np.ix_(past, mid)].mean() > 0.6
+    m = emap.to_terrain().heights
+    top = 0.5 * math.tan(CREST)
+    lower = top - 0.08
+    # (from a cell off the edge, and in from the fan's sides, where the nearest measured
+    # cell may still be the edge's)
+    assert np.all(m[np.ix_(past & (x > 0.815), np.abs(y) < 0.15)] < top - 0.03)
+    assert np.mean(m[np.ix_((x > 0.805) & (x < 0.86), mid)] < lower - 0.1) > 0.8
+    beyond = np.abs(m[np.ix_((x > 0.88) & (x < 1.0), mid)] - lower) < 0.01
+    assert beyond.mean() > 0.95
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.integers(1, 6), st.integers(1, 12), st.floats(0.05, 1.5), st.integers(0, 2**32 - 1))
+def test_each_return_pairs_with_the_channel_below_at_its_azimuth(
+    channels: int, azimuths: int, fov: float, seed: int
+) -> None:
+    """A scan's returns, some rays missing, in any order: each pairs with the return of the
+    channel below it at its own azimuth where that ray returned, else with none."""
+    rng = np.random.default_rng(seed)
+    ch, az = np.meshgrid(np.arange(channels), np.arange(azimuths), indexing="ij")
+    bearing = (az - (azimuths - 1) / 2) * (fov / max(azimuths - 1, 1))
+    bearing = bearing + rng.normal(0.0, 1e-4, bearing.shape) * (azimuths > 1)
+    kept = rng.random(ch.shape) < 0.8
+    ch, az, bearing = ch[kept], az[kept], bearing[kept]
+    order = rng.permutation(len(ch))
+    ch, az, bearing = ch[order], az[order], bearing[order]
+    below = _below(ch, bearing)
+    for k in range(len(ch)):
+        match = np.flatnonzero((ch == ch[k] - 1) & (az == az[k]))
+        assert below[k] == (match[0] if len(match) else -1)
 
 
 def test_a_map_with_nothing_measured_is_the_unknown_height() -> None:
