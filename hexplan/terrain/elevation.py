@@ -114,7 +114,8 @@ class ElevationMap:
         world = cloud.to_world(body)
         n = self.add_points(world, origin=origin)
         d = cloud.points - cloud.origin
-        self._hide(origin, world, cloud.channels, np.arctan2(d[:, 1], d[:, 0]))
+        rank = _by_elevation(cloud.channels, np.arctan2(d[:, 2], np.hypot(d[:, 0], d[:, 1])))
+        self._hide(origin, world, rank, np.arctan2(d[:, 1], d[:, 0]))
         self.scans += 1
         return n
 
@@ -177,8 +178,8 @@ class ElevationMap:
     ) -> None:
         """Mark :attr:`hidden` the cells one scan's rays passed under the ground seen just
         before them. ``o`` (3,) the sensor, ``p`` (N, 3) its returns in the world [m],
-        ``channel`` (N,) their channels (numbered from the lowest up), ``bearing`` (N,) their
-        azimuths in the sensor's frame [rad].
+        ``channel`` (N,) their channels (numbered from the lowest up: :func:`_by_elevation`),
+        ``bearing`` (N,) their azimuths in the sensor's frame [rad].
 
         Each return is paired with the return of the channel below at the nearest bearing
         (within 0.4 of the scan's azimuth step), which lies nearer along the same line over
@@ -360,6 +361,20 @@ class ElevationMap:
             seen = known | np.isfinite(c)  # measured, or passed over by a ray
             z = np.where(known, h, _nearest(np.where(known, local, crossed), seen))
         return Terrain(z, self.resolution, self.sample_origin, name=name)
+
+
+def _by_elevation(channel: NDArray[np.intp], elevation: FloatArray) -> NDArray[np.intp]:
+    """Each return's channel (N,) renumbered 0, 1, … by the median ``elevation`` (N,) [rad]
+    of its channel's returns, the lowest first: whatever a lidar numbers its channels by (some
+    interleave them), neighbours in elevation become neighbours in number."""
+    labels, index = np.unique(channel, return_inverse=True)
+    if len(labels) < 2:
+        return np.zeros(len(channel), dtype=np.intp)
+    median = np.array([np.median(elevation[index == k]) for k in range(len(labels))])
+    rank = np.empty(len(labels), dtype=np.intp)
+    rank[np.argsort(median, kind="stable")] = np.arange(len(labels))
+    out: NDArray[np.intp] = rank[index]
+    return out
 
 
 def _below(channel: NDArray[np.intp], bearing: FloatArray) -> NDArray[np.intp]:

@@ -39,10 +39,11 @@ class PointCloud:
 
     Attributes:
         points: (N, 3) hit points in the body frame [m]; N may be 0 (nothing hit).
-        channels: (N,) index of the vertical channel that produced each point, numbered
-            from the lowest elevation up (:class:`~hexplan.terrain.ElevationMap` follows each
-            azimuth's returns from one channel to the next to find ground hidden past an
-            edge; a cloud whose channels are all 0 has none to follow).
+        channels: (N,) index of the vertical channel that produced each point (any
+            numbering: :class:`~hexplan.terrain.ElevationMap`, which follows each azimuth's
+            returns from one channel to the next in elevation to find ground hidden past an
+            edge, orders them by their returns' elevation; a cloud whose channels are all 0
+            has none to follow).
         origin: The sensor's position in the body frame [m]; every point lies on a ray from
             it, which lets consumers model range noise along the rays.
     """

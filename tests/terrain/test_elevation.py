@@ -289,6 +289,35 @@ def test_the_ground_past_a_drop_hidden_from_below_takes_the_lower_ground() -> No
     assert beyond.mean() > 0.95
 
 
+def test_hidden_ground_needs_the_channels_but_not_their_numbering() -> None:
+    """A lidar may number its channels in any order (some interleave them): the map orders
+    them by elevation, so shuffled labels map the same. A cloud without channels (all 0)
+    maps as with no ray ever hidden."""
+    t = Terrain.course(
+        [Segment("slope", angle=CREST, length=0.5), Segment("trench", 0.6, width=0.06, depth=0.14)],
+        start=0.3,
+    )
+    lidar = Lidar(MAPPING_LIDAR, seed=0)
+    shuffle = np.random.default_rng(0).permutation(MAPPING_LIDAR.channels) * 7 + 3
+    maps = [ElevationMap.over(t) for _ in range(3)]
+    maps[2].HIDE_TOLERANCE = math.inf
+    for x in np.arange(0.0, 0.45, 0.03):
+        rise = t.height_at(x + 0.1, 0.0) - t.height_at(x - 0.1, 0.0)
+        body = BodyPose(
+            position=(x, 0.0, t.height_at(x, 0.0) + 0.12), rpy=(0, -math.atan(rise / 0.2), 0)
+        )
+        cloud = lidar.scan(t, body)
+        maps[0].update(cloud, body)
+        maps[1].update(PointCloud(cloud.points, shuffle[cloud.channels], cloud.origin), body)
+        maps[2].update(PointCloud(cloud.points, origin=cloud.origin), body)
+    assert maps[0].hidden.sum() > 100
+    np.testing.assert_array_equal(maps[1].hidden, maps[0].hidden)
+    np.testing.assert_array_equal(maps[1].to_terrain().heights, maps[0].to_terrain().heights)
+    unhidden = walked(t, np.arange(0.0, 0.45, 0.03), HIDE_TOLERANCE=math.inf)
+    assert not maps[2].hidden.any()
+    np.testing.assert_array_equal(maps[2].to_terrain().heights, unhidden.to_terrain().heights)
+
+
 @settings(max_examples=40, deadline=None)
 @given(st.integers(1, 6), st.integers(1, 12), st.floats(0.05, 1.5), st.integers(0, 2**32 - 1))
 def test_each_return_pairs_with_the_channel_below_at_its_azimuth(
