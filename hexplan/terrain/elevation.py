@@ -370,7 +370,11 @@ def _by_elevation(channel: NDArray[np.intp], elevation: FloatArray) -> NDArray[n
     labels, index = np.unique(channel, return_inverse=True)
     if len(labels) < 2:
         return np.zeros(len(channel), dtype=np.intp)
-    median = np.array([np.median(elevation[index == k]) for k in range(len(labels))])
+    order = np.lexsort((elevation, index))  # by channel, then elevation
+    count = np.bincount(index, minlength=len(labels))
+    first = np.cumsum(count) - count
+    e = elevation[order]
+    median = 0.5 * (e[first + (count - 1) // 2] + e[first + count // 2])
     rank = np.empty(len(labels), dtype=np.intp)
     rank[np.argsort(median, kind="stable")] = np.arange(len(labels))
     out: NDArray[np.intp] = rank[index]

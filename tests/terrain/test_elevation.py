@@ -13,7 +13,7 @@ from hypothesis import strategies as st
 from hexplan.errors import InvalidInputError
 from hexplan.model import BodyPose
 from hexplan.terrain import MAPPING_LIDAR, ElevationMap, Lidar, PointCloud, Segment, Terrain
-from hexplan.terrain.elevation import _below
+from hexplan.terrain.elevation import _below, _by_elevation
 
 
 def scanned(terrain: Terrain, xs: np.ndarray, seed: int = 0) -> ElevationMap:
@@ -316,6 +316,19 @@ def test_hidden_ground_needs_the_channels_but_not_their_numbering() -> None:
     unhidden = walked(t, np.arange(0.0, 0.45, 0.03), HIDE_TOLERANCE=math.inf)
     assert not maps[2].hidden.any()
     np.testing.assert_array_equal(maps[2].to_terrain().heights, unhidden.to_terrain().heights)
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.integers(1, 400), st.integers(1, 30), st.integers(0, 2**32 - 1))
+def test_channels_are_numbered_by_their_median_elevation(n: int, labels: int, seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    channel = rng.integers(0, labels, n) * 5 - 7
+    elevation = rng.normal(size=n)
+    names = np.unique(channel)
+    median = [np.median(elevation[channel == c]) for c in names]
+    rank = np.argsort(np.argsort(median, kind="stable"), kind="stable")
+    expected = rank[np.searchsorted(names, channel)] if len(names) > 1 else np.zeros(n)
+    np.testing.assert_array_equal(_by_elevation(channel, elevation), expected)
 
 
 @settings(max_examples=40, deadline=None)
