@@ -188,9 +188,11 @@ class ElevationMap:
         extrapolated from the nearer return (on the slope of the returns over the
         :attr:`HIDE_BASE` behind it, at most :attr:`HIDE_SLOPE`). A cell the ray passed
         more than :attr:`HIDE_TOLERANCE` under it is hidden: the ground dropped out of sight
-        there. A hidden cell is clear again where a later scan's ray passed more than
-        that over it, or where the scan measured the cells either side of it along x, unless
-        the scan hid it too."""
+        there. Past a drop (the farther return more than :attr:`HIDE_CLEARANCE` the lower),
+        the ray hides nothing once it has come down to within that of the farther return:
+        the ground resumes there. A hidden cell is clear again where a later scan's ray
+        passed more than :attr:`HIDE_TOLERANCE` over the ground so extrapolated, or where
+        the scan measured the cells either side of it along x, unless the scan hid it too."""
         hid = np.zeros(self.shape, dtype=bool)
         clear = np.zeros(self.shape, dtype=bool)
         i, j, ok = self._cells(p[:, 0], p[:, 1])
