@@ -166,8 +166,7 @@ class ElevationMap:
         if not keep.any():
             return
         d, n, run, p = d[keep], n[keep], run[keep], p[keep]
-        ray = np.repeat(np.arange(len(n)), n)
-        k = np.arange(int(n.sum())) - np.repeat(np.cumsum(n) - n, n)  # 0 .. n-1 per ray
+        ray, k = _samples(n)
         back = (k + 2.0) * r / run[ray]  # the share of the ray back from the return
         q = p[ray] - back[:, None] * d[ray]
         i, j, ok = self._cells(q[:, 0], q[:, 1])
@@ -220,8 +219,7 @@ class ElevationMap:
         near = below[far]
         res = self.resolution
         n = np.maximum(np.floor((r[far] - r[near]) / res - 0.5).astype(np.intp), 0)
-        ray = np.repeat(np.arange(len(far)), n)
-        k = np.arange(int(n.sum())) - np.repeat(np.cumsum(n) - n, n)
+        ray, k = _samples(n)
         f, a = far[ray], near[ray]
         rr = r[a] + (k + 1.0) * res  # each sample's horizontal range [m]
         pt = o + (rr / r[f])[:, None] * (p[f] - o)
@@ -363,6 +361,13 @@ class ElevationMap:
             seen = known | np.isfinite(c)  # measured, or passed over by a ray
             z = np.where(known, h, _nearest(np.where(known, local, crossed), seen))
         return Terrain(z, self.resolution, self.sample_origin, name=name)
+
+
+def _samples(n: NDArray[np.intp]) -> tuple[NDArray[np.intp], NDArray[np.intp]]:
+    """``n`` (R,) samples a ray: each sample's ray and its number on that ray (0 .. n-1)."""
+    ray = np.repeat(np.arange(len(n)), n)
+    k: NDArray[np.intp] = np.arange(int(n.sum())) - np.repeat(np.cumsum(n) - n, n)
+    return ray, k
 
 
 def _by_elevation(channel: NDArray[np.intp], elevation: FloatArray) -> NDArray[np.intp]:
