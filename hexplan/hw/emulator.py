@@ -230,9 +230,10 @@ class ServoBusEmulator:
         instruction without a reply (SYNC_WRITE, broadcasts) returns before the bus sees it."""
         deadline = time.monotonic() + timeout
         while time.monotonic() < deadline:
-            got = self.packets(instruction)
-            if len(got) >= count:
-                time.sleep(0.002)  # let the handler finish the last one
+            with self._lock:  # (a packet is recorded before it is handled, in a busy spell)
+                got = self._recorded(instruction)
+                busy = self._busy
+            if len(got) >= count and not busy:
                 return got
             time.sleep(0.001)
         return self.packets(instruction)
@@ -260,7 +261,11 @@ class ServoBusEmulator:
     def packets(self, instruction: int | None = None) -> list[Packet]:
         """Received packets, optionally only those of one instruction."""
         with self._lock:
-            return [p for p in self.received if instruction is None or p.code == instruction]
+            return self._recorded(instruction)
+
+    def _recorded(self, instruction: int | None) -> list[Packet]:
+        """:meth:`packets`, the lock held."""
+        return [p for p in self.received if instruction is None or p.code == instruction]
 
     # ------------------------------------------------------------------ the bus
     def _run(self) -> None:
@@ -278,9 +283,9 @@ class ServoBusEmulator:
             except OSError:
                 return
             for pkt in self.parser.feed(data):
+                with self._lock:  # recorded before its reply goes out: a host that has the
+                    self.received.append(pkt)  # reply finds the packet among packets()
                 self._handle(pkt)
-                with self._lock:
-                    self.received.append(pkt)
             with self._lock:
                 self._busy = False
 
