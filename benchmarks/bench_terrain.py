@@ -23,6 +23,7 @@ from hexplan.terrain import (
     TerrainFeatureExtractor,
     segment_collision,
 )
+from hexplan.terrain.collision import _capsule_pose, _fcl_capsules
 
 
 def main() -> None:
@@ -44,11 +45,17 @@ def main() -> None:
         25,
         "µs",
     )
+    assert not _fcl_tibiae(near, q, body) and _fcl_tibiae(into, q, body)
     report(
-        "  … two front tibiae in a riser (two FCL queries)",
+        "  … two front tibiae in a riser (certain: no FCL)",
         per_call_us(lambda: into.check(q, body, distance=False)),
         25,
         "µs",
+    )
+    print(
+        f"{'  … those two asked of FCL instead':<52} "
+        f"{per_call_us(lambda: _fcl_tibiae(into, q, body)):>12,.2f} µs",
+        flush=True,
     )
     report(
         "  … with FCL clearance distances",
@@ -142,6 +149,25 @@ def main() -> None:
         "ms",
         reference="a 10 Hz lidar",
     )
+
+
+def _fcl_tibiae(check: LegTerrainCollision, q: np.ndarray, body: BodyPose) -> bool:
+    """The two front tibiae's capsules posed and asked of FCL, as the check did before it
+    took the certain hits (hexplan.terrain.collision)."""
+    jp = check.robot.joint_positions_in_world(q, body)
+    pts, need, hit = np.empty((6, 4, 3)), np.empty((6, 3), dtype=bool), np.empty((6, 3), bool)
+    pose = np.empty((6, 3, 7))
+    _fcl_capsules(
+        jp, check.foot_exclusion, check._radius, check._links, check._heights, True, pts, need,
+        pose, hit,
+    )  # fmt: skip
+    touched = False
+    for i in (0, 5):
+        _capsule_pose(pts[i, 2], pts[i, 3], pose[i, 2])
+        shape = check._shapes[i][2]
+        shape.set_pose(pose[i, 2, :3], pose[i, 2, 3:])
+        touched |= shape.collides(check._terrain)
+    return touched
 
 
 if __name__ == "__main__":

@@ -4,6 +4,14 @@ Each leg is three capsules (coxa, femur, tibia; radii from the geometry). A stan
 touches the ground on purpose, so the tibia capsule stops ``foot_exclusion`` short of the
 foot centre: what is checked is the lower leg above its tip, as the paper's §2.3.3 does.
 The FCL objects are built once per checker and moved on every call.
+
+FCL tests a capsule against the terrain's surface (its triangles). Before asking it,
+:class:`LegTerrainCollision` samples each capsule's axis against the triangles' own heights
+(:func:`mesh_height`): an axis point within the radius above the surface has that surface
+point inside the capsule, which FCL would find (at some 17 µs a query for a tibia deep in a
+riser), and an axis point under the surface has the capsule in the ground. Either is a hit
+without FCL. So a capsule buried whole counts as touching, which FCL's surface test alone
+would not find.
 """
 
 from __future__ import annotations
@@ -30,7 +38,7 @@ from hexplan.terrain.batch import (
     samples_inside,
     terrain_row,
 )
-from hexplan.terrain.surface import Terrain
+from hexplan.terrain.surface import Terrain, mesh_height
 
 __all__ = [
     "CollisionReport",
@@ -101,15 +109,17 @@ def _fcl_capsules(
     pts: FloatArray,
     need: NDArray[np.bool_],
     pose: FloatArray,
+    hit: NDArray[np.bool_],
 ) -> None:
     """The capsules' end points pts (6, 4, 3) of legs whose joints are jp (6, 4, 3) in the
-    world [m] (the tibia stopped ``exclusion`` short of the foot), and need (6, 3): which of
-    ``links`` the narrow phase must test. With ``broad``, a link goes only where its capsule's
-    lowest point lies at or below the highest terrain under its box (first for the whole
-    leg, at its widest radius): elsewhere no link can touch. Without, every one of ``links``.
-    Each needed link's capsule pose into pose (6, 3, 7): its centre, and the quaternion
-    (w, x, y, z) turning +z onto its axis (:func:`~hexplan.terrain._fcl.quaternion_z_to` of
-    the axis over numpy's norm, the same numbers)."""
+    world [m] (the tibia stopped ``exclusion`` short of the foot); hit (6, 3): which of
+    ``links`` touch for certain (:func:`_certain_hit`); need (6, 3): which others the narrow
+    phase must test. With ``broad``, a link goes only where its capsule's lowest point lies
+    at or below the highest terrain under its box (first for the whole leg, at its widest
+    radius): elsewhere no link can touch. Without, every one of ``links``. Each needed
+    link's capsule pose into pose (6, 3, 7): its centre, and the quaternion (w, x, y, z)
+    turning +z onto its axis (:func:`~hexplan.terrain._fcl.quaternion_z_to` of the axis over
+    numpy's norm, the same numbers)."""
     for i in range(6):
         for k in range(3):
             for c in range(3):
@@ -121,6 +131,7 @@ def _fcl_capsules(
         pts[i, 3, 0], pts[i, 3, 1], pts[i, 3, 2] = kx + dx * sc, ky + dy * sc, kz + dz * sc
         for j in range(3):
             need[i, j] = False
+            hit[i, j] = False
         if broad:
             r = max(max(radius[i, 0], radius[i, 1]), radius[i, 2])
             x0, x1, y0, y1, z0 = (
@@ -146,8 +157,33 @@ def _fcl_capsules(
                 )  # fmt: skip
                 if min(a[2], b[2]) - rj > top:
                     continue
+            if _certain_hit(T, pts[i, j], pts[i, j + 1], radius[i, j]):
+                hit[i, j] = True
+                continue
             need[i, j] = True
             _capsule_pose(pts[i, j], pts[i, j + 1], pose[i, j])
+
+
+#: How many points along a capsule's axis :func:`_certain_hit` samples (its ends included).
+AXIS_SAMPLES = 5
+
+
+@helper
+def _certain_hit(T: KernelArrays, a: FloatArray, b: FloatArray, r: float) -> bool:
+    """Whether the capsule a→b of radius r [m] surely touches terrain 0 of ``T``: one of
+    :data:`AXIS_SAMPLES` points along its axis, over the map, lies less than r (less 1 nm)
+    above the surface's triangles (:func:`mesh_height`), or under them. Above, the surface
+    point straight below is inside the capsule (FCL's hit); under, the capsule is in the
+    ground. False says nothing: FCL decides."""
+    offset, nx, ny, ox, oy, res, x_max, y_max = terrain_row(T[1], 0)
+    for k in range(AXIS_SAMPLES):
+        s = k / (AXIS_SAMPLES - 1)
+        x = a[0] + s * (b[0] - a[0])
+        y = a[1] + s * (b[1] - a[1])
+        h = mesh_height(T[0], offset, nx, ny, ox, oy, res, x_max, y_max, x, y)
+        if a[2] + s * (b[2] - a[2]) - h < r - 1e-9:  # (NaN off the map: False)
+            return True
+    return False
 
 
 class LegTerrainCollision:
@@ -203,20 +239,25 @@ class LegTerrainCollision:
         """Collision of each leg at joint angles ``q`` (6, 3) [rad] and body pose ``body``.
 
         ``distance=False`` skips the clearance query (an FCL distance costs far more than a
-        collision test) and leaves ``distance`` NaN.
+        collision test) and leaves ``distance`` NaN. A link with a point of its axis within
+        its radius over the surface, or under it, touches without asking FCL (the module's
+        docstring): a capsule in the ground touches, buried whole or not, and its leg's
+        distance is 0.
         """
         body = body or BodyPose.identity()
         jp = self.robot.joint_positions_in_world(q, body)  # (6, 4, 3)
         pts, need = np.empty((6, 4, 3)), np.empty((6, 3), dtype=bool)
-        pose = np.empty((6, 3, 7))
+        pose, links = np.empty((6, 3, 7)), np.empty((6, 3), dtype=bool)
         # the capsules, and (without distances) the broad phase: a link whose lowest point
-        # lies above the highest terrain under its box cannot touch; each needed capsule's pose
+        # lies above the highest terrain under its box cannot touch; the certain hits
+        # (links); each other needed capsule's pose
         _fcl_capsules(
             jp, self.foot_exclusion, self._radius, self._links, self._heights, not distance,
-            pts, need, pose,
+            pts, need, pose, links,
         )  # fmt: skip
-        links = np.zeros((6, 3), dtype=bool)
         dist = np.full(6, np.inf if distance else np.nan)
+        if distance:
+            dist[links.any(axis=1)] = 0.0
         for i, j in zip(*np.nonzero(need), strict=True):
             shape = self._shapes[i][j]
             shape.set_pose(pose[i, j, :3], pose[i, j, 3:])

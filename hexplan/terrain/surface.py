@@ -128,6 +128,36 @@ def bilinear_clamped(
 
 
 @helper
+def mesh_height(
+    heights: FloatArray,
+    offset: int,
+    nx: int,
+    ny: int,
+    ox: float,
+    oy: float,
+    res: float,
+    x_max: float,
+    y_max: float,
+    x: float,
+    y: float,
+) -> float:
+    """One point's height on the surface as :meth:`Terrain.triangles` cuts it (each cell in
+    two along its diagonal from sample (i, j) to (i+1, j+1): FCL's, trimesh's and pybullet's
+    surface), NaN off the map. Within a cell the bilinear height differs from it by up to a
+    quarter of the cell's twist (h00 − h10 − h01 + h11)."""
+    if not (x >= ox and x <= x_max and y >= oy and y <= y_max):
+        return math.nan
+    k, fu, fv = _cell(offset, nx, ny, ox, oy, res, x, y)
+    h00, h10, h01, h11 = heights[k], heights[k + ny], heights[k + 1], heights[k + ny + 1]
+    h: float
+    if fu >= fv:  # the triangle (i, j), (i+1, j), (i+1, j+1)
+        h = h00 + fu * (h10 - h00) + fv * (h11 - h10)
+    else:  # (i, j), (i+1, j+1), (i, j+1)
+        h = h00 + fv * (h01 - h00) + fu * (h11 - h01)
+    return h
+
+
+@helper
 def surface_and_top(
     heights: FloatArray,
     offset: int,

@@ -24,6 +24,7 @@ from hexplan.terrain.collision import (
     leg_collision_batch,
     segment_collision_batch,
 )
+from hexplan.terrain.surface import mesh_height
 
 BODY = BodyPose(position=(0.0, 0.0, 0.12))
 
@@ -105,10 +106,59 @@ def test_broad_phase_never_changes_the_answer(robot: Hexapod, terrain: Terrain) 
         pts, need = np.empty((6, 4, 3)), np.empty((6, 3), dtype=bool)
         _fcl_capsules(
             robot.joint_positions_in_world(q, body), c.foot_exclusion, c._radius, c._links,
-            c._heights, True, pts, need, np.empty((6, 3, 7)),
+            c._heights, True, pts, need, np.empty((6, 3, 7)), np.empty((6, 3), dtype=bool),
         )  # fmt: skip
         skipped += 18 - int(need.sum())
     assert hits > 20 and skipped > 150 * 9  # both sides of the answer, most links skipped
+
+
+@pytest.mark.parametrize(
+    "terrain",
+    [Terrain.rough(0.05, seed=5), Terrain.step(0.08, start=0.3), Terrain.trench(0.1, start=0.3)],
+    ids=["rough", "step up", "trench"],
+)
+def test_a_certain_hit_is_fcls_or_a_buried_capsule(robot: Hexapod, terrain: Terrain) -> None:
+    # every link the check calls touching without asking FCL (an axis point within the
+    # radius above the triangles, or under them) is one FCL finds touching the surface, or
+    # one wholly under it; FCL still decides the rest
+    c = LegTerrainCollision(robot, terrain)
+    rng = np.random.default_rng(1)
+    (x0, y0), nx, ny = terrain.origin, *terrain.shape
+    grid = (terrain.heights.ravel(), 0, nx, ny, x0, y0, terrain.resolution)
+    grid += (terrain.x_range[1], terrain.y_range[1])
+    certain = fcl_agrees = buried = fcl_decides = 0
+    for _ in range(120):
+        q = rng.uniform(robot.lower, robot.upper)
+        body = BodyPose(
+            position=(rng.uniform(-0.2, 0.8), rng.uniform(-0.2, 0.2), rng.uniform(0.05, 0.2)),
+            rpy=rng.uniform(-0.3, 0.3, 3),
+        )
+        pts, need, hit = np.empty((6, 4, 3)), np.empty((6, 3), dtype=bool), np.empty((6, 3), bool)
+        pose = np.empty((6, 3, 7))
+        _fcl_capsules(
+            robot.joint_positions_in_world(q, body), c.foot_exclusion, c._radius, c._links,
+            c._heights, False, pts, need, pose, hit,
+        )  # fmt: skip
+        assert not (need & hit).any() and (need | hit).all()
+        rep = c.check(q, body, distance=False)
+        np.testing.assert_array_equal(rep.links[hit], True)
+        for i, j in zip(*np.nonzero(hit), strict=True):
+            a, b = pts[i, j], pts[i, j + 1]
+            shape = c._shapes[i][j]
+            p = np.empty(7)
+            _capsule_pose(a, b, p)
+            shape.set_pose(p[:3], p[3:])
+            certain += 1
+            if shape.collides(c._terrain):
+                fcl_agrees += 1
+                continue
+            # not touching the surface: then under it, every point of the axis (21 of them,
+            # against the triangles' heights: test_surface.py holds mesh_height to them)
+            for x, y, z in a + np.linspace(0.0, 1.0, 21)[:, None] * (b - a):
+                assert z < mesh_height(*grid, x, y)
+            buried += 1
+        fcl_decides += int(rep.links[need].sum())
+    assert certain > 100 and fcl_agrees > certain / 2 and buried > 0 and fcl_decides > 0
 
 
 def test_capsule_poses_are_the_python_readings(robot: Hexapod) -> None:
@@ -118,11 +168,17 @@ def test_capsule_poses_are_the_python_readings(robot: Hexapod) -> None:
     rng = np.random.default_rng(3)
     for _ in range(200):
         q = rng.uniform(robot.lower, robot.upper)
-        body = BodyPose(rng.uniform(-1.0, 1.0, 3), rng.uniform(-3.2, 3.2, 3))
+        # (held at least 0.5 m over the ground: no certain hit leaves a capsule unposed)
+        body = BodyPose(
+            rng.uniform(-1.0, 1.0, 3) + np.array([0, 0, 1.5]), rng.uniform(-3.2, 3.2, 3)
+        )
         pts, need, pose = np.empty((6, 4, 3)), np.empty((6, 3), dtype=bool), np.empty((6, 3, 7))
         jp = robot.joint_positions_in_world(q, body)
-        _fcl_capsules(jp, c.foot_exclusion, c._radius, c._links, c._heights, False, pts, need, pose)
-        assert need.all()
+        hit = np.empty((6, 3), dtype=bool)
+        _fcl_capsules(
+            jp, c.foot_exclusion, c._radius, c._links, c._heights, False, pts, need, pose, hit
+        )  # fmt: skip
+        assert not hit.any() and need.all()
         for i in range(6):
             np.testing.assert_array_equal(pts[i, :3], jp[i, :3])
             d = jp[i, 3] - jp[i, 2]  # the tibia stops the foot's exclusion short of it

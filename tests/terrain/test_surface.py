@@ -24,6 +24,7 @@ from hexplan.terrain.surface import (
     _rises,
     _square_offsets,
     cell_corners,
+    mesh_height,
 )
 
 
@@ -87,6 +88,40 @@ def test_height_matches_the_mesh(x: float, y: float) -> None:
     j = round((y - t.origin[1]) / t.resolution)
     v = m.vertices[i * t.shape[1] + j]
     assert v[2] == pytest.approx(t.height_at(v[0], v[1]), abs=1e-12)
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.integers(0, 10_000), st.sampled_from(["rough", "step", "trench"]))
+def test_mesh_height_is_the_triangles_plane(seed: int, kind: str) -> None:
+    # mesh_height against the triangles themselves: the face of Terrain.triangles() that
+    # holds the point (barycentric coordinates), its plane's height there; NaN off the map
+    t = {
+        "rough": Terrain.rough(0.05, seed=seed, x_range=(-0.1, 0.2), y_range=(-0.1, 0.1)),
+        "step": Terrain.step(0.08, start=0.05, x_range=(-0.1, 0.2), y_range=(-0.1, 0.1)),
+        "trench": Terrain.trench(0.1, start=0.03, x_range=(-0.1, 0.2), y_range=(-0.1, 0.1)),
+    }[kind]
+    verts, faces = t.triangles()
+    (x0, y0), (x1, y1) = t.origin, (t.x_range[1], t.y_range[1])
+    nx, ny = t.shape
+    args = (t.heights.ravel(), 0, nx, ny, x0, y0, t.resolution, x1, y1)
+    rng = np.random.default_rng(seed)
+    tri = verts[faces]  # (F, 3, 3)
+    for x, y in zip(rng.uniform(x0, x1, 25), rng.uniform(y0, y1, 25), strict=True):
+        a, b, c = tri[:, 0, :2], tri[:, 1, :2], tri[:, 2, :2]
+        det = (b[:, 0] - a[:, 0]) * (c[:, 1] - a[:, 1]) - (c[:, 0] - a[:, 0]) * (b[:, 1] - a[:, 1])
+        l1 = ((x - a[:, 0]) * (c[:, 1] - a[:, 1]) - (c[:, 0] - a[:, 0]) * (y - a[:, 1])) / det
+        l2 = ((b[:, 0] - a[:, 0]) * (y - a[:, 1]) - (x - a[:, 0]) * (b[:, 1] - a[:, 1])) / det
+        inside = (l1 >= -1e-9) & (l2 >= -1e-9) & (l1 + l2 <= 1 + 1e-9)
+        k = int(np.flatnonzero(inside)[0])
+        want = (
+            tri[k, 0, 2]
+            + l1[k] * (tri[k, 1, 2] - tri[k, 0, 2])
+            + l2[k] * (tri[k, 2, 2] - tri[k, 0, 2])
+        )
+        assert mesh_height(*args, x, y) == pytest.approx(want, abs=1e-12)
+    assert math.isnan(mesh_height(*args, x1 + 1e-6, y0)) and math.isnan(
+        mesh_height(*args, x0, y0 - 1e-6)
+    )
 
 
 def test_vectorized_queries_and_outside_the_map() -> None:
