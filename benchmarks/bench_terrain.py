@@ -57,14 +57,22 @@ def main() -> None:
         f"{per_call_us(lambda: _fcl_tibiae(into, q, body)):>12,.2f} µs",
         flush=True,
     )
-    report(
-        "  … with FCL clearance distances",
-        per_call_us(lambda: flat.check(q, body), repeat=3),
-        25,
-        "µs",
-        reference="the collision check's budget",
-    )
     rough = Terrain.rough(0.04, seed=1)
+    bumps = LegTerrainCollision(robot, rough)
+    # check(q, body), DESIGN.md's call, measures each leg's clearance too (the triangles'
+    # distance, in the pass); FCL's distance queries, which it took before, beside it
+    for name, c in (("flat ground", flat), ("40 mm rough ground", bumps)):
+        report(
+            f"  … with the clearances, {name}",
+            per_call_us(lambda c=c: c.check(q, body)),
+            25,
+            "µs",
+        )
+    print(
+        f"{'  … the clearances as FCL distance queries':<52} "
+        f"{per_call_us(lambda: _fcl_distances(bumps, q, body), repeat=3):>12,.2f} µs",
+        flush=True,
+    )
     report(
         "eq. 18 segment test, six legs",
         per_call_us(lambda: segment_collision(robot, rough, q, body)),
@@ -168,6 +176,25 @@ def _fcl_tibiae(check: LegTerrainCollision, q: np.ndarray, body: BodyPose) -> bo
         shape.set_pose(pose[i, 2, :3], pose[i, 2, 3:])
         touched |= shape.collides(check._terrain)
     return touched
+
+
+def _fcl_distances(check: LegTerrainCollision, q: np.ndarray, body: BodyPose) -> float:
+    """Every link's clearance as an FCL distance query (the check's before it measured the
+    triangles' distance itself); the least."""
+    jp = check.robot.joint_positions_in_world(q, body)
+    pts, need, hit = np.empty((6, 4, 3)), np.empty((6, 3), dtype=bool), np.empty((6, 3), bool)
+    pose = np.empty((6, 3, 7))
+    _fcl_capsules(
+        jp, check.foot_exclusion, check._radius, check._links, check._heights, False, pts, need,
+        pose, hit,
+    )  # fmt: skip
+    least = np.inf
+    for i in range(6):
+        for j in range(3):
+            shape = check._shapes[i][j]
+            shape.set_pose(pose[i, j, :3], pose[i, j, 3:])
+            least = min(least, shape.distance(check._terrain))
+    return least
 
 
 if __name__ == "__main__":

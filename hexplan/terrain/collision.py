@@ -12,6 +12,12 @@ point inside the capsule, which FCL would find (at some 17 µs a query for a tib
 riser), and an axis point under the surface has the capsule in the ground. Either is a hit
 without FCL. So a capsule buried whole counts as touching, which FCL's surface test alone
 would not find.
+
+A leg's clearance (:meth:`LegTerrainCollision.check`'s ``distance``) is measured here too:
+the least distance from its links' axes to the triangles, less their radii
+(:func:`_clearance`, exact to round-off). FCL's distance queries took some 150 µs a link on
+a 4 m terrain, and their GJK stops up to 0.2 mm long of the distance; FCL still measures a
+link over no part of the map.
 """
 
 from __future__ import annotations
@@ -34,6 +40,7 @@ from hexplan.terrain.batch import (
     KernelArrays,
     TerrainBatch,
     box_max,
+    cells_around,
     cells_max,
     samples_inside,
     terrain_row,
@@ -110,7 +117,7 @@ def _fcl_capsules(
     need: NDArray[np.bool_],
     pose: FloatArray,
     hit: NDArray[np.bool_],
-) -> None:
+) -> int:
     """The capsules' end points pts (6, 4, 3) of legs whose joints are jp (6, 4, 3) in the
     world [m] (the tibia stopped ``exclusion`` short of the foot); hit (6, 3): which of
     ``links`` touch for certain (:func:`_certain_hit`); need (6, 3): which others the narrow
@@ -119,7 +126,8 @@ def _fcl_capsules(
     radius): elsewhere no link can touch. Without, every one of ``links``. Each needed
     link's capsule pose into pose (6, 3, 7): its centre, and the quaternion (w, x, y, z)
     turning +z onto its axis (:func:`~hexplan.terrain._fcl.quaternion_z_to` of the axis over
-    numpy's norm, the same numbers)."""
+    numpy's norm, the same numbers). Returns how many links are needed."""
+    needed = 0
     for i in range(6):
         for k in range(3):
             for c in range(3):
@@ -161,7 +169,9 @@ def _fcl_capsules(
                 hit[i, j] = True
                 continue
             need[i, j] = True
+            needed += 1
             _capsule_pose(pts[i, j], pts[i, j + 1], pose[i, j])
+    return needed
 
 
 #: How many points along a capsule's axis :func:`_certain_hit` samples (its ends included).
@@ -184,6 +194,248 @@ def _certain_hit(T: KernelArrays, a: FloatArray, b: FloatArray, r: float) -> boo
         if a[2] + s * (b[2] - a[2]) - h < r - 1e-9:  # (NaN off the map: False)
             return True
     return False
+
+
+# ---------------------------------------------------------------- clearance without FCL
+
+
+@helper
+def _point_triangle_sq(
+    px: float, py: float, pz: float,
+    ax: float, ay: float, az: float,
+    bx: float, by: float, bz: float,
+    cx: float, cy: float, cz: float,
+) -> float:  # fmt: skip
+    """The squared distance from p to the triangle abc (Ericson, *Real-Time Collision
+    Detection*, §5.1.5: the closest point by the Voronoi region p lies in)."""
+    abx, aby, abz = bx - ax, by - ay, bz - az
+    acx, acy, acz = cx - ax, cy - ay, cz - az
+    apx, apy, apz = px - ax, py - ay, pz - az
+    d1 = abx * apx + aby * apy + abz * apz
+    d2 = acx * apx + acy * apy + acz * apz
+    if d1 <= 0.0 and d2 <= 0.0:  # vertex a
+        qx, qy, qz = ax, ay, az
+    else:
+        bpx, bpy, bpz = px - bx, py - by, pz - bz
+        d3 = abx * bpx + aby * bpy + abz * bpz
+        d4 = acx * bpx + acy * bpy + acz * bpz
+        cpx, cpy, cpz = px - cx, py - cy, pz - cz
+        d5 = abx * cpx + aby * cpy + abz * cpz
+        d6 = acx * cpx + acy * cpy + acz * cpz
+        vc = d1 * d4 - d3 * d2
+        vb = d5 * d2 - d1 * d6
+        va = d3 * d6 - d5 * d4
+        if d3 >= 0.0 and d4 <= d3:  # vertex b
+            qx, qy, qz = bx, by, bz
+        elif d6 >= 0.0 and d5 <= d6:  # vertex c
+            qx, qy, qz = cx, cy, cz
+        elif vc <= 0.0 and d1 >= 0.0 and d3 <= 0.0:  # edge ab
+            v = d1 / (d1 - d3)
+            qx, qy, qz = ax + v * abx, ay + v * aby, az + v * abz
+        elif vb <= 0.0 and d2 >= 0.0 and d6 <= 0.0:  # edge ac
+            w = d2 / (d2 - d6)
+            qx, qy, qz = ax + w * acx, ay + w * acy, az + w * acz
+        elif va <= 0.0 and (d4 - d3) >= 0.0 and (d5 - d6) >= 0.0:  # edge bc
+            w = (d4 - d3) / ((d4 - d3) + (d5 - d6))
+            qx, qy, qz = bx + w * (cx - bx), by + w * (cy - by), bz + w * (cz - bz)
+        else:  # the face
+            denom = 1.0 / (va + vb + vc)
+            v, w = vb * denom, vc * denom
+            qx = ax + abx * v + acx * w
+            qy = ay + aby * v + acy * w
+            qz = az + abz * v + acz * w
+    dx, dy, dz = px - qx, py - qy, pz - qz
+    return dx * dx + dy * dy + dz * dz
+
+
+@helper
+def _segments_sq(
+    p1x: float, p1y: float, p1z: float, q1x: float, q1y: float, q1z: float,
+    p2x: float, p2y: float, p2z: float, q2x: float, q2y: float, q2z: float,
+) -> float:  # fmt: skip
+    """The squared distance between the segments p1q1 and p2q2 (Ericson §5.1.9)."""
+    d1x, d1y, d1z = q1x - p1x, q1y - p1y, q1z - p1z
+    d2x, d2y, d2z = q2x - p2x, q2y - p2y, q2z - p2z
+    rx, ry, rz = p1x - p2x, p1y - p2y, p1z - p2z
+    a = d1x * d1x + d1y * d1y + d1z * d1z
+    e = d2x * d2x + d2y * d2y + d2z * d2z
+    f = d2x * rx + d2y * ry + d2z * rz
+    eps = 1e-18
+    if a <= eps and e <= eps:
+        s = t = 0.0
+    elif a <= eps:
+        s, t = 0.0, min(max(f / e, 0.0), 1.0)
+    else:
+        c = d1x * rx + d1y * ry + d1z * rz
+        if e <= eps:
+            s, t = min(max(-c / a, 0.0), 1.0), 0.0
+        else:
+            b = d1x * d2x + d1y * d2y + d1z * d2z
+            denom = a * e - b * b
+            s = min(max((b * f - c * e) / denom, 0.0), 1.0) if denom > 0.0 else 0.0
+            t = (b * s + f) / e
+            if t < 0.0:
+                t, s = 0.0, min(max(-c / a, 0.0), 1.0)
+            elif t > 1.0:
+                t, s = 1.0, min(max((b - c) / a, 0.0), 1.0)
+    dx = p1x + d1x * s - (p2x + d2x * t)
+    dy = p1y + d1y * s - (p2y + d2y * t)
+    dz = p1z + d1z * s - (p2z + d2z * t)
+    return dx * dx + dy * dy + dz * dz
+
+
+@helper
+def _segment_triangle_sq(
+    a: FloatArray,
+    b: FloatArray,
+    ux: float, uy: float, uz: float,
+    vx: float, vy: float, vz: float,
+    wx: float, wy: float, wz: float,
+) -> float:  # fmt: skip
+    """The squared distance between the segment a→b and the triangle uvw: 0 where the
+    segment passes through it, else the least of its ends' distances to the triangle and
+    its distances to the triangle's three edges."""
+    e1x, e1y, e1z = vx - ux, vy - uy, vz - uz
+    e2x, e2y, e2z = wx - ux, wy - uy, wz - uz
+    nx_, ny_, nz_ = e1y * e2z - e1z * e2y, e1z * e2x - e1x * e2z, e1x * e2y - e1y * e2x
+    sa = nx_ * (a[0] - ux) + ny_ * (a[1] - uy) + nz_ * (a[2] - uz)
+    sb = nx_ * (b[0] - ux) + ny_ * (b[1] - uy) + nz_ * (b[2] - uz)
+    if (sa <= 0.0 <= sb) or (sb <= 0.0 <= sa):  # the segment meets the plane: inside?
+        if sa != sb:
+            t = sa / (sa - sb)
+            px, py, pz = (
+                a[0] + t * (b[0] - a[0]),
+                a[1] + t * (b[1] - a[1]),
+                a[2] + t * (b[2] - a[2]),
+            )
+            if _point_triangle_sq(px, py, pz, ux, uy, uz, vx, vy, vz, wx, wy, wz) <= 1e-24:
+                return 0.0
+    d = min(
+        _point_triangle_sq(a[0], a[1], a[2], ux, uy, uz, vx, vy, vz, wx, wy, wz),
+        _point_triangle_sq(b[0], b[1], b[2], ux, uy, uz, vx, vy, vz, wx, wy, wz),
+    )
+    d = min(d, _segments_sq(a[0], a[1], a[2], b[0], b[1], b[2], ux, uy, uz, vx, vy, vz))
+    d = min(d, _segments_sq(a[0], a[1], a[2], b[0], b[1], b[2], vx, vy, vz, wx, wy, wz))
+    return min(d, _segments_sq(a[0], a[1], a[2], b[0], b[1], b[2], wx, wy, wz, ux, uy, uz))
+
+
+@helper
+def _clearance(T: KernelArrays, a: FloatArray, b: FloatArray, r: float, cap: float) -> float:
+    """The clearance [m] of the capsule a→b of radius r over terrain 0 of ``T``'s triangles
+    (:meth:`Terrain.triangles`), or ``cap`` where that is the less: the least distance from
+    its axis to a triangle, less r; NaN where no point of the axis lies over the map (the
+    caller asks FCL).
+
+    The gap straight down from :data:`CLEARANCE_SAMPLES` points of the axis bounds it from
+    above (U): only triangles within U of the axis, across the ground, can be nearer. On
+    ground lower than the axis by U all over that reach, U is the distance. Else, of the
+    cells in reach, a cell's bound from below (its distance across the ground from the
+    axis's box, and the height over the cell's highest corner of the axis's lowest point
+    within reach of the cell's column) passes most; the rest are measured, two triangles
+    each."""
+    lo0, hi0 = min(a[0], b[0]), max(a[0], b[0])
+    lo1, hi1 = min(a[1], b[1]), max(a[1], b[1])
+    zlow = min(a[2], b[2])
+    best = cap + r
+    if best < math.inf:  # all the ground within the cap's reach lower than it: the cap
+        if zlow - cells_max(T, 0, lo0 - best, lo1 - best, hi0 + best, hi1 + best) >= best:
+            return cap
+    offset, nx, ny, ox, oy, res, x_max, y_max = terrain_row(T[1], 0)
+    heights = T[0]
+    over = False
+    for k in range(CLEARANCE_SAMPLES):
+        s = k / (CLEARANCE_SAMPLES - 1)
+        x = a[0] + s * (b[0] - a[0])
+        y = a[1] + s * (b[1] - a[1])
+        h = mesh_height(heights, offset, nx, ny, ox, oy, res, x_max, y_max, x, y)
+        if h == h:
+            over = True
+            best = min(best, max(a[2] + s * (b[2] - a[2]) - h, 0.0))
+    if not over:
+        return math.nan
+    if zlow - cells_max(T, 0, lo0 - best, lo1 - best, hi0 + best, hi1 + best) >= best:
+        return best - r
+    i0, i1, j0, j1 = cells_around(T, 0, lo0 - best, lo1 - best, hi0 + best, hi1 + best)
+    best2 = best * best
+    d0, d2 = b[0] - a[0], b[2] - a[2]
+    for i in range(i0, i1):
+        cx0 = ox + i * res
+        gx = max(max(lo0 - (cx0 + res), cx0 - hi0), 0.0)
+        if gx * gx >= best2:
+            continue
+        # the axis's lowest point within reach of the column along x (a nearer point must be)
+        zcol = zlow
+        if abs(d0) > 1e-12:
+            reach = math.sqrt(best2)
+            s0 = min(max((cx0 - reach - a[0]) / d0, 0.0), 1.0)
+            s1 = min(max((cx0 + res + reach - a[0]) / d0, 0.0), 1.0)
+            zcol = min(a[2] + s0 * d2, a[2] + s1 * d2)
+        for j in range(j0, j1):
+            cy0 = oy + j * res
+            gy = max(max(lo1 - (cy0 + res), cy0 - hi1), 0.0)
+            k00 = offset + i * ny + j
+            h00, h10 = heights[k00], heights[k00 + ny]
+            h01, h11 = heights[k00 + 1], heights[k00 + ny + 1]
+            gz = max(zcol - max(max(h00, h10), max(h01, h11)), 0.0)
+            if gx * gx + gy * gy + gz * gz >= best2:
+                continue
+            cx1, cy1 = cx0 + res, cy0 + res
+            g2 = gx * gx + gy * gy
+            gz = max(zcol - max(max(h00, h10), h11), 0.0)  # each triangle's own bound
+            if g2 + gz * gz < best2:
+                best2 = min(
+                    best2, _segment_triangle_sq(a, b, cx0, cy0, h00, cx1, cy0, h10, cx1, cy1, h11)
+                )
+            gz = max(zcol - max(max(h00, h01), h11), 0.0)
+            if g2 + gz * gz < best2:
+                best2 = min(
+                    best2, _segment_triangle_sq(a, b, cx0, cy0, h00, cx1, cy1, h11, cx0, cy1, h01)
+                )
+    return math.sqrt(best2) - r
+
+
+#: How many points along a capsule's axis :func:`_clearance` takes its first bound from.
+CLEARANCE_SAMPLES = 9
+
+
+@kernel
+def _clearances(
+    T: KernelArrays,
+    pts: FloatArray,
+    links: NDArray[np.intp],
+    radius: FloatArray,
+    hit: NDArray[np.bool_],
+    out: FloatArray,
+    ask: NDArray[np.bool_],
+    touching: NDArray[np.bool_],
+) -> int:
+    """Whether each leg touches into touching (6,): one of its links ``hit``; each leg's
+    clearance into out (6,): 0 where it touches, else the least
+    :func:`_clearance` of its ``links`` (capsules pts (6, 4, 3), radii radius (6, 3)), the
+    lowest link first so the others stop at its figure. Into ask (6, 3): the links FCL must
+    measure (over no part of the map, or clear by FCL's test but not by the triangles'
+    distance: a graze). Returns how many links FCL must measure."""
+    asked = 0
+    for i in range(6):
+        out[i] = math.inf
+        for j in range(3):
+            ask[i, j] = False
+        touched = False
+        for j in links:
+            touched |= hit[i, j]
+        touching[i] = touched
+        if touched:
+            out[i] = 0.0
+            continue
+        for n in range(len(links) - 1, -1, -1):  # the tibia, the thigh, the coxa
+            j = links[n]
+            c = _clearance(T, pts[i, j], pts[i, j + 1], radius[i, j], out[i])
+            if not c > 0.0:
+                ask[i, j] = True
+                asked += 1
+            else:
+                out[i] = min(out[i], c)
+    return asked
 
 
 class LegTerrainCollision:
@@ -238,8 +490,10 @@ class LegTerrainCollision:
     ) -> CollisionReport:
         """Collision of each leg at joint angles ``q`` (6, 3) [rad] and body pose ``body``.
 
-        ``distance=False`` skips the clearance query (an FCL distance costs far more than a
-        collision test) and leaves ``distance`` NaN. A link with a point of its axis within
+        ``distance=False`` skips the clearances and leaves ``distance`` NaN. The clearance
+        of a link is its axis's least distance to the terrain's triangles less its radius,
+        measured here (:func:`_clearance`), FCL's distance only off the map (an FCL distance
+        query costs some 150 µs a link on a large terrain). A link with a point of its axis within
         its radius over the surface, or under it, touches without asking FCL (the module's
         docstring): a capsule in the ground touches, buried whole or not, and its leg's
         distance is 0.
@@ -248,24 +502,29 @@ class LegTerrainCollision:
         jp = self.robot.joint_positions_in_world(q, body)  # (6, 4, 3)
         pts, need = np.empty((6, 4, 3)), np.empty((6, 3), dtype=bool)
         pose, links = np.empty((6, 3, 7)), np.empty((6, 3), dtype=bool)
-        # the capsules, and (without distances) the broad phase: a link whose lowest point
-        # lies above the highest terrain under its box cannot touch; the certain hits
-        # (links); each other needed capsule's pose
-        _fcl_capsules(
-            jp, self.foot_exclusion, self._radius, self._links, self._heights, not distance,
+        # the capsules and the broad phase: a link whose lowest point lies above the highest
+        # terrain under its box cannot touch; the certain hits (links); each other needed
+        # capsule's pose
+        needed = _fcl_capsules(
+            jp, self.foot_exclusion, self._radius, self._links, self._heights, True,
             pts, need, pose, links,
         )  # fmt: skip
-        dist = np.full(6, np.inf if distance else np.nan)
-        if distance:
-            dist[links.any(axis=1)] = 0.0
-        for i, j in zip(*np.nonzero(need), strict=True):
+        for i, j in zip(*np.nonzero(need), strict=True) if needed else ():
             shape = self._shapes[i][j]
             shape.set_pose(pose[i, j, :3], pose[i, j, 3:])
-            hit = shape.collides(self._terrain)
-            links[i, j] = hit
-            if distance:
-                dist[i] = min(dist[i], 0.0 if hit else shape.distance(self._terrain))
-        return CollisionReport(np.asarray(links.any(axis=1)), dist, links)
+            links[i, j] = shape.collides(self._terrain)
+        if not distance:
+            return CollisionReport(np.asarray(links.any(axis=1)), np.full(6, np.nan), links)
+        dist, ask, colliding = np.empty(6), np.empty((6, 3), dtype=bool), np.empty(6, dtype=bool)
+        asked = _clearances(
+            self._heights, pts, self._links, self._radius, links, dist, ask, colliding
+        )
+        for i, j in zip(*np.nonzero(ask), strict=True) if asked else ():
+            shape = self._shapes[i][j]
+            _capsule_pose(pts[i, j], pts[i, j + 1], pose[i, j])
+            shape.set_pose(pose[i, j, :3], pose[i, j, 3:])
+            dist[i] = min(dist[i], shape.distance(self._terrain))
+        return CollisionReport(colliding, dist, links)
 
     def check_body(self, body: BodyPose) -> tuple[bool, float]:
         """(colliding, clearance [m]) of the body box."""

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import sys
 from pathlib import Path
 from typing import Any
@@ -18,6 +19,7 @@ from hexplan.terrain._fcl import quaternion_z_to
 from hexplan.terrain.batch import CELLS_MAX_SAMPLES, TerrainBatch, box_max, cells_max
 from hexplan.terrain.collision import (
     _capsule_pose,
+    _clearance,
     _fcl_capsules,
     _leg_capsules,
     _segment_candidates,
@@ -159,6 +161,112 @@ def test_a_certain_hit_is_fcls_or_a_buried_capsule(robot: Hexapod, terrain: Terr
             buried += 1
         fcl_decides += int(rep.links[need].sum())
     assert certain > 100 and fcl_agrees > certain / 2 and buried > 0 and fcl_decides > 0
+
+
+def _point_triangle_distances(P: np.ndarray, tri: np.ndarray) -> np.ndarray:
+    """(S, F) distances of points P (S, 3) to triangles tri (F, 3, 3), in numpy: the plane's
+    distance where the point projects inside, else the nearest edge's."""
+    U, V, W = tri[:, 0], tri[:, 1], tri[:, 2]
+    n = np.cross(V - U, W - U)
+    n /= np.linalg.norm(n, axis=1, keepdims=True)
+    h = np.einsum("sfk,fk->sf", P[:, None, :] - U[None], n)
+    proj = P[:, None, :] - h[..., None] * n[None]
+    inside = np.ones(h.shape, dtype=bool)
+    for A, B, C in ((U, V, W), (V, W, U), (W, U, V)):  # on C's side of each edge
+        side = np.cross(B - A, C - A)
+        inside &= np.einsum("sfk,fk->sf", np.cross((B - A)[None], proj - A[None]), side) >= 0
+
+    def to_edge(A: np.ndarray, B: np.ndarray) -> np.ndarray:
+        AB = B - A
+        t = np.einsum("sfk,fk->sf", P[:, None, :] - A[None], AB) / np.einsum("fk,fk->f", AB, AB)
+        Q = A[None] + np.clip(t, 0.0, 1.0)[..., None] * AB[None]
+        return np.asarray(np.linalg.norm(P[:, None, :] - Q, axis=-1))
+
+    edges = np.minimum(np.minimum(to_edge(U, V), to_edge(V, W)), to_edge(W, U))
+    return np.where(inside, np.abs(h), edges)
+
+
+@settings(max_examples=20, deadline=None)
+@given(st.integers(0, 2**32 - 1), st.sampled_from(["rough", "step", "trench"]))
+def test_clearance_is_the_triangles_distance(seed: int, kind: str) -> None:
+    # _clearance against the distances of points along the axis to the triangles near it
+    # (numpy): 201 points, then 41 more around each that could lie within a spacing of the
+    # least (the distance is 1-Lipschitz along the axis); the sampled least distance lies at
+    # most half the fine spacing above the true one
+    t = {
+        "rough": Terrain.rough(0.05, seed=seed % 100, x_range=(-0.15, 0.15), y_range=(-0.15, 0.15)),
+        "step": Terrain.step(0.08, start=0.0, x_range=(-0.15, 0.15), y_range=(-0.15, 0.15)),
+        "trench": Terrain.trench(0.1, start=-0.05, x_range=(-0.15, 0.15), y_range=(-0.15, 0.15)),
+    }[kind]
+    T = t.batch().arrays
+    verts, faces = t.triangles()
+    tri = verts[faces]
+    grid = (t.heights.ravel(), 0, *t.shape, *t.origin, t.resolution, 0.15, 0.15)
+    rng = np.random.default_rng(seed)
+    tested = 0
+    for _ in range(4):
+        a = np.array([*rng.uniform(-0.08, 0.08, 2), 0.0])
+        a[2] = mesh_height(*grid, a[0], a[1]) + rng.uniform(0.002, 0.08)
+        b = a + rng.normal(0.0, 0.05, 3)
+        b[:2] = np.clip(b[:2], -0.14, 0.14)
+        b[2] = max(b[2], mesh_height(*grid, b[0], b[1]) + 0.002)
+        r = float(rng.uniform(0.005, 0.02))
+        got = _clearance(T, a, b, r, math.inf)
+        s = np.linspace(0.0, 1.0, 201)
+        S = a + s[:, None] * (b - a)
+        depth = S[:, 2] - np.array([mesh_height(*grid, x, y) for x, y in S[:, :2]])
+        if np.nanmin(depth) <= 0.0 or not np.all(np.abs(S[:, :2]) < 0.15):
+            continue  # through the ground, or off the map: not what _clearance is asked
+        # the triangles within reach across the ground (a nearer one would lie within it)
+        reach = max(got, 0.0) + r + 0.02
+        lo, hi = np.minimum(a, b)[:2] - reach, np.maximum(a, b)[:2] + reach
+        near = np.all((tri[:, :, :2].max(axis=1) > lo) & (tri[:, :, :2].min(axis=1) < hi), axis=1)
+        coarse = _point_triangle_distances(S, tri[near]).min(axis=1)
+        step = float(np.linalg.norm(b - a)) / 200
+        fine = s[coarse <= coarse.min() + step][:, None] + np.linspace(-0.005, 0.005, 41)
+        F = a + np.clip(fine.ravel(), 0.0, 1.0)[:, None] * (b - a)
+        want = min(coarse.min(), _point_triangle_distances(F, tri[near]).min()) - r
+        assert want - step / 40 - 1e-9 <= got <= want + 1e-9
+        tested += 1
+        if got > 0:  # with a cap below it, the cap comes back
+            assert _clearance(T, a, b, r, got / 2) == pytest.approx(got / 2, abs=1e-12)
+    assert tested > 0
+
+
+def test_clearances_are_fcls_or_nearer(robot: Hexapod) -> None:
+    # check()'s distances against FCL's distance queries on every link: never farther, and
+    # within 0.3 mm (FCL's GJK stops short: test_clearance_is_the_triangles_distance holds
+    # this side to the triangles); off the map FCL measures
+    rng = np.random.default_rng(4)
+    nearer = 0
+    for terrain in (Terrain.rough(0.05, seed=2), Terrain.step(-0.08, start=0.3)):
+        c = LegTerrainCollision(robot, terrain)
+        for _ in range(40):
+            q = rng.uniform(robot.lower, robot.upper)
+            body = BodyPose(
+                position=(rng.uniform(-0.2, 0.8), rng.uniform(-0.2, 0.2), rng.uniform(0.05, 0.25)),
+                rpy=rng.uniform(-0.3, 0.3, 3),
+            )
+            rep = c.check(q, body)
+            pts, need, hit = np.empty((6, 4, 3)), np.empty((6, 3), bool), np.empty((6, 3), bool)
+            pose = np.empty((6, 3, 7))
+            _fcl_capsules(
+                robot.joint_positions_in_world(q, body), c.foot_exclusion, c._radius,
+                c._links, c._heights, False, pts, need, pose, hit,
+            )  # fmt: skip
+            for i in np.flatnonzero(~rep.colliding):
+                fcl = np.inf
+                for j in range(3):
+                    shape = c._shapes[i][j]
+                    shape.set_pose(pose[i, j, :3], pose[i, j, 3:])
+                    fcl = min(fcl, shape.distance(c._terrain))
+                assert fcl - 3e-4 <= rep.distance[i] <= fcl + 1e-9
+                nearer += int(rep.distance[i] < fcl - 1e-6)
+    assert nearer > 0
+    far = BodyPose(position=(5.0, 0.0, 0.3))  # off the map (x to 3 m): FCL's own distance
+    c = LegTerrainCollision(robot, Terrain.flat())
+    rep = c.check(robot.neutral_configuration(), far)
+    assert not rep.any and np.all(np.isfinite(rep.distance)) and np.all(rep.distance > 0)
 
 
 def test_capsule_poses_are_the_python_readings(robot: Hexapod) -> None:
