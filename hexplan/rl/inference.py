@@ -12,7 +12,7 @@ the convolution as one matrix product, the heads, the members' mean and
 Its sums are not torch's (MKL's matrix products add in an order of their own, and these
 are vectorized: :func:`~hexplan._jit.reassociating_kernel`), so its
 joint scores differ from torch's in their last bits: by at most 8.1e-6 on greedy walks,
-the scores being of order 1 to 10, and the differences a ranking compares by at most 4.8e-6
+the scores being of order 1 to 10, and the differences a ranking compares by at most 3.8e-6
 (``benchmarks/compiled_pass.py``). A choice is only handed on where that cannot matter:
 where every two scores that the choice compares (each leg's best cell and its runner-up,
 and each phase and the next one in the ranking) lie at least :data:`MARGIN` apart, the
@@ -39,8 +39,8 @@ from hexplan.rl.networks import GaitQEnsemble, GaitQNetwork
 
 __all__ = ["MARGIN", "CompiledScores", "Ranking"]
 
-#: The least difference between two compared scores for the compiled ranking to stand: 21
-#: times the largest difference from torch's of what a ranking compares (4.8e-6 between two
+#: The least difference between two compared scores for the compiled ranking to stand: 26
+#: times the largest difference from torch's of what a ranking compares (3.8e-6 between two
 #: phases next in the ranking, 2.4e-6 between two of a leg's best cells; a joint score
 #: itself within 8.1e-6), over 4,534 states: greedy walks of every shipped policy and random
 #: observations (``benchmarks/compiled_pass.py``; the differences are float32 round-off). A
@@ -243,34 +243,45 @@ def _member(
     vw, vb = w[12], w[13]
     pw, pb = w[14], w[15]
     nn = n * n
-    ctx_in = np.zeros(T + L, dtype=np.float32)
-    ctx_in[:T] = tau
+    # the context MLP of τ and the leg's identity (one-hot), with the conv's bias: its first
+    # layer's τ part is the same for every leg, taken once
+    base = np.empty(hidden, dtype=np.float32)
+    for o in range(hidden):
+        acc0 = np.float32(0.0)
+        for k in range(T):
+            acc0 += c1w[o, k] * tau[k]
+        base[o] = acc0 + c1b[o]
     hid = np.empty(hidden, dtype=np.float32)
     ctx = np.empty((L, width), dtype=np.float32)
-    for leg in range(L):  # the context MLP of τ and the leg's identity, with the conv's bias
-        ctx_in[T + leg] = 1.0
-        _affine(ctx_in, c1w, c1b, True, hid)
+    for leg in range(L):
+        for o in range(hidden):
+            hid[o] = max(base[o] + c1w[o, T + leg], np.float32(0.0))
         _affine(hid, c2w, c2b, False, ctx[leg])
-        ctx_in[T + leg] = 0.0
         for o in range(width):
             ctx[leg, o] += convb[o]
     pre = np.empty((width, L * nn), dtype=np.float32)
     _product(cols, convw, pre)
     feats = np.zeros(L * 2 * width + hidden, dtype=np.float32)  # (a ReLU's max is >= 0)
-    acc = np.empty(nn, dtype=np.float32)
+    h = np.empty(nn, dtype=np.float32)
+    bits = h.view(np.int32)  # a ReLU's outputs (>= 0) order as their bits do, as integers
     for leg in range(L):
+        acc = cells[leg]
         acc[:] = cellb
         for o in range(width):
-            row, bias, wo = pre[o, leg * nn : (leg + 1) * nn], ctx[leg, o], cellw[o]
-            total, top = np.float32(0.0), np.float32(0.0)
+            bias, wo, at = ctx[leg, o], cellw[o], leg * nn
+            for c in range(nn):  # (four loops, each of which LLVM vectorizes)
+                h[c] = max(pre[o, at + c] + bias, np.float32(0.0))
+            total = np.float32(0.0)
             for c in range(nn):
-                h = max(row[c] + bias, np.float32(0.0))
-                acc[c] += wo * h
-                total += h
-                top = max(top, h)
+                total += h[c]
+            top = np.int32(0)
+            for c in range(nn):
+                top = max(top, bits[c])
+            for c in range(nn):
+                acc[c] += wo * h[c]
             feats[leg * 2 * width + o] = total / nn
-            feats[leg * 2 * width + width + o] = top
-        cells[leg] = acc
+            bits[0] = top  # (read back as the float it is)
+            feats[leg * 2 * width + width + o] = h[0]
     _affine(tau, t1w, t1b, True, feats[L * 2 * width :])
     z = np.empty(hidden, dtype=np.float32)
     _affine(feats, trw, trb, True, z)
