@@ -159,19 +159,29 @@ def main() -> None:
     )
 
 
-def _fcl_tibiae(check: LegTerrainCollision, q: np.ndarray, body: BodyPose) -> bool:
-    """The two front tibiae's capsules posed and asked of FCL, as the check did before it
-    took the certain hits (hexplan.terrain.collision)."""
+def _capsules(
+    check: LegTerrainCollision, q: np.ndarray, body: BodyPose
+) -> tuple[np.ndarray, np.ndarray]:
+    """Every link's capsule of the check at q and body: ends (6, 4, 3), poses (6, 3, 7)."""
     jp = check.robot.joint_positions_in_world(q, body)
     pts, need, hit = np.empty((6, 4, 3)), np.empty((6, 3), dtype=bool), np.empty((6, 3), bool)
     pose = np.empty((6, 3, 7))
     _fcl_capsules(
-        jp, check.foot_exclusion, check._radius, check._links, check._heights, True, pts, need,
+        jp, check.foot_exclusion, check._radius, check._links, check._heights, False, pts, need,
         pose, hit,
     )  # fmt: skip
+    for i in range(6):  # (a certain hit is not posed by the pass: every link here)
+        for j in range(3):
+            _capsule_pose(pts[i, j], pts[i, j + 1], pose[i, j])
+    return pts, pose
+
+
+def _fcl_tibiae(check: LegTerrainCollision, q: np.ndarray, body: BodyPose) -> bool:
+    """The two front tibiae's capsules posed and asked of FCL, as the check did before it
+    took the certain hits (hexplan.terrain.collision)."""
+    _, pose = _capsules(check, q, body)
     touched = False
     for i in (0, 5):
-        _capsule_pose(pts[i, 2], pts[i, 3], pose[i, 2])
         shape = check._shapes[i][2]
         shape.set_pose(pose[i, 2, :3], pose[i, 2, 3:])
         touched |= shape.collides(check._terrain)
@@ -181,13 +191,7 @@ def _fcl_tibiae(check: LegTerrainCollision, q: np.ndarray, body: BodyPose) -> bo
 def _fcl_distances(check: LegTerrainCollision, q: np.ndarray, body: BodyPose) -> float:
     """Every link's clearance as an FCL distance query (the check's before it measured the
     triangles' distance itself); the least."""
-    jp = check.robot.joint_positions_in_world(q, body)
-    pts, need, hit = np.empty((6, 4, 3)), np.empty((6, 3), dtype=bool), np.empty((6, 3), bool)
-    pose = np.empty((6, 3, 7))
-    _fcl_capsules(
-        jp, check.foot_exclusion, check._radius, check._links, check._heights, False, pts, need,
-        pose, hit,
-    )  # fmt: skip
+    _, pose = _capsules(check, q, body)
     least = np.inf
     for i in range(6):
         for j in range(3):
