@@ -185,15 +185,25 @@ def _certain_hit(T: KernelArrays, a: FloatArray, b: FloatArray, r: float) -> boo
     above the surface's triangles (:func:`mesh_height`), or under them. Above, the surface
     point straight below is inside the capsule (FCL's hit); under, the capsule is in the
     ground. False says nothing: FCL decides."""
+    return _least_gap(T, a, b, AXIS_SAMPLES) < r - 1e-9  # (NaN off the map: False)
+
+
+@helper
+def _least_gap(T: KernelArrays, a: FloatArray, b: FloatArray, n: int) -> float:
+    """The least height [m] over the triangles of terrain 0 of ``T`` (:func:`mesh_height`;
+    negative under them) of ``n`` points evenly along a→b, its ends included, of those over
+    the map; NaN where none is."""
     offset, nx, ny, ox, oy, res, x_max, y_max = terrain_row(T[1], 0)
-    for k in range(AXIS_SAMPLES):
-        s = k / (AXIS_SAMPLES - 1)
+    least = math.nan
+    for k in range(n):
+        s = k / (n - 1)
         x = a[0] + s * (b[0] - a[0])
         y = a[1] + s * (b[1] - a[1])
         h = mesh_height(T[0], offset, nx, ny, ox, oy, res, x_max, y_max, x, y)
-        if a[2] + s * (b[2] - a[2]) - h < r - 1e-9:  # (NaN off the map: False)
-            return True
-    return False
+        gap = a[2] + s * (b[2] - a[2]) - h
+        if gap == gap and not least <= gap:  # (NaN off the map: passed over)
+            least = gap
+    return least
 
 
 # ---------------------------------------------------------------- clearance without FCL
@@ -329,10 +339,9 @@ def _clearance(T: KernelArrays, a: FloatArray, b: FloatArray, r: float, cap: flo
     The gap straight down from :data:`CLEARANCE_SAMPLES` points of the axis bounds it from
     above (U): only triangles within U of the axis, across the ground, can be nearer. On
     ground lower than the axis by U all over that reach, U is the distance. Else, of the
-    cells in reach, a cell's bound from below (its distance across the ground from the
-    axis's box, and the height over the cell's highest corner of the axis's lowest point
-    within reach of the cell's column) passes most; the rest are measured, two triangles
-    each."""
+    triangles in reach, a triangle's bound from below (its cell's distance across the ground
+    from the axis's box, and the height over the triangle's highest corner of the axis's
+    lowest point within reach of the cell's column) passes most; the rest are measured."""
     lo0, hi0 = min(a[0], b[0]), max(a[0], b[0])
     lo1, hi1 = min(a[1], b[1]), max(a[1], b[1])
     zlow = min(a[2], b[2])
@@ -340,19 +349,12 @@ def _clearance(T: KernelArrays, a: FloatArray, b: FloatArray, r: float, cap: flo
     if best < math.inf:  # all the ground within the cap's reach lower than it: the cap
         if zlow - cells_max(T, 0, lo0 - best, lo1 - best, hi0 + best, hi1 + best) >= best:
             return cap
-    offset, nx, ny, ox, oy, res, x_max, y_max = terrain_row(T[1], 0)
-    heights = T[0]
-    over = False
-    for k in range(CLEARANCE_SAMPLES):
-        s = k / (CLEARANCE_SAMPLES - 1)
-        x = a[0] + s * (b[0] - a[0])
-        y = a[1] + s * (b[1] - a[1])
-        h = mesh_height(heights, offset, nx, ny, ox, oy, res, x_max, y_max, x, y)
-        if h == h:
-            over = True
-            best = min(best, max(a[2] + s * (b[2] - a[2]) - h, 0.0))
-    if not over:
+    gap = _least_gap(T, a, b, CLEARANCE_SAMPLES)
+    if gap != gap:
         return math.nan
+    best = min(best, max(gap, 0.0))
+    offset, _, ny, ox, oy, res, _, _ = terrain_row(T[1], 0)
+    heights = T[0]
     if zlow - cells_max(T, 0, lo0 - best, lo1 - best, hi0 + best, hi1 + best) >= best:
         return best - r
     i0, i1, j0, j1 = cells_around(T, 0, lo0 - best, lo1 - best, hi0 + best, hi1 + best)
@@ -376,9 +378,6 @@ def _clearance(T: KernelArrays, a: FloatArray, b: FloatArray, r: float, cap: flo
             k00 = offset + i * ny + j
             h00, h10 = heights[k00], heights[k00 + ny]
             h01, h11 = heights[k00 + 1], heights[k00 + ny + 1]
-            gz = max(zcol - max(max(h00, h10), max(h01, h11)), 0.0)
-            if gx * gx + gy * gy + gz * gz >= best2:
-                continue
             cx1, cy1 = cx0 + res, cy0 + res
             g2 = gx * gx + gy * gy
             gz = max(zcol - max(max(h00, h10), h11), 0.0)  # each triangle's own bound
