@@ -182,6 +182,16 @@ class GaitPlannerConfig:
             [m] departs from a plane and rises above the foot, each by more than
             ``riser_height`` [m]; :attr:`~hexplan.rl.env.GaitEnvConfig.riser_radius`), as
             they do in ``hexplan evaluate``; 0 turns it off (the plain mask).
+        mask_edges: The learned planner's policies choose among the cells whose candidate
+            is off an edge: the edge rule (``edge_tolerance`` within ``edge_radius``, a
+            square off the map included) as a mask (:meth:`TerrainBatch.edge_cells
+            <hexplan.terrain.batch.TerrainBatch.edge_cells>`), so that the policy's best
+            step off the edges is the one tried, not its best step, which the rule would
+            refuse and hand to the fallbacks; a leg whose every cell is at an edge is
+            given them all back. Off by default: in pybullet the policies then chose 49–70 %
+            of the steps instead of 21–49 %, but the learned planner crossed 498 runs of 500
+            on seeds 0–99 (500 without), 250 of 250 on seeds 100–149 (249) and 98 of 100 on
+            its own scans' map (100): docs/validation.md.
     """
 
     planner: PlannerName = "learned"
@@ -212,6 +222,7 @@ class GaitPlannerConfig:
     limit_slack: float = 0.01
     riser_radius: float = 0.05
     riser_height: float = 0.01
+    mask_edges: bool = False
 
     def __post_init__(self) -> None:
         check_numbers(self, counts0=("stall_steps", "stall_window", "handover_steps"))
@@ -782,9 +793,12 @@ class GaitPlanner:
                 pol = self.policy(kind)
                 pol.target_x = self.target_x
                 pol.last_phase = self.last_phase
-                pol.terrain = self.terrain if self.config.riser_radius > 0 else None
-                pol.riser_radius = self.config.riser_radius
-                pol.riser_height = self.config.riser_height
+                cfg = self.config
+                pol.terrain = self.terrain if cfg.riser_radius > 0 or cfg.mask_edges else None
+                pol.riser_radius = cfg.riser_radius
+                pol.riser_height = cfg.riser_height
+                pol.edge_radius = cfg.edge_radius
+                pol.edge_tolerance = cfg.edge_tolerance if cfg.mask_edges else math.inf
                 tries.append(
                     (
                         f"learned:{kind}",

@@ -431,34 +431,70 @@ def test_a_refused_policy_hands_over_to_the_fallbacks(
 
 
 class Seeing(Refusing):
-    """A refusing policy that records the terrain and riser rule it is given to plan on."""
+    """A refusing policy that records the terrain, riser and edge rules it is given to plan on."""
 
     def __init__(self) -> None:
         super().__init__()
         self.terrain = None
-        self.seen: list[tuple[object, float]] = []
+        self.seen: list[tuple[object, float, float]] = []
 
     def plan(self, grids, feet, body, check=None):  # type: ignore[no-untyped-def]
-        self.seen.append((self.terrain, self.riser_radius))  # type: ignore[attr-defined]
+        self.seen.append((self.terrain, self.riser_radius, self.edge_tolerance))  # type: ignore[attr-defined]
         return super().plan(grids, feet, body, check)
 
 
-@pytest.mark.parametrize("radius", [0.05, 0.0])
-def test_the_policy_plans_on_the_planners_terrain_with_the_riser_rule(
-    robot: Hexapod, radius: float
+@pytest.mark.parametrize(
+    ("radius", "edges"), [(0.05, True), (0.0, True), (0.05, False), (0.0, False)]
+)
+def test_the_policy_plans_on_the_planners_terrain_with_the_riser_and_edge_rules(
+    robot: Hexapod, radius: float, edges: bool
 ) -> None:
     """The policy leaves out cells at a riser's base on the planner's own terrain, as
-    ``hexplan evaluate`` has it walk (GaitPolicy.plan); riser_radius 0 gives it none."""
+    ``hexplan evaluate`` has it walk (GaitPolicy.plan), and those at an edge by the
+    planner's edge rule; riser_radius 0 and mask_edges False give it neither."""
     from hexplan.rl.env import RISER_HEIGHT, RISER_RADIUS
 
     assert GaitPlannerConfig().riser_radius == RISER_RADIUS
     assert GaitPlannerConfig().riser_height == RISER_HEIGHT
     terrain = Terrain.step(0.06, start=0.4)
-    gp = GaitPlanner(robot, terrain, GaitPlannerConfig(riser_radius=radius))
+    cfg = GaitPlannerConfig(riser_radius=radius, mask_edges=edges, edge_tolerance=0.012)
+    gp = GaitPlanner(robot, terrain, cfg)
     policy = Seeing()
     refused_walk(robot, gp, policy, 2)
-    assert policy.seen == [(terrain if radius else None, radius)] * len(policy.seen)
+    on = terrain if radius or edges else None
+    assert policy.seen == [(on, radius, 0.012 if edges else math.inf)] * len(policy.seen)
     assert policy.seen
+
+
+@pytest.mark.parametrize("edges", [True, False])
+def test_the_policies_choose_their_steps_off_edges(robot: Hexapod, edges: bool) -> None:
+    """The course demo's walk (perfect tracking): with the edge rule in the policies' mask,
+    the rule refuses none of their steps and none of their feet lands at an edge; without
+    it, it refuses some, and the fallbacks walk those steps."""
+    terrain = Terrain.demo_course()
+    gp = GaitPlanner(robot, terrain, GaitPlannerConfig(mask_edges=edges))
+    loop = Kinematic(gp)
+    backend = MockBackend(robot.lower, robot.upper, robot.neutral_configuration())
+    plans = []
+    raw = gp.plan_step
+
+    def plan_step(state, cloud=None):  # type: ignore[no-untyped-def]
+        plans.append(raw(state, cloud))
+        return plans[-1]
+
+    gp.plan_step = plan_step  # type: ignore[method-assign]
+    ep = gp.run(backend, loop.observe, 3.2, max_steps=150)
+    assert ep.success, ep.reason
+    learned = [p for p in plans if p is not None and p.chosen_by.startswith("learned:")]
+    assert {p.chosen_by for p in learned} >= {"learned:trench", "learned:step_up"}
+    for p in learned:
+        landed = p.feet[-1][list(p.action.phase.swing_legs)]
+        at_edge = terrain.unevenness(landed[:, 0], landed[:, 1], gp.config.edge_radius) > 0.01
+        assert not at_edge.any()  # held to the rule either way
+    if edges:
+        assert REFUSED_EDGE not in gp.refusals
+    else:
+        assert gp.refusals[REFUSED_EDGE] >= 10
 
 
 def test_the_handover_can_go_to_the_classical_planner(robot: Hexapod) -> None:

@@ -12,6 +12,7 @@ classical planners (``plan(grids, feet, body, check=...)``), so the quasi-static
 from __future__ import annotations
 
 import json
+import math
 from collections.abc import Callable
 from importlib import resources
 from pathlib import Path
@@ -146,6 +147,13 @@ class GaitPolicy:
         self.terrain: Terrain | None = None
         self.riser_radius = RISER_RADIUS
         self.riser_height = RISER_HEIGHT
+        #: On that ground, the cells whose candidate stands at an edge are left out too:
+        #: where the ground within ``edge_radius`` [m] departs from a plane by more than
+        #: ``edge_tolerance`` [m] (:meth:`TerrainBatch.edge_cells
+        #: <hexplan.terrain.batch.TerrainBatch.edge_cells>`; inf, the default, turns it off:
+        #: the training environment's mask has no such rule).
+        self.edge_radius = 0.03
+        self.edge_tolerance = math.inf
         self._refusals = RefusalMemory(self.layout)  # act()'s memory of refused steps
         self._scores = TracedScores(self._sizes, self._table)  # the greedy choice's
         self._swing = self._table[:, 1:].numpy()
@@ -274,6 +282,11 @@ class GaitPolicy:
         blocked = None
         if self.terrain is not None:
             blocked = _grid_riser_cells(self.terrain, grids, self.riser_radius, self.riser_height)
+            if math.isfinite(self.edge_tolerance):
+                edges = self.terrain.batch().edge_cells(
+                    0, grids.M[None], grids.valid[None], self.edge_radius, self.edge_tolerance
+                )[0]
+                blocked = edges if blocked is None else blocked | edges
         mask = action_mask(grids, f, body, self.required_margin, blocked)
         ranking = self._ranking(obs, mask)
         for i in range(len(ranking) if check is not None else min(len(ranking), 1)):

@@ -319,18 +319,24 @@ def _riser_square(
     radius: float,
     height: float,
     Z: FloatArray,
+    rising: bool,
 ) -> bool:
     """Whether (xc, yc) [m], on ground ``h0`` [m] there, stands at a riser's base on
     terrain ``t`` (:meth:`TerrainBatch.riser_bases`), from its square's 25 heights;
+    ``rising`` False: at any edge (the square departs from its best plane by more than
+    ``height``, :meth:`TerrainBatch.edge_cells`), whether the ground rises or drops there.
     ``square``: the offsets and best-plane fit of
     :func:`~hexplan.terrain.surface._square_offsets`, ``Z`` (25,) scratch. Called (not
     inlined) only for the points :func:`_near_bend` lets through."""
     offset, nx, ny, x0, y0, res, x_max, y_max = terrain_row(T[1], t)
-    # every sample of the square is a mean of heightfield samples within a resolution of
-    # it: where none of those rises more than `height` above the point, nothing does
-    top = box_max(T, t, xc - radius - res, yc - radius - res, xc + radius + res, yc + radius + res)
-    if not top - h0 > height:
-        return False
+    if rising:
+        # every sample of the square is a mean of heightfield samples within a resolution
+        # of it: where none of those rises more than `height` above the point, nothing does
+        top = box_max(
+            T, t, xc - radius - res, yc - radius - res, xc + radius + res, yc + radius + res
+        )
+        if not top - h0 > height:
+            return False
     ox, oy, fit, A_T = square
     for s in range(25):
         Z[s] = bilinear_at(T[0], offset, nx, ny, x0, y0, res, x_max, y_max,
@@ -344,7 +350,7 @@ def _riser_square(
     for s in range(25):
         uneven = max(uneven, abs(Z[s] - (c0 * A_T[0, s] + c1 * A_T[1, s] + c2 * A_T[2, s])))
         rise = max(rise, Z[s] - Z[12])
-    return uneven > height and rise > height
+    return uneven > height and (rise > height or not rising)
 
 
 @kernel
@@ -369,11 +375,11 @@ def _riser_bases(
         out[k] = False
         if _near_bend(near, offset, nx, ny, x0, y0, res, x_max, y_max, xc, yc, radius):
             h0 = bilinear_at(heights, offset, nx, ny, x0, y0, res, x_max, y_max, xc, yc)
-            out[k] = _riser_square(T, t, xc, yc, h0, square, radius, height, Z)
+            out[k] = _riser_square(T, t, xc, yc, h0, square, radius, height, Z, True)
 
 
 @kernel
-def _riser_cells(
+def _bend_cells(
     T: KernelArrays,
     near: NDArray[np.bool_],
     env: IntArray,
@@ -382,11 +388,15 @@ def _riser_cells(
     square: tuple[FloatArray, FloatArray, FloatArray, FloatArray],
     radius: float,
     height: float,
+    rising: bool,
     out: NDArray[np.bool_],
 ) -> None:
-    """:meth:`TerrainBatch.riser_bases` of every valid cell's candidate of N bodies' grids
+    """:meth:`TerrainBatch.riser_bases` (``rising``) or the edge test
+    (:meth:`TerrainBatch.edge_cells`) of every valid cell's candidate of N bodies' grids
     M (N, L, 3, n, n), valid (N, L, n, n), on terrains env (N,), into out (N, L, n, n),
-    each candidate's own height taken as the ground there."""
+    each candidate's own height taken as the ground there. A square off the map is no
+    riser's base, but unknown ground for the edge test (True, as
+    :meth:`Terrain.unevenness <hexplan.terrain.surface.Terrain.unevenness>`'s +inf)."""
     Z = np.empty(25)
     params = T[1]
     N, L, n = valid.shape[0], valid.shape[1], valid.shape[2]
@@ -400,9 +410,18 @@ def _riser_cells(
                     if not valid[b, leg, i, j]:
                         continue
                     xc, yc = M[b, leg, 0, i, j], M[b, leg, 1, i, j]
-                    if _near_bend(near, offset, nx, ny, x0, y0, res, x_max, y_max, xc, yc, radius):
+                    if not rising and not (
+                        xc - radius >= x0
+                        and xc + radius <= x_max
+                        and yc - radius >= y0
+                        and yc + radius <= y_max
+                    ):
+                        out[b, leg, i, j] = True
+                    elif _near_bend(
+                        near, offset, nx, ny, x0, y0, res, x_max, y_max, xc, yc, radius
+                    ):
                         out[b, leg, i, j] = _riser_square(
-                            T, t, xc, yc, M[b, leg, 2, i, j], square, radius, height, Z
+                            T, t, xc, yc, M[b, leg, 2, i, j], square, radius, height, Z, rising
                         )
 
 
@@ -628,17 +647,48 @@ class TerrainBatch:
         base: :meth:`riser_bases` of the candidates, each candidate's height (the ground
         there, as the grid builder samples it) taken for the ground under it. Invalid
         cells read False."""
+        return self._bend_cells("riser_cells", env, M, valid, radius, height, rising=True)
+
+    def edge_cells(
+        self,
+        env: Any,
+        M: FloatArray,
+        valid: NDArray[np.bool_],
+        radius: float = 0.03,
+        tolerance: float = 0.01,
+    ) -> NDArray[np.bool_]:
+        """(N, L, n, n) which valid cells of N bodies' foothold grids (as
+        :meth:`riser_cells`) have their candidate at an edge: the ground within ``radius``
+        [m] departs from its best plane by more than ``tolerance`` [m]
+        (:meth:`Terrain.unevenness <hexplan.terrain.surface.Terrain.unevenness>`; a rim
+        too, where the ground drops, and a square reaching off the map, unknown ground).
+        The learned planner's edge rule (``GaitPlannerConfig.edge_tolerance``) as a mask.
+        Invalid cells read False. Compiled; the squares' heights are read only near a bend
+        (:meth:`near_bends`)."""
+        return self._bend_cells("edge_cells", env, M, valid, radius, tolerance, rising=False)
+
+    def _bend_cells(
+        self,
+        name: str,
+        env: Any,
+        M: FloatArray,
+        valid: NDArray[np.bool_],
+        radius: float,
+        height: float,
+        *,
+        rising: bool,
+    ) -> NDArray[np.bool_]:
         radius, height = _check_riser(radius, height)
         Ma, va = np.asarray(M, dtype=float), np.asarray(valid, dtype=bool)
         if Ma.ndim != 5 or Ma.shape[2] != 3 or va.shape != Ma.shape[:2] + Ma.shape[3:]:
             raise InvalidInputError(
-                f"riser_cells: M (N, L, 3, n, n) and valid (N, L, n, n), got {Ma.shape}, {va.shape}"
+                f"{name}: M (N, L, 3, n, n) and valid (N, L, n, n), got {Ma.shape}, {va.shape}"
             )
         e = self.env_for(env, len(va))
         if not finite(Ma):
-            raise InvalidInputError("riser_cells: the candidates must be finite")
+            raise InvalidInputError(f"{name}: the candidates must be finite")
         out = np.empty(va.shape, dtype=bool)
-        _riser_cells(
+        _bend_cells(
             self.arrays,
             self.near_bends(radius, height),
             np.ascontiguousarray(e),
@@ -647,6 +697,7 @@ class TerrainBatch:
             _square(radius),
             radius,
             height,
+            rising,
             out,
         )
         return out

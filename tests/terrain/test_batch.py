@@ -376,6 +376,44 @@ def test_riser_cells_are_the_riser_bases_of_the_candidates(robot: Hexapod) -> No
     assert points.sum() > 20 and not cells[~valid].any()  # some cells at a riser, as a test
 
 
+@settings(max_examples=12, deadline=None)
+@given(
+    st.integers(0, 2**32 - 1),
+    st.sampled_from([0.02, 0.03, 0.05]),
+    st.sampled_from([0.003, 0.01, 0.03]),
+)
+def test_edge_cells_are_the_unevenness_rule(seed: int, r: float, tol: float) -> None:
+    """Every valid candidate on steps, a trench, a slope, rough and random ground, some of
+    them by the map's border: the compiled mask (with its map of bends) is unevenness >
+    tol, as the Terrain's own numpy query reads it, a square off the map included (+inf,
+    unknown ground); an invalid cell reads False."""
+    rng = np.random.default_rng(seed)
+    batch = TerrainBatch(RISER_TERRAINS)
+    N, L, n = len(RISER_TERRAINS), 6, 8
+    M = np.empty((N, L, 3, n, n))
+    for e, t in enumerate(RISER_TERRAINS):
+        (x0, x1), (y0, y1) = t.x_range, t.y_range
+        M[e, :, 0] = rng.uniform(x0 - 0.01, x1 + 0.01, (L, n, n))
+        M[e, :, 1] = rng.uniform(y0, y1, (L, n, n))
+        M[e, 0, 0] = rng.uniform(x1 - 2 * r, x1, (n, n))  # squares at and over the border
+        M[e, 1, 1] = rng.uniform(y0, y0 + 2 * r, (n, n))
+        M[e, :, 2] = 0.0
+    valid = rng.random((N, L, n, n)) < 0.9
+    got = batch.edge_cells(np.arange(N), M, valid, r, tol)
+    assert not got[~valid].any()
+    off_map, edges = 0, 0
+    for e, t in enumerate(RISER_TERRAINS):
+        x, y = M[e, :, 0][valid[e]], M[e, :, 1][valid[e]]
+        uneven = t.unevenness(x, y, r)
+        far = np.abs(uneven - tol) > 1e-9  # round-off may decide within 1e-9 m of it
+        np.testing.assert_array_equal(got[e][valid[e]][far], (uneven > tol)[far])
+        off_map += int(np.isinf(uneven).sum())
+        edges += int((np.isfinite(uneven) & (uneven > tol)).sum())
+    assert off_map > 0 and edges > 5  # both kinds met, as a test
+    # the riser cells are among the edge cells (at a riser's base the ground departs)
+    assert not (batch.riser_cells(np.arange(N), M, valid, r, tol) & ~got).any()
+
+
 def test_riser_tests_follow_a_replaced_terrain_and_refuse_bad_input() -> None:
     batch = TerrainBatch([Terrain.flat(), Terrain.flat()])
     x = np.linspace(0.4, 0.8, 41)
@@ -393,3 +431,7 @@ def test_riser_tests_follow_a_replaced_terrain_and_refuse_bad_input() -> None:
         batch.riser_bases(2, x, 0.0)
     with pytest.raises(InvalidInputError, match="riser_cells"):
         batch.riser_cells(0, np.zeros((1, 6, 3, 10, 10)), np.zeros((1, 6, 10, 9), bool))
+    with pytest.raises(InvalidInputError, match="edge_cells"):
+        batch.edge_cells(0, np.full((1, 6, 3, 2, 2), math.nan), np.ones((1, 6, 2, 2), bool))
+    with pytest.raises(InvalidInputError):
+        batch.edge_cells(0, np.zeros((1, 6, 3, 2, 2)), np.ones((1, 6, 2, 2), bool), 0.03, -1.0)
