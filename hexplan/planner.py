@@ -235,6 +235,10 @@ class GaitPlannerConfig:
             raise InvalidInputError(
                 f"GaitPlannerConfig.handover_on: unknown refusals {unknown}; expected of {REFUSALS}"
             )
+        if not isinstance(self.mask_edges, bool):
+            raise InvalidInputError(
+                f"GaitPlannerConfig.mask_edges must be True or False, got {self.mask_edges!r}"
+            )
         if self.riser_behind not in (None, True, False):
             raise InvalidInputError(
                 f"GaitPlannerConfig.riser_behind must be None, True or False, got "

@@ -814,6 +814,8 @@ def test_walks_in_pybullet(robot: Hexapod) -> None:
 def test_bad_config() -> None:
     with pytest.raises(InvalidInputError, match="planner must be"):
         GaitPlannerConfig(planner="dqn")  # type: ignore[arg-type]
+    with pytest.raises(InvalidInputError, match="mask_edges"):
+        GaitPlannerConfig(mask_edges="yes")  # type: ignore[arg-type]
     with pytest.raises(InvalidInputError, match="control_period"):
         GaitPlannerConfig(step_time=0.1, control_period=0.5)
     with pytest.raises(InvalidInputError, match="handover_steps"):
