@@ -70,6 +70,11 @@ def main() -> None:
             lambda: riser_cells(env.sim.terrain.batch(), 0, g.M[None], g.valid[None]),  # type: ignore[union-attr]
             repeat=3,
         ),
+        # the planner's edge rule as a mask (GaitPlannerConfig.mask_edges, off by default)
+        "  the edge rule's cells (planner option mask_edges)": per_call_us(
+            lambda: env.sim.terrain.batch().edge_cells(0, g.M[None], g.valid[None]),  # type: ignore[union-attr]
+            repeat=3,
+        ),
     }
     for name, us in parts.items():
         print(f"{name:<52} {us:>12,.1f} µs", flush=True)
