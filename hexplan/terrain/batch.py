@@ -281,6 +281,14 @@ def _clearances(
 
 
 @helper
+def _square_on_map(
+    x0: float, y0: float, x_max: float, y_max: float, xc: float, yc: float, radius: float
+) -> bool:
+    """Whether the square of half-size ``radius`` [m] around (xc, yc) lies on the map."""
+    return xc - radius >= x0 and xc + radius <= x_max and yc - radius >= y0 and yc + radius <= y_max
+
+
+@helper
 def _near_bend(
     near: NDArray[np.bool_],
     offset: int,
@@ -299,9 +307,7 @@ def _near_bend(
     ``radius`` lies on the map and the point near a bend (``near``:
     :meth:`TerrainBatch.near_bends`); elsewhere the ground is unknown or a plane (a slope)
     all over the square. Scalars only: the quick test of every point."""
-    if not (xc - radius >= x0 and xc + radius <= x_max):
-        return False
-    if not (yc - radius >= y0 and yc + radius <= y_max):
+    if not _square_on_map(x0, y0, x_max, y_max, xc, yc, radius):
         return False
     i = min(int((xc - x0) / res), nx - 1)
     j = min(int((yc - y0) / res), ny - 1)
@@ -410,13 +416,8 @@ def _bend_cells(
                     if not valid[b, leg, i, j]:
                         continue
                     xc, yc = M[b, leg, 0, i, j], M[b, leg, 1, i, j]
-                    if not rising and not (
-                        xc - radius >= x0
-                        and xc + radius <= x_max
-                        and yc - radius >= y0
-                        and yc + radius <= y_max
-                    ):
-                        out[b, leg, i, j] = True
+                    if not rising and not _square_on_map(x0, y0, x_max, y_max, xc, yc, radius):
+                        out[b, leg, i, j] = True  # unknown ground: an edge
                     elif _near_bend(
                         near, offset, nx, ny, x0, y0, res, x_max, y_max, xc, yc, radius
                     ):
