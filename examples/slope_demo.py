@@ -5,6 +5,7 @@
     python examples/slope_demo.py --terrain trench --out /tmp/demo
     python examples/slope_demo.py --gui                     # watch it (needs a display)
     python examples/slope_demo.py --mapped                  # planned on its own scans alone
+    python examples/slope_demo.py --steer 0                 # not steered back to its path
 
 The GaitPlanner scans with the lidar, recognizes the slope, plans every step (the shipped
 slope policy on the slope, the tripod gait on the flat approach, as the paper's §2.3.2),
@@ -48,6 +49,14 @@ def main() -> int:
     ap.add_argument(
         "--mapped", action="store_true", help="plan on the map of its own scans, not the terrain"
     )
+    ap.add_argument(
+        "--steer",
+        type=float,
+        default=None,
+        metavar="M",
+        help="steer back to the path, moving the grids at most M metres a step (0: off; "
+        "default: 0.01 m for the learned planner, off for the others)",
+    )
     args = ap.parse_args()
     make, target = TERRAINS[args.terrain]
     try:
@@ -61,6 +70,7 @@ def main() -> int:
             seed=args.seed,
             warm=True,
             mapped=args.mapped,
+            steer=args.steer,
         )
     except InvalidInputError as e:  # a bad argument: one line, exit 2
         ap.error(str(e))

@@ -71,6 +71,7 @@ def run_demo(
     progress: bool = True,
     warm: bool = False,
     mapped: bool = False,
+    steer: float | None = None,
 ) -> DemoResult:
     """Walk ``terrain`` in pybullet until the body passes ``target_x`` [m].
 
@@ -82,6 +83,9 @@ def run_demo(
     given ``terrain``: it plans each step on the map its own scans have built
     (:class:`~hexplan.terrain.ElevationMap`, scanned by
     :data:`~hexplan.terrain.MAPPING_LIDAR`), while pybullet walks the robot on ``terrain``.
+    ``steer`` [m] (0: off; None: the planner's default) steers the walk back to its path, the
+    line along x through the start (:attr:`GaitPlannerConfig.steer_shift
+    <hexplan.planner.GaitPlannerConfig.steer_shift>`).
     """
     d = None if out is None else _writable(out)  # before the walk, not after it
     robot = Hexapod()
@@ -91,7 +95,7 @@ def run_demo(
     try:
         world.send(robot.neutral_configuration())
         world.step(0.5)  # settle on the feet
-        config = GaitPlannerConfig(planner=planner)
+        config = GaitPlannerConfig(planner=planner, steer_shift=steer)
         emap = scan = None
         if mapped:
             emap = ElevationMap.over(terrain)
@@ -158,6 +162,7 @@ def run_demo(
         "steps": len(ep.phases),
         "min_margin": round(ep.min_margin, 4) if ep.margin else None,
         "max_tilt_deg": round(math.degrees(ep.max_tilt), 1),
+        "max_off_path_m": round(ep.max_off_path, 3),
         "real_time_factor": round(sim_time / max(wall, 1e-9), 1),
         "chosen_by": dict(chosen),
         "policy_refused": dict(ep.refusals),

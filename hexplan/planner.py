@@ -87,6 +87,11 @@ REFUSALS = (
 )
 
 
+#: The learned planner's steering back to its path by default: the most the foothold grids
+#: move across the heading in a step [m] (:attr:`GaitPlannerConfig.steer_shift`)
+STEER_SHIFT = 0.01
+
+
 @dataclass(frozen=True, slots=True)
 class GaitPlannerConfig:
     """Planner settings.
@@ -192,6 +197,29 @@ class GaitPlannerConfig:
             of the steps instead of 21–49 %, but the learned planner crossed 498 runs of 500
             on seeds 0–99 (500 without), 250 of 250 on seeds 100–149 (249) and 98 of 100 on
             its own scans' map (100): docs/validation.md.
+        steer_shift, steer_lookahead, steer_lane, steer_band: Steering back to the path
+            (:meth:`GaitPlanner.run`'s ``path_y``: the line along x through the start) once
+            the body is more than ``steer_band`` [m] off it. The foothold grids then move
+            across the heading by ``advance · sin(θ − ψ)`` [m], at most ``steer_shift``,
+            where ψ is the body's heading, θ the direction from the body to the path's point
+            ``steer_lookahead`` [m] ahead of it, and ``advance`` (0.05 m) the classical
+            planner's and the tripod gait's aim ahead of a grid's centre; and a policy's
+            swing feet keep to the cells whose candidate lies within ``steer_lane`` [m]
+            across the heading of their moved grid's centre (:attr:`GaitPolicy.lane
+            <hexplan.rl.policy.GaitPolicy.lane>`). Every planner then sets its feet, and the
+            body follows them, toward the path. The policies' reward weighs only progress
+            along x, and the slope policy sets its feet to the right: unsteered, the learned
+            planner's body ended 0.28-0.33 m off the path on the 33° slope in pybullet.
+            Within the band every step is as it would be without steering. ``steer_shift``
+            None (the default): :data:`STEER_SHIFT` (0.01 m) for the learned planner, whose
+            body then kept within 17-24 mm of the path at the median in pybullet (its
+            largest 0.26-0.35 m unsteered on the slope), crossing 498 runs of 500 on seeds
+            0-99 (500 unsteered) and 250 of 250 on seeds 100-149 (249); off for the
+            classical planner and the tripod gait, which keep near the path by themselves
+            (the classical planner steered crossed 496 runs of 500, against 498). 0 turns
+            it off; a band of 0.05 m did no better (docs/validation.md, "Steering back to
+            the path"). :meth:`GaitPlanner.run`'s episode records the largest distance off
+            the path either way (:attr:`Episode.max_off_path`).
     """
 
     planner: PlannerName = "learned"
@@ -223,6 +251,18 @@ class GaitPlannerConfig:
     riser_radius: float = 0.05
     riser_height: float = 0.01
     mask_edges: bool = False
+    steer_shift: float | None = None
+    steer_lookahead: float = 0.5
+    steer_lane: float = 0.01
+    steer_band: float = 0.0
+
+    @property
+    def steering(self) -> float:
+        """The steering's shift in effect [m]: ``steer_shift``, or where it is None
+        :data:`STEER_SHIFT` for the learned planner and 0 (off) for the others."""
+        if self.steer_shift is not None:
+            return self.steer_shift
+        return STEER_SHIFT if self.planner == "learned" else 0.0
 
     def __post_init__(self) -> None:
         check_numbers(self, counts0=("stall_steps", "stall_window", "handover_steps"))
@@ -260,8 +300,15 @@ class GaitPlannerConfig:
             raise InvalidInputError(
                 f"GaitPlannerConfig.hang_height must be > 0 m (inf: off), got {self.hang_height}"
             )
-        for name in ("riser_radius", "riser_height"):
+        if not self.steer_lane > 0:
+            raise InvalidInputError(
+                f"GaitPlannerConfig.steer_lane must be > 0 m (inf: off), got {self.steer_lane}"
+            )
+        if self.steer_shift is not None:
+            finite_scalar("GaitPlannerConfig.steer_shift [m]", self.steer_shift, nonneg=True)
+        for name in ("riser_radius", "riser_height", "steer_band"):
             finite_scalar(f"GaitPlannerConfig.{name} [m]", getattr(self, name), nonneg=True)
+        finite_scalar("GaitPlannerConfig.steer_lookahead [m]", self.steer_lookahead, positive=True)
         if not (math.isfinite(self.limit_slack) and self.limit_slack >= 0):
             raise InvalidInputError(
                 f"GaitPlannerConfig.limit_slack must be an angle >= 0 [rad], got {self.limit_slack}"
@@ -318,6 +365,7 @@ class Episode:
         footholds: Per gait step, the (6, 3) feet it planned.
         events: Text events with their times (fallbacks, recognitions, the ending).
         refusals: How often the policy's step was refused, by reason (learned planner).
+        path_y: The path's line y = path_y [m] along x (:meth:`GaitPlanner.run`'s).
     """
 
     success: bool = False
@@ -331,6 +379,7 @@ class Episode:
     events: list[tuple[float, str]] = field(default_factory=list)
     step_index: list[int] = field(default_factory=list)  # where each gait step begins in t/body
     refusals: Counter[str] = field(default_factory=Counter)
+    path_y: float = 0.0
 
     @property
     def min_margin(self) -> float:
@@ -340,6 +389,11 @@ class Episode:
     def max_tilt(self) -> float:
         """Largest body roll or pitch [rad]."""
         return max((max(abs(b.rpy[0]), abs(b.rpy[1])) for b in self.body), default=0.0)
+
+    @property
+    def max_off_path(self) -> float:
+        """The body's largest distance across the path [m] (from the line y = path_y)."""
+        return max((abs(float(b.position[1]) - self.path_y) for b in self.body), default=0.0)
 
     @property
     def distance(self) -> float:
@@ -550,6 +604,9 @@ class GaitPlanner:
         self.feature: TerrainFeature | None = None
         self.last_phase: Any = None
         self.target_x: float | None = None
+        #: The path's line y = path_y [m] along x that the steering keeps to
+        #: (:attr:`GaitPlannerConfig.steer_shift`); :meth:`run` sets it, None: no steering
+        self.path_y: float | None = None
         self.last_plan: StepPlan | None = None
         #: When :meth:`plan_step` found no step: how its dry runs ended, worst first
         #: ("50 × out_of_reach (legs [0])", and "passed the dry run" for those the rules
@@ -688,7 +745,7 @@ class GaitPlanner:
         self.infeasible = ()
         self.perceive(state.body, cloud)
         self._remember(state.body)
-        grids = self.sim.grids(state, self.rng)
+        grids = self.sim.grids(self._steered(state), self.rng)
         stalls, handover, refusals = self._stalls, self._handover, self.refusals.copy()
         plan = self._plan(state, grids)
         if plan is None:
@@ -710,6 +767,36 @@ class GaitPlanner:
                     self.infeasible = ()
                     plan = self.last_plan = replace(plan, at_limits=legs)
         return plan
+
+    def steer_offset(self, body: BodyPose) -> float:
+        """How far [m] the foothold grids move to the body's left (negative: right) this
+        cycle, toward the path (:attr:`GaitPlannerConfig.steer_shift`); 0 with steering off,
+        no path (:attr:`path_y`) or the body within ``steer_band`` of it."""
+        cap, path = self.config.steering, self.path_y
+        if path is None or not self._off_path(body):
+            return 0.0
+        y = float(body.position[1])
+        heading = float(body.rpy[2])
+        aim = math.atan2(path - y, self.config.steer_lookahead)  # θ, from +x
+        shift = self.classical.config.advance * math.sin(aim - heading)
+        return min(cap, max(-cap, shift))
+
+    def _off_path(self, body: BodyPose) -> bool:
+        """Whether the steering acts: it is on, there is a path, and the body lies more
+        than ``steer_band`` from it."""
+        if self.config.steering == 0 or self.path_y is None:
+            return False
+        return abs(float(body.position[1]) - self.path_y) > self.config.steer_band
+
+    def _steered(self, state: RobotState) -> RobotState:
+        """``state`` with its body moved by :meth:`steer_offset` across its heading (the
+        pose the grids are built around)."""
+        s = self.steer_offset(state.body)
+        if s == 0:
+            return state
+        heading = float(state.body.rpy[2])
+        moved = state.body.position + s * np.array([-math.sin(heading), math.cos(heading), 0.0])
+        return replace(state, body=BodyPose(position=moved, rpy=state.body.rpy))
 
     def _at_limits(self, state: RobotState) -> tuple[RobotState, tuple[int, ...]] | None:
         """``state`` with each leg whose measured joints lie past their limits by at most
@@ -803,6 +890,7 @@ class GaitPlanner:
                 pol.riser_height = cfg.riser_height
                 pol.edge_radius = cfg.edge_radius
                 pol.edge_tolerance = cfg.edge_tolerance if cfg.mask_edges else math.inf
+                pol.lane = cfg.steer_lane if self._off_path(state.body) else math.inf
                 tries.append(
                     (
                         f"learned:{kind}",
@@ -1054,6 +1142,7 @@ class GaitPlanner:
         realtime: bool | None = None,
         scan: Callable[[BodyPose], PointCloud] | None = None,
         elevation: ElevationMap | None = None,
+        path_y: float | None = None,
     ) -> Episode:
         """Walk until the body passes ``target_x`` [m].
 
@@ -1094,8 +1183,12 @@ class GaitPlanner:
                 Needs ``scan``, and a map made :meth:`~hexplan.terrain.ElevationMap.over`
                 the planner's terrain; the lidar's field must cover the feet
                 (:data:`~hexplan.terrain.MAPPING_LIDAR`).
+            path_y: The path's line y = path_y [m] along x, which the steering keeps to
+                (:attr:`GaitPlannerConfig.steer_shift`); default: the start's y.
         """
         target_x = finite_scalar("target_x", target_x)
+        if path_y is not None:
+            path_y = finite_scalar("path_y", path_y)
         max_steps = positive_int("max_steps", max_steps)
         if elevation is not None:
             check_elevation(elevation, scan, self.terrain)
@@ -1113,6 +1206,7 @@ class GaitPlanner:
         ep = Episode(refusals=self.refusals)
         t = 0.0
         body, feet = observe()
+        self.path_y = ep.path_y = float(body.position[1]) if path_y is None else path_y
         ep.t.append(t)
         ep.body.append(body)
         for n in range(max_steps):

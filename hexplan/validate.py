@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from hexplan._parallel import run_all
-from hexplan._validation import one_or_more_of, positive_int
+from hexplan._validation import finite_scalar, one_or_more_of, positive_int
 from hexplan.demo import plot_episode, run_demo
 from hexplan.errors import InvalidInputError
 from hexplan.pinned import note_if_unpinned
@@ -52,6 +52,9 @@ class ValidationRun:
     own_steps: float = 1.0
     #: Why the policy's steps were refused, with counts (learned planner).
     refusals: dict[str, int] = field(default_factory=dict)
+    #: The body's largest distance across the path (the line along x through the start)
+    #: [m], over the walk (:attr:`Episode.max_off_path <hexplan.planner.Episode.max_off_path>`).
+    drift: float = 0.0
 
 
 def scenario(kind: str, seed: int) -> tuple[Terrain, float]:
@@ -78,10 +81,12 @@ def run_one(
     max_steps: int = MAX_STEPS,
     failures: str | Path | None = None,
     mapped: bool = False,
+    steer: float | None = None,
 ) -> ValidationRun:
     """One validation run: ``planner`` on ``kind``'s terrain of ``seed``, in pybullet (with
     ``mapped``, planned on the map of its own scans, not given the terrain:
-    :func:`~hexplan.demo.run_demo`). When it fails and ``failures`` names a folder, its
+    :func:`~hexplan.demo.run_demo`; ``steer``: its steering back to the path [m], 0: off, None: the planner's default).
+    When it fails and ``failures`` names a folder, its
     episode record goes there:
     ``KIND_PLANNER_seedN.png`` (the demo's figure) and ``KIND_PLANNER_seedN.txt`` (every
     event with its time: who chose each step, tolerated legs, the ending)."""
@@ -96,6 +101,7 @@ def run_one(
         progress=False,
         max_steps=max_steps,
         mapped=mapped,
+        steer=steer,
     )
     ep = res.episode
     if failures is not None and not ep.success:
@@ -118,6 +124,7 @@ def run_one(
         ep.reason,
         own,
         dict(ep.refusals),
+        ep.max_off_path,
     )
 
 
@@ -148,18 +155,22 @@ def validate(
     max_steps: int = MAX_STEPS,
     failures: str | Path | None = None,
     mapped: bool = False,
+    steer: float | None = None,
 ) -> list[ValidationRun]:
     """Every planner on every terrain for ``seeds`` seeds, in pybullet (DIRECT), in ``jobs``
     processes (each run is independent and seeded: the same runs for any ``jobs``); the
     failed runs' records into the folder ``failures``; with ``mapped``, each planned on the
-    map of its own scans (:func:`run_one`). Unknown terrains or
+    map of its own scans, and with ``steer`` steered back to the path (:func:`run_one`).
+    Unknown terrains or
     planners, none of either, and fewer than one seed are refused before any run."""
     seeds = positive_int("seeds", seeds)
     max_steps = positive_int("max_steps", max_steps)
+    if steer is not None:
+        steer = finite_scalar("steer (the steering's shift per step) [m]", steer, nonneg=True)
     one_or_more_of("terrains", terrains, VALIDATION_TERRAINS)
     one_or_more_of("planners", planners, PLANNERS)
     tasks = [
-        (kind, s, name, max_steps, failures, mapped)
+        (kind, s, name, max_steps, failures, mapped, steer)
         for kind in terrains
         for s in range(first_seed, first_seed + seeds)
         for name in planners
@@ -184,8 +195,8 @@ def markdown(runs: list[ValidationRun]) -> str:
     """The table, then why runs failed."""
     lines = [
         "| terrain | planner | success | min margin, worst run | time to cross, median "
-        "| steps the planner chose |",
-        "|---|---|---|---|---|---|",
+        "| steps the planner chose | off the path, median (worst) |",
+        "|---|---|---|---|---|---|---|",
     ]
     for kind in dict.fromkeys(r.terrain for r in runs):
         for name in dict.fromkeys(r.planner for r in runs):
@@ -197,9 +208,11 @@ def markdown(runs: list[ValidationRun]) -> str:
             worst = f"{min(m) * 1e3:.1f} mm" if m else "–"
             t = f"{np.median([r.time_s for r in ok]):.1f} s" if ok else "–"
             own = 100 * float(np.mean([r.own_steps for r in rs]))
+            d = [r.drift for r in rs]
             lines.append(
                 f"| {kind} | {name} | {len(ok)}/{len(rs)} = {100 * len(ok) / len(rs):.0f}% "
-                f"| {worst} | {t} | {own:.0f}% |"
+                f"| {worst} | {t} | {own:.0f}% "
+                f"| {np.median(d) * 1e3:.0f} mm ({max(d) * 1e3:.0f} mm) |"
             )
     fails: dict[tuple[str, str, str], list[int]] = {}
     for r in runs:
@@ -236,6 +249,8 @@ def command(args: argparse.Namespace) -> str:
     words.append(f"--jobs {args.jobs}")
     if getattr(args, "mapped", False):
         words.append("--mapped")
+    if getattr(args, "steer", None) is not None:
+        words.append(f"--steer {args.steer:g}")
     return " ".join(words)
 
 
@@ -260,6 +275,15 @@ def main(argv: list[str] | None = None) -> int:
         action="store_true",
         help="plan on the map the robot's own scans build (a 90° lidar), not the terrain",
     )
+    ap.add_argument(
+        "--steer",
+        type=float,
+        default=None,
+        metavar="M",
+        help="steer back to the path, moving the grids at most M metres a step; 0: off "
+        "(GaitPlannerConfig.steer_shift; default: 0.01 for the learned planner, off for "
+        "the others)",
+    )
     args = ap.parse_args(argv)
     if "learned" in (args.planner or PLANNERS):
         note_if_unpinned("hexplan validate", "the learned planner's runs")
@@ -272,6 +296,7 @@ def main(argv: list[str] | None = None) -> int:
         jobs=args.jobs,
         failures=args.failures,
         mapped=args.mapped,
+        steer=args.steer,
     )
     table = markdown(runs)
     wall = time.time() - t0

@@ -108,6 +108,7 @@ def test_slope_demo_crosses_in_pybullet_and_writes_its_figure_and_gif(tmp_path: 
     summary = run_demo_script("slope", tmp_path, "--planner", "classical")
     assert summary["success"] and summary["min_margin"] > 0
     assert summary["max_tilt_deg"] > 30  # it climbed the 33° slope
+    assert 0 < summary["max_off_path_m"] < 0.06  # the classical planner keeps near its path
     assert (tmp_path / "slope.png").stat().st_size > 10_000
     assert (tmp_path / "slope.gif").stat().st_size > 10_000
 

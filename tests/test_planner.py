@@ -497,6 +497,85 @@ def test_the_policies_choose_their_steps_off_edges(robot: Hexapod, edges: bool) 
         assert gp.refusals[REFUSED_EDGE] >= 10
 
 
+@settings(max_examples=80, deadline=None)
+@given(
+    y=st.floats(-0.5, 0.5),
+    yaw=st.floats(-0.7, 0.7),
+    path=st.floats(-0.5, 0.5),
+    cap=st.sampled_from([0.0, 0.004, 0.01, 0.05]),
+    band=st.sampled_from([0.0, 0.05]),
+)
+def test_the_steering_turns_the_grids_toward_the_path(
+    robot: Hexapod, y: float, yaw: float, path: float, cap: float, band: float
+) -> None:
+    """Off the path by more than steer_band, the grids move across the heading by
+    advance · sin(θ − ψ), capped at steer_shift: toward the path's point steer_lookahead
+    ahead, from any heading (not at all within the band, without a path, or with
+    steer_shift 0); plan_step builds them around the body so moved."""
+    cfg = GaitPlannerConfig(planner="tripod", steer_shift=cap, steer_band=band)
+    gp = GaitPlanner(robot, Terrain.flat(), cfg)
+    body = BodyPose(position=np.array([0.3, y, 0.1]), rpy=np.array([0.02, -0.03, yaw]))
+    assert gp.steer_offset(body) == 0.0  # no path yet
+    gp.path_y = path
+    s = gp.steer_offset(body)
+    turn = math.atan2(path - y, gp.config.steer_lookahead) - yaw  # θ − ψ
+    want = gp.classical.config.advance * math.sin(turn)
+    if abs(y - path) <= gp.config.steer_band:
+        want = 0.0
+    assert s == pytest.approx(max(-cap, min(cap, want)), abs=1e-15)
+    assert abs(s) <= cap and s * math.sin(turn) >= 0  # toward the path's point
+    # the grids are built around the body moved by s to its left
+    s0 = gp.sim.reset(0.0)
+    state = RobotState(body, s0.feet, s0.q, 0)
+    seen = []
+    raw = gp.sim.grids
+    gp.sim.grids = lambda st, rng: seen.append(st.body) or raw(st, rng)  # type: ignore[method-assign]
+    gp.plan_step(state)
+    left = np.array([-math.sin(yaw), math.cos(yaw), 0.0])
+    np.testing.assert_allclose(seen[0].position, body.position + s * left, atol=1e-15)
+    np.testing.assert_array_equal(seen[0].rpy, body.rpy)
+
+
+@pytest.mark.parametrize("planner", ["learned", "classical"])
+def test_the_steering_keeps_a_walk_on_its_path(robot: Hexapod, planner: str) -> None:
+    """The validation's 33° slope of seed 0, perfectly tracked: the slope policy sets its
+    feet to the right (its reward weighs only progress along x), and without steering the
+    learned planner's body ends some 0.3 m off the path; steered (the grids moved, the
+    policy's feet kept in their lane), within 3 cm. The classical planner keeps within a
+    band of 5 cm by itself, where the steering leaves every step as it was."""
+    from hexplan.validate import scenario
+
+    terrain, target = scenario("slope", 0)
+    off, feet = {}, {}
+    band = 0.0 if planner == "learned" else 0.05
+    for shift in (0.0, 0.01):
+        cfg = GaitPlannerConfig(planner=planner, steer_shift=shift, steer_band=band)  # type: ignore[arg-type]
+        gp = GaitPlanner(robot, terrain, cfg)
+        loop = Kinematic(gp)
+        backend = MockBackend(robot.lower, robot.upper, robot.neutral_configuration())
+        ep = gp.run(backend, loop.observe, target, max_steps=150)
+        assert ep.success, ep.reason
+        assert gp.path_y == ep.path_y == ep.body[0].position[1]  # the start's y
+        off[shift], feet[shift] = ep.max_off_path, np.array(ep.footholds)
+    if planner == "learned":
+        assert off[0.0] > 0.2 and off[0.01] < 0.03
+    else:
+        assert off[0.0] < band
+        np.testing.assert_array_equal(feet[0.01], feet[0.0])
+
+
+def test_a_walk_keeps_to_the_path_it_is_given(robot: Hexapod) -> None:
+    gp = GaitPlanner(robot, Terrain.flat(), GaitPlannerConfig(planner="tripod", steer_shift=0.01))
+    loop = Kinematic(gp)
+    backend = MockBackend(robot.lower, robot.upper, robot.neutral_configuration())
+    ep = gp.run(backend, loop.observe, 0.8, max_steps=60, path_y=0.06)
+    assert ep.success and gp.path_y == ep.path_y == 0.06
+    assert ep.max_off_path == pytest.approx(0.06, abs=0.005)  # from 0.06 m to its right
+    assert abs(ep.body[-1].position[1] - 0.06) < 0.02
+    with pytest.raises(InvalidInputError, match="path_y"):
+        gp.run(backend, loop.observe, 0.8, path_y=math.nan)
+
+
 def test_the_handover_can_go_to_the_classical_planner(robot: Hexapod) -> None:
     cfg = GaitPlannerConfig(
         handover_steps=2, handover_to="classical", handover_on=(REFUSED_NO_STEP,)
@@ -842,6 +921,24 @@ def test_bad_config() -> None:
             GaitPlannerConfig(riser_radius=bad)
     with pytest.raises(InvalidInputError, match="riser_height"):
         GaitPlannerConfig(riser_height=math.inf)
+    for bad in (-0.01, math.nan, math.inf):
+        with pytest.raises(InvalidInputError, match="steer_shift"):
+            GaitPlannerConfig(steer_shift=bad)
+    for bad in (0.0, math.inf, math.nan):
+        with pytest.raises(InvalidInputError, match="steer_lookahead"):
+            GaitPlannerConfig(steer_lookahead=bad)
+    for bad in (0.0, -0.01, math.nan):
+        with pytest.raises(InvalidInputError, match="steer_lane"):
+            GaitPlannerConfig(steer_lane=bad)
+    assert GaitPlannerConfig(steer_lane=math.inf).steer_lane == math.inf  # off
+    # the learned planner steers by default, the others do not; 0 turns it off
+    assert GaitPlannerConfig().steering == planner_module.STEER_SHIFT == 0.01
+    assert GaitPlannerConfig(planner="classical").steering == 0.0
+    assert GaitPlannerConfig(planner="tripod", steer_shift=0.02).steering == 0.02
+    assert GaitPlannerConfig(steer_shift=0.0).steering == 0.0
+    for bad in (-0.01, math.nan, math.inf):
+        with pytest.raises(InvalidInputError, match="steer_band"):
+            GaitPlannerConfig(steer_band=bad)
 
 
 def test_a_scan_that_sees_nothing_keeps_the_last_estimate(robot: Hexapod) -> None:

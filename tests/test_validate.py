@@ -62,7 +62,7 @@ def test_a_demo_run_ends_the_warm_run_it_started(monkeypatch: pytest.MonkeyPatch
 
 def test_table_and_reasons() -> None:
     runs = [
-        ValidationRun("trench", "learned", 0, True, 0.05, 20.0, "reached", 0.6),
+        ValidationRun("trench", "learned", 0, True, 0.05, 20.0, "reached", 0.6, drift=0.01),
         ValidationRun(
             "trench",
             "learned",
@@ -72,12 +72,13 @@ def test_table_and_reasons() -> None:
             9.0,
             "legs [5] touched the ground at x = 0.61 m",
             0.2,
+            drift=0.04,
         ),
         ValidationRun("trench", "tripod", 0, True, 0.07, 22.0, "reached"),
     ]
     t = markdown(runs)
-    assert "| trench | learned | 1/2 = 50% | 40.0 mm | 20.0 s | 40% |" in t
-    assert "| trench | tripod | 1/1 = 100% | 70.0 mm | 22.0 s | 100% |" in t
+    assert "| trench | learned | 1/2 = 50% | 40.0 mm | 20.0 s | 40% | 25 mm (40 mm) |" in t
+    assert "| trench | tripod | 1/1 = 100% | 70.0 mm | 22.0 s | 100% | 0 mm (0 mm) |" in t
     assert "- trench, learned: 1 × legs [5] touched the ground (seed 1)" in t
     twice = [*runs, ValidationRun("trench", "learned", 7, False, 0.03, 8.0, runs[1].reason)]
     assert "- trench, learned: 2 × legs [5] touched the ground (seeds 1, 7)" in markdown(twice)
@@ -106,6 +107,8 @@ def test_parallel_runs_are_the_serial_ones() -> None:
         ({"terrains": ()}, "terrains must be one or more of"),
         ({"planners": ()}, "planners must be one or more of"),
         ({"planners": ("greedy",)}, "planners must be one or more of"),
+        ({"steer": -0.01}, "steer"),
+        ({"steer": float("nan")}, "steer"),
     ],
 )
 def test_a_validation_that_cannot_run_is_refused_before_any_run(
@@ -133,6 +136,8 @@ def test_the_table_quotes_the_command_that_gave_its_runs() -> None:
     assert command(plain) == "hexplan validate --seeds 100 --jobs 1"
     mapped = argparse.Namespace(**{**vars(plain), "mapped": True})
     assert command(mapped) == "hexplan validate --seeds 100 --jobs 1 --mapped"
+    steered = argparse.Namespace(**{**vars(plain), "steer": 0.01})
+    assert command(steered) == "hexplan validate --seeds 100 --jobs 1 --steer 0.01"
 
 
 def test_a_run_planned_on_the_map_of_its_scans_crosses_the_trench() -> None:
@@ -142,6 +147,17 @@ def test_a_run_planned_on_the_map_of_its_scans_crosses_the_trench() -> None:
 
     run = run_one("trench", 0, "learned", mapped=True)
     assert run.success and run.min_margin > 0, run
+    assert 0 < run.drift < 0.1  # measured across the path
+
+
+def test_a_steered_run_keeps_to_its_path() -> None:
+    """The 33° slope of seed 0 in pybullet: unsteered, the learned planner's body ends some
+    0.3 m to the right of its path (docs/validation.md); steered, within 3 cm of it."""
+    from hexplan.validate import run_one
+
+    run = run_one("slope", 0, "learned", steer=0.01)
+    assert run.success and run.min_margin > 0, run
+    assert 0 < run.drift < 0.03
 
 
 def test_failed_runs_leave_their_record(tmp_path: Path) -> None:

@@ -154,6 +154,13 @@ class GaitPolicy:
         #: the training environment's mask has no such rule).
         self.edge_radius = 0.03
         self.edge_tolerance = math.inf
+        #: A swing foot's cells whose candidate lies more than ``lane`` [m] across the
+        #: heading from its grid's centre are left out too (inf, the default, turns it
+        #: off): the planner's steering back to its path (:attr:`GaitPlannerConfig.steer_lane
+        #: <hexplan.planner.GaitPlannerConfig.steer_lane>`) moves the grids and keeps the
+        #: policy's feet near their centres, where the policy's own choice across the heading
+        #: (which its reward does not weigh) would walk it off the path.
+        self.lane = math.inf
         self._refusals = RefusalMemory(self.layout)  # act()'s memory of refused steps
         self._scores = TracedScores(self._sizes, self._table)  # the greedy choice's
         self._swing = self._table[:, 1:].numpy()
@@ -287,6 +294,9 @@ class GaitPolicy:
                     0, grids.M[None], grids.valid[None], self.edge_radius, self.edge_tolerance
                 )[0]
                 blocked = edges if blocked is None else blocked | edges
+        if math.isfinite(self.lane):
+            out = _off_lane(grids, self.lane)
+            blocked = out if blocked is None else blocked | out
         mask = action_mask(grids, f, body, self.required_margin, blocked)
         ranking = self._ranking(obs, mask)
         for i in range(len(ranking) if check is not None else min(len(ranking), 1)):
@@ -295,6 +305,16 @@ class GaitPolicy:
                 self.last_phase = action.phase
                 return action
         return None
+
+
+def _off_lane(grids: FootholdGrids, lane: float) -> NDArray[np.bool_]:
+    """(6, n, n) the cells whose candidate lies more than ``lane`` [m] across the grids'
+    heading from its leg's grid centre (cells without a candidate: False)."""
+    cy, sy = math.cos(grids.yaw), math.sin(grids.yaw)
+    dx = grids.M[:, 0] - grids.centers[:, 0, None, None]
+    dy = grids.M[:, 1] - grids.centers[:, 1, None, None]
+    out: NDArray[np.bool_] = grids.valid & (np.abs(cy * dy - sy * dx) > lane)
+    return out
 
 
 def load_policy(kind: str) -> GaitPolicy:

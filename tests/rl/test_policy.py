@@ -2,10 +2,13 @@
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from hexplan.errors import InvalidInputError
 from hexplan.model import Hexapod
@@ -290,3 +293,46 @@ def test_plan_on_a_known_terrain_leaves_out_its_risers_bases() -> None:
         assert not at.any()
     policy.reset(target_x=sc.target_x)
     assert policy.terrain is None
+
+
+@settings(max_examples=25, deadline=None)
+@given(
+    x=st.floats(0.0, 1.0),
+    y=st.floats(-0.3, 0.3),
+    yaw=st.floats(-math.pi, math.pi),
+    lane=st.floats(0.001, 0.1),
+)
+def test_the_lane_leaves_out_the_cells_across_the_heading(
+    x: float, y: float, yaw: float, lane: float
+) -> None:
+    """A cell is off the lane when its candidate lies more than ``lane`` across the grids'
+    heading from its grid's centre (each cell's own rotation into the heading); with the
+    lane, the slope policy's swing feet stay in it (or its leg had no cell there)."""
+    from hexplan.model import BodyPose
+    from hexplan.rl.policy import _off_lane
+    from hexplan.terrain import Terrain
+    from hexplan.terrain.foothold import FootholdGridBuilder
+
+    robot = Hexapod()
+    terrain = Terrain.slope(math.radians(20), start=0.3)
+    body = BodyPose(position=np.array([x, y, 0.1 + 0.3 * x]), rpy=np.array([0.0, -0.3, yaw]))
+    grids = FootholdGridBuilder(robot).from_terrain(terrain, body, np.random.default_rng(0))
+    off = _off_lane(grids, lane)
+    n = grids.cells
+    for leg in range(6):
+        c = grids.centers[leg]
+        for i in range(n):
+            for j in range(n):
+                d = grids.M[leg, :2, i, j] - c[:2]
+                across = -math.sin(grids.yaw) * d[0] + math.cos(grids.yaw) * d[1]
+                want = bool(grids.valid[leg, i, j]) and abs(across) > lane
+                assert off[leg, i, j] == want or abs(abs(across) - lane) < 1e-12
+    policy = load_policy("slope")
+    policy.lane = lane
+    s0 = QuasiStaticSimulator(robot, terrain).reset(0.0)
+    feet = robot.foot_positions(s0.q, body)
+    action = policy.plan(grids, feet, body)
+    if action is not None:
+        for leg, cell in enumerate(action.cells):
+            kept = grids.valid[leg] & ~off[leg]
+            assert cell is None or not off[leg][cell] or not kept.any()
