@@ -198,9 +198,10 @@ class GaitPlannerConfig:
             on seeds 0–99 (500 without), 250 of 250 on seeds 100–149 (249) and 98 of 100 on
             its own scans' map (100): docs/validation.md.
         steer_shift, steer_lookahead, steer_lane, steer_band: Steering back to the path
-            (:meth:`GaitPlanner.run`'s ``path_y``: the line along x through the start) once
-            the body is more than ``steer_band`` [m] off it. The foothold grids then move
-            across the heading by ``advance · sin(θ − ψ)`` [m], at most ``steer_shift``,
+            (:meth:`GaitPlanner.run`'s ``path_y``: the line along x through the start)
+            while the body is at least ``steer_band`` [m] off it (0: always). The foothold
+            grids move across the heading by ``advance · sin(θ − ψ)`` [m], at most
+            ``steer_shift``,
             where ψ is the body's heading, θ the direction from the body to the path's point
             ``steer_lookahead`` [m] ahead of it, and ``advance`` (0.05 m) the classical
             planner's and the tripod gait's aim ahead of a grid's centre; and a policy's
@@ -210,9 +211,9 @@ class GaitPlannerConfig:
             body follows them, toward the path. The policies' reward weighs only progress
             along x, and the slope policy sets its feet to the right: unsteered, the learned
             planner's body ended 0.28-0.33 m off the path on the 33° slope in pybullet.
-            Within the band every step is as it would be without steering. ``steer_shift``
+            Within a band every step is as it would be without steering. ``steer_shift``
             None (the default): :data:`STEER_SHIFT` (0.01 m) for the learned planner, whose
-            body then kept within 17-24 mm of the path at the median in pybullet (its
+            body then kept within 15-25 mm of the path at the median in pybullet (its
             largest 0.26-0.35 m unsteered on the slope), crossing 498 runs of 500 on seeds
             0-99 (500 unsteered) and 250 of 250 on seeds 100-149 (249); off for the
             classical planner and the tripod gait, which keep near the path by themselves
@@ -771,7 +772,7 @@ class GaitPlanner:
     def steer_offset(self, body: BodyPose) -> float:
         """How far [m] the foothold grids move to the body's left (negative: right) this
         cycle, toward the path (:attr:`GaitPlannerConfig.steer_shift`); 0 with steering off,
-        no path (:attr:`path_y`) or the body within ``steer_band`` of it."""
+        no path (:attr:`path_y`) or the body nearer it than ``steer_band``."""
         cap, path = self.config.steering, self.path_y
         if path is None or not self._off_path(body):
             return 0.0
@@ -782,11 +783,11 @@ class GaitPlanner:
         return min(cap, max(-cap, shift))
 
     def _off_path(self, body: BodyPose) -> bool:
-        """Whether the steering acts: it is on, there is a path, and the body lies more
-        than ``steer_band`` from it."""
+        """Whether the steering acts: it is on, there is a path, and the body lies at least
+        ``steer_band`` from it (with the default band of 0, always)."""
         if self.config.steering == 0 or self.path_y is None:
             return False
-        return abs(float(body.position[1]) - self.path_y) > self.config.steer_band
+        return abs(float(body.position[1]) - self.path_y) >= self.config.steer_band
 
     def _steered(self, state: RobotState) -> RobotState:
         """``state`` with its body moved by :meth:`steer_offset` across its heading (the

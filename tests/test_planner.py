@@ -508,7 +508,7 @@ def test_the_policies_choose_their_steps_off_edges(robot: Hexapod, edges: bool) 
 def test_the_steering_turns_the_grids_toward_the_path(
     robot: Hexapod, y: float, yaw: float, path: float, cap: float, band: float
 ) -> None:
-    """Off the path by more than steer_band, the grids move across the heading by
+    """Off the path by steer_band or more, the grids move across the heading by
     advance · sin(θ − ψ), capped at steer_shift: toward the path's point steer_lookahead
     ahead, from any heading (not at all within the band, without a path, or with
     steer_shift 0); plan_step builds them around the body so moved."""
@@ -520,7 +520,7 @@ def test_the_steering_turns_the_grids_toward_the_path(
     s = gp.steer_offset(body)
     turn = math.atan2(path - y, gp.config.steer_lookahead) - yaw  # θ − ψ
     want = gp.classical.config.advance * math.sin(turn)
-    if abs(y - path) <= gp.config.steer_band:
+    if abs(y - path) < gp.config.steer_band:
         want = 0.0
     assert s == pytest.approx(max(-cap, min(cap, want)), abs=1e-15)
     assert abs(s) <= cap and s * math.sin(turn) >= 0  # toward the path's point
