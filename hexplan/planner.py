@@ -201,12 +201,12 @@ class GaitPlannerConfig:
             (:meth:`GaitPlanner.run`'s ``path_y``: the line along x through the start)
             while the body is at least ``steer_band`` [m] off it (0: always). The foothold
             grids move across the heading by ``advance · sin(θ − ψ)`` [m], at most
-            ``steer_shift``,
-            where ψ is the body's heading, θ the direction from the body to the path's point
-            ``steer_lookahead`` [m] ahead of it, and ``advance`` (0.05 m) the classical
-            planner's and the tripod gait's aim ahead of a grid's centre; and a policy's
-            swing feet keep to the cells whose candidate lies within ``steer_lane`` [m]
-            across the heading of their moved grid's centre (:attr:`GaitPolicy.lane
+            ``steer_shift``, where ψ is the body's heading, θ the direction from the body to
+            the path's point ``steer_lookahead`` [m] ahead of it, and ``advance`` (0.05 m)
+            the classical planner's and the tripod gait's aim ahead of a grid's centre; and
+            a policy's swing feet keep to the cells whose candidate lies within
+            ``steer_lane`` [m] across the heading of their moved grid's centre
+            (:attr:`GaitPolicy.lane
             <hexplan.rl.policy.GaitPolicy.lane>`). Every planner then sets its feet, and the
             body follows them, toward the path. The policies' reward weighs only progress
             along x, and the slope policy sets its feet to the right: unsteered, the learned

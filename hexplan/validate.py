@@ -85,8 +85,8 @@ def run_one(
 ) -> ValidationRun:
     """One validation run: ``planner`` on ``kind``'s terrain of ``seed``, in pybullet (with
     ``mapped``, planned on the map of its own scans, not given the terrain:
-    :func:`~hexplan.demo.run_demo`; ``steer``: its steering back to the path [m], 0: off, None: the planner's default).
-    When it fails and ``failures`` names a folder, its
+    :func:`~hexplan.demo.run_demo`; ``steer``: its steering back to the path [m], 0: off,
+    None: the planner's default). When it fails and ``failures`` names a folder, its
     episode record goes there:
     ``KIND_PLANNER_seedN.png`` (the demo's figure) and ``KIND_PLANNER_seedN.txt`` (every
     event with its time: who chose each step, tolerated legs, the ending)."""
