@@ -54,7 +54,7 @@ class ValidationRun:
     refusals: dict[str, int] = field(default_factory=dict)
     #: The body's largest distance across the path (the line along x through the start)
     #: [m], over the walk (:attr:`Episode.max_off_path <hexplan.planner.Episode.max_off_path>`).
-    drift: float = 0.0
+    max_off_path: float = 0.0
 
 
 def scenario(kind: str, seed: int) -> tuple[Terrain, float]:
@@ -208,7 +208,7 @@ def markdown(runs: list[ValidationRun]) -> str:
             worst = f"{min(m) * 1e3:.1f} mm" if m else "–"
             t = f"{np.median([r.time_s for r in ok]):.1f} s" if ok else "–"
             own = 100 * float(np.mean([r.own_steps for r in rs]))
-            d = [r.drift for r in rs]
+            d = [r.max_off_path for r in rs]
             lines.append(
                 f"| {kind} | {name} | {len(ok)}/{len(rs)} = {100 * len(ok) / len(rs):.0f}% "
                 f"| {worst} | {t} | {own:.0f}% "

@@ -62,7 +62,7 @@ def test_a_demo_run_ends_the_warm_run_it_started(monkeypatch: pytest.MonkeyPatch
 
 def test_table_and_reasons() -> None:
     runs = [
-        ValidationRun("trench", "learned", 0, True, 0.05, 20.0, "reached", 0.6, drift=0.01),
+        ValidationRun("trench", "learned", 0, True, 0.05, 20.0, "reached", 0.6, max_off_path=0.01),
         ValidationRun(
             "trench",
             "learned",
@@ -72,7 +72,7 @@ def test_table_and_reasons() -> None:
             9.0,
             "legs [5] touched the ground at x = 0.61 m",
             0.2,
-            drift=0.04,
+            max_off_path=0.04,
         ),
         ValidationRun("trench", "tripod", 0, True, 0.07, 22.0, "reached"),
     ]
@@ -147,7 +147,7 @@ def test_a_run_planned_on_the_map_of_its_scans_crosses_the_trench() -> None:
 
     run = run_one("trench", 0, "learned", mapped=True)
     assert run.success and run.min_margin > 0, run
-    assert 0 < run.drift < 0.1  # measured across the path
+    assert 0 < run.max_off_path < 0.1  # measured across the path
 
 
 def test_a_steered_run_keeps_to_its_path() -> None:
@@ -157,7 +157,7 @@ def test_a_steered_run_keeps_to_its_path() -> None:
 
     run = run_one("slope", 0, "learned", steer=0.01)
     assert run.success and run.min_margin > 0, run
-    assert 0 < run.drift < 0.03
+    assert 0 < run.max_off_path < 0.03
 
 
 def test_failed_runs_leave_their_record(tmp_path: Path) -> None:
